@@ -1,0 +1,1 @@
+"""chainfold: fold a serial chain into a rigid lattice."""

@@ -1,0 +1,383 @@
+"""The physical truth that the simulated hardware reads (the firmware never reads it).
+
+Conventions (docs/design.md):
+
+* The base (the spool) holds ``p0`` and the direction of link 1 (``direction_deg``).
+* Node ``k`` (1-based) drives joint ``k-1``: its joint angle is the turn, in degrees (CCW
+  positive), from link ``k-1`` to link ``k``; node 1's angle is relative to the base direction
+  (the base lays link 1 with angle 0). A plan's turn code ``t`` is ``60*t`` degrees.
+* Link ``k`` joins ``p(k-1)`` to ``p(k)``; its tip is ``p(k)``.
+* Links come out of the spool in order: link ``k`` is laid out when its actuator first moves,
+  and only after link ``k-1`` is out (a link deeper in the spool cannot move: its actuator
+  stalls). ``laid`` links are out; the structure is ``p0..p(laid)``.
+
+Geometry checks (tolerance ``tol``, default 2 % of the link length):
+
+* **contact**: a tip within ``tol`` of an existing vertex other than its own base;
+* **collision** (a reported fault, never accepted): two links crossing, overlapping
+  (collinear with a common stretch, including a fold-back onto the previous link), or a vertex
+  (a tip) in the interior of another link. A shared endpoint is not a collision.
+
+Collision and contact queries use a uniform grid hash (cell = one link length), so they cost
+O(1) per moved link whatever the size of the structure. Forward kinematics of many links
+(a joint moved under laid-out links) is vectorised with numpy.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class WorldFault:
+    kind: str           # "collision" | "overlap" | "vertex_on_link" | "spool"
+    node: int           # the link that moved
+    other: int          # the other link (or vertex index for vertex_on_link), 0 if none
+    detail: str = ""
+
+    def to_json(self) -> dict:
+        return {"kind": self.kind, "node": self.node, "other": self.other, "detail": self.detail}
+
+
+@dataclass
+class Structure:
+    """The structure as it physically is."""
+
+    vertices: list[tuple[float, float]]       # p0..p(laid), chain order (same meaning as a plan's)
+    angles_deg: list[float]                   # joint angle of nodes 1..laid
+    latches: list[tuple[int, int]]            # (node, vertex index its tip is latched to)
+    laid: int
+    faults: list[WorldFault] = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return {"vertices": [list(v) for v in self.vertices], "angles_deg": self.angles_deg,
+                "latches": [list(x) for x in self.latches], "laid": self.laid,
+                "faults": [f.to_json() for f in self.faults]}
+
+
+def _cross(ax, ay, bx, by):
+    return ax * by - ay * bx
+
+
+def _point_seg_dist(px, py, ax, ay, bx, by):
+    """Distance from p to segment ab and the parameter t of the nearest point."""
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    if L2 == 0:
+        return math.hypot(px - ax, py - ay), 0.0
+    t = ((px - ax) * dx + (py - ay) * dy) / L2
+    tc = min(max(t, 0.0), 1.0)
+    return math.hypot(px - (ax + tc * dx), py - (ay + tc * dy)), t
+
+
+def segment_conflict(a, b, c, d, tol: float) -> str | None:
+    """How link ab conflicts with link cd: None, "collision", "overlap" or "vertex_on_link".
+
+    Endpoints within ``tol`` count as shared (a joint or a latch contact: allowed).
+    """
+    ax, ay = a
+    bx, by = b
+    cx, cy = c
+    dx, dy = d
+    shared = [(p, q) for p, q in ((0, 0), (0, 1), (1, 0), (1, 1))
+              if math.hypot((a, b)[p][0] - (c, d)[q][0], (a, b)[p][1] - (c, d)[q][1]) <= tol]
+    if len(shared) >= 2:
+        return "overlap"  # the same edge twice
+    # an endpoint of one in the interior of the other
+    for (px, py), (sx, sy), (ex, ey), who in (((ax, ay), (cx, cy), (dx, dy), 0), ((bx, by), (cx, cy), (dx, dy), 1),
+                                            ((cx, cy), (ax, ay), (bx, by), 2), ((dx, dy), (ax, ay), (bx, by), 3)):
+        if shared and ((who < 2 and shared[0][0] == who) or (who >= 2 and shared[0][1] == who - 2)):
+            continue
+        dist, t = _point_seg_dist(px, py, sx, sy, ex, ey)
+        L = math.hypot(ex - sx, ey - sy)
+        if dist <= tol and tol < t * L < L - tol:
+            # interior point: collinear overlap if the segments are parallel, else a T contact
+            par = abs(_cross(bx - ax, by - ay, dx - cx, dy - cy)) <= tol * max(
+                math.hypot(bx - ax, by - ay), 1e-12)
+            return "overlap" if par else "vertex_on_link"
+    if shared:
+        return None
+    # proper crossing
+    d1 = _cross(bx - ax, by - ay, cx - ax, cy - ay)
+    d2 = _cross(bx - ax, by - ay, dx - ax, dy - ay)
+    d3 = _cross(dx - cx, dy - cy, ax - cx, ay - cy)
+    d4 = _cross(dx - cx, dy - cy, bx - cx, by - cy)
+    if ((d1 > 0 > d2) or (d1 < 0 < d2)) and ((d3 > 0 > d4) or (d3 < 0 < d4)):
+        return "collision"
+    return None
+
+
+class World:
+    """Physical state of a chain of ``n_links`` links of length ``link_length``.
+
+    ``target``: the region under the boundary sensors: a shapely geometry, any callable
+    ``(x, y) -> bool``, or None (no region: every sensor reads False).
+    """
+
+    def __init__(self, n_links: int, link_length: float = 1.0, p0=(0.0, 0.0),
+                 direction_deg: float = 0.0, target: Any = None, tol: float | None = None):
+        if n_links < 1:
+            raise ValueError("n_links must be >= 1")
+        self.n_links = int(n_links)
+        self.link_length = float(link_length)
+        self.p0 = (float(p0[0]), float(p0[1]))
+        self.direction_deg = float(direction_deg)
+        self.tol = float(tol) if tol is not None else 0.02 * self.link_length
+        n = self.n_links
+        self._angle = np.zeros(n + 1)          # index k: joint angle of node k (0 unused)
+        self._theta = np.zeros(n + 1)          # index k: absolute direction of link k, deg
+        self._pos = np.zeros((n + 1, 2))       # index k: p(k)
+        self._pos[0] = self.p0
+        self.laid = 0
+        self.faults: list[WorldFault] = []
+        self._latches: dict[int, int] = {}
+        self._sensors: dict[int, Any] = {}
+        self._vgrid: dict[tuple[int, int], set[int]] = {}
+        self._sgrid: dict[tuple[int, int], set[int]] = {}
+        self._vcell: dict[int, tuple[int, int]] = {}
+        self._scells: dict[int, list[tuple[int, int]]] = {}
+        self._cell = self.link_length
+        self._add_vertex(0)
+        self._target_fn = self._make_target(target)
+        self.target = target
+
+    # -- construction helpers -----------------------------------------------------------------
+    @classmethod
+    def from_plan(cls, plan: Any, n_links: int | None = None, target: Any = None, **kw) -> "World":
+        """Base pose from a plan (a dict of chainfold.plan/1 JSON or an object with attributes).
+
+        Reads ``p0`` (or ``vertices[0]``), the direction of link 1 (``direction_deg`` /
+        ``direction`` / from ``vertices[0..1]``) and ``link_length`` (or ``l``).
+        """
+        get = (lambda k, d=None: plan.get(k, d)) if isinstance(plan, dict) else (
+            lambda k, d=None: getattr(plan, k, d))
+        verts = get("vertices")
+        l = get("link_length", None) or get("l", None)
+        p0 = get("p0", None)
+        direction = get("direction_deg", None)
+        if direction is None:
+            direction = get("direction", None)
+        if verts is not None and len(verts) >= 2:
+            v0, v1 = np.asarray(verts[0], float), np.asarray(verts[1], float)
+            if p0 is None:
+                p0 = tuple(v0)
+            if direction is None:
+                direction = math.degrees(math.atan2(v1[1] - v0[1], v1[0] - v0[0]))
+            if l is None:
+                l = float(np.hypot(*(v1 - v0)))
+        if n_links is None:
+            turns = get("turns", None)
+            n_links = len(turns) + 1 if turns is not None else (len(verts) - 1 if verts else 1)
+        return cls(n_links, float(l or 1.0), tuple(p0 or (0.0, 0.0)), float(direction or 0.0),
+                   target=target, **kw)
+
+    @staticmethod
+    def _make_target(target) -> Callable[[float, float], bool] | None:
+        if target is None:
+            return None
+        if callable(target) and not hasattr(target, "geom_type"):
+            return lambda x, y: bool(target(x, y))
+        import shapely
+        shapely.prepare(target)
+        return lambda x, y: bool(shapely.contains_xy(target, x, y))
+
+    def attach_sensors(self, node: int, sensors: Any) -> None:
+        """Register an object with ``sensors_changed()``, called when node's tip moves."""
+        self._sensors[node] = sensors
+
+    # -- grid -----------------------------------------------------------------------------
+    def _cell_of(self, x, y):
+        c = self._cell
+        return (math.floor(x / c), math.floor(y / c))
+
+    def _add_vertex(self, j: int) -> None:
+        cell = self._cell_of(*self._pos[j])
+        self._vgrid.setdefault(cell, set()).add(j)
+        self._vcell[j] = cell
+
+    def _remove_vertex(self, j: int) -> None:
+        cell = self._vcell.pop(j, None)
+        if cell is not None:
+            self._vgrid[cell].discard(j)
+
+    def _seg_cells(self, k: int) -> list[tuple[int, int]]:
+        (ax, ay), (bx, by) = self._pos[k - 1], self._pos[k]
+        t = self.tol
+        c0 = self._cell_of(min(ax, bx) - t, min(ay, by) - t)
+        c1 = self._cell_of(max(ax, bx) + t, max(ay, by) + t)
+        return [(i, j) for i in range(c0[0], c1[0] + 1) for j in range(c0[1], c1[1] + 1)]
+
+    def _add_segment(self, k: int) -> None:
+        cells = self._seg_cells(k)
+        for c in cells:
+            self._sgrid.setdefault(c, set()).add(k)
+        self._scells[k] = cells
+
+    def _remove_segment(self, k: int) -> None:
+        for c in self._scells.pop(k, ()):
+            self._sgrid[c].discard(k)
+
+    # -- state ----------------------------------------------------------------------------
+    def in_spool(self, node: int) -> bool:
+        return node > self.laid
+
+    def can_move(self, node: int) -> bool:
+        """A link can move once its predecessor is out of the spool."""
+        return 1 <= node <= self.laid + 1
+
+    def lay_out(self, node: int) -> bool:
+        """Feed link ``node`` out of the spool (straight on: its current angle)."""
+        if node <= self.laid:
+            return True
+        if node != self.laid + 1:
+            self.faults.append(WorldFault("spool", node, self.laid, "link moved while still in the spool"))
+            return False
+        self.laid = node
+        self._update_from(node)
+        self._add_vertex(node)
+        self._add_segment(node)
+        self._notify_from(node)
+        return True
+
+    def joint_angle(self, node: int) -> float:
+        return float(self._angle[node])
+
+    def _update_from(self, node: int) -> None:
+        """Recompute directions and positions of links node..laid from the angles."""
+        last = self.laid
+        if node > last:
+            return
+        prev_theta = self.direction_deg if node == 1 else self._theta[node - 1]
+        if node == last:
+            th = prev_theta + self._angle[node]
+            self._theta[node] = th
+            r = math.radians(th)
+            l = self.link_length
+            px, py = self._pos[node - 1]
+            self._pos[node] = (px + l * math.cos(r), py + l * math.sin(r))
+            return
+        th = prev_theta + np.cumsum(self._angle[node:last + 1])
+        self._theta[node:last + 1] = th
+        r = np.radians(th)
+        steps = self.link_length * np.stack([np.cos(r), np.sin(r)], axis=-1)
+        self._pos[node:last + 1] = self._pos[node - 1] + np.cumsum(steps, axis=0)
+
+    def _notify_from(self, node: int) -> None:
+        for k in range(node, self.laid + 1):
+            s = self._sensors.get(k)
+            if s is not None:
+                s.sensors_changed()
+
+    def set_joint_angle(self, node: int, angle_deg: float, check: bool = False) -> list[WorldFault]:
+        """Set node's joint angle; links node..laid move rigidly.
+
+        With ``check``, the new pose is checked first: if it collides, nothing moves and the
+        collision faults are recorded and returned (the simulated actuator then stalls).
+        """
+        old = float(self._angle[node])
+        self._angle[node] = angle_deg
+        if node > self.laid:
+            return []
+        moved = range(node, self.laid + 1)
+        for k in moved:
+            self._remove_vertex(k)
+            self._remove_segment(k)
+        self._update_from(node)
+        found: list[WorldFault] = []
+        if check:
+            found = self._collisions(list(moved))
+            if found:
+                self._angle[node] = old
+                self._update_from(node)
+        for k in moved:
+            self._add_vertex(k)
+            self._add_segment(k)
+        if found:
+            self.faults.extend(found)
+            return found
+        self._notify_from(node)
+        return []
+
+    def _collisions(self, moved: list[int]) -> list[WorldFault]:
+        mset = set(moved)
+        out: list[WorldFault] = []
+        tol = self.tol
+        pos = self._pos
+        for k in moved:
+            a, b = tuple(pos[k - 1]), tuple(pos[k])
+            cand: set[int] = set()
+            for c in self._seg_cells(k):
+                cand |= self._sgrid.get(c, set())
+            if k - 1 >= 1 and (k - 1) not in mset:
+                cand.add(k - 1)
+            for o in sorted(cand - mset):
+                kind = segment_conflict(a, b, tuple(pos[o - 1]), tuple(pos[o]), tol)
+                if kind is not None:
+                    out.append(WorldFault(kind, k, o, f"link {k} vs link {o}"))
+        # fold-back onto the previous moved link (inside the moved set, the first one only)
+        k = moved[0]
+        if k >= 2 and abs(((self._angle[k] + 180.0) % 360.0) - 180.0) >= 180.0 - 1e-6:
+            out.append(WorldFault("overlap", k, k - 1, "fold-back onto the previous link"))
+        return out
+
+    # -- sensors --------------------------------------------------------------------------
+    def tip(self, node: int) -> tuple[float, float] | None:
+        if node > self.laid or node < 1:
+            return None
+        return (float(self._pos[node][0]), float(self._pos[node][1]))
+
+    def contact_vertex(self, node: int) -> int | None:
+        """Index j of an existing vertex (not node's own base or tip) under node's tip."""
+        if node > self.laid or node < 1:
+            return None
+        x, y = self._pos[node]
+        cx, cy = self._cell_of(x, y)
+        best, bd = None, self.tol
+        for i in (cx - 1, cx, cx + 1):
+            for j in (cy - 1, cy, cy + 1):
+                for v in self._vgrid.get((i, j), ()):
+                    if v == node or v == node - 1:
+                        continue
+                    d = math.hypot(self._pos[v][0] - x, self._pos[v][1] - y)
+                    if d <= bd:
+                        best, bd = v, d
+        return best
+
+    def boundary(self, node: int) -> bool:
+        t = self.tip(node)
+        if t is None or self._target_fn is None:
+            return False
+        return self._target_fn(*t)
+
+    def latch(self, node: int, vertex: int) -> None:
+        self._latches[node] = vertex
+
+    def unlatch(self, node: int) -> None:
+        self._latches.pop(node, None)
+
+    # -- export ---------------------------------------------------------------------------
+    def positions(self) -> np.ndarray:
+        """p0..p(laid) as an array (laid+1, 2) (a copy)."""
+        return self._pos[: self.laid + 1].copy()
+
+    def structure(self) -> Structure:
+        return Structure(
+            vertices=[(float(x), float(y)) for x, y in self._pos[: self.laid + 1]],
+            angles_deg=[float(a) for a in self._angle[1: self.laid + 1]],
+            latches=sorted(self._latches.items()),
+            laid=self.laid, faults=list(self.faults))
+
+    def fk(self, angles_deg) -> np.ndarray:
+        """Forward kinematics of a whole angle vector (nodes 1..m), vectorised: p0..pm."""
+        a = np.asarray(angles_deg, float)
+        th = np.radians(self.direction_deg + np.cumsum(a))
+        steps = self.link_length * np.stack([np.cos(th), np.sin(th)], axis=-1)
+        return np.vstack([np.asarray(self.p0)[None, :], self.p0 + np.cumsum(steps, axis=0)])
+
+
+def turns_to_angles(turns) -> list[float]:
+    """Plan turns (joints 1..N-1) -> joint angles of nodes 1..N in degrees (node 1: 0)."""
+    return [0.0] + [60.0 * float(t) for t in turns]

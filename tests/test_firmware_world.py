@@ -1,0 +1,152 @@
+"""World: kinematics, contacts, collisions, spool, boundary, export."""
+import math
+
+import numpy as np
+import pytest
+import shapely
+
+from link_firmware.world import World, WorldFault, segment_conflict, turns_to_angles
+
+
+def build(turns, p0=(0.0, 0.0), direction=0.0, l=1.0, target=None, n=None):
+    angles = turns_to_angles(turns)
+    w = World(n or len(angles), link_length=l, p0=p0, direction_deg=direction, target=target)
+    faults = []
+    for node, a in enumerate(angles, start=1):
+        assert w.lay_out(node)
+        faults += w.set_joint_angle(node, a, check=True)
+    return w, faults
+
+
+def test_triangle_closes():
+    w, faults = build([2, 2])
+    assert not faults
+    v = w.positions()
+    assert v.shape == (4, 2)
+    assert np.allclose(v[0], (0, 0)) and np.allclose(v[1], (1, 0))
+    assert np.allclose(v[2], (0.5, math.sqrt(3) / 2), atol=1e-12)
+    assert np.allclose(v[3], v[0], atol=1e-12)
+    assert w.contact_vertex(3) == 0
+    assert w.contact_vertex(2) is None
+
+
+def test_fk_matches_incremental_and_vectorised():
+    rng = np.random.default_rng(1)
+    turns = rng.integers(-1, 2, size=40)
+    angles = turns_to_angles(turns)
+    w = World(len(angles), 2.0, (3.0, -1.0), 30.0)
+    for node, a in enumerate(angles, start=1):
+        w.lay_out(node)
+        w.set_joint_angle(node, a)
+    assert np.allclose(w.positions(), w.fk(angles), atol=1e-9)
+    # moving an early joint moves every laid link after it rigidly (vectorised path)
+    w.set_joint_angle(5, angles[4] + 60.0)
+    angles2 = list(angles)
+    angles2[4] += 60.0
+    assert np.allclose(w.positions(), w.fk(angles2), atol=1e-9)
+
+
+def test_base_pose_and_direction():
+    w, _ = build([0, 0], p0=(1.0, 2.0), direction=90.0, l=0.5)
+    assert np.allclose(w.positions(), [(1, 2), (1, 2.5), (1, 3), (1, 3.5)], atol=1e-12)
+
+
+def test_rhombus_contact_and_latch_export():
+    # two triangles sharing an edge: a parallelogram walk with contacts at the closing vertices
+    w, faults = build([2, 2, -2, -2])
+    assert not faults
+    assert w.contact_vertex(3) == 0
+    w.latch(3, 0)
+    s = w.structure()
+    assert s.laid == 5 and len(s.vertices) == 6
+    assert s.latches == [(3, 0)]
+    assert s.to_json()["latches"] == [[3, 0]]
+
+
+def test_segment_conflict_kinds():
+    tol = 0.02
+    assert segment_conflict((0, 0), (1, 0), (0.5, -0.5), (0.5, 0.5), tol) == "collision"
+    assert segment_conflict((0, 0), (1, 0), (0.5, 0), (1.5, 0), tol) == "overlap"
+    assert segment_conflict((0, 0), (1, 0), (0, 0), (1, 0), tol) == "overlap"
+    assert segment_conflict((0, 0), (1, 0), (0.5, 0.0), (0.5, 1.0), tol) == "vertex_on_link"
+    assert segment_conflict((0, 0), (1, 0), (1, 0), (1.5, 0.8), tol) is None  # shared joint
+    assert segment_conflict((0, 0), (1, 0), (0, 1), (1, 1), tol) is None
+    assert segment_conflict((0, 0), (1, 0), (1.0, 0.0), (0.0, 0.0), tol) == "overlap"
+
+
+def test_crossing_rejected_and_contact_accepted():
+    # p0..p3 along x; link 4 up-left, link 5 left: p5 = (1.5, 0.866)
+    w = World(6, 1.0)
+    for node, a in enumerate([0, 0, 0, 120, 60], start=1):
+        w.lay_out(node)
+        assert w.set_joint_angle(node, float(a), check=True) == []
+    w.lay_out(6)
+    before = w.positions()
+    f = w.set_joint_angle(6, 90.0, check=True)  # straight down through link 2: a crossing
+    assert [x.kind for x in f] == ["collision"] and f[0].other == 2
+    assert np.allclose(w.positions(), before) and w.joint_angle(6) == 0.0
+    assert w.faults == f
+    assert w.set_joint_angle(6, 60.0, check=True) == []  # p6 = p1: a contact, accepted
+    assert w.contact_vertex(6) == 1
+
+
+def test_vertex_on_link_in_world():
+    # a link of length 1 whose tip lands on the middle of a longer straight stretch is not
+    # possible on the lattice; use a world tolerance case: tip exactly mid-link of link 1
+    w = World(3, 1.0, tol=0.02)
+    w.lay_out(1)
+    w.set_joint_angle(1, 0.0)
+    w.lay_out(2)
+    w.set_joint_angle(2, 120.0)  # p2 = (0.5, 0.866)
+    w.lay_out(3)
+    f = w.set_joint_angle(3, 150.0, check=True)  # dir 270: p3 = (0.5, -0.134): crosses link 1
+    assert f and f[0].kind == "collision"
+
+
+def test_foldback_is_overlap():
+    w = World(3, 1.0)
+    w.lay_out(1)
+    w.set_joint_angle(1, 0.0)
+    w.lay_out(2)
+    f = w.set_joint_angle(2, 180.0, check=True)
+    assert f and f[0].kind == "overlap"
+    assert w.joint_angle(2) == 0.0
+
+
+def test_spool_order():
+    w = World(5)
+    assert w.can_move(1) and not w.can_move(3)
+    assert not w.lay_out(3)
+    assert w.faults[-1].kind == "spool"
+    assert w.lay_out(1) and w.lay_out(2) and w.laid == 2
+    assert w.in_spool(3) and not w.in_spool(2)
+
+
+def test_boundary_polygon_and_callable():
+    poly = shapely.box(0.2, -0.5, 2.0, 0.5)
+    w, _ = build([0, 0], target=poly)
+    assert w.boundary(1) and not w.boundary(3)
+    w2, _ = build([0, 0], target=lambda x, y: x > 1.5)
+    assert not w2.boundary(1) and w2.boundary(2)
+    assert not World(3).boundary(1)
+
+
+def test_from_plan_dict():
+    plan = {"turns": [2, 2], "vertices": [[1, 1], [1, 3], [0, 2], [1, 1]]}
+    w = World.from_plan(plan)
+    assert w.n_links == 3 and w.p0 == (1.0, 1.0)
+    assert math.isclose(w.direction_deg, 90.0) and math.isclose(w.link_length, 2.0)
+
+
+def test_large_chain_grid_cost():
+    # a long straight-ish zigzag: contact/collision queries stay O(1)
+    import time
+    n = 3000
+    w = World(n, 1.0)
+    t = time.perf_counter()
+    for node in range(1, n + 1):
+        w.lay_out(node)
+        w.set_joint_angle(node, 0.0 if node == 1 else (60.0 if node % 2 else -60.0), check=True)
+    dt = time.perf_counter() - t
+    assert not w.faults
+    assert dt < 3.0

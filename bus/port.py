@@ -1,0 +1,194 @@
+"""The port API shared by the simulated bus and the python-can adapter.
+
+A port is one node's CAN controller: acceptance filters, a receive queue (or a callback), and
+``send``. Code written against :class:`Port` runs unchanged on :class:`bus.simbus.SimBus` and
+on :class:`bus.pcan.PcanBus` (any python-can interface).
+
+Filters are ``(can_id, can_mask)`` pairs or python-can dicts ``{"can_id", "can_mask",
+"extended"}``; a frame passes when ``id & mask == can_id & mask`` for any filter. ``None`` (or
+an empty list) accepts everything, as in python-can.
+"""
+from __future__ import annotations
+
+import asyncio
+from collections import deque
+from typing import Callable, Iterable
+
+from .frame import Frame
+
+FULL_MASK = 0x1FFFFFFF
+
+
+def normalize_filters(filters) -> list[tuple[int, int]] | None:
+    """``[(can_id, can_mask), ...]`` or None for accept-all."""
+    if not filters:
+        return None
+    out = []
+    for f in filters:
+        if isinstance(f, dict):
+            out.append((int(f["can_id"]) & FULL_MASK, int(f.get("can_mask", FULL_MASK)) &
+                        FULL_MASK))
+        else:
+            can_id, mask = f
+            out.append((int(can_id) & FULL_MASK, int(mask) & FULL_MASK))
+    return out
+
+
+def matches(filters, arbitration_id: int) -> bool:
+    if filters is None:
+        return True
+    for can_id, mask in filters:
+        if arbitration_id & mask == can_id & mask:
+            return True
+    return False
+
+
+def as_frame(frame_or_tuple) -> Frame:
+    """Accept a Frame, an ``(arbitration_id, data)`` tuple or a ``can.Message``."""
+    if isinstance(frame_or_tuple, Frame):
+        return frame_or_tuple
+    if isinstance(frame_or_tuple, tuple):
+        arb, data = frame_or_tuple
+        return Frame(arb, data)
+    m = frame_or_tuple  # can.Message
+    return Frame(m.arbitration_id, bytes(m.data), is_extended=m.is_extended_id,
+                 is_remote=m.is_remote_frame, is_error=m.is_error_frame, is_fd=m.is_fd,
+                 timestamp=m.timestamp, channel=m.channel)
+
+
+class PortClosed(Exception):
+    pass
+
+
+class Port:
+    """Base class: receive queue, callback, filters. Subclasses implement ``_submit``.
+
+    Receive either by ``await port.recv(timeout)`` / ``async for frame in port`` or by a
+    ``callback(frame)`` called synchronously at delivery (cheapest; it must not block).
+    ``rx_queue_size`` bounds the queue; frames beyond it are dropped and counted in
+    ``rx_overflow`` (a receive-queue overrun, as real controllers do).
+    """
+
+    def __init__(self, name: str, filters=None, callback: Callable[[Frame], None] | None = None,
+                 rx_queue_size: int | None = None, receive_own: bool = False,
+                 receive_errors: bool = False):
+        self.name = name
+        self.filters = normalize_filters(filters)
+        self.callback = callback
+        self.rx_queue_size = rx_queue_size
+        self.receive_own = receive_own
+        self.receive_errors = receive_errors
+        self._rx: deque[Frame] = deque()
+        self._waiter: asyncio.Future | None = None
+        self.closed = False
+        self.tx_count = 0
+        self.rx_count = 0
+        self.rx_overflow = 0
+        self.tx_dropped = 0
+
+    # -- receive side ----------------------------------------------------------------------
+    def _deliver(self, frame: Frame) -> None:
+        """Called by the bus for every frame that passed this port's filters."""
+        self.rx_count += 1
+        cb = self.callback
+        if cb is not None:
+            cb(frame)
+            return
+        if self.rx_queue_size is not None and len(self._rx) >= self.rx_queue_size:
+            self.rx_overflow += 1
+            return
+        self._rx.append(frame)
+        w = self._waiter
+        if w is not None:
+            self._waiter = None
+            if not w.done():
+                w.set_result(None)
+
+    def recv_nowait(self) -> Frame | None:
+        return self._rx.popleft() if self._rx else None
+
+    async def recv(self, timeout: float | None = None) -> Frame | None:
+        """Next frame, or None after ``timeout`` seconds (loop time)."""
+        if self._rx:
+            return self._rx.popleft()
+        if self.closed:
+            raise PortClosed(self.name)
+        loop = asyncio.get_running_loop()
+        w = self._waiter
+        if w is None or w.done():
+            w = self._waiter = loop.create_future()
+        if timeout is None:
+            await w
+        else:
+            h = loop.call_at(loop.time() + timeout, _timeout, w)
+            try:
+                await w
+            finally:
+                h.cancel()
+        if self._rx:
+            return self._rx.popleft()
+        if self.closed:
+            raise PortClosed(self.name)
+        return None
+
+    def pending(self) -> int:
+        return len(self._rx)
+
+    def __aiter__(self):
+        return self
+
+    async def __anext__(self) -> Frame:
+        try:
+            f = await self.recv()
+        except PortClosed:
+            raise StopAsyncIteration from None
+        if f is None:
+            raise StopAsyncIteration
+        return f
+
+    def wants(self, arbitration_id: int) -> bool:
+        return matches(self.filters, arbitration_id)
+
+    def set_filters(self, filters) -> None:
+        self.filters = normalize_filters(filters)
+
+    # -- send side -------------------------------------------------------------------------
+    def send(self, frame) -> None:
+        """Queue a frame (Frame, ``(id, data)`` or ``can.Message``) for transmission."""
+        if self.closed:
+            raise PortClosed(self.name)
+        self.tx_count += 1
+        self._submit(as_frame(frame), None)
+
+    async def transmit(self, frame) -> float:
+        """Send and wait until the frame is on the wire; returns the loop time it ended."""
+        if self.closed:
+            raise PortClosed(self.name)
+        fut = asyncio.get_running_loop().create_future()
+        self.tx_count += 1
+        self._submit(as_frame(frame), fut)
+        return await fut
+
+    def send_msg(self, name, signals=None, node: int = 0, **kw) -> None:
+        """Encode a protocol message with the default codec and send it."""
+        from .codec import default_codec
+        arb, data = default_codec().encode(name, signals, node, **kw)
+        self.send(Frame(arb, data))
+
+    def _submit(self, frame: Frame, fut: asyncio.Future | None) -> None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        self.closed = True
+        w = self._waiter
+        if w is not None and not w.done():
+            w.set_result(None)
+
+
+def _timeout(w: asyncio.Future) -> None:
+    if not w.done():
+        w.set_result(None)
+
+
+def iter_filters(filters) -> Iterable[tuple[int, int]]:
+    return normalize_filters(filters) or [(0, 0)]

@@ -1,0 +1,474 @@
+"""In-process asyncio CAN bus: acceptance filters, arbitration, bit timing, statistics.
+
+    bus = SimBus(bitrate=1_000_000, seed=7)
+    host = bus.attach("host")                                # accepts everything
+    link = bus.attach("link5", filters=[(FOLD_DONE << 16 | 4, 0x1FFFFFFF)], callback=on_frame)
+    host.send(frame)                                         # queued; arbitrated; delivered
+
+Timing model
+    One frame at a time. When the bus goes idle, the pending frame with the lowest ID (over all
+    ports; ties by submission order) wins arbitration. Frames submitted at the same loop time
+    compete together (arbitration runs in a callback scheduled for "now"). A frame occupies the
+    bus for ``frame_bits(...) / bitrate`` seconds: SOF..CRC with the exact stuff bits computed
+    from the real bits (incl. the real CRC-15), + CRC delimiter, ACK slot, ACK delimiter, 7 EOF
+    bits and the 3-bit interframe space. It is delivered to the receivers at the end of that
+    time (the IFS included), which is also when the next arbitration starts. Transmit queues
+    are priority-ordered (like multi-mailbox controllers): a node's lower ID goes first.
+    A corrupted frame occupies the bus for its length plus a 14-bit error frame (6-bit flag,
+    8-bit delimiter) and is not delivered; receivers that asked for error frames get one.
+
+Dispatch is indexed: filters with a full mask go in a dict by exact ID, filters that fix the
+whole function code go in a dict by function code, others (e.g. accept-all) in a short list. A
+frame is offered only to ports in its ID bucket, its function bucket and the list, so delivery
+costs O(1) per interested receiver (10^4 links on one bus stay cheap).
+
+Everything runs on ``loop.time()`` / ``loop.call_at``: the same code runs in real time and on
+the virtual clock of :mod:`bus.clock`. No threads. Deterministic for a given seed.
+"""
+from __future__ import annotations
+
+import asyncio
+import heapq
+import random
+from collections import Counter
+from typing import Callable
+
+from .frame import Frame
+from .port import FULL_MASK, Port, normalize_filters
+from .protocol import FUNCTION_ID_MASK, FUNCTION_SHIFT, FUNCTION_MASK
+
+ERROR_FRAME_BITS = 14  # 6-bit active error flag + 8-bit error delimiter (IFS already counted)
+CAN_ERR_FLAG = 0x20000000
+CAN_ERR_PROT = 0x00000008  # protocol violation class (candump error frames)
+CAN_ERR_BUSOFF = 0x00000040
+
+
+def _crc15(bits: list[int]) -> int:
+    crc = 0
+    for b in bits:
+        nxt = b ^ (crc >> 14)
+        crc = (crc << 1) & 0x7FFF
+        if nxt:
+            crc ^= 0x4599
+    return crc
+
+
+def _bits(value: int, n: int) -> list[int]:
+    return [(value >> (n - 1 - i)) & 1 for i in range(n)]
+
+
+def frame_bit_list(arbitration_id: int, data: bytes, extended: bool = True,
+                   remote: bool = False, dlc: int | None = None) -> list[int]:
+    """The bits SOF..CRC of a classic CAN frame before stuffing (CRC-15 included)."""
+    n = len(data) if dlc is None else dlc
+    if extended:
+        head = ([0] + _bits(arbitration_id >> 18, 11) + [1, 1] +
+                _bits(arbitration_id & 0x3FFFF, 18) + [1 if remote else 0, 0, 0])
+    else:
+        head = [0] + _bits(arbitration_id, 11) + [1 if remote else 0, 0, 0]
+    body = head + _bits(n, 4)
+    if not remote:
+        for byte in data:
+            body += _bits(byte, 8)
+    return body + _bits(_crc15(body), 15)
+
+
+def stuff_bits(bits: list[int]) -> int:
+    """Number of stuff bits a transmitter inserts into ``bits`` (after 5 equal bits)."""
+    count = 0
+    run = 0
+    prev = -1
+    for b in bits:
+        if b == prev:
+            run += 1
+        else:
+            prev = b
+            run = 1
+        if run == 5:
+            count += 1
+            prev = 1 - b  # the stuff bit starts a new run
+            run = 1
+    return count
+
+
+_BITS_CACHE: dict[tuple, int] = {}
+
+
+def frame_bits(arbitration_id: int, data: bytes, extended: bool = True, remote: bool = False,
+               stuffing: bool = True) -> int:
+    """Length on the wire in bits, incl. stuffing, delimiters, ACK, EOF and the 3-bit IFS."""
+    key = (arbitration_id, data, extended, remote, stuffing)
+    n = _BITS_CACHE.get(key)
+    if n is None:
+        bits = frame_bit_list(arbitration_id, data, extended, remote)
+        n = len(bits) + (stuff_bits(bits) if stuffing else 0) + 1 + 2 + 7 + 3
+        if len(_BITS_CACHE) > 200_000:
+            _BITS_CACHE.clear()
+        _BITS_CACHE[key] = n
+    return n
+
+
+class BusStats:
+    """Per-bus statistics. Times are loop times (seconds)."""
+
+    def __init__(self, window: float):
+        self.window = window
+        self.t0: float | None = None
+        self.frames = 0
+        self.bits = 0
+        self.busy_time = 0.0
+        self.error_frames = 0
+        self.id_collisions = 0
+        self.rx_dropped = 0  # per-receiver drops by faults
+        self.tx_dropped = 0  # tx overflow, cut-off or bus-off flushes
+        self.per_id: Counter = Counter()
+        self.per_node: Counter = Counter()  # by sender port name
+        self.faults: Counter = Counter()
+        self.windows: dict[int, float] = {}
+        self.latency_sum = 0.0
+        self.latency_max = 0.0
+        self.last_time = 0.0
+
+    def _busy(self, start: float, end: float) -> None:
+        if self.t0 is None:
+            self.t0 = start
+        w = self.window
+        self.busy_time += end - start
+        self.last_time = end
+        a = start - self.t0
+        b = end - self.t0
+        i = int(a // w)
+        wins = self.windows
+        while True:
+            edge = (i + 1) * w
+            if b <= edge:
+                wins[i] = wins.get(i, 0.0) + (b - a)
+                return
+            wins[i] = wins.get(i, 0.0) + (edge - a)
+            a = edge
+            i += 1
+
+    def load_series(self) -> list[tuple[float, float]]:
+        """``[(window start time, load 0..1), ...]`` over every window since the first frame."""
+        if self.t0 is None:
+            return []
+        last = max(self.windows) if self.windows else -1
+        return [(self.t0 + i * self.window, self.windows.get(i, 0.0) / self.window)
+                for i in range(last + 1)]
+
+    def load_mean(self, now: float | None = None) -> float:
+        if self.t0 is None:
+            return 0.0
+        span = (now if now is not None else self.last_time) - self.t0
+        return self.busy_time / span if span > 0 else 0.0
+
+    def load_max(self) -> float:
+        return max((v for v in self.windows.values()), default=0.0) / self.window
+
+    def as_dict(self) -> dict:
+        return {"frames": self.frames, "bits": self.bits, "busy_time_s": self.busy_time,
+                "load_mean": self.load_mean(), "load_max": self.load_max(),
+                "error_frames": self.error_frames, "id_collisions": self.id_collisions,
+                "rx_dropped": self.rx_dropped, "tx_dropped": self.tx_dropped,
+                "faults": dict(self.faults), "latency_max_s": self.latency_max,
+                "latency_mean_s": self.latency_sum / self.frames if self.frames else 0.0}
+
+
+class SimPort(Port):
+    """A node on a :class:`SimBus`. ``online`` is False while cut off or bus-off."""
+
+    def __init__(self, bus: "SimBus", name: str, **kw):
+        super().__init__(name, **kw)
+        self.bus = bus
+        self.online = True
+        self.tx_queue_size: int | None = None
+        self.tx_pending = 0
+        self._seen = -1  # last wire sequence delivered (dedupe across several filters)
+
+    def _submit(self, frame, fut):
+        self.bus._submit(self, frame, fut)
+
+    def set_filters(self, filters) -> None:
+        self.bus._unindex(self)
+        self.filters = normalize_filters(filters)
+        self.bus._index(self)
+
+    def close(self) -> None:
+        if not self.closed:
+            self.bus.detach(self)
+        super().close()
+
+
+class SimBus:
+    """The simulated bus. ``faults`` is a :class:`bus.faults.FaultLayer` (or None)."""
+
+    def __init__(self, bitrate: int = 1_000_000, *, seed: int = 0, stuffing: bool = True,
+                 stats_window: float = 0.1, name: str = "sim0", faults=None):
+        self.bitrate = bitrate
+        self.bit_time = 1.0 / bitrate
+        self.stuffing = stuffing
+        self.name = name
+        self.rng = random.Random(seed)
+        self.stats = BusStats(stats_window)
+        self.ports: list[SimPort] = []
+        self._exact: dict[int, list[SimPort]] = {}
+        self._by_fn: dict[int, list[tuple[SimPort, int, int]]] = {}
+        self._general: list[tuple[SimPort, int, int]] = []
+        self._pending: list = []  # heap of (id, seq, frame, port, fut, t_submit)
+        self._seq = 0
+        self._wire_seq = 0
+        self._busy_until = 0.0
+        self._busy = False
+        self._arb_scheduled = False
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self.taps: list[Callable[[Frame], None]] = []
+        self._idle_waiters: list[asyncio.Future] = []
+        self.faults = None
+        if faults is not None:
+            faults.attach(self)
+
+    # -- ports -----------------------------------------------------------------------------
+    def attach(self, name: str | None = None, filters=None, *, callback=None,
+               rx_queue_size: int | None = None, tx_queue_size: int | None = None,
+               receive_own: bool = False, receive_errors: bool = False) -> SimPort:
+        """A new port (node). ``filters`` as in :mod:`bus.port`; None = accept all."""
+        p = SimPort(self, name or f"port{len(self.ports)}", filters=filters, callback=callback,
+                    rx_queue_size=rx_queue_size, receive_own=receive_own,
+                    receive_errors=receive_errors)
+        p.tx_queue_size = tx_queue_size
+        self.ports.append(p)
+        self._index(p)
+        return p
+
+    def detach(self, port: SimPort) -> None:
+        self._unindex(port)
+        try:
+            self.ports.remove(port)
+        except ValueError:
+            pass
+
+    def port(self, name: str) -> SimPort | None:
+        for p in self.ports:
+            if p.name == name:
+                return p
+        return None
+
+    def _index(self, p: SimPort) -> None:
+        for can_id, mask in (p.filters or [(0, 0)]):
+            if mask == FULL_MASK:
+                self._exact.setdefault(can_id & mask, []).append(p)
+            elif mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
+                fn = (can_id >> FUNCTION_SHIFT) & FUNCTION_MASK
+                self._by_fn.setdefault(fn, []).append((p, can_id & mask, mask))
+            else:
+                self._general.append((p, can_id & mask, mask))
+
+    def _unindex(self, p: SimPort) -> None:
+        for k in list(self._exact):
+            lst = [q for q in self._exact[k] if q is not p]
+            if lst:
+                self._exact[k] = lst
+            else:
+                del self._exact[k]
+        for k in list(self._by_fn):
+            lst = [e for e in self._by_fn[k] if e[0] is not p]
+            if lst:
+                self._by_fn[k] = lst
+            else:
+                del self._by_fn[k]
+        self._general = [e for e in self._general if e[0] is not p]
+
+    def add_tap(self, fn: Callable[[Frame], None]) -> None:
+        """``fn(frame)`` for every frame on the wire (error frames included), e.g. a logger."""
+        self.taps.append(fn)
+
+    def remove_tap(self, fn) -> None:
+        self.taps.remove(fn)
+
+    # -- transmission ----------------------------------------------------------------------
+    @property
+    def loop(self) -> asyncio.AbstractEventLoop:
+        if self._loop is None:
+            self._loop = asyncio.get_running_loop()
+        return self._loop
+
+    def time(self) -> float:
+        return self.loop.time()
+
+    def _submit(self, port: SimPort, frame: Frame, fut) -> None:
+        if not port.online:
+            port.tx_dropped += 1
+            self.stats.tx_dropped += 1
+            if fut is not None:
+                fut.set_exception(ConnectionError(f"{port.name} is off the bus"))
+            return
+        if port.tx_queue_size is not None and port.tx_pending >= port.tx_queue_size:
+            port.tx_dropped += 1
+            self.stats.tx_dropped += 1
+            if fut is not None:
+                fut.set_exception(BufferError(f"{port.name}: transmit queue full"))
+            return
+        port.tx_pending += 1
+        self._seq += 1
+        loop = self.loop
+        heapq.heappush(self._pending, (frame.arbitration_id, self._seq, frame, port, fut,
+                                       loop.time()))
+        if not self._busy and not self._arb_scheduled:
+            self._arb_scheduled = True
+            loop.call_soon(self._arbitrate)
+
+    def _arbitrate(self) -> None:
+        self._arb_scheduled = False
+        if self._busy:
+            return
+        pend = self._pending
+        while pend:
+            arb, _, frame, port, fut, t_sub = heapq.heappop(pend)
+            port.tx_pending -= 1
+            if not port.online:  # went bus-off / cut while queued
+                port.tx_dropped += 1
+                self.stats.tx_dropped += 1
+                if fut is not None and not fut.done():
+                    fut.set_exception(ConnectionError(f"{port.name} is off the bus"))
+                continue
+            if pend and pend[0][0] == arb and pend[0][3] is not port:
+                self.stats.id_collisions += 1
+            self._start(frame, port, fut, t_sub)
+            return
+        for w in self._idle_waiters:
+            if not w.done():
+                w.set_result(None)
+        self._idle_waiters.clear()
+
+    def _start(self, frame: Frame, port: SimPort, fut, t_sub: float) -> None:
+        loop = self.loop
+        now = loop.time()
+        nbits = frame_bits(frame.arbitration_id, frame.data, frame.is_extended, frame.is_remote,
+                           self.stuffing)
+        fate = None
+        faults = self.faults
+        if faults is not None:
+            fate = faults.on_wire(frame, port, now)
+            if fate is not None and fate.corrupt:
+                nbits += ERROR_FRAME_BITS
+        end = now + nbits * self.bit_time
+        self._busy = True
+        lat = end - t_sub
+        st = self.stats
+        st.latency_sum += lat
+        if lat > st.latency_max:
+            st.latency_max = lat
+        loop.call_at(end, self._end, frame, port, fut, nbits, now, fate)
+
+    def _end(self, frame: Frame, port: SimPort, fut, nbits: int, start: float, fate) -> None:
+        loop = self.loop
+        now = loop.time()
+        st = self.stats
+        st.bits += nbits
+        st._busy(start, now)
+        self._busy = False
+        if fate is not None and fate.corrupt:
+            st.error_frames += 1
+            err = Frame(CAN_ERR_FLAG | CAN_ERR_PROT, bytes(8), is_error=True, timestamp=now,
+                        channel=self.name, sender=None)
+            for t in self.taps:
+                t(err)
+            for p in self.ports:
+                if p.receive_errors and p.online:
+                    p._deliver(err)
+            if fate.retransmit and port.online:
+                port.tx_pending += 1
+                self._seq += 1
+                heapq.heappush(self._pending, (frame.arbitration_id, self._seq, frame, port,
+                                               fut, now))
+            elif fut is not None and not fut.done():
+                fut.set_result(now)
+        else:
+            st.frames += 1
+            st.per_id[frame.arbitration_id] += 1
+            st.per_node[port.name] += 1
+            wire = Frame(frame.arbitration_id, frame.data, is_extended=frame.is_extended,
+                         is_remote=frame.is_remote, is_fd=frame.is_fd, timestamp=now,
+                         channel=self.name, sender=port.name)
+            for t in self.taps:
+                t(wire)
+            if fate is None:
+                self._dispatch(wire, port)
+            else:
+                self.faults.deliver(self, wire, port, fate)
+            if fut is not None and not fut.done():
+                fut.set_result(now)
+        self._arbitrate()
+
+    def _receivers(self, arb: int, sender: SimPort) -> list[SimPort]:
+        """Ports whose filters accept ``arb`` (each once), sender excluded unless receive_own."""
+        self._wire_seq += 1
+        seq = self._wire_seq
+        out = []
+        for p in self._exact.get(arb, ()):
+            if p._seen != seq:
+                p._seen = seq
+                out.append(p)
+        for p, cid, mask in self._by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, ()):
+            if p._seen != seq and arb & mask == cid:
+                p._seen = seq
+                out.append(p)
+        for p, cid, mask in self._general:
+            if p._seen != seq and arb & mask == cid:
+                p._seen = seq
+                out.append(p)
+        return [p for p in out if (p is not sender or p.receive_own) and p.online]
+
+    def _dispatch(self, wire: Frame, sender: SimPort) -> None:
+        arb = wire.arbitration_id
+        self._wire_seq += 1
+        seq = self._wire_seq
+        for p in self._exact.get(arb, ()):
+            if p._seen != seq:
+                p._seen = seq
+                if (p is not sender or p.receive_own) and p.online:
+                    p._deliver(wire)
+        for p, cid, mask in self._by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, ()):
+            if p._seen != seq and arb & mask == cid:
+                p._seen = seq
+                if (p is not sender or p.receive_own) and p.online:
+                    p._deliver(wire)
+        for p, cid, mask in self._general:
+            if p._seen != seq and arb & mask == cid:
+                p._seen = seq
+                if (p is not sender or p.receive_own) and p.online:
+                    p._deliver(wire)
+
+    # -- control ---------------------------------------------------------------------------
+    def set_online(self, port: SimPort, online: bool, flush: bool = False) -> None:
+        """Take a port off the bus (no tx, no rx) or back; ``flush`` drops its queued frames
+        (as a bus-off does)."""
+        port.online = online
+        if flush and not online:
+            keep = []
+            for e in self._pending:
+                if e[3] is port:
+                    port.tx_pending -= 1
+                    port.tx_dropped += 1
+                    self.stats.tx_dropped += 1
+                    if e[4] is not None and not e[4].done():
+                        e[4].set_exception(ConnectionError(f"{port.name} bus-off"))
+                else:
+                    keep.append(e)
+            heapq.heapify(keep)
+            self._pending = keep
+
+    @property
+    def idle(self) -> bool:
+        return not self._busy and not self._pending and not self._arb_scheduled
+
+    async def wait_idle(self) -> None:
+        """Wait until nothing is queued or on the wire."""
+        while not self.idle:
+            w = self.loop.create_future()
+            self._idle_waiters.append(w)
+            await w
+            await asyncio.sleep(0)
+
+    def pending_count(self) -> int:
+        return len(self._pending)

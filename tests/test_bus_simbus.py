@@ -1,0 +1,271 @@
+"""Simulated bus: filters, arbitration, bit timing, statistics, scale, determinism."""
+import asyncio
+import time
+
+import pytest
+
+from bus.clock import run_virtual
+from bus.frame import Frame
+from bus.protocol import FUNCTION_ID_MASK, Fn, make_id
+from bus.simbus import SimBus, frame_bit_list, frame_bits, stuff_bits
+
+FULL = 0x1FFFFFFF
+
+
+# -- frame length: an independent, string-based computation -------------------------------
+def _crc15_longdiv(bitstr: str) -> int:
+    """CRC-15/CAN by polynomial long division of msg * x^15 by x^15+x^14+x^10+x^8+x^7+x^4+x^3+1."""
+    poly = 0xC599
+    v = int(bitstr + "0" * 15, 2)
+    for shift in range(len(bitstr) - 1, -1, -1):
+        if v >> (shift + 15) & 1:
+            v ^= poly << shift
+    return v
+
+
+def _wire_len(arb, data, extended=True):
+    if extended:
+        s = "0" + f"{arb >> 18:011b}" + "11" + f"{arb & 0x3FFFF:018b}" + "000"
+    else:
+        s = "0" + f"{arb:011b}" + "000"
+    s += f"{len(data):04b}" + "".join(f"{b:08b}" for b in data)
+    s += f"{_crc15_longdiv(s):015b}"
+    out, run, prev = [], 0, ""
+    for c in s:  # insert the stuff bits literally
+        out.append(c)
+        run = run + 1 if c == prev else 1
+        prev = c
+        if run == 5:
+            prev = "1" if c == "0" else "0"
+            out.append(prev)
+            run = 1
+    return len(out) + 13  # CRC delim, ACK slot, ACK delim, 7 EOF, 3 IFS
+
+
+def test_crc15_against_long_division():
+    bits = frame_bit_list(0x1234567, b"\x01\x02\x03")
+    msg, crc = bits[:-15], bits[-15:]
+    assert int("".join(map(str, crc)), 2) == _crc15_longdiv("".join(map(str, msg)))
+
+
+@pytest.mark.parametrize("arb,data,ext", [
+    (0, b"", True), (0x1FFFFFFF, bytes(8), True), (make_id(Fn.PLAN_CHUNK, 3), bytes([0x55] * 8), True),
+    (make_id(Fn.FOLD_DONE, 7), b"\x03\x70\x17\x01\x00", True), (0x7FF, b"\xff" * 8, False),
+    (0x123, b"", False), (make_id(Fn.ESTOP), b"\0\0\0\0", True),
+])
+def test_frame_bits_match_independent_computation(arb, data, ext):
+    n = frame_bits(arb, data, extended=ext)
+    assert n == _wire_len(arb, data, ext)
+    base = (67 if ext else 47) + 8 * len(data)
+    assert base <= n <= (80 if ext else 55) + 10 * len(data)
+    assert frame_bits(arb, data, extended=ext, stuffing=False) == base
+
+
+def test_hand_counted_stuffing():
+    # 12 zeros (SOF + 11-bit base ID 0): stuff after bits 5 and 10 -> 2 stuff bits there.
+    assert stuff_bits([0] * 12) == 2
+    assert stuff_bits([0] * 5 + [1] * 3) == 1
+    assert stuff_bits([0] * 5 + [1] * 4) == 2  # the stuff bit (1) + four 1s make a run of 5
+    assert stuff_bits([0] * 4 + [1] * 4) == 0
+    assert stuff_bits([0, 1] * 20) == 0
+    # ID 0, DLC 0 extended: 1+11+2+18+3+4 = 39 bits + 15 CRC bits
+    bits = frame_bit_list(0, b"")
+    assert len(bits) == 54 and frame_bits(0, b"") == 54 + stuff_bits(bits) + 13
+
+
+# -- arbitration and timing ----------------------------------------------------------------
+def test_arbitration_lowest_id_first_and_exact_timing():
+    async def main():
+        bus = SimBus(500_000)
+        a, b, c = bus.attach("a"), bus.attach("b"), bus.attach("c")
+        rx = bus.attach("rx")
+        frames = [Frame(make_id(Fn.HEARTBEAT, 1), bytes(7)), Frame(make_id(Fn.FOLD_DONE, 2), bytes(5)),
+                  Frame(make_id(Fn.ESTOP), bytes(4)), Frame(make_id(Fn.FOLD_DONE, 1), bytes(5))]
+        a.send(frames[0])
+        b.send(frames[1])
+        c.send(frames[2])
+        a.send(frames[3])
+        got = [await rx.recv() for _ in range(4)]
+        return got, frames
+
+    got, frames = run_virtual(main())
+    assert [f.arbitration_id for f in got] == sorted(f.arbitration_id for f in frames)
+    t = 0.0
+    for f in got:
+        t += frame_bits(f.arbitration_id, f.data) / 500_000
+        assert f.timestamp == pytest.approx(t, abs=1e-12)
+
+
+def test_busy_bus_arbitrates_at_idle_moment():
+    async def main():
+        bus = SimBus(1_000_000)
+        a, b = bus.attach("a"), bus.attach("b")
+        rx = bus.attach("rx")
+        a.send(Frame(make_id(Fn.PLAN_CHUNK, 0), bytes(8)))  # starts at t=0
+        await asyncio.sleep(10e-6)  # bus busy now
+        a.send(Frame(make_id(Fn.PLAN_CHUNK, 1), bytes(8)))
+        await asyncio.sleep(10e-6)
+        b.send(Frame(make_id(Fn.FOLD_DONE, 9), bytes(5)))  # later, but higher priority
+        end = await b.transmit(Frame(make_id(Fn.EMCY, 9), bytes(6)))
+        got = [await rx.recv() for _ in range(4)]
+        return got, end
+
+    got, end = run_virtual(main())
+    ids = [f.arbitration_id >> 16 for f in got]
+    assert ids == [Fn.PLAN_CHUNK, Fn.EMCY, Fn.FOLD_DONE, Fn.PLAN_CHUNK]
+    assert got[1].timestamp == end
+    t0 = frame_bits(make_id(Fn.PLAN_CHUNK, 0), bytes(8)) * 1e-6
+    assert got[0].timestamp == pytest.approx(t0)
+    assert got[1].timestamp == pytest.approx(t0 + frame_bits(make_id(Fn.EMCY, 9), bytes(6)) * 1e-6)
+
+
+def test_same_id_from_two_ports_counts_collision():
+    async def main():
+        bus = SimBus()
+        a, b = bus.attach("a"), bus.attach("b")
+        a.send(Frame(0x100, b"\x01"))
+        b.send(Frame(0x100, b"\x02"))
+        await bus.wait_idle()
+        return bus.stats
+
+    st = run_virtual(main())
+    assert st.id_collisions == 1 and st.frames == 2
+
+
+# -- filters -------------------------------------------------------------------------------
+def test_filters_exact_function_general_and_dedupe():
+    async def main():
+        bus = SimBus()
+        host = bus.attach("host")
+        seen = {k: [] for k in ("exact", "fn", "general", "multi", "all", "own")}
+        bus.attach("exact", filters=[(make_id(Fn.FOLD_DONE, 4), FULL)], callback=seen["exact"].append)
+        bus.attach("fn", filters=[{"can_id": make_id(Fn.PLAN_CHUNK), "can_mask": FUNCTION_ID_MASK,
+                                   "extended": True}], callback=seen["fn"].append)
+        bus.attach("general", filters=[(0x00000004, 0x0000FFFF)], callback=seen["general"].append)
+        bus.attach("multi", filters=[(make_id(Fn.FOLD_DONE, 4), FULL),
+                                     (make_id(Fn.FOLD_DONE), FUNCTION_ID_MASK), (0, 0)],
+                   callback=seen["multi"].append)
+        bus.attach("all", callback=seen["all"].append)
+        own = bus.attach("own", filters=[(0x42, FULL)], receive_own=True, callback=seen["own"].append)
+        for f in [Frame(make_id(Fn.FOLD_DONE, 4), bytes(5)), Frame(make_id(Fn.FOLD_DONE, 5), bytes(5)),
+                  Frame(make_id(Fn.PLAN_CHUNK, 4), bytes(8)), Frame(make_id(Fn.PLAN_CHUNK, 5), bytes(8))]:
+            host.send(f)
+        own.send(Frame(0x42, b""))
+        await bus.wait_idle()
+        return seen, host
+
+    seen, host = run_virtual(main())
+    ids = {k: [f.arbitration_id for f in v] for k, v in seen.items()}
+    assert ids["exact"] == [make_id(Fn.FOLD_DONE, 4)]
+    assert ids["fn"] == [make_id(Fn.PLAN_CHUNK, 4), make_id(Fn.PLAN_CHUNK, 5)]
+    assert ids["general"] == [make_id(Fn.FOLD_DONE, 4), make_id(Fn.PLAN_CHUNK, 4)]
+    assert len(ids["multi"]) == 5  # every frame once although 3 filters match some
+    assert len(ids["all"]) == 5
+    assert ids["own"] == [0x42]
+    assert host.pending() == 1  # the host accepts all but does not hear itself: only 0x42
+
+
+def test_set_filters_and_queue_limits():
+    async def main():
+        bus = SimBus()
+        tx = bus.attach("tx", tx_queue_size=3)
+        rx = bus.attach("rx", filters=[(1, FULL)], rx_queue_size=2)
+        for i in range(5):
+            tx.send(Frame(1, bytes([i])))
+        await bus.wait_idle()
+        first = [rx.recv_nowait().data for _ in range(2)]
+        rx.set_filters([(2, FULL)])
+        tx.send(Frame(1, b""))
+        tx.send(Frame(2, b""))
+        await bus.wait_idle()
+        return first, rx, tx, bus.stats
+
+    first, rx, tx, st = run_virtual(main())
+    assert first == [b"\0", b"\1"]
+    assert tx.tx_dropped == 2 and st.tx_dropped == 2
+    assert rx.rx_overflow == 1  # 3 sent frames accepted, queue of 2
+    assert rx.recv_nowait().arbitration_id == 2 and rx.recv_nowait() is None
+
+
+def test_recv_timeout_uses_loop_time():
+    async def main():
+        bus = SimBus()
+        p = bus.attach("p")
+        loop = asyncio.get_running_loop()
+        t = loop.time()
+        r = await p.recv(timeout=2.5)
+        return r, loop.time() - t
+
+    r, dt = run_virtual(main())
+    assert r is None and dt == pytest.approx(2.5)
+
+
+# -- statistics ----------------------------------------------------------------------------
+def test_statistics_and_load_windows():
+    async def main():
+        bus = SimBus(1_000_000, stats_window=0.01)
+        a, b = bus.attach("a"), bus.attach("b")
+        for i in range(100):
+            a.send(Frame(make_id(Fn.HEARTBEAT, 1), bytes([i]) + bytes(6)))
+        await bus.wait_idle()
+        await asyncio.sleep(0.02)
+        b.send(Frame(make_id(Fn.STATUS, 2), bytes(7)))
+        await bus.wait_idle()
+        return bus.stats
+
+    st = run_virtual(main())
+    assert st.frames == 101 and st.per_node == {"a": 100, "b": 1}
+    assert st.per_id[make_id(Fn.HEARTBEAT, 1)] == 100
+    bits = sum(frame_bits(make_id(Fn.HEARTBEAT, 1), bytes([i]) + bytes(6)) for i in range(100))
+    bits += frame_bits(make_id(Fn.STATUS, 2), bytes(7))
+    assert st.bits == bits and st.busy_time == pytest.approx(bits * 1e-6)
+    series = st.load_series()
+    assert series[0][1] == pytest.approx(1.0)  # back-to-back frames fill the first window
+    assert sum(v * 0.01 for _, v in series) == pytest.approx(st.busy_time)
+    assert st.load_max() == pytest.approx(1.0) and 0 < st.load_mean() < 1
+
+
+def test_deterministic_trace():
+    async def main():
+        bus = SimBus(seed=3)
+        ports = [bus.attach(f"n{i}") for i in range(20)]
+        trace = []
+        bus.add_tap(lambda f: trace.append((f.timestamp, f.arbitration_id, f.data, f.sender)))
+
+        async def chatter(i, p):
+            for k in range(10):
+                p.send(Frame(make_id(Fn.STATUS, i), bytes([k]) * 7))
+                await asyncio.sleep(0.0001 * ((i * 7 + k) % 5))
+        await asyncio.gather(*(chatter(i, p) for i, p in enumerate(ports)))
+        await bus.wait_idle()
+        return trace
+
+    t1, t2 = run_virtual(main()), run_virtual(main())
+    assert t1 == t2 and len(t1) == 200
+
+
+def test_ten_thousand_nodes_cheap():
+    async def main():
+        bus = SimBus()
+        host = bus.attach("host")
+        counts = [0] * 10_001
+
+        def cb_for(k):
+            def cb(f):
+                counts[k] += 1
+            return cb
+        for k in range(1, 10_001):
+            bus.attach(f"l{k}", filters=[(make_id(Fn.FOLD_DONE, k - 1), FULL),
+                                         (make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK)],
+                       callback=cb_for(k))
+        t = time.perf_counter()
+        for k in range(200):
+            host.send(Frame(make_id(Fn.FOLD_DONE, k), bytes(5)))  # one receiver each
+        host.send(Frame(make_id(Fn.PLAN_CHUNK, 0), bytes(8)))  # 10^4 receivers
+        await bus.wait_idle()
+        return counts, time.perf_counter() - t
+
+    counts, dt = run_virtual(main())
+    assert sum(counts) == 200 + 10_000
+    assert counts[1] == 2 and counts[201] == 1 and counts[202] == 1
+    assert dt < 0.5

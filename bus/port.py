@@ -81,6 +81,8 @@ class Port:
         self._rx: deque[Frame] = deque()
         self._waiter: asyncio.Future | None = None
         self.closed = False
+        self.online = True
+        self._seen = -1  # dispatch stamp (see bus.dispatch)
         self.tx_count = 0
         self.rx_count = 0
         self.rx_overflow = 0

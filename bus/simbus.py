@@ -17,10 +17,8 @@ Timing model
     A corrupted frame occupies the bus for its length plus a 14-bit error frame (6-bit flag,
     8-bit delimiter) and is not delivered; receivers that asked for error frames get one.
 
-Dispatch is indexed: filters with a full mask go in a dict by exact ID, filters that fix the
-whole function code go in a dict by function code, others (e.g. accept-all) in a short list. A
-frame is offered only to ports in its ID bucket, its function bucket and the list, so delivery
-costs O(1) per interested receiver (10^4 links on one bus stay cheap).
+Dispatch is indexed (:mod:`bus.dispatch`): delivery costs O(1) per interested receiver, so
+10^4 links on one bus stay cheap.
 
 Everything runs on ``loop.time()`` / ``loop.call_at``: the same code runs in real time and on
 the virtual clock of :mod:`bus.clock`. No threads. Deterministic for a given seed.
@@ -34,8 +32,8 @@ from collections import Counter
 from typing import Callable
 
 from .frame import Frame
-from .port import FULL_MASK, Port, normalize_filters
-from .protocol import FUNCTION_ID_MASK, FUNCTION_SHIFT, FUNCTION_MASK
+from .dispatch import Dispatcher
+from .port import Port, normalize_filters
 
 ERROR_FRAME_BITS = 14  # 6-bit active error flag + 8-bit error delimiter (IFS already counted)
 CAN_ERR_FLAG = 0x20000000
@@ -180,10 +178,8 @@ class SimPort(Port):
     def __init__(self, bus: "SimBus", name: str, **kw):
         super().__init__(name, **kw)
         self.bus = bus
-        self.online = True
         self.tx_queue_size: int | None = None
         self.tx_pending = 0
-        self._seen = -1  # last wire sequence delivered (dedupe across several filters)
 
     def _submit(self, frame, fut):
         self.bus._submit(self, frame, fut)
@@ -211,12 +207,9 @@ class SimBus:
         self.rng = random.Random(seed)
         self.stats = BusStats(stats_window)
         self.ports: list[SimPort] = []
-        self._exact: dict[int, list[SimPort]] = {}
-        self._by_fn: dict[int, list[tuple[SimPort, int, int]]] = {}
-        self._general: list[tuple[SimPort, int, int]] = []
+        self.dispatcher = Dispatcher()
         self._pending: list = []  # heap of (id, seq, frame, port, fut, t_submit)
         self._seq = 0
-        self._wire_seq = 0
         self._busy_until = 0.0
         self._busy = False
         self._arb_scheduled = False
@@ -254,29 +247,10 @@ class SimBus:
         return None
 
     def _index(self, p: SimPort) -> None:
-        for can_id, mask in (p.filters or [(0, 0)]):
-            if mask == FULL_MASK:
-                self._exact.setdefault(can_id & mask, []).append(p)
-            elif mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
-                fn = (can_id >> FUNCTION_SHIFT) & FUNCTION_MASK
-                self._by_fn.setdefault(fn, []).append((p, can_id & mask, mask))
-            else:
-                self._general.append((p, can_id & mask, mask))
+        self.dispatcher.add(p)
 
     def _unindex(self, p: SimPort) -> None:
-        for k in list(self._exact):
-            lst = [q for q in self._exact[k] if q is not p]
-            if lst:
-                self._exact[k] = lst
-            else:
-                del self._exact[k]
-        for k in list(self._by_fn):
-            lst = [e for e in self._by_fn[k] if e[0] is not p]
-            if lst:
-                self._by_fn[k] = lst
-            else:
-                del self._by_fn[k]
-        self._general = [e for e in self._general if e[0] is not p]
+        self.dispatcher.remove(p)
 
     def add_tap(self, fn: Callable[[Frame], None]) -> None:
         """``fn(frame)`` for every frame on the wire (error frames included), e.g. a logger."""
@@ -401,43 +375,10 @@ class SimBus:
         self._arbitrate()
 
     def _receivers(self, arb: int, sender: SimPort) -> list[SimPort]:
-        """Ports whose filters accept ``arb`` (each once), sender excluded unless receive_own."""
-        self._wire_seq += 1
-        seq = self._wire_seq
-        out = []
-        for p in self._exact.get(arb, ()):
-            if p._seen != seq:
-                p._seen = seq
-                out.append(p)
-        for p, cid, mask in self._by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, ()):
-            if p._seen != seq and arb & mask == cid:
-                p._seen = seq
-                out.append(p)
-        for p, cid, mask in self._general:
-            if p._seen != seq and arb & mask == cid:
-                p._seen = seq
-                out.append(p)
-        return [p for p in out if (p is not sender or p.receive_own) and p.online]
+        return self.dispatcher.receivers(arb, sender)
 
     def _dispatch(self, wire: Frame, sender: SimPort) -> None:
-        arb = wire.arbitration_id
-        self._wire_seq += 1
-        seq = self._wire_seq
-        for p in self._exact.get(arb, ()):
-            if p._seen != seq:
-                p._seen = seq
-                if (p is not sender or p.receive_own) and p.online:
-                    p._deliver(wire)
-        for p, cid, mask in self._by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, ()):
-            if p._seen != seq and arb & mask == cid:
-                p._seen = seq
-                if (p is not sender or p.receive_own) and p.online:
-                    p._deliver(wire)
-        for p, cid, mask in self._general:
-            if p._seen != seq and arb & mask == cid:
-                p._seen = seq
-                if (p is not sender or p.receive_own) and p.online:
-                    p._deliver(wire)
+        self.dispatcher.dispatch(wire, sender)
 
     # -- control ---------------------------------------------------------------------------
     def set_online(self, port: SimPort, online: bool, flush: bool = False) -> None:

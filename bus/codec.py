@@ -114,7 +114,8 @@ class _Sig:
 class MessageSpec:
     """One message of the DBC, precompiled. ``fn`` is its function code."""
 
-    __slots__ = ("name", "fn", "length", "sigs", "names", "cantools", "comment", "senders")
+    __slots__ = ("name", "fn", "length", "sigs", "names", "cantools", "comment", "senders",
+                 "reserved")
 
     def __init__(self, m):
         self.name = m.name
@@ -122,6 +123,10 @@ class MessageSpec:
         self.length = m.length
         self.sigs = tuple(_Sig(s) for s in m.signals)
         self.names = {s.name: s for s in self.sigs}
+        used = 0
+        for s in self.sigs:
+            used |= s.mask << s.shift
+        self.reserved = ((1 << (8 * self.length)) - 1) & ~used  # must be 0 on the wire
         self.cantools = m
         self.comment = m.comment
         self.senders = list(m.senders)
@@ -206,6 +211,8 @@ class Codec:
             raise BadLength(f"{spec.name}: {len(data)} bytes, expected {spec.length}",
                             arbitration_id, data)
         v = int.from_bytes(data, "little")
+        if v & spec.reserved:
+            raise BadValue(f"{spec.name}: reserved bits set", arbitration_id, data)
         out = {}
         for s in spec.sigs:
             r = (v >> s.shift) & s.mask

@@ -72,19 +72,28 @@ class Dispatcher:
         for p in self.exact.get(arb, ()):
             if p._seen != seq:
                 p._seen = seq
-                if (p is not sender or p.receive_own) and p.online:
-                    p._deliver(frame)
-                    n += 1
+                if p is not sender or p.receive_own:
+                    if p.online:
+                        p._deliver(frame)
+                        n += 1
+                    else:
+                        p.rx_missed += 1
         for p, cid, mask in self.by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, ()):
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
-                if (p is not sender or p.receive_own) and p.online:
-                    p._deliver(frame)
-                    n += 1
+                if p is not sender or p.receive_own:
+                    if p.online:
+                        p._deliver(frame)
+                        n += 1
+                    else:
+                        p.rx_missed += 1
         for p, cid, mask in self.general:
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
-                if (p is not sender or p.receive_own) and p.online:
-                    p._deliver(frame)
-                    n += 1
+                if p is not sender or p.receive_own:
+                    if p.online:
+                        p._deliver(frame)
+                        n += 1
+                    else:
+                        p.rx_missed += 1
         return n

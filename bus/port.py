@@ -71,8 +71,9 @@ class Port:
 
     def __init__(self, name: str, filters=None, callback: Callable[[Frame], None] | None = None,
                  rx_queue_size: int | None = None, receive_own: bool = False,
-                 receive_errors: bool = False):
+                 receive_errors: bool = False, node: int | None = None):
         self.name = name
+        self.node = node  # optional node number tag (fault targeting, statistics)
         self.filters = normalize_filters(filters)
         self.callback = callback
         self.rx_queue_size = rx_queue_size
@@ -86,6 +87,8 @@ class Port:
         self.tx_count = 0
         self.rx_count = 0
         self.rx_overflow = 0
+        self.rx_missed = 0  # frames that passed the filters while the port was off the bus
+        self.bus_off = False
         self.tx_dropped = 0
 
     # -- receive side ----------------------------------------------------------------------

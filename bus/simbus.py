@@ -92,6 +92,16 @@ def stuff_bits(bits: list[int]) -> int:
 _BITS_CACHE: dict[tuple, int] = {}
 
 
+def arbitration_key(arbitration_id: int, extended: bool = True, remote: bool = False) -> int:
+    """Integer whose order is the order of arbitration on the wire (lower wins): base ID,
+    then SRR/RTR, IDE, extended ID bits, RTR. A standard frame beats an extended one with the
+    same base ID; a data frame beats a remote frame with the same ID."""
+    if extended:
+        return ((arbitration_id >> 18) << 21) | (1 << 20) | (1 << 19) | \
+            ((arbitration_id & 0x3FFFF) << 1) | (1 if remote else 0)
+    return (arbitration_id << 21) | ((1 if remote else 0) << 20)
+
+
 def frame_bits(arbitration_id: int, data: bytes, extended: bool = True, remote: bool = False,
                stuffing: bool = True) -> int:
     """Length on the wire in bits, incl. stuffing, delimiters, ACK, EOF and the 3-bit IFS."""
@@ -216,6 +226,7 @@ class SimBus:
         self._loop: asyncio.AbstractEventLoop | None = None
         self.taps: list[Callable[[Frame], None]] = []
         self._idle_waiters: list[asyncio.Future] = []
+        self.t_start = 0.0
         self.faults = None
         if faults is not None:
             faults.attach(self)
@@ -223,14 +234,21 @@ class SimBus:
     # -- ports -----------------------------------------------------------------------------
     def attach(self, name: str | None = None, filters=None, *, callback=None,
                rx_queue_size: int | None = None, tx_queue_size: int | None = None,
-               receive_own: bool = False, receive_errors: bool = False) -> SimPort:
-        """A new port (node). ``filters`` as in :mod:`bus.port`; None = accept all."""
+               receive_own: bool = False, receive_errors: bool = False,
+               node: int | None = None) -> SimPort:
+        """A new port (node). ``filters`` as in :mod:`bus.port`; None = accept all.
+        ``node`` tags the port with a node number (fault targeting)."""
         p = SimPort(self, name or f"port{len(self.ports)}", filters=filters, callback=callback,
                     rx_queue_size=rx_queue_size, receive_own=receive_own,
-                    receive_errors=receive_errors)
+                    receive_errors=receive_errors, node=node)
         p.tx_queue_size = tx_queue_size
         self.ports.append(p)
         self._index(p)
+        if self._loop is None:
+            try:
+                self._set_loop(asyncio.get_running_loop())
+            except RuntimeError:
+                pass
         return p
 
     def detach(self, port: SimPort) -> None:
@@ -263,8 +281,14 @@ class SimBus:
     @property
     def loop(self) -> asyncio.AbstractEventLoop:
         if self._loop is None:
-            self._loop = asyncio.get_running_loop()
+            self._set_loop(asyncio.get_running_loop())
         return self._loop
+
+    def _set_loop(self, loop) -> None:
+        self._loop = loop
+        self.t_start = loop.time()
+        if self.faults is not None:
+            self.faults.start(self)
 
     def time(self) -> float:
         return self.loop.time()
@@ -273,6 +297,7 @@ class SimBus:
         if not port.online:
             port.tx_dropped += 1
             self.stats.tx_dropped += 1
+            self.stats.faults["offline_tx"] += 1
             if fut is not None:
                 fut.set_exception(ConnectionError(f"{port.name} is off the bus"))
             return
@@ -285,8 +310,8 @@ class SimBus:
         port.tx_pending += 1
         self._seq += 1
         loop = self.loop
-        heapq.heappush(self._pending, (frame.arbitration_id, self._seq, frame, port, fut,
-                                       loop.time()))
+        key = arbitration_key(frame.arbitration_id, frame.is_extended, frame.is_remote)
+        heapq.heappush(self._pending, (key, self._seq, frame, port, fut, loop.time()))
         if not self._busy and not self._arb_scheduled:
             self._arb_scheduled = True
             loop.call_soon(self._arbitrate)
@@ -336,6 +361,7 @@ class SimBus:
 
     def _end(self, frame: Frame, port: SimPort, fut, nbits: int, start: float, fate) -> None:
         loop = self.loop
+        faults = self.faults
         now = loop.time()
         st = self.stats
         st.bits += nbits
@@ -343,7 +369,7 @@ class SimBus:
         self._busy = False
         if fate is not None and fate.corrupt:
             st.error_frames += 1
-            err = Frame(CAN_ERR_FLAG | CAN_ERR_PROT, bytes(8), is_error=True, timestamp=now,
+            err = Frame(CAN_ERR_PROT, bytes(8), is_error=True, timestamp=now,
                         channel=self.name, sender=None)
             for t in self.taps:
                 t(err)
@@ -353,8 +379,9 @@ class SimBus:
             if fate.retransmit and port.online:
                 port.tx_pending += 1
                 self._seq += 1
-                heapq.heappush(self._pending, (frame.arbitration_id, self._seq, frame, port,
-                                               fut, now))
+                heapq.heappush(self._pending, (arbitration_key(  # retried first: seq < 0
+                    frame.arbitration_id, frame.is_extended, frame.is_remote), -self._seq, frame,
+                    port, fut, now))
             elif fut is not None and not fut.done():
                 fut.set_result(now)
         else:
@@ -368,8 +395,18 @@ class SimBus:
                 t(wire)
             if fate is None:
                 self._dispatch(wire, port)
+                if faults is not None and faults._held:
+                    faults._release_held(self)
             else:
                 self.faults.deliver(self, wire, port, fate)
+                if fate.dup and port.online:  # retransmitted after a late error: seen twice
+                    port.tx_pending += 1
+                    self._seq += 1
+                    copy = frame.copy()
+                    self.faults.mark_copy(copy)
+                    heapq.heappush(self._pending, (arbitration_key(
+                        frame.arbitration_id, frame.is_extended, frame.is_remote), -self._seq,
+                        copy, port, None, now))
             if fut is not None and not fut.done():
                 fut.set_result(now)
         self._arbitrate()

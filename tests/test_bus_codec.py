@@ -191,3 +191,10 @@ def test_cantools_dump_is_clean():
     assert r.returncode == 0 and not r.stderr
     for n in REQUIRED:
         assert f"Name:           {n}" in r.stdout
+
+
+def test_reserved_bits_must_be_zero():
+    arb, data = encode("PLAN_BEGIN", Session=1, NTurns=5, Crc=7)
+    bad = bytes([data[0] | 0x10]) + data[1:]
+    with pytest.raises(BadValue):
+        decode(arb, bad)

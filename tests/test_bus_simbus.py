@@ -269,3 +269,23 @@ def test_ten_thousand_nodes_cheap():
     assert sum(counts) == 200 + 10_000
     assert counts[1] == 2 and counts[201] == 1 and counts[202] == 1
     assert dt < 0.5
+
+
+def test_mixed_standard_and_extended_arbitration():
+    async def main():
+        bus = SimBus()
+        a = bus.attach("a")
+        rx = bus.attach("rx")
+        fs = [Frame(0x123, b"", is_extended=False),            # base 0x123
+              Frame(0x123 << 18, b""),                          # extended, same base: loses
+              Frame(0x122 << 18 | 0x3FFFF, b""),                # extended, base 0x122: wins
+              Frame(0x123, b"", is_extended=False, is_remote=True),  # remote after data
+              Frame(0x00000001, b"")]                           # base 0: first
+        for f in fs:
+            a.send(f)
+        return [await rx.recv() for _ in fs]
+
+    got = run_virtual(main())
+    assert [(f.arbitration_id, f.is_extended, f.is_remote) for f in got] == [
+        (1, True, False), (0x122 << 18 | 0x3FFFF, True, False), (0x123, False, False),
+        (0x123, False, True), (0x123 << 18, True, False)]

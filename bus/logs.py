@@ -1,0 +1,272 @@
+"""Record any bus (simulated or python-can) to candump ``.log`` / ``.asc`` / ``.blf``, read back.
+
+    rec = LogRecorder(bus, "run.log")   # taps the bus: every frame on the wire, error frames too
+    ...
+    rec.close()
+    for frame in read_log("run.log"): ...
+
+Timestamps are the loop's clock (plus ``time_offset``, e.g. an epoch for virtual-time runs).
+``.log`` is written and read by this module (streaming, one line at a time, so logs of millions
+of frames never load whole); other extensions go through python-can's writers and readers
+(``can.Logger`` / ``can.LogReader``).
+
+The candump reader handles what python-can's gets wrong (``shared/notes/can-facts.md``):
+error frames by the CAN_ERR_FLAG bit (0x20000000) whatever their class bits, ``.`` byte
+separators, ``_X`` length-code suffixes of 8-byte frames, ``##`` CAN FD frames with their flags
+nibble, remote frames ``R`` / ``R<dlc>``, trailing direction flags (``R``/``T``) written by
+``asc2log``. IDs written with 8 digits are extended, 3 digits standard. A malformed line raises
+:class:`LogFormatError` with its line number (or, with ``strict=False``, is skipped and listed in
+``reader.errors``).
+"""
+from __future__ import annotations
+
+import io
+import os
+from typing import IO, Iterator
+
+from .frame import Frame
+
+CAN_ERR_FLAG = 0x20000000
+CAN_EFF_MASK = 0x1FFFFFFF
+CAN_SFF_MASK = 0x7FF
+FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
+_HEX = frozenset("0123456789abcdefABCDEF")
+
+
+class LogFormatError(ValueError):
+    """A line of a log that is not a valid frame. ``lineno`` is 1-based."""
+
+    def __init__(self, lineno: int, line: str, reason: str):
+        super().__init__(f"line {lineno}: {reason}: {line.strip()!r}")
+        self.lineno = lineno
+        self.line = line
+        self.reason = reason
+
+
+# -- candump format ---------------------------------------------------------------------------
+def format_candump(frame: Frame, channel: str = "can0", time_offset: float = 0.0) -> str:
+    """One candump ``-l`` line (no newline)."""
+    ts = frame.timestamp + time_offset
+    if frame.is_error:
+        ident = f"{(frame.arbitration_id & CAN_EFF_MASK) | CAN_ERR_FLAG:08X}"
+        body = "#" + frame.data.hex().upper()
+    else:
+        ident = (f"{frame.arbitration_id:08X}" if frame.is_extended
+                 else f"{frame.arbitration_id:03X}")
+        if frame.is_remote:
+            body = "#R" + (str(len(frame.data)) if frame.data else "")
+        elif frame.is_fd:
+            body = "##0" + frame.data.hex().upper()
+        else:
+            body = "#" + frame.data.hex().upper()
+    return f"({ts:.6f}) {channel} {ident}{body}"
+
+
+def parse_candump_line(line: str, lineno: int = 0) -> Frame | None:
+    """Parse one candump ``.log`` line; None for a blank line; LogFormatError if malformed."""
+    s = line.strip()
+    if not s:
+        return None
+    parts = s.split()
+    if len(parts) < 3:
+        raise LogFormatError(lineno, line, "expected '(timestamp) interface frame'")
+    ts_s, chan, tok = parts[0], parts[1], parts[2]
+    if len(parts) > 3 and not (len(parts) == 4 and parts[3] in ("R", "T")):
+        raise LogFormatError(lineno, line, "unexpected trailing fields")
+    if not (ts_s.startswith("(") and ts_s.endswith(")")):
+        raise LogFormatError(lineno, line, "timestamp must be in parentheses")
+    try:
+        ts = float(ts_s[1:-1])
+    except ValueError:
+        raise LogFormatError(lineno, line, "bad timestamp") from None
+    if "#" not in tok:
+        raise LogFormatError(lineno, line, "no '#' in frame")
+    ident, _, rest = tok.partition("#")
+    if not ident or not set(ident) <= _HEX:
+        raise LogFormatError(lineno, line, "bad identifier")
+    if len(ident) == 3:
+        ext = False
+    elif len(ident) == 8:
+        ext = True
+    else:
+        raise LogFormatError(lineno, line, "identifier must have 3 or 8 hex digits")
+    raw_id = int(ident, 16)
+    is_error = ext and bool(raw_id & CAN_ERR_FLAG)
+    if ext and raw_id > (CAN_EFF_MASK | CAN_ERR_FLAG):
+        raise LogFormatError(lineno, line, "identifier out of range")
+    arb = raw_id & CAN_EFF_MASK
+    if not ext and arb > CAN_SFF_MASK:
+        raise LogFormatError(lineno, line, "standard identifier out of range")
+    if "#" in rest and not rest.startswith("#"):
+        raise LogFormatError(lineno, line, "CAN XL or malformed frame")
+    if rest.startswith("#"):  # CAN FD: ##<flags><data>
+        body = rest[1:]
+        if not body or body[0] not in _HEX:
+            raise LogFormatError(lineno, line, "CAN FD frame needs a flags nibble")
+        data = _hex_data(body[1:], lineno, line)
+        if len(data) not in FD_LENGTHS:
+            raise LogFormatError(lineno, line, "invalid CAN FD length")
+        return Frame(arb, data, is_extended=ext, is_fd=True, is_error=is_error, timestamp=ts,
+                     channel=chan)
+    if rest[:1] in ("R", "r"):
+        dlc_s = rest[1:]
+        if dlc_s and not (len(dlc_s) == 1 and dlc_s in "012345678"):
+            raise LogFormatError(lineno, line, "bad remote frame length")
+        return Frame(arb, bytes(int(dlc_s or 0)), is_extended=ext, is_remote=True,
+                     is_error=is_error, timestamp=ts, channel=chan)
+    body = rest
+    if "_" in body:  # length-code suffix of 8-byte frames: 1122334455667788_E
+        body, _, dlc_s = body.partition("_")
+        if len(dlc_s) != 1 or dlc_s not in "9ABCDEFabcdef":
+            raise LogFormatError(lineno, line, "bad length suffix")
+    data = _hex_data(body, lineno, line)
+    if len(data) > 8:
+        raise LogFormatError(lineno, line, "classic CAN frame longer than 8 bytes")
+    if "_" in rest and len(data) != 8:
+        raise LogFormatError(lineno, line, "length suffix on a frame shorter than 8 bytes")
+    return Frame(arb, data, is_extended=ext, is_error=is_error, timestamp=ts, channel=chan)
+
+
+def _hex_data(s: str, lineno: int, line: str) -> bytes:
+    if "." in s:
+        groups = s.split(".")
+        if any(len(g) != 2 for g in groups):
+            raise LogFormatError(lineno, line, "bad '.' separated data")
+        s = "".join(groups)
+    if len(s) % 2 or not set(s) <= _HEX:
+        raise LogFormatError(lineno, line, "bad data bytes")
+    return bytes.fromhex(s)
+
+
+class CandumpReader:
+    """Streams frames from a candump ``.log`` (path or text file object)."""
+
+    def __init__(self, source, strict: bool = True):
+        self.source = source
+        self.strict = strict
+        self.errors: list[LogFormatError] = []
+        self.lines = 0
+
+    def __iter__(self) -> Iterator[Frame]:
+        own = isinstance(self.source, (str, os.PathLike))
+        fh = open(self.source, "r", encoding="ascii", errors="replace") if own else self.source
+        try:
+            for lineno, line in enumerate(fh, 1):
+                self.lines = lineno
+                try:
+                    f = parse_candump_line(line, lineno)
+                except LogFormatError as e:
+                    if self.strict:
+                        raise
+                    self.errors.append(e)
+                    continue
+                if f is not None:
+                    yield f
+        finally:
+            if own:
+                fh.close()
+
+
+class CandumpWriter:
+    """Writes candump ``.log`` lines. Accepts :class:`Frame` objects."""
+
+    def __init__(self, dest, channel: str = "can0", time_offset: float = 0.0):
+        self.own = isinstance(dest, (str, os.PathLike))
+        self.fh: IO[str] = open(dest, "w", encoding="ascii") if self.own else dest
+        self.channel = channel
+        self.time_offset = time_offset
+        self.count = 0
+
+    def write(self, frame: Frame) -> None:
+        self.fh.write(format_candump(frame, self.channel, self.time_offset))
+        self.fh.write("\n")
+        self.count += 1
+
+    def close(self) -> None:
+        if self.own:
+            self.fh.close()
+        else:
+            self.fh.flush()
+
+
+class _PythonCanWriter:
+    """Adapter: Frame -> can.Message -> python-can writer chosen by extension."""
+
+    def __init__(self, path, channel: str, time_offset: float):
+        import can
+        self._can = can
+        self.w = can.Logger(path)
+        self.channel = channel
+        self.time_offset = time_offset
+        self.count = 0
+
+    def write(self, frame: Frame) -> None:
+        m = self._can.Message(timestamp=frame.timestamp + self.time_offset,
+                              arbitration_id=frame.arbitration_id,
+                              is_extended_id=frame.is_extended, is_remote_frame=frame.is_remote,
+                              is_error_frame=frame.is_error, is_fd=frame.is_fd,
+                              data=frame.data, dlc=len(frame.data), channel=self.channel,
+                              check=False)
+        self.w.on_message_received(m)
+        self.count += 1
+
+    def close(self) -> None:
+        self.w.stop()
+
+
+def open_writer(path, channel: str = "can0", time_offset: float = 0.0):
+    """A writer for ``path`` by extension: ``.log`` here, others through python-can."""
+    if str(path).lower().endswith(".log"):
+        return CandumpWriter(path, channel, time_offset)
+    return _PythonCanWriter(path, channel, time_offset)
+
+
+def read_log(path, strict: bool = True) -> Iterator[Frame]:
+    """Frames of a log by extension: ``.log`` with :class:`CandumpReader`, else python-can."""
+    if str(path).lower().endswith(".log"):
+        yield from CandumpReader(path, strict)
+        return
+    import can
+    for m in can.LogReader(path):
+        yield Frame(m.arbitration_id, bytes(m.data), is_extended=m.is_extended_id,
+                    is_remote=m.is_remote_frame, is_error=m.is_error_frame, is_fd=m.is_fd,
+                    timestamp=m.timestamp, channel=str(m.channel) if m.channel is not None
+                    else None)
+
+
+class LogRecorder:
+    """Taps a bus (SimBus or PcanBus: anything with ``add_tap``) and records every frame."""
+
+    def __init__(self, bus, path, channel: str = "can0", time_offset: float = 0.0):
+        self.bus = bus
+        self.path = path
+        self.writer = open_writer(path, channel, time_offset)
+        bus.add_tap(self._on_frame)
+        self.closed = False
+
+    def _on_frame(self, frame: Frame) -> None:
+        self.writer.write(frame)
+
+    @property
+    def count(self) -> int:
+        return self.writer.count
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            try:
+                self.bus.remove_tap(self._on_frame)
+            except ValueError:
+                pass
+            self.writer.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def frames_from_text(text: str, strict: bool = True) -> list[Frame]:
+    """Parse candump lines from a string (tests, hand-written logs)."""
+    return list(CandumpReader(io.StringIO(text), strict))

@@ -11,37 +11,48 @@ from .port import FULL_MASK
 from .protocol import FUNCTION_ID_MASK, FUNCTION_MASK, FUNCTION_SHIFT
 
 
+_EMPTY: dict = {}
+
+
 class Dispatcher:
+    """Buckets are insertion-ordered dicts (deterministic order, O(1) removal), so ports can
+    change filters cheaply even with 10^4 of them in one function bucket."""
+
     def __init__(self):
-        self.exact: dict[int, list] = {}
-        self.by_fn: dict[int, list[tuple]] = {}
-        self.general: list[tuple] = []
+        self.exact: dict[int, dict] = {}
+        self.by_fn: dict[int, dict] = {}
+        self.general: dict = {}
         self._seq = 0
 
     def add(self, p) -> None:
+        keys = []
         for can_id, mask in (p.filters or [(0, 0)]):
             if mask == FULL_MASK:
-                self.exact.setdefault(can_id & mask, []).append(p)
+                b = self.exact.setdefault(can_id & mask, {})
+                b[id(p)] = p
+                keys.append((self.exact, can_id & mask, id(p)))
             elif mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
                 fn = (can_id >> FUNCTION_SHIFT) & FUNCTION_MASK
-                self.by_fn.setdefault(fn, []).append((p, can_id & mask, mask))
+                k = (id(p), can_id & mask, mask)
+                self.by_fn.setdefault(fn, {})[k] = (p, can_id & mask, mask)
+                keys.append((self.by_fn, fn, k))
             else:
-                self.general.append((p, can_id & mask, mask))
+                k = (id(p), can_id & mask, mask)
+                self.general[k] = (p, can_id & mask, mask)
+                keys.append((None, None, k))
+        p._dkeys = keys
 
     def remove(self, p) -> None:
-        for k in list(self.exact):
-            lst = [q for q in self.exact[k] if q is not p]
-            if lst:
-                self.exact[k] = lst
-            else:
-                del self.exact[k]
-        for k in list(self.by_fn):
-            lst = [e for e in self.by_fn[k] if e[0] is not p]
-            if lst:
-                self.by_fn[k] = lst
-            else:
-                del self.by_fn[k]
-        self.general = [e for e in self.general if e[0] is not p]
+        for index, key, k in getattr(p, "_dkeys", ()):
+            if index is None:
+                self.general.pop(k, None)
+                continue
+            b = index.get(key)
+            if b is not None:
+                b.pop(k, None)
+                if not b:
+                    del index[key]
+        p._dkeys = []
 
     def receivers(self, arb: int, sender=None) -> list:
         """Online ports whose filters accept ``arb``, each once; the sender only if it asked
@@ -49,15 +60,16 @@ class Dispatcher:
         self._seq += 1
         seq = self._seq
         out = []
-        for p in self.exact.get(arb, ()):
+        for p in self.exact.get(arb, _EMPTY).values():
             if p._seen != seq:
                 p._seen = seq
                 out.append(p)
-        for p, cid, mask in self.by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, ()):
+        fb = self.by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, _EMPTY)
+        for p, cid, mask in fb.values():
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
                 out.append(p)
-        for p, cid, mask in self.general:
+        for p, cid, mask in self.general.values():
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
                 out.append(p)
@@ -69,7 +81,7 @@ class Dispatcher:
         self._seq += 1
         seq = self._seq
         n = 0
-        for p in self.exact.get(arb, ()):
+        for p in self.exact.get(arb, _EMPTY).values():
             if p._seen != seq:
                 p._seen = seq
                 if p is not sender or p.receive_own:
@@ -78,7 +90,8 @@ class Dispatcher:
                         n += 1
                     else:
                         p.rx_missed += 1
-        for p, cid, mask in self.by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, ()):
+        fb = self.by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, _EMPTY)
+        for p, cid, mask in fb.values():
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
                 if p is not sender or p.receive_own:
@@ -87,7 +100,7 @@ class Dispatcher:
                         n += 1
                     else:
                         p.rx_missed += 1
-        for p, cid, mask in self.general:
+        for p, cid, mask in self.general.values():
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
                 if p is not sender or p.receive_own:

@@ -289,3 +289,22 @@ def test_mixed_standard_and_extended_arbitration():
     assert [(f.arbitration_id, f.is_extended, f.is_remote) for f in got] == [
         (1, True, False), (0x122 << 18 | 0x3FFFF, True, False), (0x123, False, False),
         (0x123, False, True), (0x123 << 18, True, False)]
+
+
+def test_refiltering_ten_thousand_ports_is_cheap():
+    async def main():
+        bus = SimBus()
+        ports = [bus.attach(f"l{k}", filters=[(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK),
+                                              (make_id(Fn.NMT, 0), FULL)]) for k in range(10_000)]
+        t = time.perf_counter()
+        for k, p in enumerate(ports):
+            p.set_filters([(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK), (make_id(Fn.NMT, k + 1), FULL),
+                           (make_id(Fn.FOLD_DONE, k), FULL)])
+        dt = time.perf_counter() - t
+        host = bus.attach("host")
+        host.send(Frame(make_id(Fn.NMT, 77), bytes(8)))
+        host.send(Frame(make_id(Fn.NMT, 0), bytes(8)))  # nobody listens to broadcast NMT now
+        await bus.wait_idle()
+        return dt, [k for k, p in enumerate(ports) if p.pending()]
+    dt, heard = run_virtual(main())
+    assert heard == [76] and dt < 0.5

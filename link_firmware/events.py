@@ -171,6 +171,13 @@ class SetChainLineOut(Action):
 
 
 @dataclass(frozen=True, slots=True)
+class SetAcceptanceFilters(Action):
+    """Program the CAN controller's acceptance filters: ``((can_id, mask), ...)``."""
+
+    filters: tuple
+
+
+@dataclass(frozen=True, slots=True)
 class RequestReboot(Action):
     """NMT reset: the shell reboots the link (hardware holds; a Reboot event follows)."""
 

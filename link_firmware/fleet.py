@@ -1,0 +1,169 @@
+"""N link emulators, their simulated hardware and one World, in one process, on one bus.
+
+    loop = asyncio.get_running_loop()              # e.g. bus.clock.run_virtual(main())
+    bus = SimBus(bitrate=1_000_000)                # or bus.pcan.PcanBus(interface=..., ...)
+    fleet = Fleet(bus, 100, link_length=1.0, target=polygon).start()
+    ...                                            # a host on the same bus folds the chain
+    fleet.structure()                              # the world's structure as it physically is
+
+Each link is a :class:`Firmware` driven by a :class:`LinkShell`, with a :class:`SimLink`
+(actuator, latch, boundary sensor, chain line) in the shared :class:`World`, and its own port
+on the bus (so per-node bus faults, reboots and bus-off apply per link). Nothing polls and no
+link has a task: an idle link costs nothing; enumeration is one chain-line event per link.
+
+Physical position ``i`` (1-based, from the base) is what the hardware and the world index by;
+the node number is what the firmware learned by enumeration (normally the same).
+"""
+from __future__ import annotations
+
+import asyncio
+from collections import Counter
+from typing import Any, Iterable
+
+from bus.protocol import State
+
+from .firmware import Firmware, FirmwareConfig, link_filters
+from .hardware import ActuatorParams, ChainLineParams, LatchParams, SimChainWiring, SimLink
+from .shell import LinkShell
+from .world import World
+
+
+class Fleet:
+    def __init__(self, bus: Any, n_links: int, *, world: World | None = None,
+                 link_length: float = 1.0, p0=(0.0, 0.0), direction_deg: float = 0.0,
+                 target: Any = None, actuator: ActuatorParams = ActuatorParams(),
+                 latch: LatchParams = LatchParams(), chain_line: ChainLineParams = ChainLineParams(),
+                 config: FirmwareConfig | None = None, scheduler: Any = None,
+                 prefix: str = "link", shared_chunks: bool = False):
+        self.bus = bus
+        self.n = int(n_links)
+        self.world = world or World(self.n, link_length, p0, direction_deg, target=target)
+        if self.world.n_links < self.n:
+            raise ValueError("the world has fewer links than the fleet")
+        self.sched = scheduler if scheduler is not None else asyncio.get_running_loop()
+        self.wiring = SimChainWiring(self.n, self.sched, chain_line)
+        self.config = config or FirmwareConfig()
+        self.shells: list[LinkShell] = []
+        for i in range(1, self.n + 1):
+            cell: list = [None]
+
+            def notify(ev, cell=cell):
+                cell[0](ev)
+            hw = SimLink(i, self.world, self.sched, self.wiring, notify, actuator, latch)
+            sh = LinkShell(Firmware(self.config), hw, self.sched, name=f"{prefix}{i}")
+            cell[0] = sh.on_hw_event
+            self.shells.append(sh)
+        self.started = False
+        #: PLAN_CHUNK frames reach all links through one shared port (one bus delivery per
+        #: chunk instead of N): 3x faster downloads for 10^4 links, but per-link bus faults
+        #: then hit the chunks of all links together.
+        self.shared_chunks = shared_chunks
+        self._chunk_port = None
+
+    # -- lifecycle --------------------------------------------------------------------------
+    def start(self) -> "Fleet":
+        """Attach every link to the bus and power the chain on (cold): the base drives the
+        head's chain line, numbers cascade down the chain, the tail reports CHAIN_REPORT."""
+        if self.started:
+            return self
+        self.started = True
+        for i, sh in enumerate(self.shells, start=1):
+            # pre-program the filters of the number the link will get, so the bus does not
+            # re-index 10^4 ports at enumeration (the firmware reprograms them if it differs)
+            sh.attach(self.bus, filters=list(link_filters(i, chunks=not self.shared_chunks)))
+            if self.shared_chunks:
+                sh.program_filters = False
+        if self.shared_chunks:
+            from bus.protocol import FUNCTION_ID_MASK, FUNCTION_SHIFT, Fn
+            self._chunk_port = self.bus.attach(
+                "fleet-chunks", filters=[(int(Fn.PLAN_CHUNK) << FUNCTION_SHIFT, FUNCTION_ID_MASK)],
+                callback=self._on_shared_chunk)
+        for sh in self.shells:
+            sh.power_on()
+        return self
+
+    def _on_shared_chunk(self, frame) -> None:
+        if len(frame.data) != 8 or frame.is_error or frame.is_remote or not frame.is_extended:
+            for sh in self.shells:
+                sh.on_frame(frame)  # the slow path counts the bad frame at every link
+            return
+        idx = frame.arbitration_id & 0xFFFF
+        data = frame.data
+        out: list = []
+        for sh in self.shells:
+            fw = sh.fw
+            if sh.offline or sh._busy or fw._node is None:
+                sh.on_frame(frame)
+                continue
+            fw.on_chunk(idx, data, out)
+            if out:
+                sh.run_actions(out)
+                out = []
+
+    def close(self) -> None:
+        for sh in self.shells:
+            if sh.port is not None:
+                try:
+                    sh.port.close()
+                except Exception:  # pragma: no cover
+                    pass
+
+    # -- access -----------------------------------------------------------------------------
+    def shell(self, position: int) -> LinkShell:
+        return self.shells[position - 1]
+
+    def firmware(self, position: int) -> Firmware:
+        return self.shells[position - 1].fw
+
+    def hardware(self, position: int) -> SimLink:
+        return self.shells[position - 1].hw
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __iter__(self) -> Iterable[LinkShell]:
+        return iter(self.shells)
+
+    # -- fault injection --------------------------------------------------------------------
+    def reboot(self, position: int, reason: int = 2, down_s: float | None = None) -> None:
+        """Reboot one link (watchdog by default): it drops off the bus, its actuator brakes,
+        then it boots with what its hardware reads and sends BOOTUP."""
+        self.shells[position - 1].reboot(reason, down_s)
+
+    def jam(self, position: int, jammed: bool = True) -> None:
+        self.hardware(position).actuator.jam(jammed)
+
+    def fail_latch(self, position: int, failed: bool = True) -> None:
+        self.hardware(position).latch.fail = failed
+
+    def lie_boundary(self, position: int, value: bool | None) -> None:
+        self.hardware(position).boundary.lie = value
+
+    # -- reports ----------------------------------------------------------------------------
+    def structure(self):
+        """The world's structure (joint positions p0..p(laid) in chain order, latch contacts,
+        world faults such as collisions)."""
+        return self.world.structure()
+
+    def states(self) -> Counter:
+        return Counter(sh.fw.state.name for sh in self.shells)
+
+    def counters(self) -> Counter:
+        c: Counter = Counter()
+        for sh in self.shells:
+            c.update(sh.fw.counters)
+        return c
+
+    def folded(self) -> int:
+        return sum(1 for sh in self.shells if sh.fw.state == State.folded)
+
+    def faults(self) -> list[tuple[int, str]]:
+        return [(i, sh.fw.fault_code.name) for i, sh in enumerate(self.shells, start=1)
+                if sh.fw.state == State.fault]
+
+    def summary(self) -> dict:
+        return {"links": self.n, "laid": self.world.laid, "states": dict(self.states()),
+                "world_faults": [f.to_json() for f in self.world.faults],
+                "link_faults": self.faults(),
+                "frames_sent": sum(sh.sent for sh in self.shells),
+                "counters": dict(self.counters())}

@@ -1,0 +1,189 @@
+"""Thin driver of one link's firmware: frames, hardware events and timers in, actions out.
+
+The shell owns nothing but plumbing. Its clock is the scheduler's (``loop.time()`` /
+``loop.call_at`` of an asyncio loop, the virtual loop of :mod:`bus.clock`, or
+:class:`link_firmware.hardware.ManualScheduler`), so it runs unchanged on virtual time.
+There is no task per link and nothing polls: a link costs something only when a frame for it
+arrives, one of its timers fires or its hardware reports an event.
+
+    shell = LinkShell(Firmware(), sim_link, scheduler=loop)
+    shell.attach(bus)            # a port on a SimBus or a PcanBus, filters set by the firmware
+    shell.power_on()
+
+Events raised while actions are being executed (a hardware callback during ``set_target``, a
+frame looped back by the bus during ``send``) are queued and handled after the current batch,
+so the firmware never sees a re-entrant call.
+"""
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+from bus.frame import Frame
+from bus.protocol import FUNCTION_SHIFT, Fn, NODE_MASK
+
+from .events import (CancelTimer, EngageLatch, FrameReceived, HoldActuator, PowerOn, Reboot,
+                     ReleaseLatch, RequestReboot, SendFrame, SetAcceptanceFilters,
+                     SetActuatorTarget, SetChainLineOut, SetTimer, TimerExpired)
+from .firmware import Firmware
+
+_CHUNK_FN = int(Fn.PLAN_CHUNK)
+
+
+class LinkShell:
+    """Drives one :class:`Firmware` with one hardware bundle (e.g. :class:`SimLink`).
+
+    ``hw`` needs ``actuator`` (set_target, hold, reboot), ``latch`` (engage, release),
+    ``line`` (set_out) and ``snapshot() -> HardwareState``; its ``notify`` must be
+    :meth:`on_hw_event` (``SimLink(..., notify=shell.on_hw_event)``, or set ``hw.notify``).
+    """
+
+    boot_time_s = 0.020  # a reboot keeps the link off the bus this long
+
+    def __init__(self, firmware: Firmware, hw: Any, scheduler: Any, port: Any = None,
+                 name: str | None = None):
+        self.fw = firmware
+        self.hw = hw
+        self.sched = scheduler
+        self.port = port
+        self.name = name or f"link{getattr(hw, 'node', '')}"
+        self._timers: dict[str, Any] = {}
+        self._queue: deque = deque()
+        self._busy = False
+        self.offline = False  # rebooting: deaf and mute
+        self.sent = 0
+        self.dropped_while_off = 0
+        self.reboots = 0
+        self.on_action = None  # optional hook(action) for tests and tracing
+        self.program_filters = True
+
+    # -- wiring -----------------------------------------------------------------------------
+    def attach(self, bus, filters=None, **kw) -> Any:
+        """Attach a port (callback-driven) to a SimBus / PcanBus. ``filters``: initial
+        acceptance filters (default: the firmware's current ones, i.e. ESTOP and broadcast NMT
+        until it has a node number); the firmware reprograms them when its number changes."""
+        f = list(filters) if filters is not None else list(self.fw._compute_filters())
+        self.port = bus.attach(self.name, filters=f, callback=self.on_frame, **kw)
+        return self.port
+
+    # -- inputs -----------------------------------------------------------------------------
+    def power_on(self, reason: int = 0) -> None:
+        self._feed(PowerOn(self.hw.snapshot(), now=self.sched.time(), reason=reason))
+
+    def reboot(self, reason: int = 2, down_s: float | None = None) -> None:
+        """Reboot the link (watchdog by default): off the bus for ``down_s``, then Reboot."""
+        for h in self._timers.values():
+            h.cancel()
+        self._timers.clear()
+        self._queue.clear()
+        self.hw.actuator.reboot()
+        if hasattr(self.hw, "line"):
+            self.hw.line.set_out(None)  # the output drops while the module is unpowered
+        self.offline = True
+        self.reboots += 1
+        delay = self.boot_time_s if down_s is None else down_s
+        self.sched.call_at(self.sched.time() + delay, self._rebooted, reason)
+
+    def _rebooted(self, reason: int) -> None:
+        self.offline = False
+        self._feed(Reboot(self.hw.snapshot(), now=self.sched.time(), reason=reason))
+
+    def on_frame(self, frame: Frame) -> None:
+        if self.offline:
+            self.dropped_while_off += 1
+            return
+        arb = frame.arbitration_id
+        if (arb >> FUNCTION_SHIFT) == _CHUNK_FN and not self._busy and len(frame.data) == 8 \
+                and not (frame.is_error or frame.is_remote) and frame.is_extended \
+                and self.fw._node is not None:
+            # fast path: 10^4 links x every chunk (validated inside on_chunk, cached by content)
+            out: list = []
+            self.fw.on_chunk(arb & NODE_MASK, frame.data, out)
+            if out:
+                self.run_actions(out)
+            return
+        self._feed(FrameReceived(arb, frame.data, frame.timestamp, frame=frame))
+
+    def run_actions(self, actions) -> None:
+        """Execute actions produced outside handle() (the fleet's shared-chunk fast path)."""
+        self._busy = True
+        try:
+            self._execute(actions)
+        finally:
+            self._busy = False
+            self._drain()
+
+    def on_hw_event(self, ev) -> None:
+        if self.offline:
+            return
+        self._feed(ev)
+
+    def _timer(self, name: str) -> None:
+        self._timers.pop(name, None)
+        if self.offline:
+            return
+        self._feed(TimerExpired(name, self.sched.time()))
+
+    # -- core -------------------------------------------------------------------------------
+    def _feed(self, ev) -> None:
+        self._queue.append(ev)
+        if self._busy:
+            return
+        self._drain()
+
+    def _drain(self) -> None:
+        q = self._queue
+        self._busy = True
+        try:
+            while q:
+                ev = q.popleft()
+                self._execute(self.fw.handle(ev))
+        finally:
+            self._busy = False
+
+    def _execute(self, actions) -> None:
+        hook = self.on_action
+        for a in actions:
+            if hook is not None:
+                hook(a)
+            t = type(a)
+            if t is SendFrame:
+                if self.port is not None and not self.offline:
+                    self.sent += 1
+                    self.port.send(Frame(a.arbitration_id, a.data))
+            elif t is SetTimer:
+                h = self._timers.pop(a.name, None)
+                if h is not None:
+                    h.cancel()
+                self._timers[a.name] = self.sched.call_at(self.sched.time() + a.after,
+                                                          self._timer, a.name)
+            elif t is CancelTimer:
+                h = self._timers.pop(a.name, None)
+                if h is not None:
+                    h.cancel()
+            elif t is SetActuatorTarget:
+                self.hw.actuator.set_target(a.angle_deg)
+            elif t is HoldActuator:
+                self.hw.actuator.hold()
+            elif t is EngageLatch:
+                self.hw.latch.engage()
+            elif t is ReleaseLatch:
+                self.hw.latch.release()
+            elif t is SetChainLineOut:
+                self.hw.line.set_out(a.value)
+            elif t is SetAcceptanceFilters:
+                # re-indexing a port is costly on a bus of 10^4 ports: only when it changes
+                # (the fleet pre-programs the filters of the number a link will get)
+                # (and never narrowed to the pre-enumeration set: the firmware itself ignores
+                # everything but ESTOP / NMT until it has a number)
+                p = self.port
+                if p is not None and self.program_filters and self.fw.node is not None and \
+                        [tuple(x) for x in (p.filters or [])] != list(a.filters):
+                    p.set_filters(list(a.filters))
+            elif t is RequestReboot:
+                self.sched.call_at(self.sched.time(), self.reboot, a.reason)
+            else:  # pragma: no cover
+                raise TypeError(f"unknown action {a!r}")
+
+    def pending_timers(self) -> list[str]:
+        return sorted(self._timers)

@@ -115,7 +115,7 @@ class MessageSpec:
     """One message of the DBC, precompiled. ``fn`` is its function code."""
 
     __slots__ = ("name", "fn", "length", "sigs", "names", "cantools", "comment", "senders",
-                 "reserved")
+                 "reserved", "fast_decode")
 
     def __init__(self, m):
         self.name = m.name
@@ -127,12 +127,42 @@ class MessageSpec:
         for s in self.sigs:
             used |= s.mask << s.shift
         self.reserved = ((1 << (8 * self.length)) - 1) & ~used  # must be 0 on the wire
+        self.fast_decode = _compile_decoder(self)
         self.cantools = m
         self.comment = m.comment
         self.senders = list(m.senders)
 
     def signal(self, name: str) -> _Sig:
         return self.names[name]
+
+
+def _compile_decoder(spec: "MessageSpec"):
+    """Straight-line decoder for one message: ``f(v) -> dict`` or None if a value is out of
+    range (v is the data as a little-endian int with reserved bits already checked)."""
+    lines = ["def _dec(v):"]
+    names = []
+    env: dict = {}
+    for i, s in enumerate(spec.sigs):
+        r = f"r{i}"
+        lines.append(f"    {r} = (v >> {s.shift}) & {s.mask}" if s.shift else f"    {r} = v & {s.mask}")
+        if s.signed:
+            lines.append(f"    if {r} > {s.mask >> 1}: {r} -= {s.mask + 1}")
+        full = s.lo == (-(s.mask + 1) // 2 if s.signed else 0) and \
+            s.hi == ((s.mask >> 1) if s.signed else s.mask)
+        if s.allowed is not None:
+            env[f"A{i}"] = s.allowed
+            lines.append(f"    if {r} not in A{i}: return None")
+        elif not full:
+            lines.append(f"    if {r} < {s.lo} or {r} > {s.hi}: return None")
+        if s.is_int:
+            names.append(f"{s.name!r}: {r}")
+        elif s.div is not None and s.offset == 0:
+            names.append(f"{s.name!r}: {r} / {s.div}")
+        else:
+            names.append(f"{s.name!r}: {r} * {s.scale!r} + {s.offset!r}")
+    lines.append("    return {" + ", ".join(names) + "}")
+    exec("\n".join(lines), env)
+    return env["_dec"]
 
 
 class Codec:
@@ -213,6 +243,10 @@ class Codec:
         v = int.from_bytes(data, "little")
         if v & spec.reserved:
             raise BadValue(f"{spec.name}: reserved bits set", arbitration_id, data)
+        if not choices:
+            out = spec.fast_decode(v)
+            if out is not None:
+                return Decoded(spec.name, arbitration_id & NODE_MASK, out, spec.fn)
         out = {}
         for s in spec.sigs:
             r = (v >> s.shift) & s.mask

@@ -7,6 +7,8 @@ per interested receiver. A port matched by several of its filters receives the f
 """
 from __future__ import annotations
 
+import asyncio
+
 from .port import FULL_MASK
 from .protocol import FUNCTION_ID_MASK, FUNCTION_MASK, FUNCTION_SHIFT
 
@@ -23,6 +25,28 @@ class Dispatcher:
         self.by_fn: dict[int, dict] = {}
         self.general: dict = {}
         self._seq = 0
+        self.callback_errors = 0
+        self.last_errors: list[tuple[str, object, BaseException]] = []  # the first 100
+
+    def error(self, p, frame, exc: BaseException) -> None:
+        """A receiver's callback raised: count it, report it to the loop, go on delivering
+        (one broken node must not stop the bus)."""
+        self.callback_errors += 1
+        if len(self.last_errors) < 100:
+            self.last_errors.append((p.name, frame, exc))
+        try:
+            loop = asyncio.get_running_loop()
+        except RuntimeError:
+            return
+        loop.call_exception_handler({"message": f"bus receiver {p.name!r} raised",
+                                     "exception": exc, "frame": frame})
+
+    def deliver(self, p, frame) -> None:
+        """Deliver to one port, containing a raising callback."""
+        try:
+            p._deliver(frame)
+        except Exception as e:
+            self.error(p, frame, e)
 
     def add(self, p) -> None:
         keys = []
@@ -86,7 +110,10 @@ class Dispatcher:
                 p._seen = seq
                 if p is not sender or p.receive_own:
                     if p.online:
-                        p._deliver(frame)
+                        try:
+                            p._deliver(frame)
+                        except Exception as e:
+                            self.error(p, frame, e)
                         n += 1
                     else:
                         p.rx_missed += 1
@@ -96,7 +123,10 @@ class Dispatcher:
                 p._seen = seq
                 if p is not sender or p.receive_own:
                     if p.online:
-                        p._deliver(frame)
+                        try:
+                            p._deliver(frame)
+                        except Exception as e:
+                            self.error(p, frame, e)
                         n += 1
                     else:
                         p.rx_missed += 1
@@ -105,7 +135,10 @@ class Dispatcher:
                 p._seen = seq
                 if p is not sender or p.receive_own:
                     if p.online:
-                        p._deliver(frame)
+                        try:
+                            p._deliver(frame)
+                        except Exception as e:
+                            self.error(p, frame, e)
                         n += 1
                     else:
                         p.rx_missed += 1

@@ -358,7 +358,7 @@ class FaultLayer:
         if not delay and not per_rx_delay:
             for p in receivers:
                 if p.online:
-                    p._deliver(wire)
+                    bus.dispatcher.deliver(p, wire)
             return
         loop = bus.loop
         now = loop.time()
@@ -366,9 +366,9 @@ class FaultLayer:
             d = delay + per_rx_delay.get(id(p), 0.0)
             if d > 0:
                 late = wire.copy(timestamp=now + d)
-                loop.call_at(now + d, _late_deliver, p, late)
+                loop.call_at(now + d, _late_deliver, bus, p, late)
             elif p.online:
-                p._deliver(wire)
+                bus.dispatcher.deliver(p, wire)
 
     def _release_held(self, bus) -> None:
         if not self._held:
@@ -380,7 +380,7 @@ class FaultLayer:
                 entry[3].cancel()
                 for p in entry[2]:
                     if p.online:
-                        p._deliver(entry[1])
+                        bus.dispatcher.deliver(p, entry[1])
             else:
                 still.append(entry)
         self._held = still
@@ -392,15 +392,15 @@ class FaultLayer:
             if entry[3].when() <= now:
                 for p in entry[2]:
                     if p.online:
-                        p._deliver(entry[1])
+                        bus.dispatcher.deliver(p, entry[1])
             else:
                 still.append(entry)
         self._held = still
 
 
-def _late_deliver(port, frame: Frame) -> None:
+def _late_deliver(bus, port, frame: Frame) -> None:
     if port.online:
-        port._deliver(frame)
+        bus.dispatcher.deliver(port, frame)
 
 
 # -- textual spec --------------------------------------------------------------------------------

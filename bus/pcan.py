@@ -242,7 +242,7 @@ class PcanBus:
             if f.is_error:
                 for p in self.ports:
                     if p.receive_errors:
-                        p._deliver(f)
+                        self.dispatcher.deliver(p, f)
             else:
                 self.dispatcher.dispatch(f, None)
         return n

@@ -28,6 +28,7 @@ from __future__ import annotations
 import asyncio
 import heapq
 import random
+import re
 from collections import Counter
 from typing import Callable
 
@@ -89,6 +90,53 @@ def stuff_bits(bits: list[int]) -> int:
     return count
 
 
+def _crc15_table() -> list[int]:
+    table = []
+    for byte in range(256):
+        crc = 0
+        for i in range(8):
+            b = (byte >> (7 - i)) & 1
+            nxt = b ^ (crc >> 14)
+            crc = (crc << 1) & 0x7FFF
+            if nxt:
+                crc ^= 0x4599
+        table.append(crc)
+    return table
+
+
+_CRC15_T = _crc15_table()
+_RUNS = re.compile(r"0+|1+")
+
+
+def _crc15_int(value: int, n: int) -> int:
+    """CRC-15/CAN of the ``n``-bit message ``value`` (MSB first), 8 bits at a time."""
+    crc = 0
+    lead = n % 8
+    for i in range(lead):  # leading bits one by one
+        b = (value >> (n - 1 - i)) & 1
+        nxt = b ^ (crc >> 14)
+        crc = (crc << 1) & 0x7FFF
+        if nxt:
+            crc ^= 0x4599
+    t = _CRC15_T
+    for byte in (value & ((1 << (n - lead)) - 1)).to_bytes((n - lead) // 8, "big"):
+        crc = ((crc << 8) & 0x7FFF) ^ t[((crc >> 7) ^ byte) & 0xFF]
+    return crc
+
+
+def _stuff_count_str(bits: str) -> int:
+    """Stuff bits for a '0'/'1' string, by runs: a run of L equal bits preceded by c stuff bits
+    of the same value (0 or 1) gets (c+L)//5 stuff bits; one that ends on a stuff bit passes
+    c=1 to the next run."""
+    count = 0
+    carry = 0
+    for m in _RUNS.finditer(bits):
+        total = carry + (m.end() - m.start())
+        count += total // 5
+        carry = 1 if total % 5 == 0 else 0
+    return count
+
+
 _BITS_CACHE: dict[tuple, int] = {}
 
 
@@ -108,8 +156,23 @@ def frame_bits(arbitration_id: int, data: bytes, extended: bool = True, remote: 
     key = (arbitration_id, data, extended, remote, stuffing)
     n = _BITS_CACHE.get(key)
     if n is None:
-        bits = frame_bit_list(arbitration_id, data, extended, remote)
-        n = len(bits) + (stuff_bits(bits) if stuffing else 0) + 1 + 2 + 7 + 3
+        dlc = len(data)
+        if extended:  # SOF, base ID, SRR=1, IDE=1, ext ID, RTR, r1, r0, DLC
+            v = ((((arbitration_id >> 18) << 2 | 3) << 18 | (arbitration_id & 0x3FFFF)) << 3 |
+                 (4 if remote else 0)) << 4 | dlc
+            nb = 1 + 11 + 2 + 18 + 3 + 4
+        else:  # SOF, ID, RTR, IDE=0, r0, DLC
+            v = (arbitration_id << 3 | (4 if remote else 0)) << 4 | dlc
+            nb = 1 + 11 + 3 + 4
+        if not remote and dlc:
+            v = v << (8 * dlc) | int.from_bytes(data, "big")
+            nb += 8 * dlc
+        crc = _crc15_int(v, nb)
+        v = v << 15 | crc
+        nb += 15
+        n = nb + 13  # CRC delimiter, ACK slot + delimiter, 7 EOF, 3 IFS
+        if stuffing:
+            n += _stuff_count_str(format(v, f"0{nb}b"))
         if len(_BITS_CACHE) > 200_000:
             _BITS_CACHE.clear()
         _BITS_CACHE[key] = n
@@ -375,7 +438,7 @@ class SimBus:
                 t(err)
             for p in self.ports:
                 if p.receive_errors and p.online:
-                    p._deliver(err)
+                    self.dispatcher.deliver(p, err)
             if fate.retransmit and port.online:
                 port.tx_pending += 1
                 self._seq += 1
@@ -447,6 +510,11 @@ class SimBus:
             self._idle_waiters.append(w)
             await w
             await asyncio.sleep(0)
+
+    @property
+    def callback_errors(self) -> int:
+        """Receiver callbacks that raised (contained: the bus goes on delivering)."""
+        return self.dispatcher.callback_errors
 
     def pending_count(self) -> int:
         return len(self._pending)

@@ -308,3 +308,38 @@ def test_refiltering_ten_thousand_ports_is_cheap():
         return dt, [k for k, p in enumerate(ports) if p.pending()]
     dt, heard = run_virtual(main())
     assert heard == [76] and dt < 0.5
+
+
+def test_fast_frame_bits_equals_bitwise_reference():
+    import random as _r
+    rnd = _r.Random(5)
+    for _ in range(3000):
+        ext = rnd.random() < 0.8
+        arb = rnd.getrandbits(29 if ext else 11)
+        remote = rnd.random() < 0.1
+        data = bytes(rnd.choice([0, 0xFF, rnd.getrandbits(8)]) for _ in range(rnd.randint(0, 8)))
+        if remote:
+            data = b""
+        bits = frame_bit_list(arb, data, ext, remote)
+        assert frame_bits(arb, data, ext, remote) == len(bits) + stuff_bits(bits) + 13
+
+
+def test_raising_callback_does_not_stall_the_bus():
+    async def main():
+        reported = []
+        asyncio.get_running_loop().set_exception_handler(lambda loop, ctx: reported.append(ctx))
+        bus = SimBus()
+        tx = bus.attach("tx")
+        good = []
+
+        def bad(f):
+            raise RuntimeError("firmware bug")
+        bus.attach("bad", callback=bad)
+        bus.attach("good", callback=good.append)
+        for i in range(3):
+            tx.send(Frame(0x100 + i, b""))
+        await bus.wait_idle()
+        return good, bus.callback_errors, reported
+    good, errors, reported = run_virtual(main())
+    assert len(good) == 3 and errors == 3 and len(reported) == 3
+    assert isinstance(reported[0]["exception"], RuntimeError)

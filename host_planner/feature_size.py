@@ -1,0 +1,269 @@
+"""Minimum local feature size r of a shape's boundary (pure, vectorised).
+
+Definitions (Amenta, Bern, Eppstein; the paper's Section III): the medial axis of the boundary
+curve F is the closure of the points with two or more closest points on F; LFS(p) for p on F is
+the distance from p to the medial axis; r = min over F of LFS.  The planner uses l = r/4.
+
+Method (a sampled medial axis):
+
+1. **Samples.**  Every boundary ring is sampled at spacing ``delta`` (all polygon vertices
+   included).  Each sample remembers its ring, its edge and its arc-length position.  ``delta``
+   starts at perimeter/4000 and is refined once to r/16 when that is finer (capped at
+   :data:`MAX_SAMPLES`), so the sampling error of r is a small fraction of r.
+2. **Voronoi.**  ``scipy.spatial.Voronoi`` of the samples.  Its vertices approximate the medial
+   axis on *both* sides of the curve: vertices inside the shape sample the inner medial axis,
+   vertices outside sample the outer one.  Both count, as in the definition: the outer medial axis
+   is what measures concave curvature and narrow gaps/channels between two parts of the shape
+   (a channel narrower than a few l would be bridged by the lattice).  Outer vertices farther than
+   the shape's diameter from the boundary are dropped (they are far from every sample anyway and
+   only carry numerical noise).  The generators ("feet") of a Voronoi vertex are the samples at
+   its (equal) nearest distance rho, found with a cKDTree query.
+3. **Convex corners.**  A polygon's convex vertex has LFS 0 in theory: a medial-axis branch runs
+   into every convex vertex (a polygonised circle has one into each of its vertices).  The paper
+   assumes smooth shapes, so such branches are pruned: take the two feet of the Voronoi vertex
+   that are farthest apart along the boundary, and the shorter boundary arc between them (the
+   arc the vertex "looks at").  The vertex is dropped if that arc contains no polygon vertex (both
+   feet on one straight edge: numerical noise), or if one single vertex of the arc that is convex
+   *as seen from the Voronoi vertex's side* (a left turn of the CCW exterior for inner points,
+   a right turn for outer points; holes are oriented CW so the shape is always on the left)
+   accounts for at least :data:`CORNER_DOMINANCE` of the arc's total absolute turning.
+   So a sharp corner's branch is ignored until the shape's own curvature takes over: a
+   rectangle's corner branches vanish (its two corners at a bar end split the turning 50/50 and
+   the central axis stays), a polygonised ellipse keeps its axis up to the centres of curvature
+   of its ends, a rounded rectangle keeps its branches up to the centres of its corner arcs.
+   Reflex (concave) vertices are the convex corners of the outside and are pruned alike for the
+   outer axis (an L-shape's inner corner does not make r small; a narrow notch does).
+   Feet on different rings (hole vs. exterior) always count.
+4. **r** = min over boundary samples of the distance to the kept medial points (cKDTree), also
+   returned per sample for pictures and diagnostics.
+
+Known limits: very sharp spikes (a convex corner much more acute than 90 degrees) are pruned like
+any corner, so a thin spike does not lower r; the verifier's coverage check is what catches a
+spike that the lattice misses.  The estimate is that of the polygon as given (a coarse polygon of
+a smooth curve is treated as the polygon it is).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from scipy.spatial import Voronoi, cKDTree
+from shapely.geometry.polygon import orient
+
+from .errors import ShapeError
+
+__all__ = ["FeatureSize", "estimate_feature_size", "local_feature_size", "sample_boundary"]
+
+CORNER_DOMINANCE = 0.6
+INITIAL_SAMPLES = 4000
+MAX_SAMPLES = 200_000
+REFINE_FACTOR = 16.0  # final spacing <= r / REFINE_FACTOR (unless MAX_SAMPLES caps it)
+
+
+@dataclass
+class BoundarySamples:
+    points: np.ndarray  # (n, 2)
+    ring: np.ndarray  # (n,) ring id (0 = exterior, 1.. holes)
+    edge: np.ndarray  # (n,) global edge index (ring-local edge + ring_offset)
+    arc: np.ndarray  # (n,) arc length from the ring's first vertex
+    ring_offset: np.ndarray  # (n_rings + 1,) edge index offsets
+    ring_length: np.ndarray  # (n_rings,)
+    turning: np.ndarray  # (n_edges,) signed turning at the start vertex of each edge (CCW +)
+    spacing: float
+
+
+@dataclass
+class FeatureSize:
+    r: float  # minimum local feature size
+    argmin: tuple[float, float]  # boundary point where it is attained
+    spacing: float  # boundary sample spacing used
+    samples: np.ndarray  # (n, 2) boundary samples
+    lfs: np.ndarray  # (n,) local feature size per sample
+    medial: np.ndarray  # (m, 2) kept medial-axis points
+    medial_inside: np.ndarray  # (m,) bool: inner (True) or outer medial axis
+
+
+def _rings(polygon) -> list[np.ndarray]:
+    rings = [np.asarray(polygon.exterior.coords)[:-1]]
+    rings += [np.asarray(h.coords)[:-1] for h in polygon.interiors]
+    return rings
+
+
+def sample_boundary(polygon, spacing: float) -> BoundarySamples:
+    """Sample every ring at (at most) ``spacing``, including all vertices."""
+    pts, ring_id, edge_id, arcs, turning = [], [], [], [], []
+    offsets = [0]
+    lengths = []
+    for k, ring in enumerate(_rings(polygon)):
+        nxt = np.roll(ring, -1, axis=0)
+        d = nxt - ring
+        seg = np.hypot(d[:, 0], d[:, 1])
+        n = np.maximum(1, np.ceil(seg / spacing).astype(np.int64))
+        e = np.repeat(np.arange(len(ring)), n)
+        first = np.repeat(np.cumsum(n) - n, n)
+        t = (np.arange(n.sum()) - first) / n[e]
+        pts.append(ring[e] + t[:, None] * d[e])
+        start_arc = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+        arcs.append(start_arc[e] + t * seg[e])
+        ring_id.append(np.full(len(e), k))
+        edge_id.append(e + offsets[-1])
+        prev = np.roll(d, 1, axis=0)
+        cross = prev[:, 0] * d[:, 1] - prev[:, 1] * d[:, 0]
+        dot = (prev * d).sum(1)
+        turning.append(np.arctan2(cross, dot))
+        offsets.append(offsets[-1] + len(ring))
+        lengths.append(seg.sum())
+    return BoundarySamples(
+        points=np.concatenate(pts),
+        ring=np.concatenate(ring_id),
+        edge=np.concatenate(edge_id),
+        arc=np.concatenate(arcs),
+        ring_offset=np.asarray(offsets),
+        ring_length=np.asarray(lengths),
+        turning=np.concatenate(turning),
+        spacing=float(spacing),
+    )
+
+
+class _RangeMax:
+    """Sparse table for range-max queries over a (doubled, per ring) array."""
+
+    def __init__(self, a: np.ndarray):
+        self.levels = [a]
+        k = 1
+        while 2 * k <= len(a):
+            prev = self.levels[-1]
+            self.levels.append(np.maximum(prev[:-k], prev[k:]))
+            k *= 2
+
+    def query(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """max a[lo:hi] for hi > lo (vectorised)."""
+        length = hi - lo
+        lev = np.floor(np.log2(np.maximum(length, 1))).astype(np.int64)
+        out = np.empty(len(lo))
+        for L in np.unique(lev):
+            m = lev == L
+            tab = self.levels[L]
+            out[m] = np.maximum(tab[lo[m]], tab[hi[m] - (1 << L)])
+        return out
+
+
+def _medial_points(polygon, bs: BoundarySamples, diameter: float):
+    """Voronoi vertices of the samples, pruned of convex-corner branches."""
+    pts = bs.points
+    vor = Voronoi(pts, qhull_options="Qbb Qc Qz")
+    V = vor.vertices
+    V = V[np.all(np.isfinite(V), axis=1)]
+    tree = cKDTree(pts)
+    k = min(8, len(pts))
+    dist, idx = tree.query(V, k=k)
+    rho = dist[:, 0]
+    keep = (rho > 1e-12 * diameter) & (rho <= diameter)
+    V, dist, idx, rho = V[keep], dist[keep], idx[keep], rho[keep]
+    inside = shapely.contains_xy(polygon, V[:, 0], V[:, 1])
+    # feet: all samples at the nearest distance (cocircular generators)
+    tol = 1e-7 * rho[:, None] + 1e-12 * diameter
+    is_foot = dist <= rho[:, None] + tol
+    n_edges = len(bs.turning)
+    # per foot: ring, edge, arc
+    f_ring = bs.ring[idx]
+    f_arc = bs.arc[idx]
+    L = bs.ring_length[f_ring]  # (m, k)
+    best_len = np.full(len(V), -1.0)
+    best_a = np.zeros(len(V), np.int64)
+    best_b = np.zeros(len(V), np.int64)
+    multi_ring = np.zeros(len(V), bool)
+    for i in range(k):
+        for j in range(i + 1, k):
+            ok = is_foot[:, i] & is_foot[:, j]
+            same = f_ring[:, i] == f_ring[:, j]
+            multi_ring |= ok & ~same
+            fwd = np.mod(f_arc[:, j] - f_arc[:, i], L[:, i])
+            short = np.minimum(fwd, L[:, i] - fwd)
+            better = ok & same & (short > best_len)
+            best_len = np.where(better, short, best_len)
+            # orient the pair so that the shorter arc runs forward from a to b
+            a_first = fwd <= L[:, i] - fwd
+            best_a = np.where(better, np.where(a_first, idx[:, i], idx[:, j]), best_a)
+            best_b = np.where(better, np.where(a_first, idx[:, j], idx[:, i]), best_b)
+    # vertices strictly after a's edge start, up to and including b's edge start: edges (ea, eb]
+    ea = bs.edge[best_a]
+    eb = bs.edge[best_b]
+    ring = bs.ring[best_a]
+    off = bs.ring_offset[ring]
+    nr = bs.ring_offset[ring + 1] - off
+    la = ea - off
+    lb = eb - off
+    lb = np.where(lb < la, lb + nr, lb)
+    # arcs that wrap fully (a and b on the same edge but b behind a) count as containing the ring
+    wrap = (lb == la) & (bs.arc[best_b] < bs.arc[best_a])
+    lb = np.where(wrap, lb + nr, lb)
+    nvert = lb - la  # number of vertices in the arc
+    # doubled per-ring arrays of turning, global index = 2*off + local
+    tau = bs.turning
+    doubled_pos = np.empty(2 * n_edges)
+    doubled_abs = np.empty(2 * n_edges)
+    for rr in range(len(bs.ring_offset) - 1):
+        o0, o1 = bs.ring_offset[rr], bs.ring_offset[rr + 1]
+        t = tau[o0:o1]
+        doubled_pos[2 * o0 : 2 * o1] = np.concatenate([t, t])
+        doubled_abs[2 * o0 : 2 * o1] = np.concatenate([np.abs(t), np.abs(t)])
+    cum_abs = np.concatenate([[0.0], np.cumsum(doubled_abs)])
+    lo = 2 * off + la + 1
+    hi = 2 * off + lb + 1
+    has = nvert > 0
+    total = np.where(has, cum_abs[np.where(has, hi, 0)] - cum_abs[np.where(has, lo, 0)], 0.0)
+    max_pos = np.zeros(len(V))
+    max_neg = np.zeros(len(V))
+    if has.any():
+        rmq_pos = _RangeMax(doubled_pos)
+        rmq_neg = _RangeMax(-doubled_pos)
+        max_pos[has] = rmq_pos.query(lo[has], hi[has])
+        max_neg[has] = rmq_neg.query(lo[has], hi[has])
+    convex_max = np.where(inside, max_pos, max_neg)
+    corner = has & (convex_max > 0) & (convex_max >= CORNER_DOMINANCE * total)
+    # feet on two rings always count; otherwise drop noise (no pair, one edge) and corner branches
+    drop = (~multi_ring) & ((best_len < 0) | (~has) | corner)
+    keepm = ~drop
+    return V[keepm], inside[keepm]
+
+
+def local_feature_size(polygon, spacing: float):
+    """(samples, lfs per sample, medial points, inside flags, BoundarySamples) at one spacing."""
+    polygon = orient(polygon, sign=1.0)
+    minx, miny, maxx, maxy = polygon.bounds
+    diameter = float(np.hypot(maxx - minx, maxy - miny))
+    bs = sample_boundary(polygon, spacing)
+    med, inside = _medial_points(polygon, bs, diameter)
+    if len(med) == 0:
+        raise ShapeError("cannot estimate the local feature size: no medial axis found")
+    d, _ = cKDTree(med).query(bs.points)
+    return bs.points, d, med, inside, bs
+
+
+def estimate_feature_size(polygon, *, spacing: float | None = None) -> FeatureSize:
+    """Estimate r, the minimum local feature size of the boundary of ``polygon``."""
+    perim = float(polygon.exterior.length + sum(h.length for h in polygon.interiors))
+    if not (perim > 0):
+        raise ShapeError("shape has an empty boundary")
+    if spacing is None:
+        spacing = perim / INITIAL_SAMPLES
+        pts, lfs, med, inside, bs = local_feature_size(polygon, spacing)
+        r = float(lfs.min())
+        fine = max(r / REFINE_FACTOR, perim / MAX_SAMPLES)
+        if fine < spacing * 0.999:
+            spacing = fine
+            pts, lfs, med, inside, bs = local_feature_size(polygon, spacing)
+    else:
+        pts, lfs, med, inside, bs = local_feature_size(polygon, spacing)
+    i = int(np.argmin(lfs))
+    return FeatureSize(
+        r=float(lfs[i]),
+        argmin=(float(pts[i, 0]), float(pts[i, 1])),
+        spacing=float(bs.spacing),
+        samples=pts,
+        lfs=lfs,
+        medial=med,
+        medial_inside=inside,
+    )

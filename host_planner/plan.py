@@ -1,0 +1,245 @@
+"""The fold plan: ``chainfold.plan/1`` JSON (documented field by field in docs/plan-format.md).
+
+A plan is the chain's joint positions ``p0..pN`` in folding order (link ``i`` joins ``p(i-1)``
+to ``p(i)``), plus what was derived from them or from the lattice: integer lattice vertices,
+turn codes, the lattice frame, r, per-link labels.  Arrays are numpy internally (a 10^6-link plan
+stays small in memory); equality compares values.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import PlanFormatError
+from .lattice import DIRECTIONS, LatticeFrame
+
+__all__ = ["Plan", "FORMAT", "LABEL_KINDS", "chain_turns", "chain_directions", "parse_label"]
+
+FORMAT = "chainfold.plan/1"
+
+#: Label kinds a planner may use; a label is ``kind`` or ``kind:id`` (id of the strip/zig-zag).
+LABEL_KINDS = ("strip", "zigzag", "connector", "climb", "extra", "pipe", "other")
+
+# (di, dY) -> direction code lookup table indexed by (di + 1) * 5 + (dY + 2); -1 = not an edge
+_DIR_LUT = np.full(15, -1, dtype=np.int8)
+for _k, (_di, _dy) in enumerate(DIRECTIONS):
+    _DIR_LUT[(_di + 1) * 5 + (_dy + 2)] = _k
+
+
+def chain_directions(chain: np.ndarray) -> np.ndarray:
+    """Direction code (0..5) of every link of a lattice chain (n+1, 2); ValueError if not edges."""
+    chain = np.asarray(chain, dtype=np.int64).reshape(-1, 2)
+    d = np.diff(chain, axis=0)
+    ok = (np.abs(d[:, 0]) <= 1) & (np.abs(d[:, 1]) <= 2)
+    idx = np.where(ok, (d[:, 0] + 1) * 5 + (d[:, 1] + 2), 0)
+    codes = np.where(ok, _DIR_LUT[idx], -1)
+    bad = np.flatnonzero(codes < 0)
+    if len(bad):
+        k = int(bad[0])
+        raise ValueError(f"link {k + 1} ({tuple(chain[k])} -> {tuple(chain[k + 1])}) is not a lattice edge")
+    return codes.astype(np.int8)
+
+
+def chain_turns(dirs: np.ndarray) -> np.ndarray:
+    """Turn codes (-2..2, CCW positive) at joints 1..N-1 from link direction codes (vectorised)."""
+    dirs = np.asarray(dirs, dtype=np.int64)
+    t = np.mod(dirs[:-1] - dirs[1:], 6)
+    t = np.where(t > 3, t - 6, t)
+    back = np.flatnonzero(t == 3)
+    if len(back):
+        raise ValueError(f"joint {int(back[0]) + 1} folds back onto link {int(back[0]) + 1} (turn of 180 degrees)")
+    return t.astype(np.int8)
+
+
+def parse_label(label: str) -> tuple[str, int | None]:
+    """``"strip:3"`` -> ``("strip", 3)``; ``"climb"`` -> ``("climb", None)``."""
+    kind, sep, rest = label.partition(":")
+    if sep and rest.lstrip("-").isdigit():
+        return kind, int(rest)
+    return label, None
+
+
+@dataclass(eq=False)
+class Plan:
+    link_length: float
+    vertices: np.ndarray  # (N+1, 2) float world positions p0..pN
+    lattice_vertices: np.ndarray | None = None  # (N+1, 2) int (i, Y), or None
+    turns: np.ndarray | None = None  # (N-1,) int8 in -2..2
+    lattice: LatticeFrame | None = None
+    r: float | None = None
+    labels: list[str] | None = None  # N strings
+    meta: dict = field(default_factory=dict)
+    format: str = FORMAT
+
+    def __post_init__(self):
+        self.vertices = np.asarray(self.vertices, dtype=float).reshape(-1, 2)
+        if self.lattice_vertices is not None:
+            self.lattice_vertices = np.asarray(self.lattice_vertices, dtype=np.int64).reshape(-1, 2)
+        if self.turns is not None:
+            self.turns = np.asarray(self.turns, dtype=np.int8).reshape(-1)
+        self.link_length = float(self.link_length)
+
+    # --- derived ------------------------------------------------------------------------------
+    @property
+    def n_links(self) -> int:
+        return max(0, len(self.vertices) - 1)
+
+    @property
+    def start(self) -> dict:
+        """Pose of link 1, which the base holds: p0 and the direction of link 1 (degrees)."""
+        if self.n_links == 0:
+            return {"p0": self.vertices[0].tolist() if len(self.vertices) else None, "direction_deg": None}
+        d = self.vertices[1] - self.vertices[0]
+        return {"p0": [float(x) for x in self.vertices[0]], "direction_deg": math.degrees(math.atan2(d[1], d[0]))}
+
+    # --- construction ---------------------------------------------------------------------------
+    @classmethod
+    def from_lattice_chain(
+        cls,
+        chain_vertices: Sequence[tuple[int, int]] | np.ndarray,
+        labels: Sequence[str] | None,
+        frame: LatticeFrame,
+        r: float | None = None,
+        meta: dict | None = None,
+    ) -> "Plan":
+        """Plan from lattice vertices p0..pN (integer (i, Y)), labels (N strings) and the frame."""
+        chain = np.asarray(chain_vertices, dtype=np.int64).reshape(-1, 2)
+        if len(chain) < 2:
+            raise ValueError("a plan needs at least one link")
+        if np.any((chain[:, 0] - chain[:, 1]) % 2 != 0):
+            k = int(np.flatnonzero((chain[:, 0] - chain[:, 1]) % 2 != 0)[0])
+            raise ValueError(f"vertex p{k} = {tuple(chain[k])} is not a lattice vertex (i and Y of different parity)")
+        dirs = chain_directions(chain)
+        turns = chain_turns(dirs)
+        if labels is not None:
+            labels = [str(s) for s in labels]
+            if len(labels) != len(chain) - 1:
+                raise ValueError(f"{len(labels)} labels for {len(chain) - 1} links")
+        return cls(
+            link_length=frame.link_length,
+            vertices=frame.vertices_to_world(chain),
+            lattice_vertices=chain,
+            turns=turns,
+            lattice=frame,
+            r=None if r is None else float(r),
+            labels=labels,
+            meta=dict(meta or {}),
+        )
+
+    # --- JSON ---------------------------------------------------------------------------------
+    def to_json(self) -> dict:
+        d: dict[str, Any] = {
+            "format": self.format,
+            "link_length": self.link_length,
+            "n_links": self.n_links,
+            "vertices": self.vertices.tolist(),
+        }
+        d["start"] = self.start
+        if self.turns is not None:
+            d["turns"] = self.turns.astype(int).tolist()
+        if self.lattice_vertices is not None:
+            d["lattice_vertices"] = self.lattice_vertices.tolist()
+        if self.lattice is not None:
+            d["lattice"] = self.lattice.to_json()
+        if self.r is not None:
+            d["r"] = self.r
+        if self.labels is not None:
+            d["labels"] = list(self.labels)
+        d["meta"] = self.meta
+        return d
+
+    @classmethod
+    def from_json(cls, d: Any) -> "Plan":
+        if not isinstance(d, dict):
+            raise PlanFormatError("plan is not a JSON object")
+        fmt = d.get("format", FORMAT)
+        if fmt != FORMAT:
+            raise PlanFormatError(f"unknown plan format {fmt!r} (expected {FORMAT!r})")
+        if "link_length" not in d or "vertices" not in d:
+            raise PlanFormatError("plan needs at least 'link_length' and 'vertices'")
+        try:
+            l = float(d["link_length"])
+            V = np.asarray(d["vertices"], dtype=float)
+        except (TypeError, ValueError):
+            raise PlanFormatError("plan 'link_length' must be a number and 'vertices' a list of [x, y]") from None
+        if not (l > 0 and math.isfinite(l)):
+            raise PlanFormatError(f"plan 'link_length' must be positive (got {d['link_length']!r})")
+        if V.ndim != 2 or V.shape[1] != 2 or len(V) < 2:
+            raise PlanFormatError("plan 'vertices' must be a list of at least two [x, y] pairs")
+        if not np.all(np.isfinite(V)):
+            raise PlanFormatError("plan 'vertices' has non-finite coordinates")
+        n = len(V) - 1
+        try:
+            lv = d.get("lattice_vertices")
+            lv = None if lv is None else np.asarray(lv, dtype=np.int64).reshape(-1, 2)
+            turns = d.get("turns")
+            turns = None if turns is None else np.asarray(turns, dtype=np.int64).reshape(-1)
+            frame = None if d.get("lattice") is None else LatticeFrame.from_json(d["lattice"])
+        except (TypeError, ValueError, KeyError) as e:
+            raise PlanFormatError(f"plan has a malformed field: {e}") from None
+        if lv is not None and len(lv) != n + 1:
+            raise PlanFormatError(f"plan has {len(lv)} lattice_vertices for {n + 1} vertices")
+        if turns is not None:
+            if len(turns) != max(n - 1, 0):
+                raise PlanFormatError(f"plan has {len(turns)} turns for {n} links (expected {max(n - 1, 0)})")
+            if len(turns) and (turns.min() < -2 or turns.max() > 2):
+                raise PlanFormatError("plan 'turns' must lie in -2..2")
+        labels = d.get("labels")
+        if labels is not None:
+            if not isinstance(labels, list) or not all(isinstance(s, str) for s in labels):
+                raise PlanFormatError("plan 'labels' must be a list of strings")
+            if len(labels) != n:
+                raise PlanFormatError(f"plan has {len(labels)} labels for {n} links")
+        r = d.get("r")
+        meta = d.get("meta") or {}
+        if not isinstance(meta, dict):
+            raise PlanFormatError("plan 'meta' must be an object")
+        return cls(l, V, lv, turns, frame, None if r is None else float(r), labels, meta, fmt)
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_json(), separators=(",", ":")) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Plan":
+        return cls.from_json(load_plan_json(path))
+
+    # --- equality -----------------------------------------------------------------------------
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Plan):
+            return NotImplemented
+
+        def same(a, b):
+            if a is None or b is None:
+                return a is None and b is None
+            return np.array_equal(np.asarray(a), np.asarray(b))
+
+        return (
+            self.format == other.format
+            and self.link_length == other.link_length
+            and same(self.vertices, other.vertices)
+            and same(self.lattice_vertices, other.lattice_vertices)
+            and same(self.turns, other.turns)
+            and self.lattice == other.lattice
+            and self.r == other.r
+            and self.labels == other.labels
+            and self.meta == other.meta
+        )
+
+
+def load_plan_json(path: str | Path) -> Any:
+    """Read a plan file as JSON; PlanFormatError naming the problem (file, JSON)."""
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        raise PlanFormatError(f"cannot read plan {str(path)!r}: no such file") from None
+    except OSError as e:
+        raise PlanFormatError(f"cannot read plan {str(path)!r}: {e.strerror or e}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise PlanFormatError(f"plan {Path(path).name}: bad JSON: {e.msg} at line {e.lineno} column {e.colno}") from None

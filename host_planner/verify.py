@@ -1,0 +1,626 @@
+"""The judge: check a fold plan from its joint positions alone (never trusts the planner).
+
+Input is any plan with at least ``link_length`` and ``vertices`` (world positions p0..pN);
+everything else is derived here.  If the plan carries ``turns`` they must agree with the
+vertices (the links fold from the turns).  Checks (see docs/verifier.md):
+
+* ``lengths``      every link has length l (|len - l| <= tol * l);
+* ``lattice``      every vertex lies on one triangle lattice of spacing l.  The lattice is
+  inferred from the plan: angle = circular mean of the link directions modulo 60 degrees,
+  origin p0 (then shifted by the mean snapping residual); every vertex is snapped to the
+  nearest lattice vertex, the max deviation is reported;
+* ``simple``       no lattice edge used twice, and links meet only at endpoints (on the lattice
+  this follows from the former; off the lattice a segment intersection test is run);
+* ``rigid_steps``  after every link at most ``max_nonrigid`` (1) vertex is nonrigid, by the
+  strict incremental rule of docs/design.md: the first link's endpoints form the rigid body; a
+  vertex becomes rigid when it has links to two rigid vertices not collinear with it (cascading
+  through links between nonrigid vertices);
+* ``rigid_final``  0 nonrigid vertices at the end;
+* ``one_piece``    the link graph is connected;
+* ``coverage_in``  (shape given) no point of the shape farther than ``coverage`` (3) l from a link
+  (shape sampled: boundary every l/4 and an interior grid of spacing l/2; exact point-segment
+  distances);
+* ``coverage_out`` (shape given) no link point farther than 3 l outside the shape (links sampled
+  every l/4: the reported value is within l/8 of the true Hausdorff distance);
+* ``holes``        (shape given) the number of bounded faces of the link graph that are not
+  lattice triangles equals the shape's number of holes.
+
+Figures: triangles (lattice triangles all of whose edges are links), links per triangle, pieces,
+holes (also the hole count of the union of the filled triangles), max nonrigid count and the first
+link where it is reached.  Everything is one pass or a few numpy passes: linear (plus sorting).
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .errors import PlanFormatError
+from .lattice import DIRECTIONS, LatticeFrame
+
+__all__ = ["VerifyReport", "verify_plan", "verify_vertices", "infer_lattice", "rigidity_steps"]
+
+_DIR = np.array(DIRECTIONS, dtype=np.int64)
+
+
+@dataclass
+class VerifyReport:
+    ok: bool = False
+    n_links: int = 0
+    link_length: float = 0.0
+    checks: dict[str, bool] = field(default_factory=dict)
+    failures: list[str] = field(default_factory=list)
+    max_length_error: float = 0.0  # units of l
+    lattice_deviation: float = 0.0  # units of l
+    lattice: dict | None = None
+    repeated_edges: int = 0
+    first_repeated_link: int | None = None
+    bad_contacts: int = 0  # link pairs meeting other than at a shared endpoint (off-lattice test)
+    turns_consistent: bool | None = None
+    max_nonrigid: int = 0
+    max_nonrigid_link: int | None = None  # first link after which max_nonrigid is reached
+    first_exceeded_link: int | None = None  # first link after which nonrigid > allowed
+    final_nonrigid: int = 0
+    vertices: int = 0
+    edges: int = 0
+    pieces: int = 0
+    triangles: int = 0
+    links_per_triangle: float | None = None
+    holes: int | None = None  # bounded non-triangle faces of the link graph
+    filled_holes: int | None = None  # holes of the union of filled triangles
+    shape_holes: int | None = None
+    coverage_in: float | None = None  # max distance shape point -> structure, units of l
+    coverage_in_at: list | None = None
+    coverage_out: float | None = None  # max distance of a link point outside the shape, units of l
+    coverage_out_at: list | None = None
+    coverage_bound: float = 3.0
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        return json.loads(json.dumps(d, default=_jsonable))
+
+    def summary(self) -> str:
+        def mark(name):
+            v = self.checks.get(name)
+            return "skip" if v is None else ("ok  " if v else "FAIL")
+
+        lines = [f"{'PASS' if self.ok else 'FAIL'}: {self.n_links} links, l = {self.link_length:.6g}"]
+        lines.append(f"  [{mark('lengths')}] link lengths: max error {self.max_length_error:.2e} l")
+        lines.append(f"  [{mark('lattice')}] on one triangle lattice: max deviation {self.lattice_deviation:.2e} l")
+        rep = f", first at link {self.first_repeated_link}" if self.first_repeated_link else ""
+        lines.append(
+            f"  [{mark('simple')}] lattice edges used twice: {self.repeated_edges}{rep}; bad contacts: {self.bad_contacts}"
+        )
+        if self.turns_consistent is not None:
+            lines.append(f"  [{mark('turns')}] turns agree with vertices")
+        where = f" (first at link {self.max_nonrigid_link})" if self.max_nonrigid_link else ""
+        exc = f"; exceeded first at link {self.first_exceeded_link}" if self.first_exceeded_link else ""
+        lines.append(f"  [{mark('rigid_steps')}] max nonrigid vertices after a link: {self.max_nonrigid}{where}{exc}")
+        lines.append(f"  [{mark('rigid_final')}] nonrigid vertices at the end: {self.final_nonrigid}")
+        lines.append(f"  [{mark('one_piece')}] pieces: {self.pieces}")
+        if self.coverage_in is not None:
+            lines.append(
+                f"  [{mark('coverage_in')}] max distance shape -> structure: {self.coverage_in:.3f} l (bound {self.coverage_bound:g} l)"
+            )
+            lines.append(
+                f"  [{mark('coverage_out')}] max distance structure outside shape: {self.coverage_out:.3f} l (bound {self.coverage_bound:g} l)"
+            )
+        if self.holes is not None:
+            sh = f" (shape: {self.shape_holes})" if self.shape_holes is not None else ""
+            lines.append(
+                f"  [{mark('holes')}] holes: {self.holes}{sh}; holes of the filled triangles: {self.filled_holes}"
+            )
+        lpt = f"{self.links_per_triangle:.3f}" if self.links_per_triangle else "-"
+        lines.append(f"  triangles: {self.triangles}, links per triangle: {lpt}, vertices: {self.vertices}")
+        for f in self.failures:
+            lines.append(f"  - {f}")
+        return "\n".join(lines)
+
+
+def _jsonable(x):
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.floating,)):
+        return float(x)
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(type(x).__name__)
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def _plan_fields(plan: Any) -> tuple[float, np.ndarray, Any]:
+    """(link_length, vertices, turns or None) from a Plan, a dict, or a (l, vertices) pair."""
+    if isinstance(plan, tuple) and len(plan) == 2:
+        return float(plan[0]), np.asarray(plan[1], dtype=float), None
+    if hasattr(plan, "vertices") and hasattr(plan, "link_length"):
+        return float(plan.link_length), np.asarray(plan.vertices, dtype=float), getattr(plan, "turns", None)
+    if not isinstance(plan, dict):
+        raise PlanFormatError("plan is not a JSON object")
+    if "link_length" not in plan or "vertices" not in plan:
+        raise PlanFormatError("plan needs at least 'link_length' and 'vertices'")
+    try:
+        l = float(plan["link_length"])
+        V = np.asarray(plan["vertices"], dtype=float)
+    except (TypeError, ValueError):
+        raise PlanFormatError("plan 'link_length' must be a number and 'vertices' a list of [x, y]") from None
+    return l, V, plan.get("turns")
+
+
+def infer_lattice(l: float, V: np.ndarray) -> tuple[LatticeFrame, np.ndarray, np.ndarray, float]:
+    """Infer the lattice from the plan: (frame, snapped integer vertices, snapped world, max dev).
+
+    The frame is taken from the first link (origin p0, link 1 pointing "up", direction 0).
+    If some vertex then deviates, a refit is tried (angle: circular mean of all link directions
+    modulo 60 degrees; origin shifted by the mean snapping residual), and the frame with the
+    smaller max deviation is kept, so rounding in hand-made plans is not blamed on link 1.
+    """
+    d = np.diff(V, axis=0)
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    a0 = float(ang[0]) - math.pi / 2
+    frame = LatticeFrame(l, math.degrees(a0), (float(V[0, 0]), float(V[0, 1])))
+    iy, W, dev = _snap(frame, V)
+    if len(V) > 2 and dev.max() > 1e-9 * l:
+        z = np.exp(1j * 6.0 * (ang - a0 - math.pi / 2)).mean()
+        da = math.atan2(z.imag, z.real) / 6.0 if abs(z) > 1e-9 else 0.0
+        a1 = a0 + da
+        f1 = LatticeFrame(l, math.degrees(a1), (float(V[0, 0]), float(V[0, 1])))
+        iy1, W1, _ = _snap(f1, V)
+        shift = (V - W1).mean(axis=0)
+        f1 = LatticeFrame(l, math.degrees(a1), (float(V[0, 0] + shift[0]), float(V[0, 1] + shift[1])))
+        iy1, W1, dev1 = _snap(f1, V)
+        if dev1.max() < dev.max():
+            frame, iy, W, dev = f1, iy1, W1, dev1
+    return frame, iy, W, float(dev.max())
+
+
+def _snap(frame: LatticeFrame, V: np.ndarray):
+    loc = frame.world_to_local(V)
+    h = frame.h
+    half = frame.link_length / 2.0
+    fi = loc[:, 0] / h
+    fY = loc[:, 1] / half
+    best = None
+    for i in (np.floor(fi), np.floor(fi) + 1.0):
+        par = np.mod(i, 2.0)
+        Y = 2.0 * np.round((fY - par) / 2.0) + par
+        dist = np.hypot((i - fi) * h, (Y - fY) * half)
+        if best is None:
+            best = (i, Y, dist)
+        else:
+            m = dist < best[2]
+            best = (np.where(m, i, best[0]), np.where(m, Y, best[1]), np.where(m, dist, best[2]))
+    iy = np.stack([best[0], best[1]], axis=1).astype(np.int64)
+    W = frame.vertices_to_world(iy)
+    return iy, W, best[2]
+
+
+def rigidity_steps(
+    ids: list[int] | np.ndarray, pos: np.ndarray, skip: np.ndarray | None = None, allowed: int = 1
+) -> dict:
+    """Strict incremental rigidity along a chain of vertex ids (one pass).
+
+    ``ids[k]`` is the vertex id of p_k, ``pos[id]`` its position, ``skip[k]`` marks link k+1 as
+    adding no constraint (a repeated edge or a zero-length link).  Returns the nonrigid count after
+    every link (``counts``, length N), the max, the first link reaching it, the first link where
+    the count exceeds ``allowed``, and the final count.
+    """
+    ids = [int(x) for x in ids]
+    n_links = len(ids) - 1
+    nv = max(ids) + 1 if ids else 0
+    px = [float(x) for x in pos[:, 0]]
+    py = [float(y) for y in pos[:, 1]]
+    rigid = bytearray(nv)
+    seen = bytearray(nv)
+    first = [None] * nv  # first rigid neighbour of a pending vertex: (dx, dy)
+    padj: dict[int, list[int]] = {}
+    counts = np.zeros(n_links, dtype=np.int64)
+    skip_l = [False] * n_links if skip is None else [bool(s) for s in skip]
+    pending = 0
+    eps = 1e-6
+
+    def attach(w: int, r: int) -> bool:
+        """Record rigid neighbour r of pending w; True if w becomes rigid."""
+        dx = px[r] - px[w]
+        dy = py[r] - py[w]
+        f = first[w]
+        if f is None:
+            first[w] = (dx, dy)
+            return False
+        nrm = math.hypot(dx, dy) * math.hypot(f[0], f[1])
+        return abs(f[0] * dy - f[1] * dx) > eps * nrm
+
+    def make_rigid(w: int) -> None:
+        nonlocal pending
+        stack = [w]
+        while stack:
+            x = stack.pop()
+            if rigid[x]:
+                continue
+            rigid[x] = 1
+            pending -= 1
+            for y in padj.pop(x, ()):
+                if not rigid[y] and attach(y, x):
+                    stack.append(y)
+
+    if n_links >= 1:
+        a, b = ids[0], ids[1]
+        rigid[a] = rigid[b] = seen[a] = seen[b] = 1
+    for k in range(1, n_links):
+        a, b = ids[k], ids[k + 1]
+        if not seen[b]:
+            seen[b] = 1
+            pending += 1
+        if not skip_l[k] and a != b:
+            ra, rb = rigid[a], rigid[b]
+            if ra and rb:
+                pass
+            elif ra:
+                if attach(b, a):
+                    make_rigid(b)
+            elif rb:
+                if attach(a, b):
+                    make_rigid(a)
+            else:
+                padj.setdefault(a, []).append(b)
+                padj.setdefault(b, []).append(a)
+        counts[k] = pending
+    mx = int(counts.max()) if n_links else 0
+    mx_link = int(np.argmax(counts)) + 1 if mx > 0 else None
+    over = np.flatnonzero(counts > allowed)
+    return {
+        "counts": counts,
+        "max": mx,
+        "max_link": mx_link,
+        "first_exceeded": int(over[0]) + 1 if len(over) else None,
+        "final": int(counts[-1]) if n_links else 0,
+        "rigid": rigid,
+    }
+
+
+def verify_plan(plan: Any, shape=None, **kw) -> VerifyReport:
+    """Verify a plan (Plan, plan JSON dict or (l, vertices)) optionally against a shape polygon."""
+    l, V, turns = _plan_fields(plan)
+    return verify_vertices(l, V, shape=shape, turns=turns, **kw)
+
+
+def verify_vertices(
+    l: float,
+    V: np.ndarray,
+    shape=None,
+    *,
+    turns=None,
+    tol: float = 1e-6,
+    max_nonrigid: int = 1,
+    coverage: float = 3.0,
+) -> VerifyReport:
+    rep = VerifyReport(link_length=float(l), coverage_bound=coverage)
+    t0 = time.perf_counter()
+    V = np.asarray(V, dtype=float)
+    if not (l > 0 and math.isfinite(l)):
+        raise PlanFormatError(f"plan 'link_length' must be positive (got {l!r})")
+    if V.ndim != 2 or V.shape[1] != 2 or len(V) < 2:
+        raise PlanFormatError("plan 'vertices' must be a list of at least two [x, y] pairs")
+    if not np.all(np.isfinite(V)):
+        raise PlanFormatError("plan 'vertices' has non-finite coordinates")
+    N = len(V) - 1
+    rep.n_links = N
+    checks = rep.checks
+    fails = rep.failures
+
+    # 1. lengths
+    d = np.diff(V, axis=0)
+    lens = np.hypot(d[:, 0], d[:, 1])
+    err = np.abs(lens - l) / l
+    rep.max_length_error = float(err.max())
+    checks["lengths"] = bool(rep.max_length_error <= tol)
+    if not checks["lengths"]:
+        k = int(np.argmax(err > tol))
+        fails.append(f"link {k + 1} has length {lens[k]:.9g}, not l = {l:.9g}")
+
+    # 2. lattice
+    frame, iy, W, dev = infer_lattice(l, V)
+    rep.lattice_deviation = dev / l
+    rep.lattice = frame.to_json()
+    checks["lattice"] = bool(rep.lattice_deviation <= tol)
+    on_lattice = checks["lattice"]
+    if not on_lattice:
+        devs = np.hypot(*(V - W).T)
+        k = int(np.argmax(devs > tol * l))
+        fails.append(f"vertex p{k} is {devs[k] / l:.3g} l off the lattice inferred from the plan")
+    rep.timings["lattice"] = time.perf_counter() - t0
+
+    # vertex ids: snapped lattice vertices, or coordinates quantised at the tolerance
+    if on_lattice:
+        keys = iy
+        P = W
+    else:
+        q = tol * l * 10.0
+        keys = np.round(V / q).astype(np.int64)
+        P = V
+    uniq, inv = np.unique(keys, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    nv = len(uniq)
+    rep.vertices = nv
+    pos = np.zeros((nv, 2))
+    pos[inv] = P
+
+    a, b = inv[:-1], inv[1:]
+    zero = a == b
+    lo = np.minimum(a, b).astype(np.int64)
+    hi = np.maximum(a, b).astype(np.int64)
+    ekey = lo * nv + hi
+    _, first_idx, counts = np.unique(ekey, return_index=True, return_counts=True)
+    is_first = np.zeros(N, bool)
+    is_first[first_idx] = True
+    repeat = ~is_first & ~zero
+    rep.repeated_edges = int(repeat.sum())
+    rep.first_repeated_link = int(np.argmax(repeat)) + 1 if rep.repeated_edges else None
+    if rep.repeated_edges:
+        k = rep.first_repeated_link
+        fails.append(f"link {k} reuses the edge p{k - 1}-p{k} already laid by an earlier link")
+
+    # links meeting other than at endpoints (general test; on the lattice implied by the above)
+    if not on_lattice and N <= 200_000:
+        rep.bad_contacts = _bad_contacts(V, tol * l)
+        if rep.bad_contacts:
+            fails.append(f"{rep.bad_contacts} pair(s) of links meet other than at a shared endpoint")
+    checks["simple"] = rep.repeated_edges == 0 and rep.bad_contacts == 0 and not zero.any()
+    rep.timings["edges"] = time.perf_counter() - t0
+
+    # turns given by the plan must agree with the geometry
+    if turns is not None:
+        ok_t = _turns_agree(d, turns)
+        rep.turns_consistent = ok_t
+        checks["turns"] = ok_t
+        if not ok_t:
+            fails.append("the plan's 'turns' do not match its vertices")
+
+    # 3. rigidity
+    rs = rigidity_steps(inv, pos, skip=repeat | zero, allowed=max_nonrigid)
+    rep.max_nonrigid = rs["max"]
+    rep.max_nonrigid_link = rs["max_link"]
+    rep.first_exceeded_link = rs["first_exceeded"]
+    rep.final_nonrigid = rs["final"]
+    checks["rigid_steps"] = rep.first_exceeded_link is None
+    checks["rigid_final"] = rep.final_nonrigid == 0
+    if not checks["rigid_steps"]:
+        fails.append(
+            f"after link {rep.first_exceeded_link} {int(rs['counts'][rep.first_exceeded_link - 1])} vertices are nonrigid "
+            f"(allowed {max_nonrigid})"
+        )
+    if not checks["rigid_final"]:
+        fails.append(f"the final structure has {rep.final_nonrigid} nonrigid vertices")
+    rep.timings["rigidity"] = time.perf_counter() - t0
+
+    # 4. pieces, triangles, holes (on unique edges)
+    ue = np.unique(ekey[~zero])
+    eu, ev = ue // nv, ue % nv
+    rep.edges = len(ue)
+    rep.pieces = _components(nv, eu, ev)
+    checks["one_piece"] = rep.pieces == 1
+    if rep.pieces != 1:
+        fails.append(f"the structure falls into {rep.pieces} pieces")
+    if on_lattice:
+        tri, holes, filled_holes = _triangles_and_holes(uniq, eu, ev, nv, rep.pieces)
+        rep.triangles = tri
+        rep.holes = holes
+        rep.filled_holes = filled_holes
+        rep.links_per_triangle = N / tri if tri else None
+    rep.timings["topology"] = time.perf_counter() - t0
+
+    # 5. shape
+    if shape is not None:
+        rep.shape_holes = len(shape.interiors)
+        cin, cin_at, cout, cout_at = _coverage(shape, eu, ev, pos, l)
+        rep.coverage_in, rep.coverage_in_at = cin / l, cin_at
+        rep.coverage_out, rep.coverage_out_at = cout / l, cout_at
+        checks["coverage_in"] = rep.coverage_in <= coverage
+        checks["coverage_out"] = rep.coverage_out <= coverage
+        if not checks["coverage_in"]:
+            fails.append(f"shape point {np.round(cin_at, 4).tolist()} is {rep.coverage_in:.3f} l from the structure")
+        if not checks["coverage_out"]:
+            fails.append(f"link point {np.round(cout_at, 4).tolist()} is {rep.coverage_out:.3f} l outside the shape")
+        if rep.holes is not None:
+            checks["holes"] = rep.holes == rep.shape_holes
+            if not checks["holes"]:
+                fails.append(f"the structure has {rep.holes} hole(s), the shape {rep.shape_holes}")
+        rep.timings["coverage"] = time.perf_counter() - t0
+    rep.ok = all(checks.values())
+    rep.timings["total"] = time.perf_counter() - t0
+    return rep
+
+
+def _turns_agree(d: np.ndarray, turns) -> bool:
+    try:
+        t = np.asarray(turns, dtype=np.int64).reshape(-1)
+    except (TypeError, ValueError):
+        return False
+    if len(t) != max(len(d) - 1, 0):
+        return False
+    if len(t) == 0:
+        return True
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    turn = np.diff(ang)
+    turn = (turn + math.pi) % (2 * math.pi) - math.pi  # CCW positive in (-pi, pi]
+    geo = np.round(turn / (math.pi / 3)).astype(np.int64)
+    return bool(np.array_equal(geo, t))
+
+
+def _components(nv: int, eu: np.ndarray, ev: np.ndarray) -> int:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if nv == 0:
+        return 0
+    g = coo_matrix((np.ones(len(eu), dtype=np.int8), (eu, ev)), shape=(nv, nv))
+    n, _ = connected_components(g, directed=False)
+    return int(n)
+
+
+def _triangles_and_holes(uniq: np.ndarray, eu: np.ndarray, ev: np.ndarray, nv: int, pieces: int):
+    """Filled lattice triangles, non-triangle bounded faces, holes of the filled-triangle union."""
+    OFF = 1 << 30
+    vkey = (uniq[:, 0] + OFF) * (1 << 31) + (uniq[:, 1] + OFF)  # sorted since uniq is lexsorted
+    ekeys = eu * nv + ev  # sorted unique
+
+    def vid(i, Y):
+        k = (i + OFF) * (1 << 31) + (Y + OFF)
+        pos = np.searchsorted(vkey, k)
+        pos = np.minimum(pos, len(vkey) - 1)
+        return np.where(vkey[pos] == k, pos, -1)
+
+    def has_edge(x, y):
+        ok = (x >= 0) & (y >= 0)
+        lo = np.minimum(x, y)
+        hi = np.maximum(x, y)
+        k = np.where(ok, lo * nv + hi, -1)
+        pos = np.minimum(np.searchsorted(ekeys, k), len(ekeys) - 1)
+        return ok & (ekeys[pos] == k)
+
+    U = uniq[eu]
+    Vv = uniq[ev]
+    dd = Vv - U
+    # direction code of each edge u->v
+    code = np.full(len(eu), -1)
+    for k, (di, dY) in enumerate(DIRECTIONS):
+        code[(dd[:, 0] == di) & (dd[:, 1] == dY)] = k
+    tri_edges = []
+    total = 0
+    for s in (1, -1):
+        w = U + _DIR[(code + s) % 6]
+        wid = vid(w[:, 0], w[:, 1])
+        t = has_edge(eu, wid) & has_edge(ev, wid)
+        total += int(t.sum())
+        tri_edges.append((t, wid))
+    T = total // 3
+    E = len(eu)
+    holes = E - nv + pieces - T
+    # union of filled triangles as a 2-complex: holes = E_f - V_f - T + C_f
+    if T == 0:
+        return 0, holes, 0
+    fe = np.zeros(len(eu), bool)
+    for t, _ in tri_edges:
+        fe |= t
+    fv = np.unique(np.concatenate([eu[fe], ev[fe]]))
+    remap = -np.ones(nv, np.int64)
+    remap[fv] = np.arange(len(fv))
+    cf = _components(len(fv), remap[eu[fe]], remap[ev[fe]])
+    filled_holes = int(fe.sum()) - len(fv) - T + cf
+    return T, int(holes), int(filled_holes)
+
+
+def _bad_contacts(V: np.ndarray, eps: float) -> int:
+    """Pairs of links that touch other than at a shared endpoint (general position test)."""
+    import shapely
+
+    A, B = V[:-1], V[1:]
+    segs = shapely.linestrings(np.stack([A, B], axis=1))
+    tree = shapely.STRtree(segs)
+    i, j = tree.query(segs, predicate="intersects")
+    m = i < j
+    i, j = i[m], j[m]
+    if len(i) == 0:
+        return 0
+
+    def close(p, q):
+        return np.hypot(*(p - q).T) <= eps
+
+    share = (
+        close(A[i], A[j]) | close(A[i], B[j]) | close(B[i], A[j]) | close(B[i], B[j])
+    )
+    di = B[i] - A[i]
+    dj = B[j] - A[j]
+    cross = di[:, 0] * dj[:, 1] - di[:, 1] * dj[:, 0]
+    collinear = np.abs(cross) <= 1e-9 * np.hypot(*di.T) * np.hypot(*dj.T)
+    # two links sharing an endpoint are fine unless they overlap (collinear, same side)
+    overlap = np.zeros(len(i), bool)
+    if collinear.any():
+        inter = shapely.intersection(segs[i[collinear]], segs[j[collinear]])
+        overlap[np.flatnonzero(collinear)] = shapely.length(inter) > eps
+    # sharing an endpoint and touching only there
+    only_end = share & ~overlap
+    if only_end.any():
+        # a shared endpoint plus a second contact (e.g. the far end on the other link) is bad too
+        inter = shapely.intersection(segs[i[only_end]], segs[j[only_end]])
+        npts = shapely.get_num_geometries(inter)
+        kinds = shapely.get_type_id(inter)
+        single = (kinds == 0) | ((kinds == 4) & (npts == 1))
+        only_end[np.flatnonzero(only_end)] = single
+    return int((~only_end).sum())
+
+
+def _point_segment_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ab = b - a
+    t = ((p - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300)
+    t = np.clip(t, 0.0, 1.0)
+    q = a + t[..., None] * ab
+    return np.linalg.norm(p - q, axis=-1)
+
+
+def _dist_to_segments(pts: np.ndarray, A: np.ndarray, B: np.ndarray, l: float) -> np.ndarray:
+    """Exact distance from points to the union of segments of length <= l (cKDTree on midpoints)."""
+    from scipy.spatial import cKDTree
+
+    M = (A + B) / 2
+    tree = cKDTree(M)
+    k = min(8, len(M))
+    dm, im = tree.query(pts, k=k)
+    if k == 1:
+        dm, im = dm[:, None], im[:, None]
+    dist = np.full(len(pts), np.inf)
+    for c in range(k):
+        dist = np.minimum(dist, _point_segment_dist(pts, A[im[:, c]], B[im[:, c]]))
+    # exact unless a segment beyond the k-th midpoint could be closer
+    unsure = np.flatnonzero(dist > dm[:, -1] - l / 2) if k < len(M) else np.zeros(0, np.int64)
+    for n in unsure:
+        cand = tree.query_ball_point(pts[n], dist[n] + l / 2 + 1e-12)
+        cand = np.asarray(cand, dtype=np.int64)
+        if len(cand):
+            dist[n] = min(dist[n], float(_point_segment_dist(pts[n][None, :].repeat(len(cand), 0), A[cand], B[cand]).min()))
+    return dist
+
+
+def _coverage(shape, eu, ev, pos, l: float):
+    import shapely
+    from scipy.spatial import cKDTree
+
+    from .feature_size import sample_boundary
+
+    A, B = pos[eu], pos[ev]
+    # shape -> structure: boundary every l/4, interior grid at l/2
+    bs = sample_boundary(shape, l / 4)
+    minx, miny, maxx, maxy = shape.bounds
+    g = l / 2
+    xs = np.arange(minx + g / 2, maxx, g)
+    ys = np.arange(miny + g / 2, maxy, g)
+    GX, GY = np.meshgrid(xs, ys)
+    GX, GY = GX.ravel(), GY.ravel()
+    inside = shapely.contains_xy(shape, GX, GY)
+    pts = np.concatenate([bs.points, np.stack([GX[inside], GY[inside]], axis=1)])
+    din = _dist_to_segments(pts, A, B, l)
+    i = int(np.argmax(din))
+    cin, cin_at = float(din[i]), pts[i].tolist()
+    # structure -> shape: link points every l/4 outside the shape, distance to the boundary
+    t = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    S = (A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]).reshape(-1, 2)
+    outside = ~shapely.intersects_xy(shape, S[:, 0], S[:, 1])
+    if outside.any():
+        So = S[outside]
+        fine = sample_boundary(shape, l / 32)
+        dd, _ = cKDTree(fine.points).query(So)
+        # refine the worst few exactly
+        worst = np.argsort(dd)[-64:]
+        exact = shapely.distance(shapely.points(So[worst]), shape.boundary)
+        dd[worst] = exact
+        j = int(np.argmax(dd))
+        cout, cout_at = float(dd[j]), So[j].tolist()
+    else:
+        cout, cout_at = 0.0, None
+    return cin, cin_at, cout, cout_at

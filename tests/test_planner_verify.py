@@ -1,0 +1,284 @@
+"""The verifier: hand-made plans accepted/rejected for the right reason; its rigidity rule
+cross-checked against two independent exact methods on random chains.
+
+Reference methods (they know nothing of the incremental rule):
+
+* rank: numeric rank of the rigidity matrix at the actual positions (infinitesimal rigidity),
+  with p0 pinned and p1 pinned across the first link; a vertex is rigid with the first link
+  iff its velocity vanishes on the whole null space;
+* pebble: the 2D pebble game (generic rigidity, host_planner.pebble).
+
+They differ on purpose at collinear joints: a vertex held only by two collinear links is
+generically rigid (pebbles) but infinitesimally flexible (rank), and the verifier's strict rule
+calls it nonrigid too.  In general rule-rigid => rank-rigid => pebble-rigid, which is what is
+asserted per prefix (the rule is conservative: it may call a rigid vertex nonrigid).
+"""
+import json
+import math
+import random
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+from shapely.geometry import Polygon, box
+
+from host_planner.lattice import DIRECTIONS, LatticeFrame
+from host_planner.pebble import PebbleGame, rigid_component_of_edge
+from host_planner.plan import Plan
+from host_planner.verify import rigidity_steps, verify_plan, verify_vertices
+
+FIG1B = [(1, 1), (0, 0), (0, 2), (1, 1), (1, 3), (0, 2), (0, 4), (1, 3), (2, 2), (1, 1)]
+FRAME = LatticeFrame(1.0, 23.0, (3.0, -1.0))
+
+
+def strip_chain(k, c=0):
+    """The fresh-strip order of notes/lattice-geometry.md (4k+1 links)."""
+    A = lambda j: (2 * c, 2 * j)
+    B = lambda j: (2 * c + 1, 2 * j + 1)
+    ch = [A(0), B(-1), B(0), A(0)]
+    for j in range(k - 1):
+        ch += [A(j + 1), B(j), B(j + 1), A(j + 1)]
+    ch += [A(k), B(k - 1)]
+    return ch
+
+
+def plan_json(chain, frame=FRAME):
+    return Plan.from_lattice_chain(chain, None, frame).to_json()
+
+
+def test_fig1b_triangle_accepted_with_shape():
+    tri = Polygon(FRAME.vertices_to_world([(0, 0), (2, 2), (0, 4)]))
+    rep = verify_plan(plan_json(FIG1B), tri)
+    assert rep.ok, rep.summary()
+    assert rep.n_links == 9 and rep.triangles == 4 and rep.links_per_triangle == pytest.approx(9 / 4)
+    assert rep.max_nonrigid == 1 and rep.final_nonrigid == 0 and rep.pieces == 1
+    assert rep.holes == 0 and rep.filled_holes == 0
+    assert rep.coverage_in < 0.5 and rep.coverage_out == pytest.approx(0, abs=1e-9)
+    json.dumps(rep.to_json())
+
+
+@pytest.mark.parametrize("k", [1, 2, 5, 17])
+def test_single_strip_accepted(k):
+    ch = strip_chain(k)
+    assert len(ch) - 1 == 4 * k + 1
+    rep = verify_plan(plan_json(ch, LatticeFrame(0.7, -61.0, (10.0, 5.0))))
+    assert rep.ok, rep.summary()
+    assert rep.triangles == 2 * k and rep.max_nonrigid == 1 and rep.holes == 0
+
+
+def test_plain_dict_with_only_length_and_vertices():
+    V = FRAME.vertices_to_world(FIG1B)
+    rep = verify_plan({"link_length": 1.0, "vertices": np.round(V, 9).tolist()})
+    assert rep.ok, rep.summary()
+
+
+def test_fig1c_like_order_rejected_for_rigidity():
+    # the triangle's outline first, interior later: many nonrigid vertices on the way
+    ch = [(0, 0), (0, 2), (0, 4), (1, 3), (2, 2), (1, 1), (0, 0)]
+    rep = verify_plan(plan_json(ch))
+    assert not rep.ok
+    assert not rep.checks["rigid_steps"] and not rep.checks["rigid_final"]
+    assert rep.first_exceeded_link == 3  # (0,4) and (1,3) both hang free after link 3
+    assert rep.max_nonrigid == 4 and rep.final_nonrigid == 4
+    assert rep.holes == 1 and rep.triangles == 0
+    assert rep.checks["lengths"] and rep.checks["lattice"] and rep.checks["simple"]
+
+
+def test_reused_edge_rejected_with_link_number():
+    ch = FIG1B + [(0, 2)]  # link 10 (1,1)->(0,2) lies on link 3's edge
+    rep = verify_plan(plan_json(ch))
+    assert not rep.checks["simple"] and rep.repeated_edges == 1 and rep.first_repeated_link == 10
+
+
+def test_off_lattice_and_wrong_length_rejected():
+    V = FRAME.vertices_to_world(FIG1B)
+    W = V.copy()
+    W[5] += [0.01, 0.0]
+    rep = verify_plan({"link_length": 1.0, "vertices": W.tolist()})
+    assert not rep.checks["lattice"] and not rep.checks["lengths"]
+    assert 0.005 < rep.lattice_deviation <= 0.01 + 1e-9  # best of first-link and refitted frame
+    rep = verify_plan({"link_length": 1.001, "vertices": V.tolist()})
+    assert not rep.checks["lengths"] and not rep.ok
+
+
+def test_turns_must_match_vertices():
+    d = plan_json(FIG1B)
+    d["turns"][3] = -d["turns"][3] if d["turns"][3] else 1
+    rep = verify_plan(d)
+    assert rep.checks["turns"] is False and not rep.ok
+
+
+def test_crossing_and_touching_links_rejected_off_lattice():
+    cross = {"link_length": 1.0, "vertices": [[0, 0], [1, 0], [0.5, math.sqrt(3) / 2], [0.5, math.sqrt(3) / 2 - 1]]}
+    rep = verify_plan(cross)
+    assert rep.bad_contacts == 1 and not rep.checks["simple"]
+    # a vertex landing in the interior of link 1 (a T contact)
+    w = np.array([1.1, 0.8])
+    a = np.array([1.0, 0.0])
+    m = (a + w) / 2
+    half = np.linalg.norm(w - a) / 2
+    perp = np.array([(w - a)[1], -(w - a)[0]]) / (2 * half)
+    w1 = m + perp * math.sqrt(1 - half * half)
+    tee = {"link_length": 1.0, "vertices": [[0, 0], a.tolist(), w1.tolist(), w.tolist(), [0.5, 0.0]]}
+    rep = verify_plan(tee)
+    assert rep.checks["lengths"]
+    assert rep.bad_contacts == 1 and not rep.checks["simple"]
+
+
+def test_coverage_both_ways():
+    ch = strip_chain(3)
+    fr = LatticeFrame(1.0, 0.0, (0.0, 0.0))
+    W = fr.vertices_to_world(ch)
+    tight = Polygon(np.asarray(W)).convex_hull
+    rep = verify_plan(plan_json(ch, fr), tight)
+    assert rep.checks["coverage_in"] and rep.checks["coverage_out"] and rep.ok, rep.summary()
+    big = box(-10, -10, 10, 10)
+    rep = verify_plan(plan_json(ch, fr), big)
+    assert not rep.checks["coverage_in"] and rep.checks["coverage_out"]
+    assert rep.coverage_in == pytest.approx(math.hypot(10, 10), rel=0.05)  # far corner (-10,-10)
+    far = box(100, 100, 101, 101)
+    rep = verify_plan(plan_json(ch, fr), far)
+    assert not rep.checks["coverage_out"]
+    d_far = math.dist((0, 0), (100, 100))
+    assert rep.coverage_out == pytest.approx(d_far, rel=0.05)
+
+
+# --------------------------------------------------------------------------------------------
+# cross-checks against exact methods
+
+
+def rank_nonrigid_counts(pos, ids):
+    """Per prefix: vertices not infinitesimally rigid with the first link (rigidity matrix)."""
+    out = []
+    N = len(ids) - 1
+    for k in range(1, N + 1):
+        verts = sorted(set(ids[: k + 1]))
+        idx = {v: n for n, v in enumerate(verts)}
+        edges = {tuple(sorted((ids[t], ids[t + 1]))) for t in range(k) if ids[t] != ids[t + 1]}
+        n = len(verts)
+        rows = []
+        for u, v in edges:
+            r = np.zeros(2 * n)
+            d = pos[u] - pos[v]
+            r[2 * idx[u] : 2 * idx[u] + 2] = d
+            r[2 * idx[v] : 2 * idx[v] + 2] = -d
+            rows.append(r)
+        a, b = idx[ids[0]], idx[ids[1]]
+        for comp in (0, 1):
+            r = np.zeros(2 * n)
+            r[2 * a + comp] = 1
+            rows.append(r)
+        r = np.zeros(2 * n)
+        dab = pos[ids[1]] - pos[ids[0]]
+        r[2 * b : 2 * b + 2] = [-dab[1], dab[0]]
+        rows.append(r)
+        M = np.asarray(rows)
+        _, s, vt = np.linalg.svd(M)
+        rank = int((s > 1e-9 * s[0]).sum())
+        Z = vt[rank:]
+        vel = np.abs(Z).reshape(len(Z), n, 2).max(axis=(0, 2)) if len(Z) else np.zeros(n)
+        out.append(int((vel > 1e-7).sum()))
+    return out
+
+
+def pebble_nonrigid_counts(ids):
+    out = []
+    N = len(ids) - 1
+    for k in range(1, N + 1):
+        edges = [(ids[t], ids[t + 1]) for t in range(1, k) if ids[t] != ids[t + 1]]
+        comp = rigid_component_of_edge(edges, ids[0], ids[1])
+        out.append(len(set(ids[: k + 1])) - len(comp))
+    return out
+
+
+def random_chain(rng, n, triangle_bias=0.7, allow_reuse=True):
+    """A random walk on the lattice, biased to close triangles; may reuse edges."""
+    ch = [(0, 0)]
+    d = rng.randrange(6)
+    used = set()
+    for _ in range(n):
+        for _try in range(12):
+            t = rng.choice([-2, 2]) if rng.random() < triangle_bias else rng.choice([-1, 0, 1])
+            nd = (d - t) % 6
+            di, dy = DIRECTIONS[nd]
+            nxt = (ch[-1][0] + di, ch[-1][1] + dy)
+            e = frozenset((ch[-1], nxt))
+            if allow_reuse or e not in used:
+                break
+        else:
+            break
+        used.add(e)
+        ch.append(nxt)
+        d = nd
+    return ch
+
+
+def _ids_pos(chain, frame=FRAME):
+    verts = sorted(set(chain))
+    idx = {v: n for n, v in enumerate(verts)}
+    return [idx[v] for v in chain], frame.vertices_to_world(verts)
+
+
+@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**32 - 1), st.integers(1, 16), st.floats(0.3, 1.0), st.booleans())
+def test_rule_is_sound_against_rank_and_pebbles(seed, n, bias, reuse):
+    rng = random.Random(seed)
+    chain = random_chain(rng, n, bias, reuse)
+    ids, pos = _ids_pos(chain)
+    edges_seen, skip = set(), []
+    for t in range(len(ids) - 1):
+        e = frozenset((ids[t], ids[t + 1]))
+        skip.append(e in edges_seen)
+        edges_seen.add(e)
+    rule = rigidity_steps(ids, pos, skip=np.array(skip))["counts"].tolist()
+    rank = rank_nonrigid_counts(pos, ids)
+    peb = pebble_nonrigid_counts(ids)
+    for k in range(len(rule)):
+        assert rule[k] >= rank[k] >= peb[k], (chain, k, rule, rank, peb)
+    # the verifier itself reports the rule's figures
+    rep = verify_plan(plan_json(chain))
+    assert rep.max_nonrigid == max(rule) and rep.final_nonrigid == rule[-1]
+
+
+def test_methods_agree_on_valid_plans():
+    rng = random.Random(7)
+    agree = 0
+    for _ in range(300):
+        chain = random_chain(rng, rng.randint(3, 14), 0.8, allow_reuse=False)
+        ids, pos = _ids_pos(chain)
+        rule = rigidity_steps(ids, pos)["counts"].tolist()
+        rank = rank_nonrigid_counts(pos, ids)
+        peb = pebble_nonrigid_counts(ids)
+        if max(rule) <= 1:  # a plan the verifier accepts step-wise: the exact methods agree
+            assert rule == rank == peb, (chain, rule, rank, peb)
+            agree += 1
+    assert agree > 20
+
+
+def test_straight_through_joint_generic_vs_infinitesimal():
+    """Rigid triangle P, Q, R, then M on the segment PQ held by the collinear links P-M, M-Q.
+
+    Generically (pebbles) M is rigid: two bars to a rigid body.  Infinitesimally (rank) it is
+    not: it can move perpendicular to PQ to first order.  The verifier's strict rule agrees with
+    the rank.  (Chain P, Q, R, P, M, Q; positions need not be a lattice for this.)
+    """
+    pos = np.array([[0.0, 0.0], [2.0, 0.0], [1.0, math.sqrt(3)], [1.0, 0.0]])  # P Q R M
+    ids = [0, 1, 2, 0, 3, 1]
+    assert rigidity_steps(ids, pos)["counts"].tolist() == [0, 1, 0, 1, 1]
+    assert rank_nonrigid_counts(pos, ids) == [0, 1, 0, 1, 1]
+    assert pebble_nonrigid_counts(ids) == [0, 1, 0, 1, 0]
+    # moving M off the line makes it rigid by every method
+    pos2 = pos.copy()
+    pos2[3] = [1.0, -0.5]
+    assert rigidity_steps(ids, pos2)["final"] == 0 and rank_nonrigid_counts(pos2, ids)[-1] == 0
+
+
+def test_pebble_game_basics():
+    g = PebbleGame()
+    for e in [(0, 1), (1, 2), (2, 0), (0, 3), (3, 4), (4, 0)]:
+        assert g.add_edge(*e)
+    assert not g.rigidly_connected(0, 1, 4)  # two triangles hinged at 0
+    assert g.add_edge(2, 3)
+    assert g.rigidly_connected(0, 1, 4)
+    assert not g.add_edge(1, 4)  # now redundant
+    assert g.free_dof == 3

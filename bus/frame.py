@@ -44,7 +44,7 @@ class Frame:
                 d = e
             self._decoded = d
         if isinstance(d, Exception):
-            raise d
+            raise d.with_traceback(None)  # do not grow its traceback at every raise
         return d
 
     def copy(self, **changes) -> "Frame":

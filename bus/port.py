@@ -113,28 +113,32 @@ class Port:
         return self._rx.popleft() if self._rx else None
 
     async def recv(self, timeout: float | None = None) -> Frame | None:
-        """Next frame, or None after ``timeout`` seconds (loop time)."""
+        """Next frame, or None after ``timeout`` seconds (loop time). Several coroutines may
+        wait on one port; each frame goes to one of them."""
         if self._rx:
             return self._rx.popleft()
         if self.closed:
             raise PortClosed(self.name)
         loop = asyncio.get_running_loop()
-        w = self._waiter
-        if w is None or w.done():
-            w = self._waiter = loop.create_future()
-        if timeout is None:
-            await w
-        else:
-            h = loop.call_at(loop.time() + timeout, _timeout, w)
-            try:
+        deadline = None if timeout is None else loop.time() + timeout
+        while True:
+            w = self._waiter
+            if w is None or w.done():
+                w = self._waiter = loop.create_future()
+            if deadline is None:
                 await w
-            finally:
-                h.cancel()
-        if self._rx:
-            return self._rx.popleft()
-        if self.closed:
-            raise PortClosed(self.name)
-        return None
+            else:
+                h = loop.call_at(deadline, _timeout, w)
+                try:
+                    await w
+                finally:
+                    h.cancel()
+            if self._rx:
+                return self._rx.popleft()
+            if self.closed:
+                raise PortClosed(self.name)
+            if deadline is not None and loop.time() >= deadline:
+                return None
 
     def pending(self) -> int:
         return len(self._rx)

@@ -236,6 +236,18 @@ class BusStats:
     def load_max(self) -> float:
         return max((v for v in self.windows.values()), default=0.0) / self.window
 
+    def per_function(self) -> Counter:
+        """Frames per message name (function code in hex for codes not in the protocol)."""
+        from .protocol import Fn
+        out: Counter = Counter()
+        for arb, n in self.per_id.items():
+            fn = (arb >> 16) & 0x1FFF
+            try:
+                out[Fn(fn).name] += n
+            except ValueError:
+                out[f"0x{fn:03X}"] += n
+        return out
+
     def as_dict(self) -> dict:
         return {"frames": self.frames, "bits": self.bits, "busy_time_s": self.busy_time,
                 "load_mean": self.load_mean(), "load_max": self.load_max(),
@@ -510,6 +522,17 @@ class SimBus:
             self._idle_waiters.append(w)
             await w
             await asyncio.sleep(0)
+
+    def close(self) -> None:
+        """Close every port (API parity with PcanBus)."""
+        for p in list(self.ports):
+            p.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
     @property
     def callback_errors(self) -> int:

@@ -176,3 +176,22 @@ def test_malformed_lines_name_their_line_number(line, reason):
     assert ei.value.lineno == 2 and reason in str(ei.value)
     r = CandumpReader(__import__("io").StringIO(text), strict=False)
     assert [f.data for f in r] == [b"\x11", b"\x22"] and [e.lineno for e in r.errors] == [2]
+
+
+async def test_record_a_python_can_bus(tmp_path):
+    from bus.pcan import PcanBus
+    p = tmp_path / "pcan.log"
+    with PcanBus(interface="virtual", channel="cf-log-test") as a, \
+            PcanBus(interface="virtual", channel="cf-log-test") as b:
+        rec_a, rec_b = LogRecorder(a, p), LogRecorder(b, tmp_path / "b.log")
+        rx = b.attach("rx")
+        tx = a.attach("tx")
+        sent = _traffic()
+        for f in sent:
+            tx.send(f)
+        for _ in sent:
+            assert await rx.recv(timeout=2) is not None
+        rec_a.close()
+        rec_b.close()
+    assert [f.key() for f in read_log(p)] == [f.key() for f in sent]  # sender side, in order
+    assert [f.key() for f in read_log(tmp_path / "b.log")] == [f.key() for f in sent]

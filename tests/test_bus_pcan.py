@@ -122,3 +122,19 @@ async def test_remote_two_clients_multi_process(remote_server):
         f = await ra.recv(timeout=5)
         assert f is not None and f.arbitration_id == make_id(Fn.ACK, 9)
         assert threading.active_count() == threads  # no reader threads
+
+
+async def test_open_bus_same_api_on_both():
+    import bus as busmod
+    from bus.simbus import SimBus
+    for b in (busmod.open_bus("sim", seed=1), busmod.open_bus("virtual", channel=_channel())):
+        with b:
+            seen = []
+            b.add_tap(seen.append)
+            p1 = b.attach("p1", filters=[(make_id(Fn.ACK, 1), FULL)], callback=None)
+            p2 = b.attach("p2")
+            p2.send_msg("ACK", {"Function": "FOLD_CMD", "Seq": 4}, node=1)
+            f = await p1.recv(timeout=1)
+            assert f.decode().signals["Seq"] == 4 and f.decode().signals["Function"] == Fn.FOLD_CMD
+            assert len(seen) == 1 and b.stats.frames == 1
+        assert isinstance(b, SimBus) or b.closed

@@ -343,3 +343,22 @@ def test_raising_callback_does_not_stall_the_bus():
     good, errors, reported = run_virtual(main())
     assert len(good) == 3 and errors == 3 and len(reported) == 3
     assert isinstance(reported[0]["exception"], RuntimeError)
+
+
+def test_two_waiters_on_one_port_and_per_function_stats():
+    async def main():
+        bus = SimBus()
+        tx, rx = bus.attach("tx"), bus.attach("rx")
+        w1 = asyncio.ensure_future(rx.recv())
+        w2 = asyncio.ensure_future(rx.recv(timeout=1.0))
+        await asyncio.sleep(0)
+        tx.send(Frame(make_id(Fn.ACK, 1), bytes(7)))
+        await asyncio.sleep(0.01)
+        done = [w.done() for w in (w1, w2)]
+        tx.send(Frame(make_id(Fn.ACK, 2), bytes(7)))
+        a, b = await w1, await w2
+        return done, a, b, bus.stats.per_function()
+    done, a, b, per_fn = run_virtual(main())
+    assert done.count(True) == 1  # the first frame woke exactly one of them for good
+    assert {a.arbitration_id, b.arbitration_id} == {make_id(Fn.ACK, 1), make_id(Fn.ACK, 2)}
+    assert per_fn == {"ACK": 2}

@@ -235,9 +235,17 @@ def read_log(path, strict: bool = True) -> Iterator[Frame]:
 
 
 class LogRecorder:
-    """Taps a bus (SimBus or PcanBus: anything with ``add_tap``) and records every frame."""
+    """Taps a bus (SimBus or PcanBus: anything with ``add_tap``) and records every frame.
 
-    def __init__(self, bus, path, channel: str = "can0", time_offset: float = 0.0):
+    ``time_offset`` is added to the loop time of every frame; ``"epoch"`` makes it
+    ``time.time() - loop.time()`` now, so a real-time run logs wall-clock timestamps as
+    candump does."""
+
+    def __init__(self, bus, path, channel: str = "can0", time_offset: float | str = 0.0):
+        if time_offset == "epoch":
+            import asyncio
+            import time
+            time_offset = time.time() - asyncio.get_running_loop().time()
         self.bus = bus
         self.path = path
         self.writer = open_writer(path, channel, time_offset)

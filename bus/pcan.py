@@ -60,6 +60,10 @@ class PcanPort(Port):
     def _submit(self, frame, fut):
         self.owner._send(self, frame, fut)
 
+    async def recv(self, timeout: float | None = None):
+        self.owner.start()  # ports attached outside the loop start reading on first use
+        return await super().recv(timeout)
+
     def set_filters(self, filters) -> None:
         self.owner.dispatcher.remove(self)
         self.filters = normalize_filters(filters)

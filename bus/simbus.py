@@ -257,6 +257,11 @@ class BusStats:
                 "latency_mean_s": self.latency_sum / self.frames if self.frames else 0.0}
 
 
+class _TapName:
+    def __init__(self, fn):
+        self.name = f"tap {getattr(fn, '__qualname__', fn)!s}"
+
+
 class SimPort(Port):
     """A node on a :class:`SimBus`. ``online`` is False while cut off or bus-off."""
 
@@ -289,13 +294,12 @@ class SimBus:
         self.bit_time = 1.0 / bitrate
         self.stuffing = stuffing
         self.name = name
-        self.rng = random.Random(seed)
+        self.rng = random.Random(seed)  # for simulation components that want a seeded RNG
         self.stats = BusStats(stats_window)
         self.ports: list[SimPort] = []
         self.dispatcher = Dispatcher()
         self._pending: list = []  # heap of (id, seq, frame, port, fut, t_submit)
         self._seq = 0
-        self._busy_until = 0.0
         self._busy = False
         self._arb_scheduled = False
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -351,6 +355,13 @@ class SimBus:
 
     def remove_tap(self, fn) -> None:
         self.taps.remove(fn)
+
+    def _tap(self, frame: Frame) -> None:
+        for t in self.taps:
+            try:
+                t(frame)
+            except Exception as e:  # a broken logger must not stop the bus
+                self.dispatcher.error(_TapName(t), frame, e)
 
     # -- transmission ----------------------------------------------------------------------
     @property
@@ -446,8 +457,7 @@ class SimBus:
             st.error_frames += 1
             err = Frame(CAN_ERR_PROT, bytes(8), is_error=True, timestamp=now,
                         channel=self.name, sender=None)
-            for t in self.taps:
-                t(err)
+            self._tap(err)
             for p in self.ports:
                 if p.receive_errors and p.online:
                     self.dispatcher.deliver(p, err)
@@ -466,8 +476,7 @@ class SimBus:
             wire = Frame(frame.arbitration_id, frame.data, is_extended=frame.is_extended,
                          is_remote=frame.is_remote, is_fd=frame.is_fd, timestamp=now,
                          channel=self.name, sender=port.name)
-            for t in self.taps:
-                t(wire)
+            self._tap(wire)
             if fate is None:
                 self._dispatch(wire, port)
                 if faults is not None and faults._held:

@@ -4,7 +4,6 @@ import subprocess
 import sys
 import zlib
 
-import cantools
 import pytest
 from hypothesis import given, settings, strategies as st
 

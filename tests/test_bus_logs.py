@@ -195,3 +195,14 @@ async def test_record_a_python_can_bus(tmp_path):
         rec_b.close()
     assert [f.key() for f in read_log(p)] == [f.key() for f in sent]  # sender side, in order
     assert [f.key() for f in read_log(tmp_path / "b.log")] == [f.key() for f in sent]
+
+
+async def test_epoch_offset_for_real_time_runs(tmp_path):
+    import time as _t
+    bus = SimBus()
+    a = bus.attach("a")
+    with LogRecorder(bus, tmp_path / "e.log", time_offset="epoch"):
+        a.send(Frame(0x100, b"\x01"))
+        await bus.wait_idle()
+    (f,) = list(read_log(tmp_path / "e.log"))
+    assert abs(f.timestamp - _t.time()) < 5

@@ -197,3 +197,13 @@ def test_reserved_bits_must_be_zero():
     bad = bytes([data[0] | 0x10]) + data[1:]
     with pytest.raises(BadValue):
         decode(arb, bad)
+
+
+@pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="no C compiler")
+def test_dbc_generates_compilable_c_for_a_microcontroller(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "cantools", "generate_c_source", codec.DBC_PATH,
+                        "-o", str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    c = subprocess.run(["gcc", "-c", "-Wall", "-Werror", "-o", str(tmp_path / "p.o"),
+                        str(tmp_path / "protocol.c")], capture_output=True, text=True, timeout=60)
+    assert c.returncode == 0, c.stderr

@@ -362,3 +362,14 @@ def test_two_waiters_on_one_port_and_per_function_stats():
     assert done.count(True) == 1  # the first frame woke exactly one of them for good
     assert {a.arbitration_id, b.arbitration_id} == {make_id(Fn.ACK, 1), make_id(Fn.ACK, 2)}
     assert per_fn == {"ACK": 2}
+
+
+async def test_same_code_on_real_time():
+    bus = SimBus(1_000_000)
+    a, b = bus.attach("a"), bus.attach("b")
+    loop = asyncio.get_running_loop()
+    t0 = loop.time()
+    end = await a.transmit(Frame(make_id(Fn.PLAN_CHUNK, 1), bytes(8)))
+    f = await b.recv(timeout=1)
+    n = frame_bits(make_id(Fn.PLAN_CHUNK, 1), bytes(8))
+    assert f.timestamp == end and end - t0 >= n * 1e-6 * 0.999

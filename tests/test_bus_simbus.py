@@ -373,3 +373,42 @@ async def test_same_code_on_real_time():
     f = await b.recv(timeout=1)
     n = frame_bits(make_id(Fn.PLAN_CHUNK, 1), bytes(8))
     assert f.timestamp == end and end - t0 >= n * 1e-6 * 0.999
+
+
+def test_pipelined_chain_of_1000_nodes_timing_and_load():
+    """Each node sends its FOLD_DONE 10 ms after hearing its predecessor's (frame-level only)."""
+    from bus.codec import encode
+
+    async def main():
+        bus = SimBus(1_000_000)
+        loop = asyncio.get_running_loop()
+        host = bus.attach("host")
+        n = 1000
+        ports = {}
+
+        def make(k):
+            def on_frame(f):
+                d = f.decode()
+                assert d.name == "FOLD_DONE" and d.node == k - 1
+                loop.call_later(0.010, ports[k].send,
+                                Frame(*encode("FOLD_DONE", Session=1, Angle=60.0, Turn=1, node=k)))
+            return on_frame
+        for k in range(2, n + 1):
+            ports[k] = bus.attach(f"l{k}", filters=[(make_id(Fn.FOLD_DONE, k - 1), FULL)],
+                                  callback=make(k), node=k)
+        ports[1] = bus.attach("l1", node=1)
+        ports[1].send(Frame(*encode("FOLD_DONE", Session=1, node=1)))
+        last = None
+        while True:
+            f = await host.recv(timeout=1.0)
+            if f is None:
+                break
+            last = f
+        return last, bus.stats, n
+
+    last, st, n = run_virtual(main())
+    fb = frame_bits(last.arbitration_id, last.data)
+    assert last.decode().node == n and st.frames == n
+    # the last frame ends after n-1 hops of 10 ms plus every frame's own time on the wire
+    assert last.timestamp == pytest.approx((n - 1) * 0.010 + st.busy_time, rel=1e-9)
+    assert 0.010 < st.load_mean() < 0.02 and fb < 130

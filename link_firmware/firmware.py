@@ -60,7 +60,7 @@ MAX_BUFFERED_CHUNKS = 4096
 class FirmwareConfig:
     """Firmware parameters (host-configurable ones: the heartbeat periods, by NMT)."""
 
-    hb_active_s: float = 1.0      # heartbeat period while moving/settling/latching
+    hb_active_s: float = 2.0      # while moving/settling/latching (> a normal fold: ~1.05 s)
     hb_idle_s: float = 0.0        # heartbeat period otherwise (0 = off until NMT set_heartbeat)
     motion_factor: float = 1.5    # motion deadline = factor * profile time + settle + margin
     motion_margin_s: float = 0.25
@@ -653,12 +653,8 @@ class Firmware:
             self._finish_download(out)
 
     def _new_download(self, sess, n, crc, out) -> None:
-        if self.plan_ok:
-            self._drop_plan()
-            if self.state in (State.holding_plan, State.armed):
-                self._set_state(State.idle)
-            self._drive_line(out)
-        self.session = sess
+        # the plan held stays valid (and its session current) until the new one is complete
+        # and checked: a stray or forged chunk cannot wipe it
         self.dl = _Download(sess, n, crc)
         self.counters["downloads"] += 1
 
@@ -776,6 +772,8 @@ class Firmware:
             self._ack(out, Fn.PLAN_END, 0, dl.session, AckReason.bad_crc, 0)
             return
         self.session = dl.session
+        if self.state == State.armed:
+            self._set_state(State.holding_plan)  # a new plan needs a new start
         self.plan_ok = True
         self.plan_end_seen = dl.end_seen
         self.plan_n = dl.n
@@ -1121,15 +1119,15 @@ class Firmware:
 
     def _on_timer(self, name: str, out) -> None:
         if name == "hb":
-            if self.node is None or self._hb_mode is None:
+            period = self.hb_active_s if self._hb_mode == "active" else self.hb_idle_s
+            if self.node is None or self._hb_mode is None or period <= 0:
+                self.counters["stale_timer"] += 1
                 return
             self._send(out, "HEARTBEAT", State=int(self.state), Session=self.session,
                        Uptime=max(0, min(0xFFFFFF, int(self.now - self.boot_time))),
                        TxErrors=0, RxErrors=0,
                        BadFrames=min(255, self.counters["bad_frames"]))
-            period = self.hb_active_s if self._hb_mode == "active" else self.hb_idle_s
-            if period > 0:
-                out.append(SetTimer("hb", period))
+            out.append(SetTimer("hb", period))
         elif name == "motion":
             if self.state in MOTION:
                 if self.probe is not None:

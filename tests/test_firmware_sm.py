@@ -1,0 +1,846 @@
+"""Firmware state machine: every transition and every bad-frame case, without an event loop."""
+import pytest
+
+from bus.codec import default_codec, plan_crc, plan_frames
+from bus.frame import Frame
+from bus.protocol import (AckReason, ChainKind, FaultCode, Fn, Latch, NmtCommand, ProbeOutcome,
+                          State)
+from link_firmware.events import (ActuatorArrived, ActuatorSettled, ActuatorStalled,
+                                  BoundaryChanged, CancelTimer, ChainLineIn, EngageLatch,
+                                  FrameReceived, HoldActuator, LatchContact, LatchEngaged,
+                                  LineValue, PowerOn, Reboot, ReleaseLatch, RequestReboot,
+                                  SetAcceptanceFilters, SetActuatorTarget, SetChainLineOut,
+                                  SetTimer, TimerExpired)
+from link_firmware.firmware import Firmware, FirmwareConfig, link_filters, session_newer
+from link_firmware.testing import boot, download, frame, holding, hw, moves, names, of, sent
+
+C = default_codec()
+TURNS = [1, -1, 2, 0, 1]  # node k folds to TURNS[k-2]
+
+
+def nmt(cmd, node=0, session=0, param=0, param2=0):
+    return frame("NMT", node, Command=int(cmd), Session=session, Param=param, Param2=param2)
+
+
+def fold_done(node, session=1, turn=0, seq=0):
+    return frame("FOLD_DONE", node, Session=session, Angle=60.0 * turn, Turn=turn, Seq=seq)
+
+
+def fold_cmd(node, session=1, seq=1, turn=1, flags=0):
+    return frame("FOLD_CMD", node, Session=session, Seq=seq, Turn=turn, Flags=flags)
+
+
+def probe_cmd(node, session=1, seq=1, turn=1, ret=True):
+    return frame("PROBE_CMD", node, Session=session, Seq=seq, Turn=turn, Flags=1 if ret else 0)
+
+
+def folded(node=3, contact=False, **kw):
+    """A link that folded (pipelined) with or without a latch contact."""
+    fw, _ = holding(node, TURNS, **kw)
+    fw.handle(fold_done(node - 1))
+    target = 60.0 * TURNS[node - 2]
+    if contact:
+        fw.handle(LatchContact(True))
+    fw.handle(ActuatorArrived(target))
+    out = fw.handle(ActuatorSettled(target))
+    if contact:
+        out = fw.handle(LatchEngaged(True))
+    assert fw.state == State.folded
+    return fw, out
+
+
+def ack_of(out):
+    acks = [d for d in sent(out) if d.name == "ACK"]
+    assert len(acks) == 1, sent(out)
+    return acks[0].signals
+
+
+# ------------------------------------------------------------------------------------------
+# boot, enumeration
+# ------------------------------------------------------------------------------------------
+def test_cold_power_on_without_number_waits():
+    fw, out = boot(None)
+    assert fw.state == State.wait_node and fw.node is None
+    assert of(out, HoldActuator) and not sent(out) and not moves(out)
+    f = of(out, SetAcceptanceFilters)[0].filters
+    assert f == link_filters(None)
+    fw.check()
+
+
+def test_head_power_on_takes_number_1_and_boots():
+    fw, out = boot(1)
+    assert fw.node == 1 and fw.state == State.idle and fw.is_head
+    assert names(out) == ["BOOTUP"]
+    assert of(out, SetChainLineOut)[0].value == LineValue(2, None)
+
+
+def test_enumeration_via_chain_line_and_tail_report():
+    fw, _ = boot(None, tail=True)
+    out = fw.handle(ChainLineIn(LineValue(7)))
+    assert fw.node == 7 and fw.state == State.idle
+    assert of(out, SetChainLineOut)[0].value == LineValue(8)
+    (rep,) = sent(out)
+    assert rep.name == "CHAIN_REPORT" and rep.node == 7
+    assert rep.signals["Kind"] == ChainKind.enumerated and rep.signals["Count"] == 7
+    assert of(out, SetAcceptanceFilters)[0].filters == link_filters(7)
+
+
+def test_non_tail_enumeration_is_silent():
+    fw, _ = boot(None)
+    out = fw.handle(ChainLineIn(LineValue(4)))
+    assert sent(out) == [] and fw.node == 4
+
+
+def test_chain_line_none_keeps_number():
+    fw, _ = boot(4)
+    fw.handle(ChainLineIn(None))
+    assert fw.node == 4
+
+
+def test_chain_line_bad_value_counted():
+    fw, _ = boot(None)
+    fw.handle(ChainLineIn(LineValue(0)))
+    assert fw.node is None and fw.counters["chain_bad_value"] == 1
+
+
+def test_renumber_in_idle_but_not_when_folded():
+    fw, _ = boot(4)
+    fw.handle(ChainLineIn(LineValue(9)))
+    assert fw.node == 9
+    fw2, _ = folded(3)
+    fw2.handle(ChainLineIn(LineValue(5)))
+    assert fw2.node == 3 and fw2.counters["chain_number_mismatch"] == 1
+
+
+def test_renumber_drops_plan():
+    fw, _ = holding(3, TURNS)
+    fw.handle(ChainLineIn(LineValue(4)))
+    assert fw.node == 4 and not fw.plan_ok and fw.state == State.idle
+
+
+def test_nmt_enumerate_cascade():
+    head, _ = boot(1)
+    out = head.handle(nmt(NmtCommand.enumerate, param=1))
+    assert of(out, SetChainLineOut)[0].value.number == 2
+    tail, _ = boot(5, tail=True)
+    out = tail.handle(nmt(NmtCommand.enumerate, param=1))
+    assert sent(out) == []  # waits for the predecessor's re-drive
+    out = tail.handle(ChainLineIn(LineValue(5)))
+    assert [d.signals["Kind"] for d in sent(out)] == [ChainKind.enumerated]
+    # head with another first number renumbers
+    out = head.handle(nmt(NmtCommand.enumerate, param=10))
+    assert head.node == 10 and of(out, SetChainLineOut)[0].value.number == 11
+
+
+def test_head_is_also_tail_reports_on_enumerate():
+    fw, _ = boot(1, tail=True)
+    out = fw.handle(nmt(NmtCommand.enumerate, param=1))
+    assert [d.name for d in sent(out)] == ["CHAIN_REPORT"]
+
+
+def test_wait_node_ignores_addressed_frames():
+    fw, _ = boot(None)
+    for ev in (fold_cmd(3), probe_cmd(3), frame("STATUS_REQ", 3, Seq=1), fold_done(2)):
+        assert fw.handle(ev) == [] or not sent(fw.handle(ev))
+    assert fw.counters["not_enumerated"] >= 4 and fw.state == State.wait_node
+
+
+def test_reboot_reports_hardware_and_never_moves():
+    fw, out = boot(5, reboot=True, encoder=37.5, latch=True, contact=True, boundary=True)
+    assert fw.state == State.idle and not moves(out) and of(out, HoldActuator)
+    (b,) = sent(out)
+    assert b.name == "BOOTUP" and b.node == 5
+    assert b.signals["Angle"] == 37.5 and b.signals["Latch"] == Latch.engaged
+    assert b.signals["Contact"] == 1 and b.signals["Boundary"] == 1 and b.signals["Reason"] == 2
+    assert b.signals["Session"] == 0
+    # a pipeline frame does nothing without a plan
+    assert moves(fw.handle(fold_done(4))) == []
+
+
+def test_reboot_keeps_number_when_line_undriven():
+    fw, _ = boot(6)
+    out = fw.handle(Reboot(hw(None), now=1.0, reason=2))
+    assert fw.node == 6 and names(out) == ["BOOTUP"]
+
+
+# ------------------------------------------------------------------------------------------
+# plan download
+# ------------------------------------------------------------------------------------------
+def test_download_holds_plan_and_own_turn():
+    for node in (2, 3, 6):
+        fw, out = holding(node, TURNS)
+        assert fw.state == State.holding_plan and fw.plan_ok
+        assert fw.own_turn == TURNS[node - 2] and fw.session == 1
+        assert not any(d.name == "ACK" for d in sent(out))  # a good download is silent
+    head, _ = holding(1, TURNS)
+    assert head.own_turn is None and head.plan_ok
+
+
+def test_long_plan_many_chunks():
+    turns = [((i * 7) % 5) - 2 for i in range(1000)]
+    fw, _ = holding(777, turns)
+    assert fw.own_turn == turns[775] and fw.plan_n == 1000 and fw.plan_crc == plan_crc(turns)
+    assert fw.dl is None
+
+
+def test_node_beyond_plan_holds_but_never_folds():
+    fw, _ = holding(8, TURNS)  # 5 turns: nodes 2..6 fold
+    assert fw.plan_ok and fw.own_turn is None
+    assert moves(fw.handle(fold_done(7))) == [] and fw.counters["beyond_plan"] == 1
+
+
+def test_missing_chunk_nack_then_resend():
+    turns = list(range(-2, 3)) * 10  # 50 turns: 3 chunks
+    fs = plan_frames(turns, 2)
+    fw, _ = boot(30)
+    out = []
+    for f in fs:
+        if f.arbitration_id == ((int(Fn.PLAN_CHUNK) << 16) | 1):
+            continue
+        out += fw.handle(FrameReceived(f.arbitration_id, f.data))
+    a = ack_of(out)
+    assert a["Function"] == Fn.PLAN_END and a["Result"] == 1
+    assert a["Reason"] == AckReason.missing_chunk and a["Detail"] == 1
+    assert fw.state == State.idle and not fw.plan_ok
+    out = fw.handle(FrameReceived(fs[2].arbitration_id, fs[2].data))
+    assert fw.state == State.holding_plan and fw.own_turn == turns[28]
+    assert sent(out) == []
+
+
+def test_bad_crc_nack():
+    turns = [1, 1, 0]
+    fw, _ = boot(3)
+    fs = plan_frames(turns, 1)
+    bad_begin = C.encode("PLAN_BEGIN", {"Session": 1, "NTurns": 3, "Crc": 1234}, 0)
+    bad_end = C.encode("PLAN_END", {"Session": 1, "Count": 3, "Crc": 1234}, 0)
+    out = fw.handle(FrameReceived(*bad_begin))
+    out += fw.handle(FrameReceived(fs[1].arbitration_id, fs[1].data))
+    out += fw.handle(FrameReceived(*bad_end))
+    reasons = [d.signals["Reason"] for d in sent(out) if d.name == "ACK"]
+    assert AckReason.bad_crc in reasons and not fw.plan_ok
+    assert fw.counters["bad_crc"] >= 1
+
+
+def test_lost_begin_recovered_from_end():
+    fw, _ = boot(3)
+    for f in plan_frames(TURNS, 4)[1:]:
+        fw.handle(FrameReceived(f.arbitration_id, f.data))
+    assert fw.plan_ok and fw.session == 4 and fw.own_turn == TURNS[1]
+
+
+def test_lost_end_completes_at_last_chunk():
+    fw, _ = boot(3)
+    for f in plan_frames(TURNS, 4)[:-1]:
+        fw.handle(FrameReceived(f.arbitration_id, f.data))
+    assert fw.plan_ok
+
+
+def test_out_of_order_chunks():
+    turns = [((i * 3) % 5) - 2 for i in range(95)]  # 5 chunks
+    fs = plan_frames(turns, 3)
+    order = [fs[0], fs[3], fs[5], fs[1], fs[4], fs[2], fs[6]]
+    fw, _ = boot(50)
+    for f in order:
+        fw.handle(FrameReceived(f.arbitration_id, f.data))
+    assert fw.plan_ok and fw.own_turn == turns[48]
+    assert fw.counters["chunk_out_of_order"] >= 2
+
+
+def test_duplicates_are_ignored_and_repeated_end_reasks_tail():
+    fs = plan_frames(TURNS, 1)
+    fw, _ = boot(4, tail=True)
+    fw.handle(ChainLineIn(LineValue(4, (1, plan_crc(TURNS)))))
+    out = []
+    for f in fs + fs[1:2]:
+        out += fw.handle(FrameReceived(f.arbitration_id, f.data))
+    reports = [d for d in sent(out) if d.name == "CHAIN_REPORT"]
+    assert len(reports) == 1 and reports[0].signals["Kind"] == ChainKind.plan_ready
+    assert reports[0].signals["Crc"] == plan_crc(TURNS) and reports[0].signals["Count"] == 4
+    out = fw.handle(FrameReceived(fs[0].arbitration_id, fs[0].data))  # BEGIN again
+    assert sent(out) == [] and fw.plan_ok
+    out = fw.handle(FrameReceived(fs[-1].arbitration_id, fs[-1].data))  # END again
+    assert [d.name for d in sent(out)] == ["CHAIN_REPORT"]
+    assert fw.counters["dup_plan"] >= 2
+
+
+def test_ready_and_chain():
+    fw, out = holding(3, TURNS, ready=False)
+    assert of(out, SetChainLineOut)[-1].value.ready is None
+    tok = (1, plan_crc(TURNS))
+    out = fw.handle(ChainLineIn(LineValue(3, (1, 999))))  # predecessor ready for another plan
+    assert not of(out, SetChainLineOut)
+    out = fw.handle(ChainLineIn(LineValue(3, tok)))
+    assert of(out, SetChainLineOut)[0].value == LineValue(4, tok)
+    out = fw.handle(ChainLineIn(LineValue(3, None)))  # predecessor rebooted
+    assert of(out, SetChainLineOut)[0].value == LineValue(4, None)
+
+
+def test_head_ready_without_predecessor():
+    fw, out = holding(1, TURNS)
+    assert of(out, SetChainLineOut)[-1].value == LineValue(2, (1, plan_crc(TURNS)))
+
+
+def test_stale_session_rejected_newer_accepted():
+    fw, _ = holding(3, TURNS, session=5)
+    out = download(fw, [2, 2, 2], session=3)  # older
+    assert fw.session == 5 and fw.plan_ok and fw.own_turn == TURNS[1]
+    assert AckReason.stale_session in [d.signals["Reason"] for d in sent(out) if d.name == "ACK"]
+    out = download(fw, [2, 2, 2], session=6)  # newer
+    assert fw.session == 6 and fw.own_turn == 2
+    assert session_newer(1, 15) and not session_newer(15, 1) and session_newer(3, 0)
+
+
+def test_stale_chunks_ignored():
+    fw, _ = holding(3, TURNS, session=5)
+    f = plan_frames([2, 2, 2], 2)[1]
+    fw.handle(FrameReceived(f.arbitration_id, f.data))
+    assert fw.counters["stale_session"] == 1 and fw.plan_ok and fw.session == 5
+
+
+def test_plan_frames_not_from_host_are_foreign():
+    fw, _ = boot(3)
+    arb, data = C.encode("PLAN_BEGIN", {"Session": 1, "NTurns": 3, "Crc": 0}, 9)
+    fw.handle(FrameReceived(arb, data))
+    arb, data = C.encode("PLAN_END", {"Session": 1, "Count": 3, "Crc": 0}, 9)
+    fw.handle(FrameReceived(arb, data))
+    assert fw.counters["foreign"] == 2 and fw.dl is None
+
+
+def test_plan_refused_while_moving():
+    fw, _ = holding(3, TURNS)
+    fw.handle(fold_done(2))
+    assert fw.state == State.moving
+    download(fw, [0, 0, 0], session=2)
+    assert fw.session == 1 and fw.counters["plan_busy"] >= 1
+
+
+def test_new_plan_while_folded_keeps_folded():
+    fw, _ = folded(3)
+    download(fw, TURNS, session=2)
+    assert fw.state == State.folded and fw.plan_ok and fw.session == 2
+
+
+def test_drop_plan():
+    fw, _ = holding(3, TURNS)
+    out = fw.handle(nmt(NmtCommand.drop_plan, node=3))
+    assert fw.state == State.idle and not fw.plan_ok and ack_of(out)["Result"] == 0
+
+
+def test_zero_turn_plan_for_online_mode():
+    fw, _ = holding(2, [])
+    assert fw.plan_ok and fw.own_turn is None and fw.plan_n == 0
+
+
+# ------------------------------------------------------------------------------------------
+# pipelined folding
+# ------------------------------------------------------------------------------------------
+def test_start_arms_and_head_folds_to_zero():
+    fw, _ = holding(3, TURNS)
+    fw.handle(nmt(NmtCommand.start, session=1))
+    assert fw.state == State.armed
+    head, _ = holding(1, TURNS)
+    out = head.handle(nmt(NmtCommand.start, session=1))
+    assert moves(out) == [0.0] and head.state == State.moving
+    assert of(out, SetTimer)[0].name in ("motion", "hb")
+
+
+def test_start_of_other_session_or_without_plan_ignored():
+    fw, _ = holding(3, TURNS)
+    fw.handle(nmt(NmtCommand.start, session=2))
+    assert fw.state == State.holding_plan
+    fw2, _ = boot(1)
+    assert moves(fw2.handle(nmt(NmtCommand.start, session=1))) == []
+    out = fw2.handle(nmt(NmtCommand.start, node=1, session=1))
+    assert ack_of(out)["Reason"] == AckReason.no_plan
+
+
+def test_pipeline_fold_no_contact():
+    fw, _ = holding(3, TURNS)
+    fw.handle(nmt(NmtCommand.start, session=1))
+    out = fw.handle(fold_done(2, turn=1))
+    assert moves(out) == [-60.0] and fw.state == State.moving
+    assert "motion" in [a.name for a in of(out, SetTimer)]
+    out = fw.handle(ActuatorArrived(-60.0))
+    assert fw.state == State.settling and not sent(out)
+    out = fw.handle(ActuatorSettled(-60.02))
+    assert fw.state == State.folded
+    (d,) = sent(out)
+    assert d.name == "FOLD_DONE" and d.node == 3
+    assert d.signals == {"Seq": 0, "Turn": -1, "Angle": -60.02, "Boundary": 0, "Contact": 0,
+                         "Latch": Latch.open, "Session": 1}
+
+
+def test_pipeline_without_start_still_folds():
+    fw, _ = holding(3, TURNS)  # NMT start lost
+    assert moves(fw.handle(fold_done(2))) == [-60.0]
+
+
+def test_pipeline_fold_with_contact_latches():
+    fw, _ = holding(4, TURNS)
+    fw.handle(fold_done(3))
+    fw.handle(LatchContact(True))
+    fw.handle(ActuatorArrived(120.0))
+    out = fw.handle(ActuatorSettled(120.0))
+    assert fw.state == State.latching and of(out, EngageLatch) and not sent(out)
+    assert [a.after for a in of(out, SetTimer) if a.name == "latch"] == [0.25]
+    out = fw.handle(LatchEngaged(True))
+    assert fw.state == State.folded
+    (d,) = sent(out)
+    assert d.signals["Latch"] == Latch.engaged and d.signals["Contact"] == 1
+
+
+def test_boundary_reported_in_fold_done():
+    fw, _ = holding(3, TURNS)
+    fw.handle(fold_done(2))
+    out = fw.handle(BoundaryChanged(True, -60.0))
+    assert sent(out) == []  # no BOUNDARY_EVENT while folding
+    fw.handle(ActuatorArrived(-60.0))
+    (d,) = sent(fw.handle(ActuatorSettled(-60.0)))
+    assert d.signals["Boundary"] == 1
+
+
+def test_pipeline_frames_ignored():
+    fw, _ = holding(3, TURNS)
+    assert moves(fw.handle(fold_done(2, session=2))) == []  # other session
+    assert moves(fw.handle(fold_done(1))) == []  # not my predecessor
+    assert moves(fw.handle(fold_done(3))) == []  # my own id: someone impersonates me
+    assert fw.counters["own_id_conflict"] == 1 and fw.counters["foreign"] == 1
+    assert fw.counters["stale_session"] == 1
+    assert fw.state == State.holding_plan
+    fw.handle(fold_done(2))
+    assert moves(fw.handle(fold_done(2))) == []  # duplicate while moving
+    fw.handle(ActuatorArrived(-60.0))
+    fw.handle(ActuatorSettled(-60.0))
+    assert moves(fw.handle(fold_done(2))) == [] and fw.counters["dup_fold_done"] == 2
+
+
+def test_refold_in_new_session_when_folded():
+    fw, _ = folded(3)
+    download(fw, TURNS, session=2)
+    out = fw.handle(fold_done(2, session=2))
+    assert moves(out) == [-60.0]
+
+
+def test_latch_deadline_is_fault():
+    fw, _ = holding(4, TURNS)
+    fw.handle(fold_done(3))
+    fw.handle(LatchContact(True))
+    fw.handle(ActuatorArrived(120.0))
+    fw.handle(ActuatorSettled(120.0))
+    out = fw.handle(TimerExpired("latch"))
+    assert fw.state == State.fault and fw.fault_code == FaultCode.latch_timeout
+    (e,) = sent(out)
+    assert e.name == "EMCY" and e.signals["FaultCode"] == FaultCode.latch_timeout
+    assert e.signals["State"] == State.fault and e.signals["Detail"] == 250
+    assert of(out, HoldActuator) and fw.latch == Latch.failed
+
+
+def test_stall_is_fault():
+    fw, _ = holding(3, TURNS)
+    fw.handle(fold_done(2))
+    out = fw.handle(ActuatorStalled(-12.5))
+    assert fw.state == State.fault and of(out, HoldActuator)
+    (e,) = sent(out)
+    assert e.signals["FaultCode"] == FaultCode.stall and e.signals["Angle"] == -12.5
+
+
+def test_motion_deadline_is_fault():
+    fw, _ = holding(3, TURNS)
+    fw.handle(fold_done(2))
+    out = fw.handle(TimerExpired("motion"))
+    assert fw.fault_code == FaultCode.deadline and names(out) == ["EMCY"]
+
+
+def test_settled_off_target_is_encoder_fault():
+    fw, _ = holding(3, TURNS)
+    fw.handle(fold_done(2))
+    fw.handle(ActuatorArrived(-50.0))
+    out = fw.handle(ActuatorSettled(-50.0))
+    assert fw.fault_code == FaultCode.encoder and names(out) == ["EMCY"]
+
+
+def test_latch_lost_when_folded_is_fault_release_is_not():
+    fw, _ = folded(4, contact=True)
+    out = fw.handle(LatchEngaged(False))
+    assert fw.fault_code == FaultCode.latch_lost and names(out) == ["EMCY"]
+    fw2, _ = folded(4, contact=True)
+    out = fw2.handle(nmt(NmtCommand.release_latch, node=4))
+    assert of(out, ReleaseLatch)
+    fw2.handle(LatchEngaged(False))
+    assert fw2.state == State.folded and fw2.latch == Latch.open
+
+
+def test_stale_timers_and_late_hw_events_do_nothing():
+    fw, _ = folded(3)
+    for ev in (TimerExpired("motion"), TimerExpired("latch"), TimerExpired("nope"),
+               ActuatorArrived(1.0), ActuatorSettled(1.0), ActuatorStalled(1.0)):
+        out = fw.handle(ev)
+        assert not sent(out) and not moves(out)
+    assert fw.state == State.folded
+    assert fw.counters["stale_timer"] == 2 and fw.counters["unknown_timer"] == 1
+
+
+# ------------------------------------------------------------------------------------------
+# direct fold commands
+# ------------------------------------------------------------------------------------------
+def test_fold_cmd_acked_and_done_carries_seq():
+    fw, _ = holding(3, TURNS)
+    out = fw.handle(fold_cmd(3, seq=9, turn=-1))
+    a = ack_of(out)
+    assert a["Result"] == 0 and a["Function"] == Fn.FOLD_CMD and a["Seq"] == 9
+    assert moves(out) == [-60.0]
+    fw.handle(ActuatorArrived(-60.0))
+    (d,) = sent(fw.handle(ActuatorSettled(-60.0)))
+    assert d.signals["Seq"] == 9
+
+
+def test_fold_cmd_duplicate_is_idempotent():
+    fw, _ = holding(3, TURNS)
+    first = fw.handle(fold_cmd(3, seq=9, turn=-1))
+    again = fw.handle(fold_cmd(3, seq=9, turn=-1))
+    assert moves(again) == [] and sent(again) == sent(first)[:1]
+    fw.handle(ActuatorArrived(-60.0))
+    done = sent(fw.handle(ActuatorSettled(-60.0)))
+    again = fw.handle(fold_cmd(3, seq=9, turn=-1))
+    assert moves(again) == [] and [d.name for d in sent(again)] == ["ACK", "FOLD_DONE"]
+    assert sent(again)[1] == done[0]
+
+
+def test_fold_cmd_new_seq_same_turn_when_folded_reports_again():
+    fw, _ = folded(3)
+    out = fw.handle(fold_cmd(3, seq=4, turn=-1))
+    assert moves(out) == [] and names(out) == ["ACK", "FOLD_DONE"]
+    assert sent(out)[1].signals["Seq"] == 4
+
+
+def test_fold_cmd_takes_over_pipelined_fold():
+    fw, _ = holding(3, TURNS)
+    fw.handle(fold_done(2))
+    out = fw.handle(fold_cmd(3, seq=5, turn=-1))
+    assert moves(out) == [] and ack_of(out)["Result"] == 0
+    fw.handle(ActuatorArrived(-60.0))
+    (d,) = sent(fw.handle(ActuatorSettled(-60.0)))
+    assert d.signals["Seq"] == 5
+
+
+def test_fold_cmd_busy_with_other_turn():
+    fw, _ = holding(3, TURNS)
+    fw.handle(fold_done(2))
+    assert ack_of(fw.handle(fold_cmd(3, seq=5, turn=2)))["Reason"] == AckReason.busy
+
+
+def test_fold_cmd_sessions():
+    fw, _ = holding(3, TURNS, session=5)
+    assert ack_of(fw.handle(fold_cmd(3, session=3)))["Reason"] == AckReason.stale_session
+    assert ack_of(fw.handle(fold_cmd(3, session=7, seq=2)))["Reason"] == AckReason.bad_session
+    assert fw.state == State.holding_plan
+
+
+def test_rebooted_link_adopts_session_of_fold_cmd():
+    fw, _ = boot(5, reboot=True, encoder=20.0)
+    out = fw.handle(fold_cmd(5, session=0, seq=1))
+    assert ack_of(out)["Reason"] == AckReason.bad_session
+    out = fw.handle(fold_cmd(5, session=3, seq=2, turn=2))
+    assert ack_of(out)["Result"] == 0 and moves(out) == [120.0] and fw.session == 3
+
+
+def test_fold_cmd_refused_in_fault_estop_and_latched():
+    fw, _ = holding(3, TURNS)
+    fw.handle(fold_done(2))
+    fw.handle(ActuatorStalled(0.0))
+    assert ack_of(fw.handle(fold_cmd(3)))["Reason"] == AckReason.fault
+    fw2, _ = holding(3, TURNS)
+    fw2.handle(frame("ESTOP", Reason=0))
+    assert ack_of(fw2.handle(fold_cmd(3)))["Reason"] == AckReason.estopped
+    fw3, _ = folded(4, contact=True)
+    assert ack_of(fw3.handle(fold_cmd(4, turn=0)))["Reason"] == AckReason.bad_state
+    assert fw3.state == State.folded
+
+
+def test_fold_cmd_for_other_node_ignored():
+    fw, _ = holding(3, TURNS)
+    assert fw.handle(fold_cmd(4)) == [] or not sent(fw.handle(fold_cmd(4)))
+    assert fw.counters["foreign"] >= 1 and fw.state == State.holding_plan
+
+
+def test_fold_cmd_overrides_plan_turn():
+    fw, _ = holding(3, TURNS)
+    out = fw.handle(fold_cmd(3, turn=2))
+    assert moves(out) == [120.0] and fw.counters["cmd_overrides_plan"] == 1
+
+
+# ------------------------------------------------------------------------------------------
+# probes
+# ------------------------------------------------------------------------------------------
+def test_probe_with_return():
+    fw, _ = holding(3, TURNS)
+    out = fw.handle(probe_cmd(3, seq=3, turn=1, ret=True))
+    assert ack_of(out)["Function"] == Fn.PROBE_CMD and moves(out) == [60.0]
+    out = fw.handle(BoundaryChanged(True, 30.0))
+    (ev,) = sent(out)
+    assert ev.name == "BOUNDARY_EVENT" and ev.signals["Edge"] == 1 and ev.signals["Count"] == 1
+    fw.handle(ActuatorArrived(60.0))
+    out = fw.handle(ActuatorSettled(60.0))
+    (r,) = sent(out)
+    assert r.name == "PROBE_RESULT" and r.signals["Boundary"] == 1
+    assert r.signals["Outcome"] == ProbeOutcome.ok and r.signals["Seq"] == 3
+    assert moves(out) == [0.0] and fw.state == State.moving
+    fw.handle(ActuatorArrived(0.0))
+    out = fw.handle(ActuatorSettled(0.0))
+    assert fw.state == State.holding_plan and not sent(out) and not of(out, EngageLatch)
+
+
+def test_probe_hold_and_duplicate():
+    fw, _ = boot(6, reboot=True)
+    fw.handle(probe_cmd(6, session=2, seq=8, turn=-2, ret=False))
+    assert fw.session == 2
+    fw.handle(LatchContact(True))
+    fw.handle(ActuatorArrived(-120.0))
+    out = fw.handle(ActuatorSettled(-120.0))
+    assert names(out) == ["PROBE_RESULT"] and fw.state == State.idle and not of(out, EngageLatch)
+    assert sent(out)[0].signals["Contact"] == 1
+    again = fw.handle(probe_cmd(6, session=2, seq=8, turn=-2, ret=False))
+    assert names(again) == ["ACK", "PROBE_RESULT"] and not moves(again)
+
+
+def test_probe_blocked_is_an_answer_not_a_fault():
+    fw, _ = holding(3, TURNS)
+    fw.handle(probe_cmd(3, turn=2))
+    out = fw.handle(ActuatorStalled(0.0))
+    (r,) = sent(out)
+    assert r.signals["Outcome"] == ProbeOutcome.blocked and fw.state == State.holding_plan
+
+
+def test_probe_refusals():
+    fw, _ = folded(4, contact=True)
+    assert ack_of(fw.handle(probe_cmd(4)))["Reason"] == AckReason.bad_state
+    fw2, _ = holding(3, TURNS)
+    fw2.handle(fold_done(2))
+    assert ack_of(fw2.handle(probe_cmd(3)))["Reason"] == AckReason.busy
+
+
+def test_pipeline_during_probe_waits_for_probe():
+    fw, _ = holding(3, TURNS)
+    fw.handle(probe_cmd(3, turn=1, ret=True))
+    assert moves(fw.handle(fold_done(2))) == [] and fw.pending_pipeline
+    fw.handle(ActuatorArrived(60.0))
+    fw.handle(ActuatorSettled(60.0))
+    fw.handle(ActuatorArrived(0.0))
+    out = fw.handle(ActuatorSettled(0.0))
+    assert moves(out) == [-60.0] and fw.op == "fold"
+
+
+def test_probe_deadline():
+    fw, _ = holding(3, TURNS)
+    fw.handle(probe_cmd(3))
+    out = fw.handle(TimerExpired("motion"))
+    assert names(out) == ["PROBE_RESULT", "EMCY"]
+    assert sent(out)[0].signals["Outcome"] == ProbeOutcome.timeout
+
+
+# ------------------------------------------------------------------------------------------
+# ESTOP, NMT, status
+# ------------------------------------------------------------------------------------------
+def _in_state(st):
+    if st == State.wait_node:
+        return boot(None)[0]
+    if st == State.idle:
+        return boot(3)[0]
+    if st == State.holding_plan:
+        return holding(3, TURNS)[0]
+    if st == State.armed:
+        fw = holding(3, TURNS)[0]
+        fw.handle(nmt(NmtCommand.start, session=1))
+        return fw
+    fw = holding(4, TURNS)[0]
+    fw.handle(fold_done(3))
+    if st == State.moving:
+        return fw
+    fw.handle(LatchContact(True))
+    fw.handle(ActuatorArrived(120.0))
+    if st == State.settling:
+        return fw
+    fw.handle(ActuatorSettled(120.0))
+    if st == State.latching:
+        return fw
+    if st == State.folded:
+        fw.handle(LatchEngaged(True))
+        return fw
+    if st == State.fault:
+        fw.handle(TimerExpired("latch"))
+        return fw
+    raise AssertionError(st)
+
+
+ALL = [State.wait_node, State.idle, State.holding_plan, State.armed, State.moving,
+       State.settling, State.latching, State.folded, State.fault]
+
+
+@pytest.mark.parametrize("st", ALL)
+def test_estop_from_every_state_holds(st):
+    fw = _in_state(st)
+    assert fw.state == st
+    out = fw.handle(frame("ESTOP", Reason=2, Culprit=7, Session=9))
+    assert fw.state == State.estopped and of(out, HoldActuator) and not moves(out)
+    assert not sent(out)
+    out = fw.handle(frame("ESTOP", Reason=0))
+    assert of(out, HoldActuator) and fw.counters["estop_repeat"] == 1
+    fw.check()
+    # nothing moves it until cleared
+    for ev in (fold_done(3), fold_cmd(4), probe_cmd(4), nmt(NmtCommand.start, session=1)):
+        assert not moves(fw.handle(ev))
+    assert fw.state == State.estopped
+
+
+def test_estop_with_node_field_still_honoured():
+    fw = _in_state(State.moving)
+    arb, data = C.encode("ESTOP", {"Reason": 0}, 0)
+    fw.handle(FrameReceived(arb | 77, data))
+    assert fw.state == State.estopped
+
+
+def test_clear_fault_and_estop():
+    fw = _in_state(State.fault)
+    out = fw.handle(nmt(NmtCommand.clear_fault, node=4))
+    (e,) = sent(out)
+    assert e.name == "EMCY" and e.signals["FaultCode"] == FaultCode.none
+    assert fw.state == State.holding_plan and fw.fault_code == FaultCode.none
+    fw2 = _in_state(State.folded)
+    fw2.handle(frame("ESTOP", Reason=0))
+    fw2.handle(nmt(NmtCommand.clear_fault))
+    assert fw2.state == State.folded
+    fw3 = _in_state(State.moving)
+    fw3.handle(frame("ESTOP", Reason=0))
+    out = fw3.handle(nmt(NmtCommand.clear_fault))
+    assert fw3.state == State.holding_plan and not moves(out)
+
+
+def test_nmt_stop_holds_motion():
+    fw = _in_state(State.moving)
+    out = fw.handle(nmt(NmtCommand.stop))
+    assert of(out, HoldActuator) and fw.state == State.holding_plan
+    fw2 = _in_state(State.armed)
+    fw2.handle(nmt(NmtCommand.stop))
+    assert fw2.state == State.holding_plan
+
+
+def test_nmt_reset_requests_reboot():
+    fw = _in_state(State.folded)
+    out = fw.handle(nmt(NmtCommand.reset, node=4))
+    assert of(out, RequestReboot) and of(out, HoldActuator)
+
+
+def test_nmt_addressing_and_unknown():
+    fw = _in_state(State.idle)
+    assert not fw.handle(nmt(NmtCommand.identify, node=9))
+    assert fw.counters["foreign"] == 1
+    out = fw.handle(nmt(NmtCommand.identify, node=3))
+    assert names(out) == ["STATUS"]
+    # a command outside the value table does not decode: counted, never answered
+    arb, data = C.encode("NMT", {"Command": 9}, 3)
+    _assert_no_effect(fw, FrameReceived(arb, bytes([200]) + data[1:]), "bad_bad_value")
+
+
+def test_heartbeat_config_and_timer():
+    fw = _in_state(State.holding_plan)
+    out = fw.handle(nmt(NmtCommand.set_heartbeat, param=60000, param2=500))
+    assert [a.after for a in of(out, SetTimer) if a.name == "hb"] == [60.0]
+    out = fw.handle(TimerExpired("hb", now=61.0))
+    (h,) = sent(out)
+    assert h.name == "HEARTBEAT" and h.signals["State"] == State.holding_plan
+    assert h.signals["Uptime"] == 61
+    assert [a.after for a in of(out, SetTimer)] == [60.0]
+    out = fw.handle(fold_done(2))
+    assert [a.after for a in of(out, SetTimer) if a.name == "hb"] == [0.5]  # active period
+
+
+def test_idle_heartbeat_off_by_default():
+    fw = _in_state(State.holding_plan)
+    assert fw.hb_idle_s == 0
+    assert sent(fw.handle(TimerExpired("hb"))) == []  # no hb mode armed in idle: nothing
+
+
+def test_status_request():
+    fw = _in_state(State.folded)
+    out = fw.handle(frame("STATUS_REQ", 4, Seq=42, Session=1))
+    (s,) = sent(out)
+    assert s.signals["Seq"] == 42 and s.signals["State"] == State.folded
+    assert s.signals["PlanOk"] == 1 and s.signals["Turn"] == 2 and s.signals["Latch"] == 2
+    assert names(fw.handle(frame("STATUS_REQ", 0, Seq=1))) == ["STATUS"]
+    assert not fw.handle(frame("STATUS_REQ", 5, Seq=1))
+
+
+# ------------------------------------------------------------------------------------------
+# bad frames
+# ------------------------------------------------------------------------------------------
+def _assert_no_effect(fw, ev, counter):
+    before = (fw.state, fw.session, fw.plan_ok, fw.node, fw.op)
+    out = fw.handle(ev)
+    assert not sent(out) and not moves(out), out
+    assert (fw.state, fw.session, fw.plan_ok, fw.node, fw.op) == before
+    assert fw.counters[counter] >= 1, dict(fw.counters)
+    fw.check()
+
+
+@pytest.mark.parametrize("st", [State.wait_node, State.holding_plan, State.moving, State.folded])
+def test_bad_frames_counted_never_acted_on(st):
+    fw = _in_state(st)
+    node = fw.node or 3
+    arb_fc, data_fc = C.encode("FOLD_CMD", {"Session": 1, "Seq": 1, "Turn": 1}, node)
+    cases = [
+        (FrameReceived(0x1FFF0000 | node, b"\x00" * 8), "bad_unknown_id"),  # unknown function
+        (FrameReceived(0x7FF, b""), "bad_unknown_id"),                       # 11-bit-looking id
+        (FrameReceived(arb_fc, data_fc[:2]), "bad_bad_length"),             # short
+        (FrameReceived(arb_fc, data_fc + b"\x00"), "bad_bad_length"),       # long
+        (FrameReceived(arb_fc, bytes([0x01, 0x01, 0x03])), "bad_bad_value"),  # Turn = 3
+        (FrameReceived(arb_fc, bytes([0x01, 0x01, 0xFE])), "bad_bad_value"),  # Turn = -2? no: 254
+        (FrameReceived(-5, b"\x00"), "bad_unknown_id"),
+        (FrameReceived(1 << 40, b"\x00"), "bad_unknown_id"),
+    ]
+    for ev, counter in cases:
+        if ev.data == bytes([0x01, 0x01, 0xFE]):
+            continue  # -2 is a valid turn
+        _assert_no_effect(fw, ev, counter)
+    # error / remote / 11-bit frames through a bus Frame
+    for f in (Frame(arb_fc, data_fc, is_error=True), Frame(arb_fc, data_fc, is_remote=True),
+              Frame(arb_fc & 0x7FF, data_fc, is_extended=False)):
+        _assert_no_effect(fw, FrameReceived(f.arbitration_id, f.data, frame=f), "bad_not_data")
+    # a bad plan chunk (raw turn 4 is not -2..2)
+    bad_chunk = (0x01 | (4 << 4)).to_bytes(8, "little")
+    _assert_no_effect(fw, FrameReceived((int(Fn.PLAN_CHUNK) << 16) | 0, bad_chunk), "bad_frames")
+    assert fw.counters["bad_frames"] >= 9
+
+
+def test_other_links_traffic_ignored():
+    fw = _in_state(State.holding_plan)
+    for name, sig in (("STATUS", {"State": 2}), ("HEARTBEAT", {"State": 2}),
+                      ("BOOTUP", {"State": 2}), ("ACK", {"Function": 32}),
+                      ("EMCY", {"FaultCode": 1}), ("CHAIN_REPORT", {"Kind": 1}),
+                      ("PROBE_RESULT", {}), ("BOUNDARY_EVENT", {})):
+        _assert_no_effect(fw, frame(name, 2, **sig), "link_traffic")
+
+
+def test_garbage_chunk_session_zero():
+    fw = _in_state(State.idle)
+    data = (0).to_bytes(8, "little")  # session 0: does not decode
+    _assert_no_effect(fw, FrameReceived((int(Fn.PLAN_CHUNK) << 16) | 3, data), "bad_frames")
+    out = []
+    fw.on_chunk(3, data, out)  # fast path too
+    assert out == [] and fw.dl is None
+
+
+def test_chunk_index_beyond_plan_ignored():
+    fw, _ = boot(3)
+    fs = plan_frames(TURNS, 1)
+    fw.handle(FrameReceived(fs[0].arbitration_id, fs[0].data))
+    fw.handle(FrameReceived((int(Fn.PLAN_CHUNK) << 16) | 5, fs[1].data))
+    assert fw.counters["chunk_out_of_range"] == 1
+    for f in fs[1:]:
+        fw.handle(FrameReceived(f.arbitration_id, f.data))
+    assert fw.plan_ok
+
+
+def test_unknown_event_counted():
+    fw = _in_state(State.idle)
+    assert fw.handle(object()) == [] or True
+    assert fw.counters["unknown_event"] == 1

@@ -805,7 +805,16 @@ class Firmware:
         self.fold_turn = turn
         self.fold_seq = seq
         self.pending_pipeline = False
-        self._start_motion(60.0 * turn, "fold", out)
+        target = 60.0 * turn
+        if self.latch == Latch.engaged:
+            # the pin holds the tip: already there means folded, anything else is impossible
+            if abs(target - self.angle) <= self.cfg.angle_tol_deg:
+                self.target = target
+                self._folded(out)
+            else:
+                self.counters["refold_blocked"] += 1
+            return
+        self._start_motion(target, "fold", out)
 
     def _f_fold_done(self, node, s, out) -> None:
         k = self.node

@@ -156,11 +156,18 @@ class World:
             lambda k, d=None: getattr(plan, k, d))
         verts = get("vertices")
         l = get("link_length", None) or get("l", None)
-        p0 = get("p0", None)
+        start = get("start", None)
+        if callable(start):
+            start = None
+        start = start if isinstance(start, dict) else {}
+        p0 = get("p0", None) or start.get("p0")
         direction = get("direction_deg", None)
         if direction is None:
             direction = get("direction", None)
+        if direction is None:
+            direction = start.get("direction_deg")
         if verts is not None and len(verts) >= 2:
+            verts = np.asarray(verts, float)
             v0, v1 = np.asarray(verts[0], float), np.asarray(verts[1], float)
             if p0 is None:
                 p0 = tuple(v0)
@@ -170,7 +177,8 @@ class World:
                 l = float(np.hypot(*(v1 - v0)))
         if n_links is None:
             turns = get("turns", None)
-            n_links = len(turns) + 1 if turns is not None else (len(verts) - 1 if verts else 1)
+            n_links = (len(turns) + 1 if turns is not None else
+                       (len(verts) - 1 if verts is not None and len(verts) else 1))
         return cls(n_links, float(l or 1.0), tuple(p0 or (0.0, 0.0)), float(direction or 0.0),
                    target=target, **kw)
 

@@ -844,3 +844,12 @@ def test_unknown_event_counted():
     fw = _in_state(State.idle)
     assert fw.handle(object()) == [] or True
     assert fw.counters["unknown_event"] == 1
+
+
+def test_latched_link_in_position_reports_folded_without_moving():
+    fw, _ = folded(4, contact=True)
+    download(fw, TURNS, session=2)
+    fw.handle(nmt(NmtCommand.stop))
+    out = fw.handle(fold_done(3, session=2))
+    assert moves(out) == [] and names(out) == ["FOLD_DONE"] and fw.state == State.folded
+    assert sent(out)[0].signals["Session"] == 2

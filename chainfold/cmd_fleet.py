@@ -1,0 +1,150 @@
+"""``chainfold fleet``: run the chain of link emulators as its own OS process on a CAN bus.
+
+    chainfold fleet --links 200 -i socketcan -c vcan0
+    chainfold fleet --plan plan.json --shape default -i remote -c ws://127.0.0.1:54701/
+
+The fleet (``link_firmware.fleet.Fleet``) puts N link firmwares with their simulated hardware
+in one World on one python-can bus; a host (``chainfold host``) on another process or machine
+drives it. The World's base pose (p0, direction of link 1, link length) comes from ``--plan``
+(only the pose: the links learn the plan over CAN); ``--shape`` is the region under the
+boundary sensors. It runs in real time until interrupted, ``--duration`` elapses, or (with
+``--exit-when-done``) the chain has folded or halted; then it prints a summary and writes
+``--report`` (the World's structure as it physically is: joint positions p0..pk in chain order,
+latch contacts, world faults, link states).
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "fleet", help="run N link emulators (firmware + simulated hardware + world) on a CAN bus",
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--links", "-n", type=int, default=None,
+                   help="number of links (default: the plan's link count, else 100)")
+    p.add_argument("--plan", metavar="PLAN.json", help="take the base pose from this plan")
+    p.add_argument("--shape", metavar="SHAPE",
+                   help="target region for the boundary sensors: a shape file or a built-in name")
+    p.add_argument("--link-length", "-l", type=float, default=None,
+                   help="link length (default: the plan's, else 1.0)")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--exit-when-done", action="store_true",
+                   help="exit once every planned link has folded or the chain halted")
+    p.add_argument("--report", metavar="REPORT.json", help="write the final structure here")
+    p.add_argument("--shared-chunks", action="store_true",
+                   help="deliver plan chunks to all links through one port (faster downloads "
+                        "for 10^4 links; per-link bus faults then hit all links' chunks)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress lines")
+    from bus.pcan import add_bus_arguments
+    add_bus_arguments(p)
+
+
+def _load_shape(spec: str):
+    from host_planner.shape_io import builtin_shape, load_shape
+    if Path(spec).exists():
+        return load_shape(spec)
+    return builtin_shape(spec)
+
+
+def build_world(args):
+    from link_firmware.world import World
+    target = _load_shape(args.shape) if args.shape else None
+    if args.plan:
+        from host_planner.plan import Plan
+        plan = Plan.load(args.plan)
+        n = args.links or plan.n_links
+        w = World.from_plan(plan, n_links=n, target=target)
+        if args.link_length:
+            w = World(n, args.link_length, w.p0, w.direction_deg, target=target)
+        return w
+    n = args.links or 100
+    return World(n, args.link_length or 1.0, target=target)
+
+
+async def run_fleet(args, bus, out=sys.stdout) -> dict:
+    from bus.protocol import State
+    from link_firmware.fleet import Fleet
+    world = build_world(args)
+    n = world.n_links if args.links is None else args.links
+    fleet = Fleet(bus, n, world=world, shared_chunks=args.shared_chunks).start()
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.add_signal_handler(sig, stop.set)
+        except (NotImplementedError, RuntimeError):  # pragma: no cover
+            pass
+    t0 = loop.time()
+    wall0 = time.perf_counter()
+    if not args.quiet:
+        print(f"fleet: {n} links, link length {world.link_length:g}, base {world.p0} "
+              f"dir {world.direction_deg:g} deg, bus {getattr(bus, 'name', bus)}", file=out,
+              flush=True)
+    last = None
+    while not stop.is_set():
+        try:
+            await asyncio.wait_for(stop.wait(), 0.25 if args.exit_when_done else 1.0)
+        except asyncio.TimeoutError:
+            pass
+        st = fleet.states()
+        line = (fleet.folded(), st.get("fault", 0), st.get("estopped", 0), world.laid)
+        if not args.quiet and line != last:
+            print(f"  t={loop.time() - t0:8.2f}s folded {line[0]}/{n} laid {line[3]} "
+                  f"fault {line[1]} estopped {line[2]}", file=out, flush=True)
+        last = line
+        if args.duration is not None and loop.time() - t0 >= args.duration:
+            break
+        if args.exit_when_done:
+            planned = [sh.fw for sh in fleet if sh.fw.plan_ok and
+                       (sh.fw.own_turn is not None or sh.fw.node == 1)]
+            halted = st.get("fault", 0) + st.get("estopped", 0)
+            if halted or (planned and all(fw.state == State.folded for fw in planned)):
+                await asyncio.sleep(0.5)  # let the last frames out
+                break
+    summary = fleet.summary()
+    summary["structure"] = fleet.structure().to_json()
+    summary["wall_time_s"] = time.perf_counter() - wall0
+    summary["bus"] = bus.stats.as_dict() if hasattr(bus, "stats") else {}
+    if not args.quiet:
+        print(f"fleet: done: {dict(fleet.states())}, laid {world.laid}, "
+              f"world faults {len(world.faults)}", file=out, flush=True)
+    if args.report:
+        Path(args.report).write_text(json.dumps(summary, indent=1, default=str) + "\n")
+    fleet.close()
+    return summary
+
+
+def run(args) -> int:
+    from bus.pcan import from_namespace
+
+    async def main():
+        bus = from_namespace(args)
+        try:
+            return await run_fleet(args, bus)
+        finally:
+            bus.close()
+    summary = asyncio.run(main())
+    return 0 if not summary["link_faults"] and not summary["world_faults"] else 1
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="chainfold fleet", description=__doc__.split("\n\n")[0])
+    add_arguments(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

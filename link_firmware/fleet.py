@@ -130,6 +130,17 @@ class Fleet:
         then it boots with what its hardware reads and sends BOOTUP."""
         self.shells[position - 1].reboot(reason, down_s)
 
+    def cut_off(self, position: int, duration: float | None = None, flush: bool = True) -> None:
+        """Take one link off the bus (a broken transceiver / bus-off) for ``duration`` seconds
+        (None: until :meth:`reconnect`). Needs a bus with ``set_online`` (SimBus)."""
+        port = self.shells[position - 1].port
+        self.bus.set_online(port, False, flush=flush)
+        if duration is not None:
+            self.sched.call_at(self.sched.time() + duration, self.reconnect, position)
+
+    def reconnect(self, position: int) -> None:
+        self.bus.set_online(self.shells[position - 1].port, True)
+
     def jam(self, position: int, jammed: bool = True) -> None:
         self.hardware(position).actuator.jam(jammed)
 

@@ -372,6 +372,7 @@ class SimActuator:
         self._stalled = False
         self._jammed = False
         self.latch: "SimLatch | None" = None  # set by SimLink
+        self.boundary: "SimBoundarySensor | None" = None  # set by SimLink
         self.moves = 0
 
     # -- reading --------------------------------------------------------------------------
@@ -415,6 +416,13 @@ class SimActuator:
         prof = TrapezoidProfile(now, x0, target + self.params.static_error_deg,
                                 self.params.max_speed_dps, self.params.accel_dps2, v0)
         self._profile = prof
+        b = self.boundary
+        if b is not None and b.lie is None and self.world.has_target:
+            # the tip sweeps an arc: its boundary sensor changes where the arc crosses the edge
+            for ang, inside in self.world.boundary_crossings(self.node, x0, prof.x1):
+                t = prof.time_at(ang)
+                if t is not None:
+                    self._handles.append(self.sched.call_at(t, b._crossed, inside, ang))
         self._handles.append(self.sched.call_at(prof.t_end, self._arrive))
 
     def hold(self) -> None:
@@ -558,6 +566,12 @@ class SimBoundarySensor:
             ang = self.actuator.encoder() if self.actuator is not None else 0.0
             self.notify(BoundaryChanged(v, ang))
 
+    def _crossed(self, inside: bool, angle: float) -> None:
+        """The moving tip crossed the region's edge (scheduled by the actuator)."""
+        if self.lie is None and inside != self._inside:
+            self._inside = inside
+            self.notify(BoundaryChanged(inside, angle))
+
 
 class SimChainWiring:
     """The chain lines of a whole chain of ``n`` links: link k's output is link k+1's input.
@@ -634,6 +648,7 @@ class SimLink:
         self.latch = SimLatch(node, world, scheduler, notify, latch_params)
         self.actuator.latch = self.latch
         self.boundary = SimBoundarySensor(node, world, notify, self.actuator)
+        self.actuator.boundary = self.boundary
         self.line = wiring.attach(node, notify)
         world.attach_sensors(node, self)
 

@@ -142,6 +142,10 @@ class World:
         self._cell = self.link_length
         self._add_vertex(0)
         self._target_fn = self._make_target(target)
+        self._vec_target = None
+        if target is not None and hasattr(target, "geom_type"):
+            import shapely
+            self._vec_target = lambda xs, ys: shapely.contains_xy(target, xs, ys)
         self.target = target
 
     # -- construction helpers -----------------------------------------------------------------
@@ -359,6 +363,45 @@ class World:
         if t is None or self._target_fn is None:
             return False
         return self._target_fn(*t)
+
+    @property
+    def has_target(self) -> bool:
+        return self._target_fn is not None
+
+    def boundary_crossings(self, node: int, a0: float, a1: float, step_deg: float = 0.5
+                           ) -> list[tuple[float, bool]]:
+        """Where node's tip crosses the region's edge while its joint sweeps from a0 to a1.
+
+        ``[(joint angle, inside after the crossing), ...]`` in sweep order (resolution
+        ``step_deg``, then bisected to 1e-4 deg). Only the node's own tip is followed.
+        """
+        if self._target_fn is None or node < 1 or node > self.laid or a0 == a1:
+            return []
+        base = self._pos[node - 1]
+        prev = self.direction_deg if node == 1 else float(self._theta[node - 1])
+        l = self.link_length
+
+        def inside(angles):
+            r = np.radians(prev + np.asarray(angles, float))
+            xs = base[0] + l * np.cos(r)
+            ys = base[1] + l * np.sin(r)
+            if self._vec_target is not None:
+                return np.asarray(self._vec_target(xs, ys), bool)
+            return np.array([self._target_fn(x, y) for x, y in zip(xs, ys)], bool)
+        n = max(2, int(math.ceil(abs(a1 - a0) / step_deg)) + 1)
+        angs = np.linspace(a0, a1, n)
+        ins = inside(angs)
+        out = []
+        for i in np.flatnonzero(ins[1:] != ins[:-1]):
+            lo, hi, v_lo = float(angs[i]), float(angs[i + 1]), bool(ins[i])
+            for _ in range(20):
+                mid = 0.5 * (lo + hi)
+                if bool(inside([mid])[0]) == v_lo:
+                    lo = mid
+                else:
+                    hi = mid
+            out.append((hi, not v_lo))
+        return out
 
     def latch(self, node: int, vertex: int) -> None:
         self._latches[node] = vertex

@@ -254,3 +254,22 @@ def test_larger_fleet_pipelined(shared):
         per_link = bus.stats.frames / n
         assert per_link < 1.1, per_link
     run(main())
+
+
+def test_cut_off_link_misses_its_predecessor_then_host_recovers():
+    async def main():
+        bus = SimBus()
+        host = MiniHost(bus)
+        fleet = Fleet(bus, 10).start()
+        await host.download(HEX)
+        host.send("NMT", Command=int(NmtCommand.start), Session=1)
+        await host.wait(lambda: host.frames("FOLD_DONE", 3), 30.0)
+        fleet.cut_off(5, duration=2.0)  # misses FOLD_DONE(4)
+        await host.wait(lambda: host.frames("FOLD_DONE", 4), 30.0)
+        await asyncio.sleep(3.0)
+        assert fleet.firmware(5).state == State.armed and not host.frames("FOLD_DONE", 5)
+        host.send("FOLD_CMD", 5, Session=1, Seq=1, Turn=HEX[3])  # the host intervenes
+        await host.wait(lambda: host.frames("FOLD_DONE", 10), 30.0)
+        assert [d.node for d in host.frames("FOLD_DONE")] == list(range(1, 11))
+        assert fleet.structure().latches == [(6, 0), (8, 2), (10, 3)]
+    run(main())

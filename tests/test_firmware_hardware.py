@@ -195,3 +195,36 @@ def test_snapshot():
     hs = links[1].snapshot()
     assert hs.is_head and not hs.is_tail and hs.chain_in == LineValue(1)
     assert links[2].snapshot().is_tail
+
+
+def test_boundary_crossing_scheduled_mid_swing():
+    # region: the half plane y > 0.5 (as a big box); link 2 swings from 0 to 120 deg around p1
+    poly = shapely.box(-10, 0.5, 10, 10)
+    s, w, links, ev = rig(2, target=poly)
+    links[1].actuator.set_target(0.0)
+    s.run()
+    links[2].actuator.set_target(0.0)
+    s.run()
+    ev[2].clear()
+    t0 = s.time()
+    links[2].actuator.set_target(120.0)
+    s.run()
+    (b,) = [e for e in ev[2] if isinstance(e, BoundaryChanged)]
+    assert b.inside and math.isclose(b.angle_deg, 30.0, abs_tol=1e-3)  # sin(a) = 0.5
+    arrived = [e for e in ev[2] if isinstance(e, ActuatorArrived)]
+    assert ev[2].index(b) < ev[2].index(arrived[0])
+    # back down: leaves at 30 deg again, exactly one event
+    ev[2].clear()
+    links[2].actuator.set_target(0.0)
+    s.run()
+    assert [e.inside for e in ev[2] if isinstance(e, BoundaryChanged)] == [False]
+
+
+def test_boundary_crossings_world():
+    w = World(2, target=lambda x, y: y > 0.5)
+    w.lay_out(1)
+    w.set_joint_angle(1, 0.0)
+    w.lay_out(2)
+    c = w.boundary_crossings(2, 0.0, 180.0)
+    assert [round(a, 3) for a, _ in c] == [30.0, 150.0] and [v for _, v in c] == [True, False]
+    assert w.boundary_crossings(2, 10.0, 10.0) == []

@@ -1,0 +1,10 @@
+"""Simulation harness: bus + fleet of link emulators + world + host in one process.
+
+:func:`simulate` (virtual or real time) returns the report of ``chainfold run``;
+:mod:`.plans` has hand-made plans for tests and benchmarks.
+"""
+from .harness import SimContext, link_model, plan_actuation_bound, public_report, simulate, \
+    simulate_async, world_check
+
+__all__ = ["simulate", "simulate_async", "SimContext", "link_model", "plan_actuation_bound",
+           "public_report", "world_check"]

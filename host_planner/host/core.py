@@ -1,0 +1,878 @@
+"""The host runtime as a sans-IO state machine: events in, actions out.
+
+    core = HostCore(Expectation.from_plan(plan), HostConfig())
+    actions = core.handle(Start(now))                      # -> [SendFrame(NMT enumerate), SetTimer]
+    actions = core.handle(FrameIn(now, arb, data))         # every frame heard on the bus
+    actions = core.handle(TimerFired(now, "fold"))         # a timer it asked for
+    core.outcome                                           # None until Finished is emitted
+
+The core has no clock and no I/O: times come in with the events, timers go out as
+``SetTimer(name, at)`` (absolute times on the caller's clock), frames as ``SendFrame``; the end
+is one ``Finished(outcome)``. :mod:`host_planner.host.shell` drives it on any bus port.
+
+Phases (docs/host.md has the sequence diagrams):
+
+1. **enumerate**: NMT enumerate (broadcast); the tail's CHAIN_REPORT(enumerated, Count) says
+   how many links the chain line counted. Fewer than the plan needs: halt. Retried on timeout.
+2. **download**: PLAN_BEGIN, PLAN_CHUNK x ceil((N-1)/20), PLAN_END (optionally paced in
+   windows for real interfaces). Links that miss a chunk nack it (missing_chunk, Detail = the
+   first missing index): the nacks of a short gathering window are merged and those chunks
+   are resent with a PLAN_END. bad_crc: everything again. No CHAIN_REPORT(plan_ready) with our
+   session, count and CRC within the timeout: PLAN_END again (the tail re-reports; links still
+   missing something nack). Bounded: then halt naming the link that nacked last, or the tail.
+3. **fold**: NMT start; node 1 folds, every node k folds when it hears FOLD_DONE(k-1). The host
+   listens and checks every FOLD_DONE against the plan (turn, measured angle within
+   ``angle_tol_deg``, latch engaged exactly where the plan lands a tip on an existing vertex).
+   It keeps one deadline, for the next node in order (computed from the link model: the move,
+   the settling, the latch, times ``fold_factor`` plus ``fold_margin_s``). When it passes,
+   STATUS_REQ to that node: folded -> its report (the FOLD_DONE was lost), still moving ->
+   wait again (bounded), not started -> a direct FOLD_CMD (sequence number, acked, resent with
+   the retry flag; the link answers a repeat idempotently). A FOLD_DONE that overtakes a
+   missing one makes the host ask for the missing ones. A rebooted link (BOOTUP) gets a direct
+   FOLD_CMD when its turn comes; a rebooted link that had already folded must still hold its
+   angle. Silence after bounded retries, an EMCY (or a heartbeat or status in fault), a nack
+   that refuses, or any deviation from the plan: ESTOP (repeated ``estop_repeats`` times) and
+   a ``halted`` outcome naming the link and the cause.
+4. **check**: when every node 1..N has reported, the structure as reported over CAN (every
+   angle, every latch) is checked against the plan once more as a whole: ``folded``.
+
+Frames of other sessions, foreign IDs and frames that do not decode are counted and ignored.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+from bus.codec import DecodeError, default_codec, n_chunks, plan_crc, plan_frames
+from bus.protocol import (FLAG_RETRY, FUNCTION_SHIFT, AckReason, AckResult, ChainKind,
+                          EstopReason, FaultCode, Fn, Latch, NmtCommand, State)
+
+from .expect import Expectation
+from .timing import LinkModel, fold_time
+
+
+# --------------------------------------------------------------------------------------------
+# events and actions
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class Start:
+    now: float
+
+
+@dataclass(frozen=True, slots=True)
+class FrameIn:
+    now: float
+    arbitration_id: int
+    data: bytes
+
+
+@dataclass(frozen=True, slots=True)
+class TimerFired:
+    now: float
+    name: str
+
+
+@dataclass(frozen=True, slots=True)
+class SendFrame:
+    arbitration_id: int
+    data: bytes
+
+
+@dataclass(frozen=True, slots=True)
+class SetTimer:
+    name: str
+    at: float  # absolute time on the caller's clock
+
+
+@dataclass(frozen=True, slots=True)
+class CancelTimer:
+    name: str
+
+
+@dataclass(frozen=True, slots=True)
+class Finished:
+    outcome: "Outcome"
+
+
+@dataclass
+class Outcome:
+    ok: bool
+    outcome: str                  # "folded" | "halted"
+    reason: str                   # one line, names the link and the cause when halted
+    culprit: int = 0              # node number (0: none / the chain as a whole)
+    cause: str = ""               # short machine-readable cause
+    time: float = 0.0             # when it ended (caller's clock)
+
+    def to_json(self) -> dict:
+        return {"ok": self.ok, "outcome": self.outcome, "reason": self.reason,
+                "culprit": self.culprit, "cause": self.cause}
+
+
+@dataclass
+class HostConfig:
+    session: int = 1
+    first_node: int = 1
+    model: LinkModel = field(default_factory=LinkModel)
+    angle_tol_deg: float = 1.5
+    # enumeration
+    enum_timeout_s: float = 0.5
+    enum_retries: int = 3
+    # download
+    plan_timeout_s: float = 0.5          # + the download's own bus time
+    plan_retries: int = 6
+    nack_gather_s: float = 0.005
+    chunk_window: int | None = None      # pace chunks: this many, then wait (real interfaces)
+    chunk_gap_s: float = 0.002
+    bitrate: float = 1_000_000.0         # for time estimates only
+    # fold supervision
+    fold_factor: float = 1.5
+    fold_margin_s: float = 0.75
+    status_timeout_s: float = 0.2
+    status_retries: int = 4
+    cmd_timeout_s: float = 0.2
+    cmd_retries: int = 4
+    busy_waits: int = 6
+    settle_after_s: float = 0.0          # listen this long after the last FOLD_DONE
+    # stop
+    estop_repeats: int = 2
+    estop_gap_s: float = 0.02
+    heartbeat_idle_s: float | None = None  # NMT set_heartbeat if set (0 = off)
+    heartbeat_active_s: float = 2.0
+
+
+@dataclass
+class Report:
+    """What node k told the host about its fold."""
+
+    angle: float
+    latch: int
+    contact: int
+    turn: int | None   # None when it came from STATUS (a rebooted link's plan turn is 0)
+    seq: int
+    source: str        # "fold_done" | "status"
+    t: float
+
+
+@dataclass
+class _Req:
+    kind: str          # "status" | "cmd"
+    seq: int
+    attempts: int = 1
+    acked: bool = False
+
+
+_FN_NAMES = {int(f): f.name for f in Fn}
+
+
+class HostCore:
+    """The host: enumerate, download, fold, supervise, check. See the module docstring."""
+
+    def __init__(self, expect: Expectation, config: HostConfig | None = None, codec=None):
+        self.x = expect
+        self.cfg = config or HostConfig()
+        self.codec = codec or default_codec()
+        self.n = expect.n_links
+        self.turns = [int(t) for t in expect.turns]
+        self.crc = plan_crc(self.turns)
+        self.session = self.cfg.session
+        self.phase = "init"
+        self.counters: Counter = Counter()
+        self.outcome: Outcome | None = None
+        self.chain_count: int | None = None
+        self.reports: dict[int, Report] = {}
+        self.nxt = 1
+        self.pending: dict[int, _Req] = {}
+        self.need_cmd: set[int] = set()
+        self.rebooted: Counter = Counter()
+        self.busy_waits: Counter = Counter()
+        self.last_heard: dict[int, float] = {}
+        self.t_start = 0.0
+        self.t_fold_start: float | None = None
+        self.t_folded: float | None = None
+        self.t_plan_ready: float | None = None
+        self._seq = 0
+        self._enum_tries = 0
+        self._plan_tries = 0
+        self._plan_frames = plan_frames(self.turns, self.session, self.codec)
+        self._tx_queue: list = []
+        self._nacked: dict[int, int] = {}   # chunk -> a node that asked for it
+        self._resend_all = False
+        self._last_nack_node = 0
+        self._estops_left = 0
+        self._pending_outcome: Outcome | None = None
+        self._deadline_for: int | None = None
+        self.now = 0.0
+
+    # ------------------------------------------------------------------------------------
+    # entry point
+    # ------------------------------------------------------------------------------------
+    def handle(self, ev) -> list:
+        out: list = []
+        self.now = ev.now
+        if self.outcome is not None and not isinstance(ev, TimerFired):
+            return out
+        t = type(ev)
+        if t is FrameIn:
+            self._on_frame(ev.arbitration_id, ev.data, out)
+        elif t is TimerFired:
+            self._on_timer(ev.name, out)
+        elif t is Start:
+            self._start(out)
+        return out
+
+    # -- progress (for displays) --------------------------------------------------------------
+    @property
+    def folded(self) -> int:
+        return len(self.reports)
+
+    def progress(self) -> dict:
+        return {"phase": self.phase, "folded": len(self.reports), "links": self.n,
+                "chain": self.chain_count}
+
+    # ------------------------------------------------------------------------------------
+    # helpers
+    # ------------------------------------------------------------------------------------
+    def _send(self, out, name: str, node: int = 0, **sig) -> None:
+        arb, data = self.codec.encode(name, sig, node)
+        out.append(SendFrame(arb, data))
+        self.counters["tx"] += 1
+        self.counters["tx_" + name] += 1
+
+    def _next_seq(self) -> int:
+        self._seq = self._seq % 255 + 1
+        return self._seq
+
+    def _timer(self, out, name: str, after: float) -> None:
+        out.append(SetTimer(name, self.now + after))
+
+    def _halt(self, out, cause: str, reason: str, culprit: int = 0,
+              estop_reason: int = EstopReason.host_abort) -> None:
+        if self.outcome is not None or self._pending_outcome is not None:
+            return
+        self.counters["halts"] += 1
+        oc = Outcome(False, "halted", reason, culprit, cause, self.now)
+        self._pending_outcome = oc
+        self.phase = "halting"
+        for name in ("enum", "plan", "nack", "fold", "plan_tx"):
+            out.append(CancelTimer(name))
+        for k in list(self.pending):
+            out.append(CancelTimer(f"q{k}"))
+        self.pending.clear()
+        self._estop_args = (int(estop_reason), culprit)
+        self._estops_left = max(1, self.cfg.estop_repeats)
+        self._estop(out)
+
+    def _estop(self, out) -> None:
+        reason, culprit = self._estop_args
+        self._send(out, "ESTOP", 0, Reason=reason, Session=self.session,
+                   Culprit=max(0, min(0xFFFF, culprit)))
+        self._estops_left -= 1
+        if self._estops_left > 0:
+            self._timer(out, "estop", self.cfg.estop_gap_s)
+        else:
+            self._finish(out, self._pending_outcome)
+
+    def _finish(self, out, oc: Outcome) -> None:
+        oc.time = self.now
+        self.outcome = oc
+        self.phase = oc.outcome
+        out.append(Finished(oc))
+
+    # ------------------------------------------------------------------------------------
+    # phase 1: enumeration
+    # ------------------------------------------------------------------------------------
+    def _start(self, out) -> None:
+        self.t_start = self.now
+        if not 1 <= self.session <= 15:
+            self._finish(out, Outcome(False, "halted", f"bad session {self.session} (1..15)",
+                                      0, "config", self.now))
+            return
+        self.phase = "enumerate"
+        if self.cfg.heartbeat_idle_s is not None:
+            self._send(out, "NMT", 0, Command=int(NmtCommand.set_heartbeat), Session=0,
+                       Param=int(self.cfg.heartbeat_idle_s * 1000),
+                       Param2=int(self.cfg.heartbeat_active_s * 1000))
+        self._enumerate(out)
+
+    def _enumerate(self, out) -> None:
+        self._enum_tries += 1
+        self._send(out, "NMT", 0, Command=int(NmtCommand.enumerate), Session=0,
+                   Param=self.cfg.first_node, Param2=0)
+        self._timer(out, "enum", self.cfg.enum_timeout_s * self._enum_tries)
+
+    def _on_enumerated(self, count: int, out) -> None:
+        if self.phase != "enumerate":
+            return
+        out.append(CancelTimer("enum"))
+        self.chain_count = count
+        if count < self.n:
+            self._halt(out, "chain_short",
+                       f"the chain has {count} links, the plan needs {self.n}", count)
+            return
+        self._begin_download(out)
+
+    # ------------------------------------------------------------------------------------
+    # phase 2: plan download
+    # ------------------------------------------------------------------------------------
+    def _download_time(self) -> float:
+        return len(self._plan_frames) * 160.0 / self.cfg.bitrate
+
+    def _begin_download(self, out) -> None:
+        self.phase = "download"
+        self._plan_tries = 1
+        self._queue_frames(list(self._plan_frames), out)
+        self._timer(out, "plan", self.cfg.plan_timeout_s + 2 * self._download_time())
+
+    def _queue_frames(self, frames, out) -> None:
+        w = self.cfg.chunk_window
+        if w is None:
+            for f in frames:
+                out.append(SendFrame(f.arbitration_id, f.data))
+            self.counters["tx"] += len(frames)
+            self.counters["tx_plan"] += len(frames)
+            return
+        self._tx_queue.extend(frames)
+        self._pace(out)
+
+    def _pace(self, out) -> None:
+        w = self.cfg.chunk_window or len(self._tx_queue)
+        batch, self._tx_queue = self._tx_queue[:w], self._tx_queue[w:]
+        for f in batch:
+            out.append(SendFrame(f.arbitration_id, f.data))
+        self.counters["tx"] += len(batch)
+        self.counters["tx_plan"] += len(batch)
+        if self._tx_queue:
+            self._timer(out, "plan_tx", self.cfg.chunk_gap_s)
+
+    def _on_plan_nack(self, node: int, s: dict, out) -> None:
+        reason = s["Reason"]
+        self.counters["plan_nacks"] += 1
+        self._last_nack_node = node
+        if reason == AckReason.missing_chunk:
+            k = s["Detail"]
+            if k < n_chunks(len(self.turns)):
+                self._nacked.setdefault(k, node)
+        elif reason == AckReason.bad_crc:
+            self._resend_all = True
+        elif reason == AckReason.stale_session:
+            self._halt(out, "stale_session",
+                       f"link {node} holds a newer plan session than {self.session}: "
+                       f"choose another session", node)
+            return
+        else:
+            self._halt(out, "plan_refused", f"link {node} refused the plan: "
+                       f"{_reason(reason)}", node)
+            return
+        if not self._gathering:
+            self._gathering = True
+            self._timer(out, "nack", self.cfg.nack_gather_s)
+
+    _gathering = False
+
+    def _resend(self, out) -> None:
+        self._gathering = False
+        self._plan_tries += 1
+        if self._plan_tries > self.cfg.plan_retries + 1:
+            node = self._last_nack_node
+            what = (f"link {node} still misses plan chunks" if node else
+                    "the tail never confirmed the plan (no plan-ready on the chain line)")
+            self._halt(out, "download_failed",
+                       f"plan download failed after {self.cfg.plan_retries} retries: {what}",
+                       node)
+            return
+        if self._resend_all:
+            frames = list(self._plan_frames)
+            self.counters["plan_resend_all"] += 1
+        else:
+            frames = [self._plan_frames[1 + k] for k in sorted(self._nacked)]
+            self.counters["chunk_resends"] += len(frames)
+            frames.append(self._plan_frames[-1])
+        self._nacked.clear()
+        self._resend_all = False
+        self._queue_frames(frames, out)
+        self._timer(out, "plan", self.cfg.plan_timeout_s + 2 * self._download_time())
+
+    def _on_plan_ready(self, s: dict, out) -> None:
+        if self.phase != "download":
+            return
+        if s["Session"] != self.session or s["Crc"] != self.crc:
+            self.counters["plan_ready_mismatch"] += 1
+            return
+        if s["Count"] < self.n:
+            self._halt(out, "chain_short", f"plan-ready from link {s['Count']}: the chain "
+                       f"has {s['Count']} links, the plan needs {self.n}", s["Count"])
+            return
+        out.append(CancelTimer("plan"))
+        out.append(CancelTimer("nack"))
+        self._gathering = False
+        self.t_plan_ready = self.now
+        self._begin_fold(out)
+
+    # ------------------------------------------------------------------------------------
+    # phase 3: fold
+    # ------------------------------------------------------------------------------------
+    def _expected_time(self, k: int) -> float:
+        return fold_time(self.x.node_turn(k), self.x.contacts[k - 1], self.cfg.model)
+
+    def _deadline_after(self, k: int) -> float:
+        c = self.cfg
+        return c.fold_factor * self._expected_time(k) + c.fold_margin_s
+
+    def _begin_fold(self, out) -> None:
+        self.phase = "fold"
+        self.t_fold_start = self.now
+        self._send(out, "NMT", 0, Command=int(NmtCommand.start), Session=self.session,
+                   Param=0, Param2=0)
+        self._arm_deadline(out)
+
+    def _arm_deadline(self, out) -> None:
+        k = self.nxt
+        if k > self.n:
+            out.append(CancelTimer("fold"))
+            return
+        self._deadline_for = k
+        self._timer(out, "fold", self._deadline_after(k))
+
+    def _pred_done(self, k: int) -> bool:
+        return k == 1 or (k - 1) in self.reports
+
+    def _check_report(self, k: int, r: Report, out) -> bool:
+        x = self.x
+        want_t = x.node_turn(k)
+        want_a = 60.0 * want_t
+        if r.turn is not None and r.turn != want_t:
+            self._halt(out, "deviation", f"link {k} folded to turn {r.turn:+d}, the plan says "
+                       f"{want_t:+d}", k, EstopReason.deviation)
+            return False
+        if abs(r.angle - want_a) > self.cfg.angle_tol_deg:
+            self._halt(out, "deviation", f"link {k} reports angle {r.angle:.2f} deg, the plan "
+                       f"says {want_a:.0f} deg", k, EstopReason.deviation)
+            return False
+        exp = x.contacts[k - 1]
+        engaged = r.latch == Latch.engaged
+        if exp and not engaged:
+            j = x.contact_vertex[k - 1]
+            self._halt(out, "deviation", f"link {k}: missing latch contact (its tip should "
+                       f"latch onto vertex p{j}; latch {_latch(r.latch)}, contact "
+                       f"{r.contact})", k, EstopReason.deviation)
+            return False
+        if not exp and (engaged or r.contact):
+            self._halt(out, "deviation", f"link {k}: unexpected latch contact (latch "
+                       f"{_latch(r.latch)}, contact {r.contact}); the plan has no vertex "
+                       f"under its tip", k, EstopReason.deviation)
+            return False
+        return True
+
+    def _accept(self, k: int, r: Report, out) -> None:
+        if not self._check_report(k, r, out):
+            return
+        self.reports[k] = r
+        self.need_cmd.discard(k)
+        if k in self.pending:
+            del self.pending[k]
+            out.append(CancelTimer(f"q{k}"))
+        if k > self.nxt:
+            # overtaken: ask the nodes before it that have not reported
+            for j in range(self.nxt, k):
+                if j not in self.reports and j not in self.pending:
+                    self.counters["overtaken"] += 1
+                    self._status_req(j, out)
+            return
+        if k == self.nxt:
+            self._advance(out)
+
+    def _advance(self, out) -> None:
+        while self.nxt in self.reports:
+            self.nxt += 1
+        if self.nxt > self.n:
+            self._all_folded(out)
+            return
+        self._arm_deadline(out)
+        k = self.nxt
+        if k in self.need_cmd and k not in self.pending:
+            self._fold_cmd(k, out)
+
+    def _status_req(self, k: int, out, attempts: int = 1) -> None:
+        seq = self._next_seq()
+        self.pending[k] = _Req("status", seq, attempts)
+        self._send(out, "STATUS_REQ", k, Session=self.session, Seq=seq)
+        self._timer(out, f"q{k}", self.cfg.status_timeout_s)
+
+    def _fold_cmd(self, k: int, out, retry: _Req | None = None) -> None:
+        if retry is None:
+            req = _Req("cmd", self._next_seq())
+            flags = 0
+        else:
+            req = retry
+            req.attempts += 1
+            flags = FLAG_RETRY
+        self.pending[k] = req
+        self.counters["fold_cmds" if retry is None else "fold_cmd_retries"] += 1
+        self._send(out, "FOLD_CMD", k, Session=self.session, Flags=flags, Seq=req.seq,
+                   Turn=self.x.node_turn(k))
+        self._timer(out, f"q{k}", self.cfg.cmd_timeout_s)
+
+    def _on_deadline(self, out) -> None:
+        k = self._deadline_for
+        if self.phase != "fold" or k is None or k in self.reports:
+            return
+        self.counters["deadlines"] += 1
+        if k not in self.pending:
+            self._status_req(k, out)
+        # re-arm: if the request is answered "still moving" it is re-armed anyway
+        self._timer(out, "fold", self._deadline_after(k))
+
+    def _on_req_timeout(self, k: int, out) -> None:
+        req = self.pending.get(k)
+        if req is None or self.phase != "fold":
+            return
+        if req.kind == "status":
+            if req.attempts >= self.cfg.status_retries:
+                self._halt(out, "silent", f"link {k} is silent: no FOLD_DONE and no answer to "
+                           f"{req.attempts} status requests", k, EstopReason.timeout)
+                return
+            self.counters["status_retries"] += 1
+            self._status_req(k, out, req.attempts + 1)
+        else:
+            if req.acked:
+                # acked but no FOLD_DONE in time: ask where it is
+                del self.pending[k]
+                self._status_req(k, out)
+                return
+            if req.attempts >= self.cfg.cmd_retries:
+                self._halt(out, "silent", f"link {k} is silent: no answer to {req.attempts} "
+                           f"fold commands", k, EstopReason.timeout)
+                return
+            self._fold_cmd(k, out, retry=req)
+
+    def _on_status(self, k: int, s: dict, out) -> None:
+        req = self.pending.get(k)
+        st = s["State"]
+        if s["FaultCode"] != FaultCode.none or st == State.fault:
+            self._halt(out, "link_fault", f"link {k}: fault {_fault(s['FaultCode'])} "
+                       f"(state {_state(st)}, angle {s['Angle']:.2f} deg)", k,
+                       EstopReason.link_fault)
+            return
+        if req is None or req.kind != "status" or s["Seq"] != req.seq:
+            self.counters["unsolicited_status"] += 1
+            return
+        if k in self.reports or self.phase != "fold":
+            del self.pending[k]
+            out.append(CancelTimer(f"q{k}"))
+            return
+        del self.pending[k]
+        out.append(CancelTimer(f"q{k}"))
+        if st == State.folded:
+            if s["Session"] != self.session:
+                self._halt(out, "deviation", f"link {k} is folded in session {s['Session']}, "
+                           f"not {self.session}", k, EstopReason.deviation)
+                return
+            self.counters["reports_from_status"] += 1
+            self._accept(k, Report(s["Angle"], s["Latch"], s["Contact"], None, 0, "status",
+                                   self.now), out)
+        elif st in (State.moving, State.settling, State.latching):
+            self.busy_waits[k] += 1
+            if self.busy_waits[k] > self.cfg.busy_waits:
+                self._halt(out, "timeout", f"link {k} did not finish its fold (still "
+                           f"{_state(st)} after {self.busy_waits[k]} checks)", k,
+                           EstopReason.timeout)
+                return
+            if k == self._deadline_for:
+                self._timer(out, "fold", self._deadline_after(k))
+        elif st in (State.idle, State.holding_plan, State.armed):
+            if self._pred_done(k):
+                self._fold_cmd(k, out)
+            else:
+                self.need_cmd.add(k)
+        elif st == State.estopped:
+            self._halt(out, "estopped", f"link {k} is emergency-stopped (not by this host)", k)
+        else:
+            self._halt(out, "not_ready", f"link {k} is in state {_state(st)}", k)
+
+    def _on_fold_done(self, k: int, s: dict, out) -> None:
+        if s["Session"] != self.session:
+            self.counters["foreign_session"] += 1
+            return
+        if self.phase != "fold":
+            self._halt(out, "deviation", f"link {k} folded before the fold was started", k,
+                       EstopReason.deviation)
+            return
+        if k > self.n:
+            self._halt(out, "deviation", f"link {k} folded beyond the plan's {self.n} links",
+                       k, EstopReason.deviation)
+            return
+        if k < 1:
+            self.counters["foreign"] += 1
+            return
+        if k in self.reports:
+            self.counters["dup_fold_done"] += 1
+            return
+        self._accept(k, Report(s["Angle"], s["Latch"], s["Contact"], s["Turn"], s["Seq"],
+                               "fold_done", self.now), out)
+
+    def _on_ack(self, k: int, s: dict, out) -> None:
+        fn = s["Function"]
+        nack = s["Result"] == AckResult.nack
+        if fn in (Fn.PLAN_END, Fn.PLAN_BEGIN):
+            if nack and self.phase == "download" and s["Session"] == self.session:
+                self._on_plan_nack(k, s, out)
+            elif nack:
+                self.counters["late_plan_nack"] += 1
+            return
+        if fn != Fn.FOLD_CMD:
+            if nack:
+                self.counters["nack_" + _FN_NAMES.get(fn, str(fn))] += 1
+            return
+        req = self.pending.get(k)
+        if req is None or req.kind != "cmd" or s["Seq"] != req.seq:
+            self.counters["stray_ack"] += 1
+            return
+        if not nack:
+            if not req.acked:
+                req.acked = True
+                self._timer(out, f"q{k}", self._deadline_after(k))
+            return
+        reason = s["Reason"]
+        if reason == AckReason.busy:
+            self.busy_waits[k] += 1
+            if self.busy_waits[k] > self.cfg.busy_waits:
+                self._halt(out, "refused", f"link {k} stays busy and refuses its fold "
+                           f"command", k)
+                return
+            del self.pending[k]
+            self._timer(out, f"q{k}", self.cfg.cmd_timeout_s)
+            self.pending[k] = _Req("status", self._next_seq(), 0)  # ask again after a while
+            return
+        self._halt(out, "refused", f"link {k} refused its fold command: {_reason(reason)}", k,
+                   EstopReason.link_fault if reason in (AckReason.fault, AckReason.estopped)
+                   else EstopReason.host_abort)
+
+    def _on_bootup(self, k: int, s: dict, out) -> None:
+        self.rebooted[k] += 1
+        self.counters["reboots"] += 1
+        if k > self.n or self.phase in ("init", "enumerate"):
+            return
+        if self.phase == "download":
+            # its plan is gone: send the whole plan again (links that hold it ignore it)
+            self._resend_all = True
+            if not self._gathering:
+                self._gathering = True
+                self._timer(out, "nack", self.cfg.nack_gather_s)
+            return
+        if self.phase != "fold":
+            return
+        r = self.reports.get(k)
+        if r is not None:
+            # it had folded: the brake must have held it there
+            if abs(s["Angle"] - r.angle) > self.cfg.angle_tol_deg:
+                self._halt(out, "deviation", f"link {k} rebooted and its joint moved "
+                           f"({r.angle:.2f} -> {s['Angle']:.2f} deg)", k, EstopReason.deviation)
+            elif (s["Latch"] == Latch.engaged) != (r.latch == Latch.engaged):
+                self._halt(out, "deviation", f"link {k} rebooted and its latch changed "
+                           f"({_latch(r.latch)} -> {_latch(s['Latch'])})", k,
+                           EstopReason.deviation)
+            return
+        if k in self.pending:
+            del self.pending[k]
+            out.append(CancelTimer(f"q{k}"))
+        if self._pred_done(k):
+            self._fold_cmd(k, out)
+        else:
+            self.need_cmd.add(k)
+
+    def _on_emcy(self, k: int, s: dict, out) -> None:
+        code = s["FaultCode"]
+        if code == FaultCode.none:
+            self.counters["fault_cleared"] += 1
+            return
+        self.counters["emcy"] += 1
+        self._halt(out, "link_fault", f"link {k}: fault {_fault(code)} (state "
+                   f"{_state(s['State'])}, angle {s['Angle']:.2f} deg, detail {s['Detail']})",
+                   k, EstopReason.link_fault)
+
+    def _on_heartbeat(self, k: int, s: dict, out) -> None:
+        self.counters["heartbeats"] += 1
+        st = s["State"]
+        if st == State.fault and self.phase in ("download", "fold"):
+            self._halt(out, "link_fault", f"link {k}: heartbeat reports state fault", k,
+                       EstopReason.link_fault)
+        elif st == State.estopped and self.phase == "fold":
+            self._halt(out, "estopped", f"link {k} is emergency-stopped (not by this host)", k)
+
+    # ------------------------------------------------------------------------------------
+    # phase 4: check
+    # ------------------------------------------------------------------------------------
+    def _all_folded(self, out) -> None:
+        out.append(CancelTimer("fold"))
+        self.t_folded = self.now
+        self.phase = "check"
+        if self.cfg.settle_after_s > 0:
+            self._timer(out, "settle", self.cfg.settle_after_s)
+        else:
+            self._final_check(out)
+
+    def reported_structure(self) -> dict:
+        """The structure as the links reported it: node angles, latches, and the vertices
+        those angles give (forward kinematics from the base pose)."""
+        ks = sorted(self.reports)
+        angles = [self.reports[k].angle for k in ks]
+        latches = [k for k in ks if self.reports[k].latch == Latch.engaged]
+        verts = self.x.fk(angles).tolist() if ks == list(range(1, len(ks) + 1)) else []
+        return {"angles_deg": angles, "latched_nodes": latches, "vertices": verts}
+
+    def check_structure(self) -> list[str]:
+        """Differences between the reported structure and the plan (empty: identical)."""
+        bad = []
+        x = self.x
+        for k in range(1, self.n + 1):
+            r = self.reports.get(k)
+            if r is None:
+                bad.append(f"link {k}: no report")
+                continue
+            if abs(r.angle - 60.0 * x.node_turn(k)) > self.cfg.angle_tol_deg:
+                bad.append(f"link {k}: angle {r.angle:.2f} vs {60 * x.node_turn(k)}")
+            if (r.latch == Latch.engaged) != x.contacts[k - 1]:
+                bad.append(f"link {k}: latch {_latch(r.latch)}, plan "
+                           f"{'contact' if x.contacts[k - 1] else 'none'}")
+        if not bad and x.vertices is not None:
+            import numpy as np
+            # the lattice turns the reports imply, composed: the same chain as the plan?
+            turns = [round(self.reports[k].angle / 60.0) for k in range(1, self.n + 1)]
+            v = x.fk([60.0 * t for t in turns])
+            err = float(np.max(np.abs(v - x.vertices))) if len(v) == len(x.vertices) else 1e9
+            if err > 1e-6 * x.link_length * max(1, self.n):
+                bad.append(f"reported chain differs from the plan's vertices by {err:.3g}")
+        return bad
+
+    def _final_check(self, out) -> None:
+        bad = self.check_structure()
+        if bad:
+            self._halt(out, "deviation", "structure reported over CAN differs from the plan: "
+                       + "; ".join(bad[:3]), 0, EstopReason.deviation)
+            return
+        self._finish(out, Outcome(True, "folded", f"{self.n} links folded as planned", 0,
+                                  "", self.now))
+
+    # ------------------------------------------------------------------------------------
+    # dispatch
+    # ------------------------------------------------------------------------------------
+    def _on_timer(self, name: str, out) -> None:
+        if name == "estop":
+            if self._pending_outcome is not None and self.outcome is None:
+                self._estop(out)
+            return
+        if self.outcome is not None or self._pending_outcome is not None:
+            return
+        if name == "fold":
+            self._on_deadline(out)
+        elif name.startswith("q"):
+            self._on_req_timeout(int(name[1:]), out)
+        elif name == "enum":
+            if self.phase != "enumerate":
+                return
+            if self._enum_tries > self.cfg.enum_retries:
+                self._halt(out, "no_chain", f"no chain answered enumeration "
+                           f"({self._enum_tries} tries): no CHAIN_REPORT from a tail link")
+                return
+            self.counters["enum_retries"] += 1
+            self._enumerate(out)
+        elif name == "nack":
+            if self.phase == "download":
+                self._resend(out)
+        elif name == "plan":
+            if self.phase != "download":
+                return
+            self.counters["plan_timeouts"] += 1
+            if not self._nacked and not self._resend_all:
+                self._last_nack_node = 0
+            self._resend(out)
+        elif name == "plan_tx":
+            if self._tx_queue:
+                self._pace(out)
+        elif name == "settle":
+            if self.phase == "check":
+                self._final_check(out)
+
+    def _on_frame(self, arb: int, data: bytes, out) -> None:
+        try:
+            d = self.codec.decode(arb, data)
+        except DecodeError as e:
+            self.counters["bad_frames"] += 1
+            self.counters["bad_" + e.kind] += 1
+            return
+        except Exception:
+            self.counters["bad_frames"] += 1
+            return
+        fn = d.fn
+        k = d.node
+        s = d.signals
+        self.counters["rx"] += 1
+        if fn < Fn.FOLD_CMD and fn != Fn.EMCY or fn in (Fn.FOLD_CMD, Fn.PROBE_CMD,
+                                                        Fn.STATUS_REQ, Fn.PLAN_BEGIN,
+                                                        Fn.PLAN_CHUNK, Fn.PLAN_END):
+            self.counters["host_frames_heard"] += 1  # another host? (or a loopback)
+            return
+        self.last_heard[k] = self.now
+        if fn == Fn.FOLD_DONE:
+            self._on_fold_done(k, s, out)
+        elif fn == Fn.EMCY:
+            self._on_emcy(k, s, out)
+        elif fn == Fn.ACK:
+            self._on_ack(k, s, out)
+        elif fn == Fn.STATUS:
+            self._on_status(k, s, out)
+        elif fn == Fn.CHAIN_REPORT:
+            kind = s["Kind"]
+            if kind == ChainKind.enumerated:
+                self._on_enumerated(s["Count"], out)
+            elif kind == ChainKind.plan_ready:
+                self._on_plan_ready(s, out)
+            elif kind == ChainKind.chain_broken:
+                self._halt(out, "chain_broken", f"chain line broken after link {s['Count']}",
+                           s["Count"])
+        elif fn == Fn.BOOTUP:
+            self._on_bootup(k, s, out)
+        elif fn == Fn.HEARTBEAT:
+            self._on_heartbeat(k, s, out)
+        else:
+            self.counters["other_" + d.name] += 1
+
+    # ------------------------------------------------------------------------------------
+    def summary(self) -> dict:
+        t0 = self.t_start
+        return {
+            "phase": self.phase, "session": self.session, "links": self.n,
+            "chain_links": self.chain_count, "reported": len(self.reports),
+            "t_plan_ready": None if self.t_plan_ready is None else self.t_plan_ready - t0,
+            "t_fold_start": None if self.t_fold_start is None else self.t_fold_start - t0,
+            "t_folded": None if self.t_folded is None else self.t_folded - t0,
+            "reboots": dict(self.rebooted), "counters": dict(self.counters),
+        }
+
+
+def _name(enum, v) -> str:
+    try:
+        return enum(v).name
+    except ValueError:
+        return str(v)
+
+
+def _reason(v) -> str:
+    return _name(AckReason, v)
+
+
+def _fault(v) -> str:
+    return _name(FaultCode, v)
+
+
+def _state(v) -> str:
+    return _name(State, v)
+
+
+def _latch(v) -> str:
+    return _name(Latch, v)
+
+
+__all__ = ["HostCore", "HostConfig", "Outcome", "Report", "Start", "FrameIn", "TimerFired",
+           "SendFrame", "SetTimer", "CancelTimer", "Finished", "FUNCTION_SHIFT"]

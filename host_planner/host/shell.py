@@ -1,0 +1,120 @@
+"""Thin asyncio driver of :class:`HostCore` on any bus port (SimBus or PcanBus).
+
+    shell = HostShell(core, bus)          # attaches a port named "host" that hears everything
+    outcome = await shell.run(timeout=None)
+
+The clock is the running loop's (``loop.time()`` / ``loop.call_at``), so the same code runs on
+the virtual clock of :mod:`bus.clock` and in real time. Frames heard while the core's actions
+are being executed (a local port answering synchronously) are queued and handled afterwards:
+the core never sees a re-entrant call.
+"""
+from __future__ import annotations
+
+import asyncio
+from collections import deque
+from typing import Any
+
+from bus.frame import Frame
+
+from .core import (CancelTimer, Finished, FrameIn, HostCore, Outcome, SendFrame, SetTimer,
+                   Start, TimerFired)
+
+
+class HostShell:
+    def __init__(self, core: HostCore, bus: Any, name: str = "host"):
+        self.core = core
+        self.bus = bus
+        self.name = name
+        self.port = None
+        self._timers: dict[str, Any] = {}
+        self._queue: deque = deque()
+        self._busy = False
+        self._done: asyncio.Future | None = None
+        self.loop: asyncio.AbstractEventLoop | None = None
+        self.sent = 0
+        self.send_errors = 0
+
+    # -- inputs ---------------------------------------------------------------------------
+    def _on_frame(self, frame: Frame) -> None:
+        if frame.is_error or frame.is_remote or not frame.is_extended:
+            self.core.counters["not_data"] += 1
+            return
+        self._feed(FrameIn(self.loop.time(), frame.arbitration_id, frame.data))
+
+    def _on_timer(self, name: str) -> None:
+        self._timers.pop(name, None)
+        self._feed(TimerFired(self.loop.time(), name))
+
+    def _feed(self, ev) -> None:
+        self._queue.append(ev)
+        if self._busy:
+            return
+        self._busy = True
+        try:
+            while self._queue:
+                self._execute(self.core.handle(self._queue.popleft()))
+        finally:
+            self._busy = False
+
+    # -- outputs --------------------------------------------------------------------------
+    def _execute(self, actions) -> None:
+        loop = self.loop
+        for a in actions:
+            t = type(a)
+            if t is SendFrame:
+                try:
+                    self.port.send(Frame(a.arbitration_id, a.data))
+                    self.sent += 1
+                except Exception:  # a full tx queue or a closed interface: retries cover it
+                    self.send_errors += 1
+                    self.core.counters["send_errors"] += 1
+            elif t is SetTimer:
+                h = self._timers.pop(a.name, None)
+                if h is not None:
+                    h.cancel()
+                self._timers[a.name] = loop.call_at(a.at, self._on_timer, a.name)
+            elif t is CancelTimer:
+                h = self._timers.pop(a.name, None)
+                if h is not None:
+                    h.cancel()
+            elif t is Finished:
+                for h in self._timers.values():
+                    h.cancel()
+                self._timers.clear()
+                if self._done is not None and not self._done.done():
+                    self._done.set_result(a.outcome)
+
+    # -- lifecycle ------------------------------------------------------------------------
+    def attach(self) -> None:
+        if self.loop is None:
+            self.loop = asyncio.get_running_loop()
+        if self.port is None:
+            self.port = self.bus.attach(self.name, callback=self._on_frame)
+
+    async def run(self, timeout: float | None = None) -> Outcome:
+        """Run the core to its outcome (``timeout`` in loop seconds: then a halted outcome)."""
+        self.loop = asyncio.get_running_loop()
+        self._done = self.loop.create_future()
+        self.attach()
+        self._feed(Start(self.loop.time()))
+        try:
+            if timeout is None:
+                return await self._done
+            return await asyncio.wait_for(asyncio.shield(self._done), timeout)
+        except asyncio.TimeoutError:
+            oc = Outcome(False, "halted", f"host gave up after {timeout:g} s "
+                         f"(phase {self.core.phase})", 0, "host_timeout", self.loop.time())
+            self.core.outcome = oc
+            # stop everything that may still move
+            try:
+                self.port.send_msg("ESTOP", Reason=1, Session=self.core.session, Culprit=0)
+            except Exception:
+                pass
+            return oc
+
+    def close(self) -> None:
+        for h in self._timers.values():
+            h.cancel()
+        self._timers.clear()
+        if self.port is not None:
+            self.port.close()

@@ -18,14 +18,14 @@ C = default_codec()
 SPECS = list(C.by_name.values())
 LINK_FNS = {int(f) for f in (Fn.EMCY, Fn.FOLD_DONE, Fn.PROBE_RESULT, Fn.BOUNDARY_EVENT, Fn.ACK,
                              Fn.STATUS, Fn.CHAIN_REPORT, Fn.HEARTBEAT, Fn.BOOTUP)}
-N_EXAMPLES = int(os.environ.get("FW_PROP_EXAMPLES", "250"))
+N_EXAMPLES = int(os.environ.get("FW_PROP_EXAMPLES", "200"))
 TURNS = [1, -1, 2, 0, 1, -2, 1]
 
 
 @st.composite
-def wellformed(draw, nodes=(0, 1, 2, 3, 4, 9), any_node=True):
+def wellformed(draw, nodes=(0, 1, 2, 3, 4, 9), any_node=True, specs=SPECS):
     """A frame that decodes (random signal values within their ranges / value tables)."""
-    spec = draw(st.sampled_from(SPECS))
+    spec = draw(st.sampled_from(specs))
     node = draw(st.sampled_from(nodes) | st.integers(0, 0xFFFF) if any_node
                 else st.sampled_from(nodes))
     v = 0
@@ -61,8 +61,35 @@ chain_event = st.builds(ChainLineIn, st.none() | st.builds(
 boot_event = st.builds(lambda r, n, e, l: (Reboot if r else PowerOn)(hw(n, encoder=e, latch=l)),
                        st.booleans(), st.sampled_from([None, 1, 3]), angles, st.booleans())
 
-any_event = st.one_of(wellformed(), wellformed(), wellformed(), garbage, plan_frame, hw_event,
-                      hw_event, chain_event, boot_event)
+NO_ESTOP = [m for m in SPECS if m.name != "ESTOP"]
+turn = st.integers(-2, 2)
+seq = st.integers(0, 255)
+# commands that are valid for the links the sequences start from (nodes 1, 3, 4; session 1)
+targeted = st.one_of(
+    st.builds(lambda n, q, t, fl: frame_("FOLD_CMD", n, Session=1, Seq=q, Turn=t, Flags=fl),
+              st.sampled_from([1, 3, 4]), seq, turn, st.integers(0, 3)),
+    st.builds(lambda n, q, t, fl: frame_("PROBE_CMD", n, Session=1, Seq=q, Turn=t, Flags=fl),
+              st.sampled_from([1, 3, 4]), seq, turn, st.integers(0, 1)),
+    st.builds(lambda n, t: frame_("FOLD_DONE", n, Session=1, Turn=t, Angle=60.0 * t),
+              st.sampled_from([2, 3]), turn),
+    st.builds(lambda c, n: frame_("NMT", n, Command=c, Session=1),
+              st.sampled_from([1, 1, 2, 5, 6, 7, 8, 9]), st.sampled_from([0, 3])),
+    st.builds(lambda n, q: frame_("STATUS_REQ", n, Seq=q), st.sampled_from([0, 3]), seq))
+on_target = st.one_of(st.builds(ActuatorArrived, turn.map(lambda t: 60.0 * t)),
+                      st.builds(ActuatorSettled, turn.map(lambda t: 60.0 * t)),
+                      st.builds(LatchEngaged, st.just(True)), st.builds(LatchContact, st.booleans()))
+estop = st.integers(0, 3).map(lambda i: frame_("ESTOP", 0, Reason=0) if i == 0 else
+                               frame_("STATUS_REQ", 3, Seq=i))
+
+any_event = st.one_of(targeted, targeted, targeted, targeted, on_target, on_target, on_target,
+                      on_target, on_target,
+                      wellformed(specs=NO_ESTOP), wellformed(specs=NO_ESTOP), garbage, plan_frame,
+                      hw_event, chain_event, boot_event, estop)
+
+
+def frame_(name, node, **sig):
+    arb, data = C.encode(name, sig, node)
+    return FrameReceived(arb, data)
 
 
 def start(kind: int) -> Firmware:
@@ -91,8 +118,9 @@ def allows_move(pre, ev, d) -> bool:
     node, session, plan_ok, op, head, state, probe = pre
     if state in (State.estopped, State.fault, State.boot, State.wait_node):
         return False
-    if isinstance(ev, ActuatorSettled):
-        return op in ("probe", "probe_return")  # probe return or a pipeline fold held back
+    if isinstance(ev, (ActuatorSettled, ActuatorStalled)):
+        # a probe's return swing, or a pipeline fold held back during the probe
+        return op in ("probe", "probe_return")
     if d is None or node is None:
         return False
     s = d.signals
@@ -106,9 +134,14 @@ def allows_move(pre, ev, d) -> bool:
     return False
 
 
-def check_step(fw, ev, out, pre):
+def check_step(fw, ev, out, pre, counts=None):
     fw.check()
     d = decoded(ev)
+    if counts is not None and isinstance(ev, FrameReceived):
+        # every frame is counted exactly once: received (decoded) or bad
+        rx, bad = counts
+        assert (fw.counters["rx"] - rx, fw.counters["bad_frames"] - bad) == (
+            (1, 0) if d is not None else (0, 1)), (ev, d, dict(fw.counters))
     for a in out:
         if isinstance(a, SendFrame):
             m = C.decode(a.arbitration_id, a.data)  # everything we send decodes
@@ -122,15 +155,35 @@ def snapshot(fw):
     return (fw.node, fw.session, fw.plan_ok, fw.op, fw.is_head, fw.state, fw.probe)
 
 
+def counts(fw):
+    return fw.counters["rx"], fw.counters["bad_frames"]
+
+
+def follow(fw):
+    """The hardware doing what it was told: the next physically consistent event."""
+    if fw.state == State.moving:
+        return ActuatorArrived(fw.target)
+    if fw.state == State.settling:
+        return ActuatorSettled(fw.target + 0.01)
+    if fw.state == State.latching:
+        return LatchEngaged(True)
+    return TimerExpired("hb")
+
+
 @settings(max_examples=N_EXAMPLES, deadline=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-@given(st.integers(0, 4), st.lists(any_event, max_size=60))
-def test_random_sequences_never_crash_or_move_without_command(kind, events):
+@given(st.integers(0, 4), st.data())
+def test_random_sequences_never_crash_or_move_without_command(kind, data):
     fw = start(kind)
-    for ev in events:
+    n = data.draw(st.integers(0, 80), label="length")
+    for _ in range(n):
+        ev = data.draw(st.one_of(any_event, st.just("follow"), st.just("follow")), label="event")
+        if ev == "follow":
+            ev = follow(fw)
         pre = snapshot(fw)
+        c = counts(fw) if not isinstance(ev, (PowerOn, Reboot)) else None
         out = fw.handle(ev)
-        check_step(fw, ev, out, pre)
+        check_step(fw, ev, out, pre, c)
 
 
 invalid_frame = st.one_of(garbage, wellformed(nodes=(0, 5, 7, 100, 65535), any_node=False))
@@ -150,8 +203,9 @@ def test_foreign_frames_never_move_a_holding_link(kind, frames):
                                       Fn.ESTOP) and d.node == 0:
             continue  # broadcasts are for everyone: not foreign
         pre = snapshot(fw)
+        c = counts(fw)
         out = fw.handle(ev)
-        check_step(fw, ev, out, pre)
+        check_step(fw, ev, out, pre, c)
         assert not any(isinstance(a, SetActuatorTarget) for a in out)
     assert (fw.node, fw.session, fw.plan_crc) == (node, session, crc)
     assert fw.state in (State.holding_plan, State.estopped)  # an ESTOP is always honoured

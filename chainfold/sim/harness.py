@@ -75,13 +75,19 @@ def world_check(structure, expect: Expectation, n: int) -> list[str]:
         k = int(np.argmax(err > tol))
         bad.append(f"joint p{k} is at ({V[k][0]:.4g}, {V[k][1]:.4g}), the plan says "
                    f"({P[k][0]:.4g}, {P[k][1]:.4g})")
-    want = expect.expected_latches()
-    got = [tuple(x) for x in structure.latches]
-    if got != want:
-        extra = sorted(set(got) - set(want))
-        missing = sorted(set(want) - set(got))
-        bad.append(f"latch contacts differ from the plan: missing {missing[:3]}, "
-                   f"unexpected {extra[:3]}")
+    # latch contacts: the same nodes, each latched onto a vertex where the plan puts its tip
+    # (several chain vertices may share a lattice point: any of them is the same socket)
+    want = {k for k, _j in expect.expected_latches()}
+    got = {}
+    for k, j in structure.latches:
+        got[int(k)] = int(j)
+    missing = sorted(want - set(got))
+    extra = sorted(set(got) - want)
+    wrong = [k for k, j in got.items() if k in want and
+             float(np.hypot(*(V[j] - P[k]))) > tol]
+    if missing or extra or wrong:
+        bad.append(f"latch contacts differ from the plan: missing at links {missing[:5]}, "
+                   f"unexpected at links {extra[:5]}, elsewhere at links {sorted(wrong)[:5]}")
     return bad
 
 
@@ -92,8 +98,14 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
                          progress: Callable[[dict], None] | None = None,
                          progress_interval: float = 1.0, timeout: float | None = None,
                          shared_chunks: bool | None = None,
-                         power_on_s: float | None = None) -> dict:
-    """Build bus + fleet + world + host on the running loop, fold, return the report."""
+                         power_on_s: float | None = None, bus: Any = None) -> dict:
+    """Build bus + fleet + world + host on the running loop, fold, return the report.
+
+    ``bus``: an open bus to use instead of a new SimBus (e.g. a ``bus.pcan.PcanBus``; then
+    ``seed`` and ``faults`` do not apply). ``setup(ctx)`` runs once everything is built (fault
+    injection: ``ctx.at(t, ctx.fleet.jam, 5)``). ``progress(dict)`` is called every
+    ``progress_interval`` simulated seconds.
+    """
     from link_firmware.fleet import Fleet
     from link_firmware.world import World
 
@@ -106,7 +118,10 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
     if isinstance(faults, str):
         from bus.faults import parse_fault_spec
         faults = parse_fault_spec(faults) if faults.strip() else None
-    bus = SimBus(bitrate, seed=seed, faults=faults)
+    if bus is None:
+        bus = SimBus(bitrate, seed=seed, faults=faults)
+    else:
+        bitrate = int(getattr(bus, "bitrate", None) or bitrate)
     rec = None
     if log:
         from bus.logs import LogRecorder

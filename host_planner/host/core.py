@@ -122,8 +122,9 @@ class HostConfig:
     plan_timeout_s: float = 0.5          # + the download's own bus time
     plan_retries: int = 6
     nack_gather_s: float = 0.005
-    chunk_window: int | None = None      # pace chunks: this many, then wait (real interfaces)
-    chunk_gap_s: float = 0.002
+    chunk_window: int | None = 16        # pace the download: this many frames, then wait so
+    plan_max_load: float = 0.25          # that it fills at most this share of the bus
+    chunk_gap_s: float | None = None     # (None: from plan_max_load and the bitrate)
     bitrate: float = 1_000_000.0         # for time estimates only
     # fold supervision
     fold_factor: float = 1.5
@@ -316,7 +317,10 @@ class HostCore:
     # phase 2: plan download
     # ------------------------------------------------------------------------------------
     def _download_time(self) -> float:
-        return len(self._plan_frames) * 160.0 / self.cfg.bitrate
+        t = len(self._plan_frames) * 160.0 / self.cfg.bitrate
+        if self.cfg.chunk_window:
+            t /= max(1e-3, min(1.0, self.cfg.plan_max_load))
+        return t
 
     def _begin_download(self, out) -> None:
         self.phase = "download"
@@ -343,7 +347,10 @@ class HostCore:
         self.counters["tx"] += len(batch)
         self.counters["tx_plan"] += len(batch)
         if self._tx_queue:
-            self._timer(out, "plan_tx", self.cfg.chunk_gap_s)
+            gap = self.cfg.chunk_gap_s
+            if gap is None:
+                gap = len(batch) * 160.0 / self.cfg.bitrate / max(1e-3, self.cfg.plan_max_load)
+            self._timer(out, "plan_tx", gap)
 
     def _on_plan_nack(self, node: int, s: dict, out) -> None:
         reason = s["Reason"]

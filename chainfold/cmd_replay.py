@@ -1,0 +1,301 @@
+"""``chainfold replay LOG``: decode a recorded bus log, summarise it, rebuild the fold from it,
+re-inject its host frames into a simulated fleet.
+
+    chainfold replay run.log                          # every frame decoded, then a summary
+    chainfold replay run.log --json                   # one JSON object per line
+    chainfold replay run.log --summary --bitrate 500000 --window 0.05
+    chainfold replay run.log --reconstruct --plan plan.json -o structure.json --verify disc --png s.png
+    chainfold replay run.log --reinject --plan plan.json --shape disc
+
+Formats: candump ``.log`` (``-`` reads standard input), ``.asc`` and ``.blf`` (python-can).
+Exit status: 0 ok; 1 verification failed, the re-injected run differs, or nothing to
+reconstruct; 2 unreadable log, malformed line with ``--strict``, bad arguments. See docs/replay.md.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+MAX_REPORTED = 1000  # malformed lines printed to stderr (all are counted)
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "replay", help="decode / summarise / reconstruct / re-inject a recorded CAN log",
+        description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", metavar="LOG", help="candump .log, .asc or .blf ('-': candump on stdin)")
+    p.add_argument("--json", action="store_true", help="one JSON object per line")
+    p.add_argument("--summary", action="store_true",
+                   help="summary only (no per-frame lines)")
+    p.add_argument("--no-summary", action="store_true", help="no summary after the frames")
+    p.add_argument("--frames", action="store_true",
+                   help="print the frames also with --reconstruct / --reinject")
+    p.add_argument("--bitrate", type=int, default=1_000_000,
+                   help="nominal bit rate for the bus load (default 1000000)")
+    p.add_argument("--window", type=float, default=0.1,
+                   help="bus load window in seconds (default 0.1)")
+    p.add_argument("--strict", action="store_true",
+                   help="a malformed line is fatal (exit 2) instead of reported and skipped")
+    p.add_argument("--format", dest="fmt", choices=("candump", "asc", "blf"),
+                   help="log format (default: by extension; candump otherwise)")
+    g = p.add_argument_group("reconstruct")
+    g.add_argument("--reconstruct", action="store_true",
+                   help="rebuild the fold (FOLD_DONE angles, latches, order) as a plan")
+    g.add_argument("--plan", metavar="PLAN.json",
+                   help="link length, base pose and lattice frame (and planned turns) from a plan")
+    g.add_argument("--link-length", "-l", type=float, default=None,
+                   help="link length without --plan (default 1.0)")
+    g.add_argument("--base", metavar="X,Y,DEG", default=None,
+                   help="base pose without --plan: p0 and the direction of link 1 "
+                        "(default 0,0,0 as the simulated world)")
+    g.add_argument("--session", type=int, default=None,
+                   help="plan session to rebuild (default: the session of the last FOLD_DONE)")
+    g.add_argument("--snap", action="store_true",
+                   help="vertices from the rounded turns instead of the measured angles")
+    g.add_argument("-o", "--output", metavar="STRUCTURE.json",
+                   help="write the structure (chainfold.plan/1)")
+    g.add_argument("--verify", metavar="SHAPE",
+                   help="verify the structure against a shape (file or built-in name)")
+    g.add_argument("--png", metavar="FILE", help="draw the structure")
+    g = p.add_argument_group("re-inject")
+    g.add_argument("--reinject", action="store_true",
+                   help="feed the log's host frames to a simulated fleet and compare the answers")
+    g.add_argument("--shape", metavar="SHAPE",
+                   help="region under the boundary sensors for --reinject")
+    g.add_argument("--links", type=int, default=None,
+                   help="fleet size for --reinject (default: from the log)")
+    g.add_argument("--time-offset", type=float, default=None,
+                   help="log time of virtual time 0 for --reinject (default: 0)")
+    g.add_argument("--tail", type=float, default=5.0,
+                   help="simulated seconds to keep running after the log's last frame")
+
+
+class _Fatal(Exception):
+    def __init__(self, msg: str, code: int = 2):
+        super().__init__(msg)
+        self.code = code
+
+
+def _base_pose(args):
+    from chainfold.replay import BasePose
+    if args.plan:
+        from host_planner.errors import PlanFormatError
+        from host_planner.plan import Plan
+        try:
+            plan = Plan.load(args.plan)
+        except PlanFormatError as e:
+            raise _Fatal(str(e)) from None
+        base = BasePose.from_plan(plan)
+        if args.link_length:
+            raise _Fatal("--link-length and --plan are exclusive (the plan gives the length)")
+        if args.base:
+            raise _Fatal("--base and --plan are exclusive (the plan gives the base pose)")
+        return base
+    base = BasePose(link_length=args.link_length or 1.0)
+    if args.link_length is not None and not args.link_length > 0:
+        raise _Fatal("--link-length must be positive")
+    if args.base:
+        try:
+            x, y, d = (float(v) for v in args.base.split(","))
+        except ValueError:
+            raise _Fatal(f"--base {args.base!r}: expected X,Y,DEG") from None
+        base.p0, base.direction_deg = (x, y), d
+        base.source = "--base"
+    elif args.link_length:
+        base.source = "--link-length, default pose"
+    return base
+
+
+def _load_shape(spec: str):
+    from pathlib import Path
+
+    from host_planner.shape_io import builtin_shape, load_shape
+    try:
+        if Path(spec).exists():
+            return load_shape(spec)
+        return builtin_shape(spec)
+    except Exception as e:
+        raise _Fatal(f"cannot load shape {spec!r}: {e}") from None
+
+
+def _draw(plan, path: str, shape=None) -> None:
+    try:
+        from host_planner import draw  # the planner's pictures, when present
+    except ImportError:
+        draw = None
+    fn = None
+    for name in ("draw_plan", "plot_plan", "draw"):
+        if draw is not None and callable(getattr(draw, name, None)):
+            fn = getattr(draw, name)
+            break
+    if fn is not None:
+        try:
+            fn(plan, path, shape=shape) if shape is not None else fn(plan, path)
+            return
+        except TypeError:
+            pass
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    V = plan.vertices
+    fig, ax = plt.subplots(figsize=(6, 6))
+    if shape is not None:
+        xs, ys = shape.exterior.xy
+        ax.fill(xs, ys, color="#dde8f5", zorder=0)
+    ax.plot(V[:, 0], V[:, 1], "-", color="#333", lw=1.2)
+    ax.plot(V[:1, 0], V[:1, 1], "s", color="tab:green", ms=6, label="base p0")
+    ax.plot(V[-1:, 0], V[-1:, 1], "o", color="tab:red", ms=5, label="last tip")
+    for lat in plan.meta.get("latches", []):
+        k = lat["node"]
+        ax.plot(V[k, 0], V[k, 1], "o", mfc="none", mec="tab:blue", ms=7)
+    ax.set_aspect("equal")
+    ax.set_title(f"{plan.n_links} links (replay)")
+    ax.legend(loc="best", fontsize=8)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
+def run(args) -> int:
+    try:
+        return _run(args)
+    except _Fatal as e:
+        print(f"chainfold replay: {e}", file=sys.stderr)
+        return e.code
+    except BrokenPipeError:
+        try:
+            sys.stdout = None  # type: ignore[assignment]
+        finally:
+            return 0
+
+
+def _run(args) -> int:
+    from chainfold.replay import Decoder, LogFormatError, LogOpenError, scan
+    if args.window <= 0 or args.bitrate <= 0:
+        raise _Fatal("--bitrate and --window must be positive")
+    base = _base_pose(args) if (args.reconstruct or args.reinject) else None
+    out = sys.stdout
+    write = out.write
+    show_frames = not args.summary and (args.frames or not (args.reconstruct or args.reinject))
+    dec = Decoder()
+    on_frame = None
+    if show_frames:
+        if args.json:
+            fmt = dec.json_line
+        else:
+            def fmt(lineno, f, it, h=dec.human):
+                return h(f, it)
+        buf: list[str] = []
+
+        def on_frame(lineno, f, it):
+            buf.append(fmt(lineno, f, it))
+            if len(buf) >= 4096:
+                buf.append("")
+                write("\n".join(buf))
+                buf.clear()
+    reported = [0]
+
+    def on_error(e):
+        reported[0] += 1
+        if reported[0] <= MAX_REPORTED:
+            print(f"chainfold replay: {args.log}: skipped line {e.lineno}: {e.reason}: "
+                  f"{e.line.strip()[:80]!r}", file=sys.stderr)
+        elif reported[0] == MAX_REPORTED + 1:
+            print(f"chainfold replay: {args.log}: further malformed lines are counted, "
+                  f"not shown", file=sys.stderr)
+    try:
+        summ, rec, src = scan(args.log, strict=args.strict, bitrate=args.bitrate,
+                              window=args.window, reconstruct=args.reconstruct,
+                              on_frame=on_frame, on_error=on_error, fmt=args.fmt)
+    except LogOpenError as e:
+        raise _Fatal(str(e)) from None
+    except LogFormatError as e:
+        raise _Fatal(f"{args.log}: line {e.lineno}: {e.reason}: {e.line.strip()[:80]!r}") \
+            from None
+    if show_frames and buf:
+        buf.append("")
+        write("\n".join(buf))
+    status = 0
+    if not args.no_summary:
+        if args.json:
+            write(json.dumps({"summary": summ.to_json()}, separators=(",", ":")) + "\n")
+        else:
+            write(summ.text() + "\n")
+    if args.reconstruct:
+        status = max(status, _reconstruct(args, rec, base))
+    if args.reinject:
+        status = max(status, _reinject(args, base))
+    out.flush()
+    return status
+
+
+def _reconstruct(args, rec, base) -> int:
+    r = rec.result(base, session=args.session, snap=args.snap)
+    status = 0
+    report = None
+    plan = None
+    if r.n_links >= 1:
+        plan = r.to_plan(args.log)
+    shape = _load_shape(args.verify) if args.verify else None
+    if args.verify and plan is not None:
+        from host_planner.verify import verify_plan
+        report = verify_plan(plan, shape)
+        if not report.ok:
+            status = 1
+    if args.json:
+        d = r.to_json()
+        if report is not None:
+            d["verify"] = report.to_json()
+        sys.stdout.write(json.dumps({"reconstruct": d}, separators=(",", ":")) + "\n")
+    else:
+        sys.stdout.write(r.text() + "\n")
+        if report is not None:
+            sys.stdout.write(report.summary() + "\n")
+    if plan is None:
+        print("chainfold replay: no link folded in the log: no structure to write",
+              file=sys.stderr)
+        return 1
+    if args.output:
+        plan.save(args.output)
+        if not args.json:
+            sys.stdout.write(f"wrote {args.output} ({plan.n_links} links, chainfold.plan/1)\n")
+    if args.png:
+        _draw(plan, args.png, shape)
+        if not args.json:
+            sys.stdout.write(f"wrote {args.png}\n")
+    return status
+
+
+def _reinject(args, base) -> int:
+    try:
+        from chainfold.replay.reinject import reinject
+    except ImportError as e:
+        raise _Fatal(f"--reinject needs the simulated fleet: {e}") from None
+    shape = _load_shape(args.shape) if args.shape else None
+    res = reinject(args.log, base=base, shape=shape, n_links=args.links, bitrate=args.bitrate,
+                   time_offset=args.time_offset, tail=args.tail, strict=args.strict,
+                   fmt=args.fmt)
+    if args.json:
+        sys.stdout.write(json.dumps({"reinject": res.to_json()}, separators=(",", ":")) + "\n")
+    else:
+        sys.stdout.write(res.text() + "\n")
+    return 0 if res.identical else 1
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="chainfold")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    add_parser(sub)
+    args = p.parse_args(["replay", *(sys.argv[1:] if argv is None else argv)])
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

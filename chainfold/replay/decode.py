@@ -1,0 +1,217 @@
+"""Frames as protocol messages: one human-readable line or one JSON object per frame.
+
+Every frame falls in one of three kinds:
+
+* ``msg``: a chainfold message (29-bit data frame whose function code is in ``bus/protocol.dbc``
+  and whose length and values check out), decoded by :mod:`bus.codec`;
+* ``error``: an error frame (CAN_ERR_FLAG), its classes and details decoded as in Linux
+  ``include/uapi/linux/can/error.h``;
+* ``foreign``: anything else, "not ours", with the reason: ``standard_id`` (11-bit), ``remote``,
+  ``fd``, or the :class:`bus.codec.DecodeError` kind (``unknown_id``, ``bad_length``,
+  ``bad_value``).
+
+Human lines look like::
+
+    (1.000125) 00300007 FOLD_DONE      from=7     Session=3 Latch=engaged Contact=1 Boundary=0 Angle=60.00deg Turn=+1(+60deg) Seq=0
+    (1.000300) 20000040 ERROR          bus_off
+    (1.000400) 123      (not ours)     standard_id 11 22 33
+"""
+from __future__ import annotations
+
+import json
+from typing import NamedTuple
+
+from bus.codec import DecodeError, default_codec
+from bus.protocol import FUNCTION_SHIFT, NODE_MASK, Fn
+
+# -- error frames (linux/can/error.h) ----------------------------------------------------------
+ERR_CLASSES = ((0x001, "tx_timeout"), (0x002, "lost_arbitration"), (0x004, "controller"),
+               (0x008, "protocol"), (0x010, "transceiver"), (0x020, "no_ack"),
+               (0x040, "bus_off"), (0x080, "bus_error"), (0x100, "restarted"),
+               (0x200, "counters"))
+ERR_CTRL = ((0x01, "rx_overflow"), (0x02, "tx_overflow"), (0x04, "rx_warning"),
+            (0x08, "tx_warning"), (0x10, "rx_passive"), (0x20, "tx_passive"), (0x40, "active"))
+ERR_PROT = ((0x01, "bit"), (0x02, "form"), (0x04, "stuff"), (0x08, "bit0"), (0x10, "bit1"),
+            (0x20, "overload"), (0x40, "active_error"), (0x80, "tx"))
+ERR_LOC = {0x03: "sof", 0x02: "id28_21", 0x06: "id20_18", 0x04: "srtr", 0x05: "ide",
+           0x07: "id17_13", 0x0F: "id12_05", 0x0E: "id04_00", 0x0C: "rtr", 0x0D: "res1",
+           0x09: "res0", 0x0B: "dlc", 0x0A: "data", 0x08: "crc_seq", 0x18: "crc_del",
+           0x19: "ack", 0x1B: "ack_del", 0x1A: "eof", 0x12: "intermission"}
+
+
+def _flags(v: int, table) -> list[str]:
+    out = [name for bit, name in table if v & bit]
+    rest = v & ~sum(bit for bit, _ in table)
+    if rest:
+        out.append(f"0x{rest:X}")
+    return out
+
+
+def error_classes(arb: int) -> list[str]:
+    """Class names of an error frame's ID bits (the CAN_ERR_FLAG itself excluded)."""
+    return _flags(arb & 0x1FFFFFFF, ERR_CLASSES) or ["unspecified"]
+
+
+def describe_error(arb: int, data: bytes) -> dict:
+    """Classes and the details the data bytes carry for them."""
+    cls = arb & 0x1FFFFFFF
+    d = bytes(data) + bytes(max(0, 8 - len(data)))
+    out: dict = {"classes": error_classes(arb)}
+    if cls & 0x002:
+        out["lost_arbitration_bit"] = d[0]
+    if cls & 0x004 and d[1]:
+        out["controller"] = _flags(d[1], ERR_CTRL)
+    if cls & 0x008:
+        if d[2]:
+            out["protocol"] = _flags(d[2], ERR_PROT)
+        if d[3]:
+            out["location"] = ERR_LOC.get(d[3], f"0x{d[3]:02X}")
+    if cls & 0x010 and d[4]:
+        out["transceiver"] = f"0x{d[4]:02X}"
+    if cls & 0x200 or d[6] or d[7]:
+        out["tec"] = d[6]
+        out["rec"] = d[7]
+    return out
+
+
+def _error_text(info: dict) -> str:
+    parts = [",".join(info["classes"])]
+    for k in ("controller", "protocol"):
+        if k in info:
+            parts.append(f"{k}={','.join(info[k])}")
+    for k in ("location", "lost_arbitration_bit", "transceiver", "tec", "rec"):
+        if k in info:
+            parts.append(f"{k}={info[k]}")
+    return " ".join(parts)
+
+
+# -- messages ----------------------------------------------------------------------------------
+class Item(NamedTuple):
+    """One classified frame. ``kind`` msg/error/foreign; for msg: name, node, signals (raw ints
+    for enumerated signals, physical values otherwise), fn; for foreign: ``reason``."""
+
+    kind: str
+    name: str | None
+    node: int | None
+    signals: dict | None
+    fn: int | None
+    reason: str | None
+
+
+def ident_str(frame) -> str:
+    if frame.is_error:
+        return f"{(frame.arbitration_id & 0x1FFFFFFF) | 0x20000000:08X}"
+    return f"{frame.arbitration_id:08X}" if frame.is_extended else f"{frame.arbitration_id:03X}"
+
+
+def _fmt_value(sig, unit: str | None):
+    """value -> text for one signal (choices by name, units, 0.01 scaled values with 2 digits)."""
+    choices = sig.choices
+    if choices:
+        return lambda v: choices.get(v, str(v))
+    if unit == "60deg":
+        return lambda v: f"{v:+d}({60 * v:+d}deg)"
+    if sig.name == "Crc":
+        return lambda v: f"0x{v:08X}"
+    if not sig.is_int:
+        digits = max(0, len(repr(sig.scale).split(".")[-1])) if sig.scale < 1 else 0
+        suffix = unit or ""
+        return lambda v, d=digits, s=suffix: f"{v:.{d}f}{s}"
+    if unit:
+        return lambda v, s=unit: f"{v}{s}"
+    return str
+
+
+class Decoder:
+    """Classify and format frames. ``choices`` in JSON: value-table names instead of ints."""
+
+    def __init__(self, codec=None):
+        self.codec = codec or default_codec()
+        self.host_fns = frozenset(fn for fn, s in self.codec.by_fn.items()
+                                  if "HOST" in [x.upper() for x in s.senders])
+        self._fmt: dict[int, list] = {}
+        self._choice_sigs: dict[int, list] = {}
+        for fn, spec in self.codec.by_fn.items():
+            units = {s.name: s.unit for s in spec.cantools.signals}
+            self._fmt[fn] = [(s.name, _fmt_value(s, units.get(s.name))) for s in spec.sigs]
+            self._choice_sigs[fn] = [(s.name, s.choices) for s in spec.sigs if s.choices]
+        self._decode = self.codec.decode
+
+    def classify(self, frame) -> Item:
+        if frame.is_error:
+            return Item("error", None, None, None, None, None)
+        if frame.is_remote:
+            return Item("foreign", None, None, None, None, "remote")
+        if frame.is_fd:
+            return Item("foreign", None, None, None, None, "fd")
+        if not frame.is_extended:
+            return Item("foreign", None, None, None, None, "standard_id")
+        try:
+            d = self._decode(frame.arbitration_id, frame.data)
+        except DecodeError as e:
+            return Item("foreign", None, None, None, None, e.kind)
+        return Item("msg", d.name, d.node, d.signals, d.fn, None)
+
+    def is_host(self, fn: int) -> bool:
+        return fn in self.host_fns
+
+    # -- human -------------------------------------------------------------------------------
+    def human(self, frame, item: Item) -> str:
+        head = f"({frame.timestamp:.6f}) {ident_str(frame):<8} "
+        if item.kind == "msg":
+            fn = item.fn
+            if fn == Fn.PLAN_CHUNK:
+                sig = item.signals
+                turns = ",".join(f"{sig[f'Turn{i}']:+d}" for i in range(20))
+                base = 20 * item.node
+                return (f"{head}{item.name:<14} chunk={item.node:<5} Session={sig['Session']} "
+                        f"Turns[{base}..{base + 19}]={turns}")
+            who = ("to=" + ("all" if item.node == 0 else str(item.node))) if fn in self.host_fns \
+                else f"from={item.node}"
+            sig = item.signals
+            text = " ".join(f"{name}={f(sig[name])}" for name, f in self._fmt[fn])
+            return f"{head}{item.name:<14} {who:<10} {text}"
+        if item.kind == "error":
+            return f"{head}{'ERROR':<14} {_error_text(describe_error(frame.arbitration_id, frame.data))}"
+        data = ("R" + str(len(frame.data))) if frame.is_remote else frame.data.hex(" ").upper()
+        return f"{head}{'(not ours)':<14} {item.reason:<10} {data}"
+
+    # -- JSON --------------------------------------------------------------------------------
+    def record(self, lineno: int, frame, item: Item) -> dict:
+        r = {"t": frame.timestamp, "line": lineno, "id": ident_str(frame),
+             "kind": item.kind, "dlc": len(frame.data)}
+        if frame.channel is not None:
+            r["channel"] = frame.channel
+        if item.kind == "msg":
+            sig = dict(item.signals)
+            for name, ch in self._choice_sigs[item.fn]:
+                sig[name] = ch.get(sig[name], sig[name])
+            r["msg"] = item.name
+            r["fn"] = item.fn
+            r["node"] = item.node
+            r["from"] = "host" if item.fn in self.host_fns else "link"
+            r["signals"] = sig
+        elif item.kind == "error":
+            r["error"] = describe_error(frame.arbitration_id, frame.data)
+            r["data"] = frame.data.hex().upper()
+        else:
+            r["reason"] = item.reason
+            r["extended"] = frame.is_extended
+            if frame.is_remote:
+                r["remote"] = True
+            else:
+                r["data"] = frame.data.hex().upper()
+            if frame.is_fd:
+                r["fd"] = True
+        return r
+
+    def json_line(self, lineno: int, frame, item: Item) -> str:
+        return json.dumps(self.record(lineno, frame, item), separators=(",", ":"))
+
+
+def function_of(arb: int) -> int:
+    return (arb >> FUNCTION_SHIFT) & 0x1FFF
+
+
+def node_of(arb: int) -> int:
+    return arb & NODE_MASK

@@ -74,8 +74,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="fleet size for --reinject (default: from the log)")
     g.add_argument("--time-offset", type=float, default=None,
                    help="log time of virtual time 0 for --reinject (default: 0)")
-    g.add_argument("--tail", type=float, default=5.0,
-                   help="simulated seconds to keep running after the log's last frame")
+    g.add_argument("--tail", type=float, default=0.01,
+                   help="simulated seconds compared after the log's last frame (default 0.01)")
+    g.add_argument("--faults", metavar="SPEC", default=None,
+                   help="fault spec of the simulated bus (as chainfold run --faults)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the simulated bus (faults)")
 
 
 class _Fatal(Exception):
@@ -279,9 +282,26 @@ def _reinject(args, base) -> int:
     except ImportError as e:
         raise _Fatal(f"--reinject needs the simulated fleet: {e}") from None
     shape = _load_shape(args.shape) if args.shape else None
-    res = reinject(args.log, base=base, shape=shape, n_links=args.links, bitrate=args.bitrate,
-                   time_offset=args.time_offset, tail=args.tail, strict=args.strict,
-                   fmt=args.fmt)
+    plan_json = None
+    if args.plan:
+        with open(args.plan) as fh:
+            plan_json = json.load(fh)
+    if args.faults:
+        from bus.faults import parse_fault_spec
+        try:
+            parse_fault_spec(args.faults)
+        except ValueError as e:
+            raise _Fatal(f"--faults: {e}") from None
+    from chainfold.replay import LogFormatError, LogOpenError
+    try:
+        res = reinject(args.log, base=base, plan_json=plan_json, shape=shape,
+                       n_links=args.links, bitrate=args.bitrate, time_offset=args.time_offset,
+                       tail=args.tail, strict=args.strict, fmt=args.fmt, faults=args.faults,
+                       seed=args.seed)
+    except LogOpenError as e:
+        raise _Fatal(str(e)) from None
+    except LogFormatError as e:
+        raise _Fatal(f"{args.log}: line {e.lineno}: {e.reason}") from None
     if args.json:
         sys.stdout.write(json.dumps({"reinject": res.to_json()}, separators=(",", ":")) + "\n")
     else:

@@ -1,0 +1,225 @@
+"""Re-inject a log's host frames into a fresh simulated fleet and compare the answers.
+
+The host's frames (every frame whose function code the DBC gives to the host: ESTOP, NMT,
+FOLD_CMD, PROBE_CMD, STATUS_REQ, PLAN_BEGIN/CHUNK/END) are sent by one port on a new
+:class:`bus.simbus.SimBus`, each at the time it started on the wire in the log (its candump
+timestamp, the end of the frame, minus its exact length at ``bitrate``, less 0.75 us so the
+microsecond rounding of the log can never make it late: it joins the same arbitration as it
+did). A :class:`link_firmware.fleet.Fleet` of ``n_links`` links (from the log: the tail's
+enumeration report, else the highest node heard) in a :class:`link_firmware.world.World`
+with the base pose of ``--plan`` (or ``--link-length`` / ``--base``) and the boundary region
+``--shape`` is powered on at virtual time 0 (log time ``time_offset``, 0 for the logs of
+``chainfold run --log``) and answers.
+
+Every frame on the simulated wire (host frames included) is compared, in order, with the log
+(same arbitration ID, data, and flags: extended / remote / error / FD): a simulated run
+replays frame-identically. The first difference is reported with its index (0-based frame
+number, and the log's line), the expected frame (the log's) and the one the simulation put on
+the wire instead (or "nothing" when one side ended). Frames the simulation sends after the
+log's last timestamp (+ ``tail``) are not compared (the recording had stopped). Timing is
+compared too (max difference of timestamps over the identical prefix) but does not count as
+a difference. Both streams are consumed as they go: memory does not grow with the log.
+"""
+from __future__ import annotations
+
+import asyncio
+from dataclasses import dataclass, field
+
+from bus.protocol import FUNCTION_SHIFT, ChainKind, Fn
+
+from .bits import wire_bits
+from .decode import Decoder
+from .reader import LogSource
+
+EARLY = 0.75e-6  # s: submit this much before the start implied by the (rounded) log stamp
+
+
+@dataclass
+class ReinjectResult:
+    identical: bool = False
+    compared: int = 0
+    log_frames: int = 0
+    sim_frames: int = 0
+    host_frames: int = 0
+    n_links: int = 0
+    first_diff: dict | None = None
+    max_dt: float = 0.0
+    after_end: int = 0
+    sim_time: float = 0.0
+    notes: list[str] = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return dict(self.__dict__)
+
+    def text(self) -> str:
+        out = ["== reinject ==",
+               f"fleet of {self.n_links} links, {self.host_frames} host frames re-injected, "
+               f"{self.sim_time:.6f} s simulated"]
+        if self.identical:
+            out.append(f"identical: {self.compared} frames, same IDs, data and order "
+                       f"(max timestamp difference {self.max_dt * 1e6:.1f} us)")
+        else:
+            d = self.first_diff or {}
+            out.append(f"DIFFERENT after {self.compared} identical frames "
+                       f"(max timestamp difference so far {self.max_dt * 1e6:.1f} us)")
+            out.append(f"  first difference at frame {d.get('index')} (log line "
+                       f"{d.get('line')}):")
+            out.append(f"    expected (log): {d.get('expected')}")
+            out.append(f"    got (sim):      {d.get('got')}")
+        out.append(f"log frames {self.log_frames}, simulated frames {self.sim_frames}"
+                   + (f" (+{self.after_end} after the log's end, not compared)"
+                      if self.after_end else ""))
+        out.extend(f"  note: {n}" for n in self.notes)
+        return "\n".join(out)
+
+
+def _scan_links(path, strict, fmt, dec: Decoder) -> tuple[int, float | None, int]:
+    """(links from the log, last timestamp, frames): the tail's enumeration report if any."""
+    enum = None
+    top = 0
+    last = None
+    n = 0
+    for _, f in LogSource(path, strict=strict, fmt=fmt):
+        n += 1
+        last = f.timestamp
+        it = dec.classify(f)
+        if it.kind != "msg" or it.fn in dec.host_fns:
+            continue
+        if it.fn == Fn.CHAIN_REPORT and it.signals["Kind"] == ChainKind.enumerated and enum is None:
+            enum = it.signals["Count"]
+        if it.node > top:
+            top = it.node
+    return (enum or top), last, n
+
+
+def _describe(dec: Decoder, f) -> str:
+    if f is None:
+        return "nothing"
+    return dec.human(f, dec.classify(f))
+
+
+def reinject(path, *, base=None, plan_json: dict | None = None, shape=None,
+             n_links: int | None = None, bitrate: int = 1_000_000,
+             time_offset: float | None = None, tail: float = 0.01, strict: bool = False,
+             fmt: str | None = None, faults=None, seed: int = 0,
+             shared_chunks: bool | None = None) -> ReinjectResult:
+    from bus.clock import run_virtual
+    return run_virtual(reinject_async(
+        path, base=base, plan_json=plan_json, shape=shape, n_links=n_links, bitrate=bitrate,
+        time_offset=time_offset, tail=tail, strict=strict, fmt=fmt, faults=faults, seed=seed,
+        shared_chunks=shared_chunks))
+
+
+async def reinject_async(path, *, base=None, plan_json=None, shape=None, n_links=None,
+                         bitrate=1_000_000, time_offset=None, tail=0.01, strict=False,
+                         fmt=None, faults=None, seed=0, shared_chunks=None) -> ReinjectResult:
+    from bus.simbus import SimBus
+    from link_firmware.fleet import Fleet
+    from link_firmware.world import World
+
+    dec = Decoder()
+    res = ReinjectResult()
+    links, t_last, nlog = _scan_links(path, strict, fmt, dec)
+    if n_links:
+        links = n_links
+    if not links:
+        res.notes.append("no link frame in the log: nothing to re-inject into")
+        res.log_frames = nlog
+        return res
+    res.n_links = links
+    off = float(time_offset or 0.0)
+    loop = asyncio.get_running_loop()
+    t0 = loop.time()
+    if isinstance(faults, str):
+        from bus.faults import parse_fault_spec
+        faults = parse_fault_spec(faults) if faults.strip() else None
+    bus = SimBus(bitrate, seed=seed, faults=faults)
+    if plan_json is not None:
+        world = World.from_plan(plan_json, n_links=links, target=shape)
+    elif base is not None:
+        world = World(links, base.link_length, base.p0, base.direction_deg, target=shape)
+    else:
+        world = World(links, 1.0, target=shape)
+    if shared_chunks is None:
+        shared_chunks = links > 2000 and faults is None
+    host_fns = dec.host_fns
+    bit_time = 1.0 / bitrate
+
+    # -- the comparison: a tap reads the log in step with the simulated wire -------------------
+    expect_it = iter(LogSource(path, strict=strict, fmt=fmt))
+    t_end = (t_last if t_last is not None else off) - off + tail
+    state = {"done": False}
+
+    def tap(frame):
+        if frame.timestamp - t0 > t_end:
+            res.after_end += 1
+            return
+        res.sim_frames += 1
+        if state["done"]:
+            return
+        nxt = next(expect_it, None)
+        if nxt is None:
+            res.first_diff = {"index": res.compared, "line": None, "expected": "nothing",
+                              "got": _describe(dec, frame)}
+            state["done"] = True
+            return
+        lineno, exp = nxt
+        if exp.key() != frame.key():
+            res.first_diff = {"index": res.compared, "line": lineno,
+                              "expected": _describe(dec, exp),
+                              "got": _describe(dec, frame.copy(timestamp=frame.timestamp - t0
+                                                                + off))}
+            state["done"] = True
+            return
+        dt = abs(frame.timestamp - t0 + off - exp.timestamp)
+        if dt > res.max_dt:
+            res.max_dt = dt
+        res.compared += 1
+
+    bus.add_tap(tap)
+    host = bus.attach("replay-host", filters=[(0x1FFFFFFF, 0x1FFFFFFF)], callback=lambda f: None)
+
+    # -- the host's frames, each scheduled at its start on the log's wire ---------------------
+    src = iter(LogSource(path, strict=strict, fmt=fmt))
+
+    def next_host():
+        for _, f in src:
+            if f.is_error or not f.is_extended:
+                continue
+            if ((f.arbitration_id >> FUNCTION_SHIFT) & 0x1FFF) in host_fns:
+                return f
+        return None
+
+    def schedule(f):
+        if f is None:
+            return
+        start = f.timestamp - off - wire_bits(f) * bit_time - EARLY
+        when = t0 + start
+        if when <= loop.time():
+            loop.call_soon(fire, f)
+        else:
+            loop.call_at(when, fire, f)
+
+    def fire(f):
+        res.host_frames += 1
+        host.send(f.copy(timestamp=0.0))
+        schedule(next_host())
+
+    fleet = Fleet(bus, links, world=world, shared_chunks=shared_chunks)
+    fleet.start()
+    schedule(next_host())
+    await asyncio.sleep(max(0.0, t_end))
+    await asyncio.sleep(0)
+    res.sim_time = loop.time() - t0
+    # what the log holds beyond the simulated stream
+    res.log_frames = nlog
+    if res.first_diff is None:
+        nxt = next(expect_it, None)
+        if nxt is not None:
+            lineno, exp = nxt
+            res.first_diff = {"index": res.compared, "line": lineno,
+                              "expected": _describe(dec, exp), "got": "nothing"}
+    res.identical = res.first_diff is None and res.compared == nlog
+    fleet.close()
+    bus.close()
+    return res

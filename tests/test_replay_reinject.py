@@ -1,0 +1,68 @@
+"""chainfold replay --reinject: the host frames of a simulated run's log, fed to a fresh fleet,
+replay frame-identically; any change is reported at its first differing frame."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from chainfold import cmd_replay
+from chainfold.replay.reinject import reinject
+from chainfold.sim import simulate
+from chainfold.sim.plans import strip_plan
+
+
+@pytest.fixture(scope="module")
+def run_log(tmp_path_factory):
+    d = tmp_path_factory.mktemp("reinject")
+    plan = strip_plan(3)
+    pf = d / "plan.json"
+    plan.save(pf)
+    log = d / "run.log"
+    r = simulate(plan, log=str(log))
+    assert r["ok"]
+    return log, pf, r
+
+
+def test_simulated_run_replays_identically(run_log):
+    log, pf, r = run_log
+    res = reinject(str(log), plan_json=json.loads(pf.read_text()))
+    assert res.identical, res.text()
+    assert res.compared == r["log_frames"] == res.log_frames
+    assert res.n_links == 13
+    assert res.host_frames > 0
+    assert res.max_dt < 2e-6
+
+
+def test_cli_identical_and_changed(run_log, tmp_path, capsys):
+    log, pf, _ = run_log
+    assert cmd_replay.main([str(log), "--reinject", "--plan", str(pf), "--no-summary"]) == 0
+    assert "identical:" in capsys.readouterr().out
+    lines = log.read_text().splitlines()
+    k = next(i for i, l in enumerate(lines) if " 00300004#" in l)  # FOLD_DONE of link 4
+    head, data = lines[k].rsplit("#", 1)
+    lines[k] = head + "#" + data[:-2] + ("01" if data[-2:] != "01" else "02")
+    bad = tmp_path / "changed.log"
+    bad.write_text("\n".join(lines) + "\n")
+    assert cmd_replay.main([str(bad), "--reinject", "--plan", str(pf), "--no-summary"]) == 1
+    out = capsys.readouterr().out
+    assert f"first difference at frame {k} (log line {k + 1})" in out
+    assert "expected (log):" in out and "got (sim):" in out
+    # a log cut short: the simulation's next frame has no counterpart... not compared past
+    # the log's end, so the prefix is identical
+    cut = tmp_path / "cut.log"
+    cut.write_text("\n".join(log.read_text().splitlines()[:20]) + "\n")
+    res = reinject(str(cut), plan_json=json.loads(pf.read_text()))
+    assert res.identical and res.compared == 20
+
+
+def test_lossy_run_differs_from_a_clean_fleet_but_not_with_its_faults(tmp_path):
+    plan = strip_plan(3)
+    log = tmp_path / "lossy.log"
+    spec = "loss=0.3/fn=FOLD_DONE"
+    simulate(plan, log=str(log), faults=spec, seed=3)
+    pj = plan.to_json()
+    clean = reinject(str(log), plan_json=pj)
+    assert not clean.identical and clean.first_diff["index"] is not None
+    same = reinject(str(log), plan_json=pj, faults=spec, seed=3)
+    assert same.identical, same.text()

@@ -117,7 +117,7 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
     bound = plan_actuation_bound(expect, model)
     if isinstance(faults, str):
         from bus.faults import parse_fault_spec
-        faults = parse_fault_spec(faults) if faults.strip() else None
+        faults = parse_fault_spec(faults, seed=seed) if faults.strip() else None
     if bus is None:
         bus = SimBus(bitrate, seed=seed, faults=faults)
     else:
@@ -143,6 +143,8 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
     await bus.wait_idle()
     t0 = loop.time()
     ctx = SimContext(bus, fleet, world, host, shell, loop, expect)
+    if faults is not None and getattr(faults, "extra", None):
+        schedule_node_events(ctx, faults.extra)
     if setup is not None:
         r = setup(ctx)
         if asyncio.iscoroutine(r):
@@ -169,7 +171,9 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
     wbad = world_check(structure, expect, n)
     stats = bus.stats
     frames = stats.frames
-    link_faults = fleet.faults()
+    # links that reported a fault (an ESTOP afterwards leaves them estopped, fault code kept)
+    link_faults = [(i, sh.fw.fault_code.name) for i, sh in enumerate(fleet, start=1)
+                   if int(sh.fw.fault_code) != 0]
     injected = dict(stats.faults)
     hc = host.counters
     report = {
@@ -220,6 +224,60 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
     report["wall_time_s"] = time.perf_counter() - wall0
     report["_structure"] = structure
     return report
+
+
+NODE_EVENTS = ("reboot", "stuck", "jam", "latch_fail", "sensor_lie")
+
+
+def schedule_node_events(ctx: SimContext, events) -> None:
+    """Hardware events of a fault spec (``node=5:reboot@2.0``, ``node=7:stuck@FOLD_DONE:6``,
+    ``node=4:latch_fail``, ``node=3:sensor_lie@1+2``): at a time since the bus started, or
+    when a frame first goes on the wire; ``+DURATION`` undoes it (a reboot: time off the bus)."""
+    from bus.faults import FaultSpecError
+    from bus.protocol import FUNCTION_SHIFT, Fn
+    fleet, loop, bus = ctx.fleet, ctx.loop, ctx.bus
+    triggers: dict[int, list] = {}
+    for ev in events:
+        kind = ev.kind.replace("-", "_")
+        if kind not in NODE_EVENTS:
+            raise FaultSpecError(f"unknown node event {ev.kind!r} (have: cut, busoff, "
+                                 f"{', '.join(NODE_EVENTS)})")
+        name = str(ev.node)
+        k = int(name[4:] if name.startswith("link") else name, 0)
+        if not 1 <= k <= fleet.n:
+            raise FaultSpecError(f"node event on link {k}: the chain has {fleet.n} links")
+
+        def fire(kind=kind, k=k, dur=ev.duration):
+            bus.stats.faults[kind] += 1
+            if kind == "reboot":
+                fleet.reboot(k, down_s=dur)
+                return
+            if kind in ("stuck", "jam"):
+                fleet.jam(k, True)
+                undo = (fleet.jam, k, False)
+            elif kind == "latch_fail":
+                fleet.fail_latch(k, True)
+                undo = (fleet.fail_latch, k, False)
+            else:
+                was = fleet.hardware(k).boundary.inside
+                fleet.lie_boundary(k, not was)
+                undo = (fleet.lie_boundary, k, None)
+            if dur is not None:
+                loop.call_later(dur, *undo)
+        at = ev.at
+        if at is None or isinstance(at, (int, float)):
+            loop.call_at(bus.t_start + float(at or 0.0), fire)
+        else:
+            fn_s, _, node_s = str(at).partition(":")
+            fn = int(fn_s, 0) if fn_s[:1].isdigit() else int(Fn[fn_s.upper()])
+            triggers.setdefault((fn << FUNCTION_SHIFT) | int(node_s, 0), []).append(fire)
+    if triggers:
+        def tap(frame):
+            fs = triggers.pop(frame.arbitration_id, None)
+            if fs:
+                for f in fs:
+                    loop.call_soon(f)
+        bus.add_tap(tap)
 
 
 def _progress(host: HostCore, bus, t: float, n: int) -> dict:

@@ -117,10 +117,10 @@ class HostConfig:
     angle_tol_deg: float = 1.5
     # enumeration
     enum_timeout_s: float = 0.5
-    enum_retries: int = 3
+    enum_retries: int = 3             # then: is link N there? (STATUS_REQ, retried)
     # download
     plan_timeout_s: float = 0.5          # + the download's own bus time
-    plan_retries: int = 6
+    plan_retries: int = 24
     nack_gather_s: float = 0.005
     chunk_window: int | None = 16        # pace the download: this many frames, then wait so
     plan_max_load: float = 0.25          # that it fills at most this share of the bus
@@ -130,9 +130,9 @@ class HostConfig:
     fold_factor: float = 1.5
     fold_margin_s: float = 0.75
     status_timeout_s: float = 0.2
-    status_retries: int = 4
+    status_retries: int = 16
     cmd_timeout_s: float = 0.2
-    cmd_retries: int = 4
+    cmd_retries: int = 16
     busy_waits: int = 6
     settle_after_s: float = 0.0          # listen this long after the last FOLD_DONE
     # stop
@@ -181,6 +181,7 @@ class HostCore:
         self.counters: Counter = Counter()
         self.outcome: Outcome | None = None
         self.chain_count: int | None = None
+        self.seen_count: int | None = None
         self.reports: dict[int, Report] = {}
         self.nxt = 1
         self.pending: dict[int, _Req] = {}
@@ -303,8 +304,14 @@ class HostCore:
         self._timer(out, "enum", self.cfg.enum_timeout_s * self._enum_tries)
 
     def _on_enumerated(self, count: int, out) -> None:
+        if self.phase == "init":
+            self.seen_count = count  # the chain's own power-on report
+            return
         if self.phase != "enumerate":
             return
+        if self.pending:
+            out.append(CancelTimer(f"q{self.n}"))
+            self.pending.clear()
         out.append(CancelTimer("enum"))
         self.chain_count = count
         if count < self.n:
@@ -323,6 +330,7 @@ class HostCore:
         return t
 
     def _begin_download(self, out) -> None:
+        out.append(CancelTimer("enum"))
         self.phase = "download"
         self._plan_tries = 1
         self._queue_frames(list(self._plan_frames), out)
@@ -532,7 +540,16 @@ class HostCore:
 
     def _on_req_timeout(self, k: int, out) -> None:
         req = self.pending.get(k)
-        if req is None or self.phase != "fold":
+        if req is None or self.phase not in ("fold", "enumerate"):
+            return
+        if self.phase == "enumerate":
+            if req.attempts >= self.cfg.status_retries:
+                self._halt(out, "no_chain", f"no chain answered enumeration "
+                           f"({self._enum_tries} tries) and link {k} does not answer: the "
+                           f"chain is not there or shorter than the plan's {self.n} links", k)
+                return
+            self.counters["status_retries"] += 1
+            self._status_req(k, out, req.attempts + 1)
             return
         if req.kind == "status":
             if req.attempts >= self.cfg.status_retries:
@@ -564,6 +581,15 @@ class HostCore:
         if req is None or req.kind != "status" or s["Seq"] != req.seq:
             self.counters["unsolicited_status"] += 1
             return
+        if self.phase == "enumerate":
+            del self.pending[k]
+            out.append(CancelTimer(f"q{k}"))
+            if st in (State.boot, State.wait_node):
+                self._halt(out, "not_ready", f"link {k} is not numbered ({_state(st)})", k)
+                return
+            self.chain_count = None  # at least n; plan-ready tells the count
+            self._begin_download(out)
+            return
         if k in self.reports or self.phase != "fold":
             del self.pending[k]
             out.append(CancelTimer(f"q{k}"))
@@ -578,6 +604,12 @@ class HostCore:
             self.counters["reports_from_status"] += 1
             self._accept(k, Report(s["Angle"], s["Latch"], s["Contact"], None, 0, "status",
                                    self.now), out)
+            # its FOLD_DONE was lost for the host, so probably for its successor too: command
+            # the successor now (if it did hear it and is moving, the command only takes over)
+            j = k + 1
+            if self.outcome is None and self._pending_outcome is None and j <= self.n and \
+                    j not in self.reports and j not in self.pending and self._pred_done(j):
+                self._fold_cmd(j, out)
         elif st in (State.moving, State.settling, State.latching):
             self.busy_waits[k] += 1
             if self.busy_waits[k] > self.cfg.busy_waits:
@@ -779,8 +811,15 @@ class HostCore:
             if self.phase != "enumerate":
                 return
             if self._enum_tries > self.cfg.enum_retries:
-                self._halt(out, "no_chain", f"no chain answered enumeration "
-                           f"({self._enum_tries} tries): no CHAIN_REPORT from a tail link")
+                # the cascade may break at a link that missed the NMT: the chain numbered
+                # itself at power-on, so ask the plan's last link directly (the plan-ready
+                # report later confirms the count again)
+                self.counters["enum_unconfirmed"] += 1
+                if self.seen_count is not None and self.seen_count >= self.n:
+                    self.chain_count = self.seen_count
+                    self._begin_download(out)
+                elif self.n not in self.pending:
+                    self._status_req(self.n, out)
                 return
             self.counters["enum_retries"] += 1
             self._enumerate(out)

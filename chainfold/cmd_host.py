@@ -1,0 +1,163 @@
+"""``chainfold host``: the host alone, on a python-can interface, folding a chain that runs
+elsewhere (``chainfold fleet`` in another process, or real link modules).
+
+    chainfold host --plan plan.json -i socketcan -c vcan0
+    chainfold host disc -l 0.5 -i remote -c ws://127.0.0.1:54701/ --report host.json
+
+It enumerates the chain, downloads the plan, starts the fold and supervises it (see
+docs/host.md), in real time on the loop's clock. The report has the host's view: ``ok``,
+``outcome``, ``reason``, ``links``, the structure as the links reported it over CAN
+(``reported``: node angles, latched nodes, the vertices those angles give), ``frames`` heard
+on the bus by this process, ``sim_time_s`` (here: the real duration), ``actuation_bound_s``.
+Exit status: 0 folded as planned, 1 halted, 2 bad input.
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "host", help="run the host alone on a python-can interface (the chain runs elsewhere)",
+        description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from chainfold.cmd_run import add_plan_arguments
+    add_plan_arguments(p)
+    p.add_argument("--report", metavar="REPORT.json", help="write the host's report here")
+    p.add_argument("--log", metavar="RUN.log", help="record every frame heard (candump .log)")
+    p.add_argument("--session", type=int, default=1, help="plan session number 1..15")
+    p.add_argument("--timeout", type=float, default=None,
+                   help="give up (ESTOP) after this many seconds (default: 2 x the "
+                        "actuation bound + 60 s)")
+    p.add_argument("--wait", type=float, default=10.0,
+                   help="keep asking the chain to enumerate this long (default 10 s)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
+    from bus.pcan import add_bus_arguments
+    add_bus_arguments(p)
+
+
+async def run_host(args, plan, bus, out=sys.stdout) -> dict:
+    from chainfold.sim.harness import link_model
+    from host_planner.host import Expectation, HostConfig, HostCore, HostShell
+    from host_planner.host.timing import actuation_bound
+
+    loop = asyncio.get_running_loop()
+    wall0 = time.perf_counter()
+    expect = Expectation.from_plan(plan)
+    model = link_model()
+    bound = actuation_bound(expect.node_turns(), expect.contacts, model)
+    # enumeration retried with growing timeouts 0.5, 1.0, ... until --wait has elapsed
+    tries, total = 0, 0.0
+    while total < args.wait:
+        tries += 1
+        total += 0.5 * tries
+    cfg = HostConfig(session=args.session, model=model,
+                     bitrate=float(getattr(bus, "bitrate", 1_000_000) or 1_000_000),
+                     enum_retries=max(1, tries - 1), status_timeout_s=0.3, cmd_timeout_s=0.3,
+                     fold_margin_s=1.0)
+    core = HostCore(expect, cfg)
+    shell = HostShell(core, bus)
+    rec = None
+    if args.log:
+        from bus.logs import LogRecorder
+        rec = LogRecorder(bus, args.log, time_offset="epoch")
+    t0 = loop.time()
+    ticker = None
+    if not args.quiet:
+        print(f"host: {expect.n_links} links, session {cfg.session}, bus "
+              f"{getattr(bus, 'name', bus)}", file=out, flush=True)
+
+        async def tick():
+            last = None
+            while True:
+                await asyncio.sleep(1.0)
+                line = (core.phase, core.folded)
+                if line != last:
+                    print(f"  t={loop.time() - t0:8.2f}s {core.phase:9} folded "
+                          f"{core.folded}/{expect.n_links}", file=out, flush=True)
+                last = line
+        ticker = loop.create_task(tick())
+    try:
+        outcome = await shell.run(args.timeout if args.timeout is not None
+                                  else 2 * bound + 60.0)
+    finally:
+        if ticker is not None:
+            ticker.cancel()
+    await asyncio.sleep(0.1)  # let the last frames (ESTOPs) leave
+    stats = bus.stats
+    n = expect.n_links
+    report = {
+        "ok": outcome.ok, "outcome": outcome.outcome, "reason": outcome.reason,
+        "culprit": outcome.culprit, "links": n,
+        "reported": core.reported_structure(),
+        "frames": stats.frames, "frames_per_link": stats.frames / n,
+        "bus_load_mean": stats.load_mean(), "bus_load_max": stats.load_max(),
+        "sim_time_s": (outcome.time or loop.time()) - t0, "actuation_bound_s": bound,
+        "wall_time_s": time.perf_counter() - wall0,
+        "faults": {"emcy": core.counters.get("emcy", 0),
+                   "reboots": core.counters.get("reboots", 0),
+                   "host_retries": sum(core.counters.get(k, 0) for k in (
+                       "enum_retries", "plan_timeouts", "chunk_resends", "plan_resend_all",
+                       "status_retries", "fold_cmd_retries")),
+                   "status_requests": core.counters.get("tx_STATUS_REQ", 0),
+                   "fold_commands": core.counters.get("tx_FOLD_CMD", 0),
+                   "bad_frames": core.counters.get("bad_frames", 0)},
+        "host": core.summary(),
+    }
+    if rec is not None:
+        rec.close()
+    shell.close()
+    if not args.quiet:
+        print(f"host: {outcome.outcome}: {outcome.reason} ({report['sim_time_s']:.2f} s, "
+              f"{stats.frames} frames)", file=out, flush=True)
+    return report
+
+
+def run(args) -> int:
+    from chainfold.cmd_run import InputError, get_plan
+    try:
+        plan, _region = get_plan(args)
+        if not 1 <= args.session <= 15:
+            raise InputError(f"--session {args.session}: must be 1..15")
+    except InputError as e:
+        print(f"chainfold host: error: {e}", file=sys.stderr)
+        return 2
+    from bus.pcan import from_namespace
+
+    async def main():
+        try:
+            bus = from_namespace(args)
+        except Exception as e:  # python-can: no such interface / channel
+            print(f"chainfold host: error: cannot open the bus: {e}", file=sys.stderr)
+            return None
+        try:
+            return await run_host(args, plan, bus)
+        finally:
+            bus.close()
+    report = asyncio.run(main())
+    if report is None:
+        return 2
+    if args.report:
+        Path(args.report).write_text(json.dumps(report, indent=1) + "\n")
+    return 0 if report["ok"] else 1
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="chainfold host", description=__doc__.split("\n\n")[0])
+    add_arguments(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,536 @@
+"""The fold walk: a single chain that folds the sub-lattice while walking its boundary.
+
+This is Algorithm 1 of the paper, built so that every decision comes from one question asked
+through :class:`~host_planner.sublattice.Membership`: *is parallelogram component (c, j) in the
+sub-lattice?*  Lattice conventions are those of :mod:`host_planner.lattice`.
+
+How the walk works (docs/folding.md has the pictures)
+-----------------------------------------------------
+* The chain starts at the left-downmost strip and folds it completely (the *fresh strip* order:
+  after every link at most one vertex is nonrigid).
+* From then on the free end walks **counter-clockwise around the folded structure** (the
+  structure on its left), exactly like the paper's walk along the boundary.  Walking over parts
+  that are already folded is *climbing*: each boundary edge ``u -> w`` is climbed by a hop
+  ``u -> v -> w`` through the lattice point ``v`` just outside it (one new triangle, the new
+  vertex fixed at once).  Climbing never uses an edge that belongs to the sub-lattice.
+* When the next hop would use an edge that belongs to an unfolded part of the sub-lattice, the walk
+  has *reached* a strip and folds it there, completely as far as it can be reached from the
+  folded neighbour, with one of three patterns:
+
+  - **zig-zag then strip** (walking left to right, up the east side of the folded strip P, or,
+    rotated by 180 degrees, right to left down the west side): the zig-zag binding P to the new
+    strip X is laid going up (placing X's near line), then X's rows beside P are folded going
+    down the far line, up it, and down the near line, ending back at the zig-zag's foot.
+  - **stacked part** (the part of a strip above a folded part of it, reached when climbing over
+    the top): the fresh order continued upwards from the folded part's top edge.
+  - **hanging part** (the part below a folded part, reached when climbing under the bottom): the
+    fresh order downwards from the folded part's bottom edge.
+
+  The two length cases of the paper (Figs. 9 and 11: the new strip longer than its neighbour in
+  the down direction) are the hanging and stacked parts.
+
+Everything after a pattern is again climbing, so the chain always stays on the boundary of what is
+folded.  The walk keeps its own incremental rigidity bookkeeping and refuses (``FoldError``) to
+emit a link that would leave two vertices nonrigid; :mod:`host_planner.verify` re-checks every plan
+independently.
+
+The 180-degree rotation ``R(i, Y) = (1 - i, 1 - Y)`` maps strips onto strips (component
+``(c, j)`` onto ``(-c, -j)``), so each pattern is written once, for one orientation.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Iterable
+
+from .errors import PlannerError
+from .lattice import DIRECTIONS, DIRECTION_OF, LatticeFrame, Vertex
+
+__all__ = ["FoldError", "FoldResult", "plan_fold", "fold_components", "Walk"]
+
+
+class FoldError(PlannerError):
+    """The walk cannot continue (a configuration the patterns do not handle at this l)."""
+
+
+@dataclass
+class FoldResult:
+    chain: list[Vertex]  # lattice vertices p0..pN
+    labels: list[str]  # one per link
+    stats: dict = field(default_factory=dict)
+
+
+def _ident(v: Vertex) -> Vertex:
+    return v
+
+
+def _rot(v: Vertex) -> Vertex:
+    return (1 - v[0], 1 - v[1])
+
+
+def A(x: int, k: int) -> Vertex:
+    """Left-line point of column x at height k (in units of l)."""
+    return (2 * x, 2 * k)
+
+
+def B(x: int, k: int) -> Vertex:
+    """Right-line point of column x at height k + 1/2."""
+    return (2 * x + 1, 2 * k + 1)
+
+
+class Walk:
+    """State of one fold: the chain, which edges are used, which vertices are rigid."""
+
+    def __init__(self, membership, max_links: int | None = None):
+        self.m = membership
+        self.chain: list[Vertex] = []
+        self.labels: list[str] = []
+        self.used: set[tuple[Vertex, Vertex]] = set()
+        self.adj: dict[Vertex, int] = {}  # bitmask of used directions at a vertex
+        self.rigid: set[Vertex] = set()
+        self.pending: Vertex | None = None
+        self.pending_from: Vertex | None = None
+        self.folded: set[tuple[int, int]] = set()
+        self.max_links = max_links
+        self._cache: dict[tuple[int, int], bool] = {}
+        self.counts = {"strip": 0, "zigzag": 0, "climb": 0, "connector": 0}
+        self.patterns = {"fresh": 0, "zigzag+strip": 0, "stacked": 0, "hanging": 0}
+
+    # --- membership ---------------------------------------------------------------------------
+    def inside(self, c: int, j: int) -> bool:
+        key = (c, j)
+        r = self._cache.get(key)
+        if r is None:
+            r = bool(self.m.contains(c, j))
+            self._cache[key] = r
+        return r
+
+    def unfolded(self, c: int, j: int) -> bool:
+        return self.inside(c, j) and (c, j) not in self.folded
+
+    # --- emitting links -----------------------------------------------------------------------
+    def start(self, p0: Vertex) -> None:
+        self.chain = [p0]
+        self.rigid = {p0}
+
+    @property
+    def tip(self) -> Vertex:
+        return self.chain[-1]
+
+    def step(self, v: Vertex, label: str) -> None:
+        u = self.chain[-1]
+        d = DIRECTION_OF.get((v[0] - u[0], v[1] - u[1]))
+        if d is None:
+            raise FoldError(f"internal: {u} -> {v} is not a lattice edge")
+        e = (u, v) if u <= v else (v, u)
+        if e in self.used:
+            raise FoldError(f"internal: lattice edge {u}-{v} used twice (link {len(self.chain)})")
+        if self.max_links is not None and len(self.chain) > self.max_links:
+            raise FoldError(f"fold exceeds {self.max_links} links")
+        self.used.add(e)
+        self.adj[u] = self.adj.get(u, 0) | (1 << d)
+        self.adj[v] = self.adj.get(v, 0) | (1 << ((d + 3) % 6))
+        if len(self.chain) == 1:
+            self.rigid.add(v)  # the first link is the initial rigid body
+        elif v in self.rigid:
+            if self.pending is not None:
+                if self.pending != u:
+                    raise FoldError(f"internal: pending vertex {self.pending} is not the tip")
+                a = self.pending_from
+                if (v[0] - u[0], v[1] - u[1]) == (u[0] - a[0], u[1] - a[1]):
+                    raise FoldError(f"internal: straight joint at {u} would leave it nonrigid")
+                self.rigid.add(u)
+                self.pending = None
+        else:
+            if self.pending is not None:
+                raise FoldError(
+                    f"internal: link {len(self.chain)} to new vertex {v} while {self.pending} is nonrigid"
+                )
+            self.pending = v
+            self.pending_from = u
+        self.chain.append(v)
+        self.labels.append(label)
+        kind = label.split(":")[0]
+        self.counts[kind] = self.counts.get(kind, 0) + 1
+
+    def path(self, vs: Iterable[Vertex], label: str) -> None:
+        for v in vs:
+            self.step(v, label)
+
+    def is_used(self, u: Vertex, v: Vertex) -> bool:
+        return ((u, v) if u <= v else (v, u)) in self.used
+
+    # --- which edges belong to the unfolded sub-lattice ----------------------------------------
+    def reserved(self, u: Vertex, v: Vertex) -> bool:
+        """Does edge u-v belong to a strip or zig-zag that is not folded yet?"""
+        if u > v:
+            u, v = v, u
+        if u[0] == v[0]:  # vertical: belongs to the strip band of its line
+            i = u[0]
+            c = i >> 1
+            k = (u[1] >> 1) if i % 2 == 0 else ((u[1] + 1) >> 1)
+            # left line A(k)-A(k+1): lv(k) of comp k; right line B(k-1)-B(k): rv(k) of comp k
+            return self.unfolded(c, k)
+        lo = min(u[0], v[0])
+        a, b = (u, v) if u[0] == lo else (v, u)  # a on line lo, b on line lo+1
+        if lo % 2 == 0:  # strip band of column c = lo/2: a is an A point, b a B point
+            c = lo >> 1
+            ka = a[1] >> 1
+            kb = (b[1] - 1) >> 1
+            if kb == ka:  # diag(k)
+                return self.unfolded(c, ka)
+            # A(k)-B(k-1): bottom of comp k, top of comp k-1
+            return self.unfolded(c, ka) or self.unfolded(c, ka - 1)
+        # zig-zag band between column c (right line lo = 2c+1) and column c+1 (left line)
+        c = (lo - 1) >> 1
+        kb = (a[1] - 1) >> 1
+        ka = b[1] >> 1
+        rows = (kb,) if ka == kb else (kb, kb + 1)
+        for r in rows:
+            if self.inside(c, r) and self.inside(c + 1, r):
+                if (c, r) not in self.folded or (c + 1, r) not in self.folded:
+                    return True
+        return False
+
+    # --- the outer boundary ---------------------------------------------------------------------
+    def next_boundary(self, u: Vertex, prev: Vertex) -> Vertex:
+        """Next vertex after u on the outer boundary walked counter-clockwise (structure on the left)."""
+        rev = DIRECTION_OF[(prev[0] - u[0], prev[1] - u[1])]
+        mask = self.adj.get(u, 0)
+        for k in range(1, 6):
+            d = (rev - k) % 6
+            if mask >> d & 1:
+                dx, dy = DIRECTIONS[d]
+                return (u[0] + dx, u[1] + dy)
+        return prev
+
+
+# --------------------------------------------------------------------------------------------
+# Patterns, each written in one orientation; ``f`` maps pattern coordinates to the lattice.
+# --------------------------------------------------------------------------------------------
+
+
+def fresh_strip(w: Walk, x: int, lo: int, hi: int) -> None:
+    """Fold strip (x, lo..hi) from nothing, starting at its bottom-left A(lo); ends at B(hi)."""
+    lab = f"strip:{x},{lo}"
+    w.start(A(x, lo))
+    w.path([B(x, lo - 1), B(x, lo), A(x, lo)], lab)
+    for k in range(lo, hi):
+        w.path([A(x, k + 1), B(x, k), B(x, k + 1), A(x, k + 1)], lab)
+    w.path([A(x, hi + 1), B(x, hi)], lab)
+    for k in range(lo, hi + 1):
+        w.folded.add((x, k))
+
+
+def zigzag_strip(w: Walk, f: Callable, x: int, a: int, b: int, mark: Callable, top_used: bool) -> None:
+    """Zig-zag up the east side of column x-1 binding column x, folding rows a..b of column x.
+
+    Pattern coordinates: the tip is at Bp(a-1) = B(x-1, a-1); column x-1's right line is rigid on
+    rows a-1..b.  Going up, each row k adds the zig-zag point A(k+1) and the strip point B(k)
+    (``A(k) Bp(k) A(k+1) A(k) B(k) A(k+1)``); at the top the strip's far line B(b) is closed and the
+    chain comes straight down the far line, ending at A(x, a), the zig-zag's foot on the new strip.
+    The top edge A(b+1)B(b) of the folded rows is left to the part above.  ``top_used``: the
+    zig-zag's last edge Bp(b)A(b+1) was already laid by a neighbouring junction (A(b+1) rigid).
+    """
+    zl, sl = f"zigzag:{x - 1}|{x},{a}", f"strip:{x},{a}"
+    Z = lambda p: w.step(f(p), zl)  # noqa: E731
+    S = lambda p: w.step(f(p), sl)  # noqa: E731
+    Z(A(x, a))
+    for k in range(a, b):
+        Z(B(x - 1, k))
+        Z(A(x, k + 1))
+        S(A(x, k))
+        S(B(x, k))
+        S(A(x, k + 1))
+    if b == a:
+        if top_used:
+            S(A(x, a + 1))
+            S(B(x, a))
+            S(A(x, a))
+            S(B(x, a - 1))
+            S(B(x, a))
+            w.one_row_end = f(B(x, a)), f(B(x, a - 1))
+        else:
+            Z(B(x - 1, a))
+            Z(A(x, a + 1))
+            _one_row(w, f, x, a, sl)
+    else:
+        if top_used:
+            S(A(x, b + 1))
+            S(B(x, b))
+        else:
+            Z(B(x - 1, b))
+            Z(A(x, b + 1))
+            S(A(x, b))
+            S(B(x, b))
+        for k in range(b - 1, a - 2, -1):
+            S(B(x, k))
+        S(A(x, a))
+        w.one_row_end = None
+    for k in range(a, b + 1):
+        mark(x, k)
+
+
+def _one_row(w: Walk, f: Callable, x: int, a: int, sl: str) -> None:
+    """A junction one row high: the tip is at A(a+1) (pending), A(a) rigid."""
+    S = lambda p: w.step(f(p), sl)  # noqa: E731
+    S(A(x, a))  # lv(a): fixes A(a+1)
+    below = f(A(x, a - 1))
+    if below in w.rigid and not w.reserved(f(A(x, a - 1)), f(B(x, a - 1))) and not w.is_used(
+        f(A(x, a - 1)), f(B(x, a - 1))
+    ) and not w.is_used(f(A(x, a - 1)), f(A(x, a))) and not w.reserved(f(A(x, a - 1)), f(A(x, a))):
+        # a connector triangle below the row makes the bottom-right corner reachable
+        S(B(x, a - 1))  # bottom(a)
+        w.step(below, "connector")  # diag(a-1), fixes B(a-1)
+        w.step(f(A(x, a)), "connector")  # lv(a-1)
+        S(B(x, a))  # diag(a)
+        S(B(x, a - 1))  # rv(a), fixes B(a)
+        w.one_row_end = f(B(x, a - 1)), below
+    else:
+        # triangle only: A(a) -> B(a) -> A(a+1); B(a-1) and the bottom edge are left out
+        S(B(x, a))
+        S(A(x, a + 1))
+        w.one_row_end = None
+
+
+def stacked_part(w: Walk, f: Callable, x: int, s: int, hi: int, mark: Callable, from_corner: bool = False) -> None:
+    """Fresh order upwards from the folded edge A(s)B(s-1); tip at B(s-1). Ends at B(hi).
+
+    ``from_corner``: B(s) was just placed from the east neighbour's corner A(x+1, s) (a connector),
+    so the part starts with B(s) -> A(s) and rv(s) stays unused.
+    """
+    lab = f"strip:{x},{s}"
+    S = lambda p: w.step(f(p), lab)  # noqa: E731
+    if not from_corner:
+        S(B(x, s))
+    S(A(x, s))
+    for k in range(s, hi):
+        S(A(x, k + 1))
+        S(B(x, k))
+        S(B(x, k + 1))
+        S(A(x, k + 1))
+    S(A(x, hi + 1))
+    S(B(x, hi))
+    for k in range(s, hi + 1):
+        mark(x, k)
+
+
+def hanging_part(w: Walk, f: Callable, x: int, lo: int, t: int, mark: Callable) -> None:
+    """Fresh order downwards from the folded edge A(t+1)B(t); tip at A(t+1). Ends at A(lo)."""
+    lab = f"strip:{x},{t}"
+    S = lambda p: w.step(f(p), lab)  # noqa: E731
+    for k in range(t, lo - 1, -1):
+        S(A(x, k))
+        S(B(x, k))
+        S(B(x, k - 1))
+        S(A(x, k))
+    for k in range(lo, t + 1):
+        mark(x, k)
+
+
+# --------------------------------------------------------------------------------------------
+# The walk
+# --------------------------------------------------------------------------------------------
+
+
+def _frames(w: Walk):
+    """(vertex map, component test in pattern coords, mark-folded in pattern coords) per frame."""
+    ident = (
+        _ident,
+        lambda c, j: w.unfolded(c, j),
+        lambda c, j: (c, j) in w.folded,
+        lambda c, j: w.folded.add((c, j)),
+    )
+    rot = (
+        _rot,
+        lambda c, j: w.unfolded(-c, -j),
+        lambda c, j: (-c, -j) in w.folded,
+        lambda c, j: w.folded.add((-c, -j)),
+    )
+    return (ident, rot)
+
+
+def _arrive(w: Walk, u: Vertex):
+    """At tip u the climb is blocked by unfolded sub-lattice: fold what is reached.
+
+    Returns (new tip, previous boundary vertex) or None if no pattern applies.
+    """
+    for f, unf, fol, mark in _frames(w):
+        p = f(u)  # f is an involution, so it also maps lattice -> pattern coordinates
+        i, Y = p
+        # zig-zag + strip: tip on a right line B(x-1, a-1), column x unfolded at row a
+        if i % 2 == 1:
+            x = (i + 1) >> 1
+            a = (Y + 1) >> 1
+            if fol(x - 1, a) and unf(x, a) and not w.is_used(f(B(x - 1, a - 1)), f(A(x, a))):
+                b = a
+                while fol(x - 1, b + 1) and unf(x, b + 1):
+                    b += 1
+                top_used = w.is_used(f(B(x - 1, b)), f(A(x, b + 1)))
+                if top_used and f(A(x, b + 1)) not in w.rigid:
+                    raise FoldError(f"internal: zig-zag top at column {x} rows {a}..{b} used but not rigid")
+                w.one_row_end = None
+                zigzag_strip(w, f, x, a, b, mark, top_used)
+                w.patterns["zigzag+strip"] += 1
+                if w.one_row_end:
+                    return w.one_row_end
+                if b == a:
+                    return f(A(x, a + 1)), f(B(x, a))
+                return f(A(x, a)), f(B(x - 1, a - 1))
+            # stacked: tip at B(x, s-1), rows s.. unfolded above folded row s-1
+            xs = (i - 1) >> 1
+            s = (Y + 1) >> 1
+            if unf(xs, s) and fol(xs, s - 1) and f(A(xs, s)) in w.rigid:
+                hi = s
+                while unf(xs, hi + 1):
+                    hi += 1
+                stacked_part(w, f, xs, s, hi, mark)
+                w.patterns["stacked"] += 1
+                return f(B(xs, hi)), f(B(xs, hi - 1))
+        else:
+            # stacked, reached from the top-left corner A(xs+1, s) of the east neighbour
+            xs = (i >> 1) - 1
+            s = Y >> 1
+            if (
+                unf(xs, s)
+                and fol(xs, s - 1)
+                and f(A(xs, s)) in w.rigid
+                and not w.is_used(u, f(B(xs, s)))
+                and f(B(xs, s)) not in w.rigid
+            ):
+                hi = s
+                while unf(xs, hi + 1):
+                    hi += 1
+                w.step(f(B(xs, s)), "connector")
+                stacked_part(w, f, xs, s, hi, mark, from_corner=True)
+                w.patterns["stacked"] += 1
+                return f(B(xs, hi)), (f(B(xs, hi - 1)) if hi > s else u)
+            # hanging: tip at A(x, t+1), rows ..t unfolded below folded row t+1
+            x = i >> 1
+            t = (Y >> 1) - 1
+            if unf(x, t) and fol(x, t + 1) and f(B(x, t)) in w.rigid:
+                lo = t
+                while unf(x, lo - 1):
+                    lo -= 1
+                hanging_part(w, f, x, lo, t, mark)
+                w.patterns["hanging"] += 1
+                return f(A(x, lo)), f(A(x, lo + 1))
+    return None
+
+
+def fold_components(membership, start: tuple[int, int, int], total: int, *, max_links: int | None = None) -> Walk:
+    """Run the walk from strip ``start = (c, lo, hi)`` until ``total`` components are folded."""
+    w = Walk(membership, max_links=max_links)
+    x, lo, hi = start
+    fresh_strip(w, x, lo, hi)
+    w.patterns["fresh"] += 1
+    tip, prev = B(x, hi), B(x, hi - 1)
+    budget = 20 * total + 1000  # climbing is bounded by the boundary length; this only stops loops
+    steps = 0
+    while len(w.folded) < total:
+        steps += 1
+        if steps > budget:
+            raise FoldError(
+                f"the walk did not reach the remaining {total - len(w.folded)} components "
+                f"(climbed {steps} steps); the shape is too intricate for this link length"
+            )
+        nxt = w.next_boundary(tip, prev)
+        d = DIRECTION_OF[(nxt[0] - tip[0], nxt[1] - tip[1])]
+        dx, dy = DIRECTIONS[(d + 1) % 6]
+        v = (tip[0] + dx, tip[1] + dy)
+        if w.reserved(tip, v) or w.reserved(v, nxt):
+            got = _arrive(w, tip)
+            if got is None:
+                raise FoldError(
+                    f"the walk reached unfolded sub-lattice at lattice vertex {tip} in a configuration "
+                    f"it cannot fold; try a smaller link length or another --angle"
+                )
+            tip, prev = got
+            continue
+        # a reflex corner: the apex also touches the vertex after nxt; hop straight there
+        far = w.next_boundary(nxt, tip)
+        if (
+            far != tip
+            and far != v
+            and (far[0] - v[0], far[1] - v[1]) in DIRECTION_OF
+            and not w.is_used(tip, v)
+            and not w.is_used(v, far)
+            and not w.reserved(v, far)
+        ):
+            if True:
+                w.step(v, "climb")
+                w.step(far, "climb")
+                tip, prev = far, v
+                continue
+        if v in w.rigid:
+            if w.is_used(tip, v):
+                raise FoldError(f"internal: climbing stuck at {tip}")
+            w.step(v, "climb")
+            if w.is_used(v, nxt) or _closed_beyond(w, v, nxt, tip):
+                tip, prev = v, tip
+            else:
+                w.step(nxt, "climb")
+                tip, prev = nxt, v
+            continue
+        w.step(v, "climb")
+        w.step(nxt, "climb")
+        tip, prev = nxt, v
+    return w
+
+
+def _closed_beyond(w: Walk, v: Vertex, x: Vertex, u: Vertex) -> bool:
+    """Is the triangle on the far side of edge v-x (not the one with u) already closed?
+
+    Then laying v-x would bury the walk inside the structure; the edge is left out instead (an
+    unbraced rhombus between two rigid triangles).
+    """
+    for dx, dy in DIRECTIONS:
+        t = (v[0] + dx, v[1] + dy)
+        if t != u and (x[0] - t[0], x[1] - t[1]) in DIRECTION_OF:
+            if w.is_used(v, t) and w.is_used(t, x):
+                return True
+    return False
+
+
+def _start_strip(membership) -> tuple[int, int, int]:
+    strips = getattr(membership, "strips", None)
+    if strips:
+        s = strips[membership.start_strip()] if hasattr(membership, "start_strip") else strips[0]
+        return s.c, s.lo, s.hi
+    comps = None
+    if hasattr(membership, "components"):
+        comps = [tuple(map(int, cj)) for cj in membership.components()]
+    elif hasattr(membership, "_set"):
+        comps = sorted(membership._set)
+    if not comps:
+        raise FoldError("the sub-lattice is empty")
+    c, j = min(comps)
+    hi = membership.run_end(c, j, +1)
+    return c, j, hi
+
+
+def _total(membership) -> int:
+    n = getattr(membership, "n_components", None)
+    if isinstance(n, int):
+        return n
+    if hasattr(membership, "_set"):
+        return len(membership._set)
+    if hasattr(membership, "components"):
+        return len(membership.components())
+    raise FoldError("the membership oracle cannot tell how many components there are")
+
+
+def plan_fold(membership, frame: LatticeFrame | None = None, *, max_links: int | None = None) -> FoldResult:
+    """Plan the fold of the sub-lattice given by ``membership`` (Algorithm 1)."""
+    if hasattr(membership, "check"):
+        membership.check()
+    start = _start_strip(membership)
+    total = _total(membership)
+    w = fold_components(membership, start, total, max_links=max_links)
+    stats = {
+        "links": len(w.chain) - 1,
+        "components": total,
+        "links_by_kind": dict(w.counts),
+        "patterns": dict(w.patterns),
+        "start_strip": list(start),
+    }
+    return FoldResult(chain=w.chain, labels=w.labels, stats=stats)

@@ -1,0 +1,285 @@
+"""The host's sans-IO core, driven by hand: frames and timer expiries in, actions out."""
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from bus.codec import default_codec, plan_crc
+from bus.protocol import AckReason, ChainKind, EstopReason, FaultCode, Fn, Latch, NmtCommand, State
+from chainfold.sim.plans import strip_plan
+from host_planner.host import Expectation, HostConfig, HostCore
+from host_planner.host.core import (CancelTimer, Finished, FrameIn, SendFrame, SetTimer, Start,
+                                    TimerFired)
+
+C = default_codec()
+PLAN = strip_plan(2)          # 9 links
+X = Expectation.from_plan(PLAN)
+N = X.n_links
+
+
+class Driver:
+    def __init__(self, config=None, expect=X):
+        self.core = HostCore(expect, config or HostConfig())
+        self.t = 0.0
+        self.timers = {}
+        self.sent = []
+        self.outcome = None
+
+    def _run(self, actions):
+        out = []
+        for a in actions:
+            if isinstance(a, SendFrame):
+                d = C.decode(a.arbitration_id, a.data)
+                self.sent.append(d)
+                out.append(d)
+            elif isinstance(a, SetTimer):
+                self.timers[a.name] = a.at
+            elif isinstance(a, CancelTimer):
+                self.timers.pop(a.name, None)
+            elif isinstance(a, Finished):
+                self.outcome = a.outcome
+        return out
+
+    def start(self):
+        return self._run(self.core.handle(Start(self.t)))
+
+    def frame(self, name, node, **sig):
+        arb, data = C.encode(name, sig, node)
+        return self._run(self.core.handle(FrameIn(self.t, arb, data)))
+
+    def fire(self, name):
+        self.t = max(self.t, self.timers.pop(name))
+        return self._run(self.core.handle(TimerFired(self.t, name)))
+
+    def names(self, frames):
+        return [d.name for d in frames]
+
+    # -- whole phases -------------------------------------------------------------------
+    def to_fold(self):
+        self.start()
+        self.frame("CHAIN_REPORT", N, Kind=int(ChainKind.enumerated), Session=0, Count=N, Crc=0)
+        while "plan_tx" in self.timers:
+            self.fire("plan_tx")
+        return self.frame("CHAIN_REPORT", N, Kind=int(ChainKind.plan_ready), Session=1,
+                          Count=N, Crc=plan_crc(X.turns))
+
+    def done(self, k, angle=None, latch=None, contact=None, seq=0, session=1, turn=None):
+        t = X.node_turn(k) if turn is None else turn
+        c = X.contacts[k - 1]
+        return self.frame("FOLD_DONE", k, Session=session,
+                          Latch=int(Latch.engaged if c else Latch.open) if latch is None else latch,
+                          Contact=int(c) if contact is None else contact, Boundary=0,
+                          Angle=60.0 * t if angle is None else angle, Turn=t, Seq=seq)
+
+
+def test_enumerate_then_download_then_start():
+    d = Driver()
+    out = d.start()
+    assert d.names(out) == ["NMT"] and out[0].signals["Command"] == NmtCommand.enumerate
+    assert "enum" in d.timers
+    out = d.frame("CHAIN_REPORT", N, Kind=int(ChainKind.enumerated), Session=0, Count=N, Crc=0)
+    assert d.names(out) == ["PLAN_BEGIN", "PLAN_CHUNK", "PLAN_END"]
+    assert out[0].signals["NTurns"] == N - 1 and out[0].signals["Crc"] == plan_crc(X.turns)
+    # a plan-ready of another CRC is not ours
+    assert d.frame("CHAIN_REPORT", N, Kind=int(ChainKind.plan_ready), Session=1, Count=N,
+                   Crc=123) == []
+    out = d.frame("CHAIN_REPORT", N, Kind=int(ChainKind.plan_ready), Session=1, Count=N,
+                  Crc=plan_crc(X.turns))
+    assert d.names(out) == ["NMT"] and out[0].signals["Command"] == NmtCommand.start
+    assert d.core.phase == "fold" and "fold" in d.timers
+
+
+def test_enumeration_retried_then_probes_the_last_link():
+    d = Driver(HostConfig(enum_retries=2))
+    d.start()
+    assert d.names(d.fire("enum")) == ["NMT"]
+    assert d.names(d.fire("enum")) == ["NMT"]
+    out = d.fire("enum")
+    assert d.names(out) == ["STATUS_REQ"] and out[0].node == N
+    for _ in range(HostConfig().status_retries - 1):
+        d.fire(f"q{N}")
+    assert d.names(d.fire(f"q{N}")) == ["ESTOP"]
+    d.fire("estop")
+    assert d.outcome.outcome == "halted" and d.outcome.cause == "no_chain"
+    assert f"link {N} does not answer" in d.outcome.reason
+
+
+def test_short_chain_halts():
+    d = Driver()
+    d.start()
+    out = d.frame("CHAIN_REPORT", 5, Kind=int(ChainKind.enumerated), Session=0, Count=5, Crc=0)
+    assert d.names(out)[0] == "ESTOP"
+    assert d.outcome is None  # the ESTOP is repeated before the outcome
+    d.fire("estop")
+    assert d.outcome.outcome == "halted" and d.outcome.culprit == 5
+    assert d.outcome.reason == f"the chain has 5 links, the plan needs {N}"
+    assert [x.name for x in d.sent].count("ESTOP") == 2
+
+
+def test_missing_chunk_nacks_are_merged_and_resent():
+    plan = strip_plan(12)  # 49 links, 3 chunks
+    x = Expectation.from_plan(plan)
+    d = Driver(expect=x)
+    d.start()
+    d.frame("CHAIN_REPORT", 49, Kind=int(ChainKind.enumerated), Session=0, Count=49, Crc=0)
+    for k in (3, 4, 9):
+        d.frame("ACK", k, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
+                Reason=int(AckReason.missing_chunk), Detail=1)
+    d.frame("ACK", 20, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
+            Reason=int(AckReason.missing_chunk), Detail=2)
+    out = d.fire("nack")
+    assert [(f.name, f.node) for f in out] == [("PLAN_CHUNK", 1), ("PLAN_CHUNK", 2),
+                                               ("PLAN_END", 0)]
+    assert d.core.counters["chunk_resends"] == 2
+    # no answer at all: PLAN_END again (the tail re-reports, links still missing nack)
+    out = d.fire("plan")
+    assert d.names(out) == ["PLAN_END"]
+
+
+def test_a_clean_fold_and_the_final_check():
+    d = Driver()
+    d.to_fold()
+    for k in range(1, N + 1):
+        assert d.outcome is None
+        d.done(k)
+    assert d.outcome.ok and d.outcome.outcome == "folded"
+    assert d.core.check_structure() == []
+    rep = d.core.reported_structure()
+    assert rep["latched_nodes"] == [k for k, c in enumerate(X.contacts, 1) if c]
+    import numpy as np
+    assert np.allclose(rep["vertices"], PLAN.vertices, atol=1e-9)
+    assert [x.name for x in d.sent].count("STATUS_REQ") == 0
+
+
+@pytest.mark.parametrize("bad,cause", [
+    (dict(angle=119.0 + 3), "reports angle"),
+    (dict(turn=1), "folded to turn"),
+    (dict(latch=int(Latch.open), contact=0), "missing latch contact"),
+])
+def test_deviations_stop_everything(bad, cause):
+    d = Driver()
+    d.to_fold()
+    for k in (1, 2):
+        d.done(k)
+    k = 3 if "latch" in cause else 2 + 1
+    assert X.contacts[2]  # node 3 closes the first triangle
+    out = d.done(k, **bad)
+    assert out[0].name == "ESTOP" and out[0].signals["Reason"] == EstopReason.deviation
+    assert out[0].signals["Culprit"] == k
+    d.fire("estop")
+    assert d.outcome.outcome == "halted" and d.outcome.culprit == k
+    assert d.outcome.reason.startswith(f"link {k}") and cause in d.outcome.reason
+
+
+def test_unexpected_latch_is_a_deviation():
+    d = Driver()
+    d.to_fold()
+    assert not X.contacts[1]
+    d.done(1)
+    out = d.done(2, latch=int(Latch.engaged), contact=1)
+    assert out[0].name == "ESTOP"
+    d.fire("estop")
+    assert "unexpected latch contact" in d.outcome.reason
+
+
+def test_late_fold_done_status_then_direct_command():
+    d = Driver()
+    d.to_fold()
+    d.done(1)
+    out = d.fire("fold")  # node 2 is late
+    assert [(f.name, f.node) for f in out] == [("STATUS_REQ", 2)]
+    seq = out[0].signals["Seq"]
+    out = d.frame("STATUS", 2, State=int(State.holding_plan), Session=1, Angle=0.0, Latch=0,
+                  Contact=0, Boundary=0, PlanOk=1, Turn=X.node_turn(2), Seq=seq, FaultCode=0)
+    assert [(f.name, f.node) for f in out] == [("FOLD_CMD", 2)]
+    cmd = out[0].signals
+    assert cmd["Turn"] == X.node_turn(2) and cmd["Flags"] == 0
+    # the ack is lost: the command is repeated with the same seq and the retry flag
+    out = d.fire("q2")
+    assert out[0].name == "FOLD_CMD" and out[0].signals["Seq"] == cmd["Seq"]
+    assert out[0].signals["Flags"] == 2
+    d.frame("ACK", 2, Function=int(Fn.FOLD_CMD), Result=0, Session=1, Seq=cmd["Seq"], Reason=0,
+            Detail=0)
+    d.done(2, seq=cmd["Seq"])
+    assert 2 in d.core.reports and d.core.nxt == 3
+
+
+def test_lost_fold_done_reported_by_status_commands_the_successor():
+    d = Driver()
+    d.to_fold()
+    out = d.fire("fold")
+    seq = out[0].signals["Seq"]
+    out = d.frame("STATUS", 1, State=int(State.folded), Session=1, Angle=0.0, Latch=0,
+                  Contact=0, Boundary=0, PlanOk=1, Turn=0, Seq=seq, FaultCode=0)
+    assert [(f.name, f.node) for f in out] == [("FOLD_CMD", 2)]
+    assert d.core.reports[1].source == "status"
+
+
+def test_overtaking_fold_done_asks_for_the_missing_one():
+    d = Driver()
+    d.to_fold()
+    d.done(1)
+    out = d.done(3)
+    assert [(f.name, f.node) for f in out] == [("STATUS_REQ", 2)]
+    assert d.core.nxt == 2
+    d.done(2)
+    assert d.core.nxt == 4
+
+
+def test_silent_link_halts_after_bounded_retries():
+    cfg = HostConfig(status_retries=3)
+    d = Driver(cfg)
+    d.to_fold()
+    d.done(1)
+    d.fire("fold")
+    d.fire("q2")
+    d.fire("q2")
+    out = d.fire("q2")
+    assert out[0].name == "ESTOP" and out[0].signals["Reason"] == EstopReason.timeout
+    d.fire("estop")
+    assert d.outcome.culprit == 2 and "link 2 is silent" in d.outcome.reason
+    assert [x.name for x in d.sent].count("STATUS_REQ") == 3
+
+
+def test_emcy_halts_naming_the_link_and_fault():
+    d = Driver()
+    d.to_fold()
+    d.done(1)
+    out = d.frame("EMCY", 2, FaultCode=int(FaultCode.stall), Session=1, State=int(State.fault),
+                  Detail=0, Angle=12.5)
+    assert out[0].name == "ESTOP" and out[0].signals["Culprit"] == 2
+    assert out[0].signals["Reason"] == EstopReason.link_fault
+    d.fire("estop")
+    assert d.outcome.reason == "link 2: fault stall (state fault, angle 12.50 deg, detail 0)"
+
+
+def test_reboot_of_the_folding_link_gets_a_direct_command():
+    d = Driver()
+    d.to_fold()
+    d.done(1)
+    out = d.frame("BOOTUP", 2, State=int(State.idle), Session=0, Reason=2, Latch=0, Contact=0,
+                  Boundary=0, Angle=33.0)
+    assert [(f.name, f.node) for f in out] == [("FOLD_CMD", 2)]
+    # a folded link that reboots must still be where it was
+    out = d.frame("BOOTUP", 1, State=int(State.idle), Session=0, Reason=2, Latch=0, Contact=0,
+                  Boundary=0, Angle=0.0)
+    assert out == [] and d.outcome is None
+    out = d.frame("BOOTUP", 1, State=int(State.idle), Session=0, Reason=2, Latch=0, Contact=0,
+                  Boundary=0, Angle=20.0)
+    assert out[0].name == "ESTOP"
+
+
+def test_other_sessions_and_duplicates_are_ignored():
+    d = Driver()
+    d.to_fold()
+    assert d.done(1, session=2) == [] and d.core.counters["foreign_session"] == 1
+    d.done(1)
+    assert d.done(1) == [] and d.core.counters["dup_fold_done"] == 1
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 0x1FFFFFFF), st.binary(max_size=8)), max_size=40))
+def test_random_frames_never_crash_the_core(frames):
+    d = Driver()
+    d.to_fold()
+    for arb, data in frames:
+        d._run(d.core.handle(FrameIn(d.t, arb, data)))
+    assert d.core.counters["rx"] + d.core.counters["bad_frames"] >= len(frames) - 0

@@ -1,0 +1,90 @@
+"""From a shape to a plan: link length, lattice, sub-lattice, fold walk (pure, no I/O).
+
+``plan_shape`` is what ``chainfold plan`` and ``chainfold run`` call.  The fold walk has corner
+configurations it does not fold (see docs/folding.md, "Limits"); when it meets one, the planner
+shifts the lattice origin by a fraction of the lattice period and tries again (deterministic
+sequence, at most ``attempts`` tries).  The offset that worked is recorded in the plan.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import LatticeError
+from .fold import FoldError, FoldResult, plan_fold
+from .lattice import LatticeFrame
+from .plan import Plan
+from .sublattice import ShapeMembership, make_frame
+
+__all__ = ["PlanningResult", "plan_shape", "default_link_length", "lattice_offsets"]
+
+GOLDEN = 0.6180339887498949
+SILVER = 0.4142135623730951
+
+
+@dataclass
+class PlanningResult:
+    plan: Plan
+    membership: ShapeMembership
+    frame: LatticeFrame
+    fold: FoldResult
+    r: float | None
+    attempt: int
+    failures: list[str]
+
+
+def default_link_length(polygon) -> tuple[float, float]:
+    """(l, r): the paper's l = r/4 from the estimated minimum local feature size r."""
+    from .feature_size import estimate_feature_size
+
+    fs = estimate_feature_size(polygon)
+    r = float(fs.r)
+    if not (r > 0 and math.isfinite(r)):
+        raise LatticeError("could not estimate the shape's local feature size; give -l/--link-length")
+    return r / 4.0, r
+
+
+def lattice_offsets(base: LatticeFrame, n: int):
+    """Deterministic origin shifts (fractions of the lattice period) starting with no shift."""
+    for k in range(n):
+        fx = (k * GOLDEN) % 1.0
+        fy = (k * SILVER) % 1.0
+        off = base.local_to_world([[-2.0 * base.h * fx, -base.link_length * fy]])[0]
+        yield LatticeFrame(base.link_length, base.angle_deg, (float(off[0]), float(off[1])))
+
+
+def plan_shape(
+    polygon,
+    link_length: float | None = None,
+    angle_deg: float = 0.0,
+    *,
+    attempts: int = 12,
+    r: float | None = None,
+) -> PlanningResult:
+    """Plan the fold of ``polygon``; raises LatticeError / FoldError with a one-line message."""
+    if link_length is None:
+        link_length, r = default_link_length(polygon)
+    base = make_frame(polygon, float(link_length), float(angle_deg))
+    failures: list[str] = []
+    last: Exception | None = None
+    for k, frame in enumerate(lattice_offsets(base, attempts)):
+        membership = ShapeMembership(polygon, frame)
+        membership.check()  # refusals (empty, too thin, falls apart) do not depend on the offset much
+        try:
+            res = plan_fold(membership, frame)
+        except FoldError as e:
+            failures.append(str(e))
+            last = e
+            continue
+        plan = Plan.from_lattice_chain(
+            res.chain,
+            res.labels,
+            frame,
+            r=r,
+            meta={"fold": res.stats, "lattice_attempt": k, "components": membership.n_components},
+        )
+        return PlanningResult(plan, membership, frame, res, r, k, failures)
+    raise FoldError(
+        f"the fold walk failed at {attempts} lattice offsets (last: {last}); "
+        f"try another --angle or a smaller link length"
+    )

@@ -1,0 +1,150 @@
+"""The fold walk: exact link orders for small sub-lattices, invariants over many shapes."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import Point, Polygon
+
+from host_planner.fold import FoldError, plan_fold
+from host_planner.lattice import DIRECTION_OF
+from host_planner.planner import plan_shape
+from host_planner.sublattice import SetMembership
+from host_planner.verify import verify_plan
+
+
+def _check_chain(chain):
+    """Independent minimal checks: lattice steps, no edge twice, at most one pending vertex."""
+    used = set()
+    rigid = {chain[0], chain[1]}
+    pending = None
+    for k in range(1, len(chain)):
+        u, v = chain[k - 1], chain[k]
+        assert (v[0] - u[0], v[1] - u[1]) in DIRECTION_OF, f"link {k} is not a lattice edge"
+        e = (min(u, v), max(u, v))
+        assert e not in used, f"edge {e} used twice"
+        used.add(e)
+        if k == 1:
+            continue
+        if v in rigid:
+            if pending is not None:
+                assert pending == u
+                rigid.add(u)
+                pending = None
+        else:
+            assert pending is None, f"two nonrigid vertices after link {k}"
+            pending = v
+    assert pending is None, "final structure not rigid"
+    return used
+
+
+def test_single_component_is_the_five_link_parallelogram():
+    r = plan_fold(SetMembership([(0, 0)]))
+    assert r.chain == [(0, 0), (1, -1), (1, 1), (0, 0), (0, 2), (1, 1)]
+    assert r.labels == ["strip:0,0"] * 5
+
+
+def test_fresh_strip_of_three_exact_order():
+    r = plan_fold(SetMembership([(0, 0), (0, 1), (0, 2)]))
+    # A0 B-1 B0 A0, then per row A(j+1) B(j) B(j+1) A(j+1), then A3 B2  (4k+1 = 13 links)
+    assert r.chain == [
+        (0, 0), (1, -1), (1, 1), (0, 0),
+        (0, 2), (1, 1), (1, 3), (0, 2),
+        (0, 4), (1, 3), (1, 5), (0, 4),
+        (0, 6), (1, 5),
+    ]
+    assert len(r.chain) - 1 == 4 * 3 + 1
+
+
+def test_two_strips_zigzag_then_strip_exact():
+    # column 0 rows 0..1 (fresh strip), then the walk climbs around it counter-clockwise and
+    # reaches column 1 rows 0..1 at the foot of their zig-zag.
+    r = plan_fold(SetMembership([(0, 0), (0, 1), (1, 0), (1, 1)]))
+    _check_chain(r.chain)
+    assert r.chain == [
+        (0, 0), (1, -1), (1, 1), (0, 0), (0, 2), (1, 1), (1, 3), (0, 2), (0, 4), (1, 3),  # fresh strip
+        (1, 5), (0, 4), (-1, 3), (0, 2), (-1, 1), (0, 0), (0, -2), (1, -1),  # climb over top, west side, bottom
+        (2, 0), (1, 1), (2, 2),  # zig-zag up: A(0), Bp(0), A(1)
+        (2, 0), (3, 1), (2, 2),  # row 0: A(0) B(0) A(1)
+        (1, 3), (2, 4),  # zig-zag top: Bp(1), A(2)
+        (2, 2), (3, 3),  # row 1: A(1), B(1)
+        (3, 1), (3, -1), (2, 0),  # straight down the far line, back to the zig-zag's foot
+    ]
+    kinds = [lab.split(":")[0] for lab in r.labels]
+    assert kinds.count("zigzag") == 5  # 2*rows + 1
+    assert kinds.count("climb") == 8
+    assert r.stats["patterns"] == {"fresh": 1, "zigzag+strip": 1, "stacked": 0, "hanging": 0}
+
+
+def test_stacked_and_hanging_parts_are_folded():
+    # column 1 longer than column 0 at both ends: rows -2..4 next to rows 0..2
+    comps = [(0, j) for j in range(0, 3)] + [(1, j) for j in range(-2, 5)]
+    r = plan_fold(SetMembership(comps))
+    used = _check_chain(r.chain)
+    assert r.stats["patterns"]["stacked"] == 1
+    assert r.stats["patterns"]["hanging"] == 1
+    # every component's short diagonal A(j)B(j) is a link
+    for c, j in comps:
+        a, b = (2 * c, 2 * j), (2 * c + 1, 2 * j + 1)
+        assert (min(a, b), max(a, b)) in used
+
+
+def test_walk_only_asks_membership():
+    calls = []
+
+    class Counting(SetMembership):
+        def contains(self, c, j):
+            calls.append((c, j))
+            return super().contains(c, j)
+
+    comps = [(c, j) for c in range(4) for j in range(4 - c // 2)]
+    plan_fold(Counting(comps))
+    assert calls and all(isinstance(c, int) and isinstance(j, int) for c, j in calls)
+
+
+SHAPES = {
+    "disc": Point(0, 0).buffer(10, 96),
+    "ellipse": Polygon([(12 * math.cos(t), 5 * math.sin(t)) for t in np.linspace(0, 2 * math.pi, 160, endpoint=False)]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SHAPES))
+@pytest.mark.parametrize("angle", [0.0, 23.0, 90.0])
+def test_shapes_verify(name, angle):
+    poly = SHAPES[name]
+    res = plan_shape(poly, 1.0, angle)
+    rep = verify_plan(res.plan, poly)
+    assert rep.max_nonrigid <= 1 and rep.final_nonrigid == 0
+    assert rep.repeated_edges == 0
+    assert rep.coverage_in <= 3.0 and rep.coverage_out <= 3.0
+    assert rep.pieces == 1
+
+
+def blob(seed: int, amp: float, k: int = 5) -> Polygon:
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 2 * np.pi, 180, endpoint=False)
+    r = np.ones_like(t)
+    for m in range(2, k + 2):
+        r += amp / m * rng.normal() * np.cos(m * t + rng.uniform(0, 2 * np.pi))
+    return Polygon(np.c_[r * np.cos(t), r * np.sin(t)] * 10)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), amp=st.floats(0.05, 0.35), angle=st.floats(0, 180), lf=st.sampled_from([0.35, 0.6, 0.9]))
+def test_random_shapes_plans_pass_the_invariants(seed, amp, angle, lf):
+    poly = blob(seed, amp)
+    if not poly.is_valid:
+        return
+    try:
+        res = plan_shape(poly, lf, angle)
+    except FoldError:
+        pytest.skip("planner refused (counted in bench/plan.py)")
+    rep = verify_plan(res.plan, poly)
+    assert rep.max_nonrigid <= 1, rep.failures
+    assert rep.final_nonrigid == 0, rep.failures
+    assert rep.repeated_edges == 0
+    assert rep.pieces == 1
+    assert rep.coverage_in <= 3.0 and rep.coverage_out <= 3.0, rep.failures

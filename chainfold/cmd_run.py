@@ -156,6 +156,8 @@ def run(args) -> int:
     try:
         if _bus_requested(args):
             report = _run_on_interface(args, plan, kw)
+            if report is None:
+                return 2
         elif args.realtime:
             import asyncio
             report = asyncio.run(simulate_async(plan, **kw))
@@ -187,7 +189,12 @@ def _run_on_interface(args, plan, kw):
     from chainfold.sim.harness import simulate_async
 
     async def main():
-        bus = from_namespace(args)
+        try:
+            bus = from_namespace(args)
+        except Exception as e:  # python-can: no such interface or channel
+            msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+            print(f"chainfold run: error: cannot open the bus: {msg}", file=sys.stderr)
+            return None
         try:
             kw.pop("faults", None)
             return await simulate_async(plan, bus=bus, **kw)

@@ -27,11 +27,10 @@ TARGETS = {"frames_per_link": 1.5, "time_ratio": 1.05, "load": 0.30, "wall_10k":
 
 def shape_plan(shape: str, n: int):
     """A planner plan of ``shape`` with about ``n`` links (l scaled from a calibration plan)."""
-    from chainfold.cmd_run import build_plan
-    from host_planner.feature_size import estimate_feature_size
-    from chainfold.cmd_run import load_region
+    from chainfold.cmd_run import build_plan, load_region
+    from host_planner.planner import default_link_length
     poly = load_region(shape)
-    l0 = estimate_feature_size(poly).r / 4.0
+    l0 = default_link_length(poly)[0]
     plan, _ = build_plan(shape, l0)
     for _ in range(3):
         if abs(plan.n_links - n) <= 0.15 * n:

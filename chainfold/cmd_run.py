@@ -71,37 +71,14 @@ def load_region(spec: str):
 
 
 def build_plan(shape: str | None, l: float | None):
-    """Plan the fold of ``shape`` (file or built-in name; None: the built-in default) through
-    host_planner: the planner's own pipeline (``chainfold.cmd_plan`` when it offers one)."""
-    from host_planner.plan import Plan
-    spec = shape or "default"
-    try:
-        from chainfold import cmd_plan  # the planner's pipeline, when it is there
-    except ImportError:
-        cmd_plan = None
-    for name in ("make_plan", "build_plan", "plan_shape"):
-        f = getattr(cmd_plan, name, None) if cmd_plan is not None else None
-        if callable(f):
-            try:
-                res = f(spec, l)
-            except TypeError:
-                continue
-            plan = res[0] if isinstance(res, tuple) else res
-            return plan, load_region(spec)
-    from host_planner.feature_size import estimate_feature_size
-    from host_planner.fold import plan_fold
-    from host_planner.sublattice import ShapeMembership, make_frame
-    poly = load_region(spec)
-    r = estimate_feature_size(poly).r
-    ll = l if l is not None else r / 4.0
-    if not ll > 0:
-        raise InputError(f"link length must be positive (got {ll!r})")
-    frame = make_frame(poly, ll)
-    m = ShapeMembership(poly, frame)
-    res = plan_fold(m, frame)
-    plan = Plan.from_lattice_chain(res.chain, res.labels, frame, r=r,
-                                   meta={"shape": spec, "planner": "host_planner.fold"})
-    return plan, poly
+    """Plan the fold of ``shape`` (file or built-in name; None: the built-in default) with the
+    planner's pipeline (``host_planner.planner.plan_shape``, as ``chainfold plan`` does):
+    ``(plan, polygon)``."""
+    from host_planner.planner import plan_shape
+    poly = load_region(shape or "default")
+    if l is not None and not l > 0:
+        raise InputError(f"link length must be positive (got {l!r})")
+    return plan_shape(poly, l).plan, poly
 
 
 def get_plan(args):

@@ -130,21 +130,20 @@ def _load_shape(spec: str):
 
 
 def _draw(plan, path: str, shape=None) -> None:
+    """The harness's structure picture (chainfold.sim.draw) when present, else a plain one."""
     try:
-        from host_planner import draw  # the planner's pictures, when present
+        from types import SimpleNamespace
+
+        from chainfold.sim.draw import draw_structure
     except ImportError:
-        draw = None
-    fn = None
-    for name in ("draw_plan", "plot_plan", "draw"):
-        if draw is not None and callable(getattr(draw, name, None)):
-            fn = getattr(draw, name)
-            break
-    if fn is not None:
-        try:
-            fn(plan, path, shape=shape) if shape is not None else fn(plan, path)
-            return
-        except TypeError:
-            pass
+        draw_structure = None
+    if draw_structure is not None:
+        lat = [(x["node"], x["onto_vertex"]) for x in plan.meta.get("latches", [])
+               if x.get("onto_vertex") is not None]
+        st = SimpleNamespace(vertices=plan.vertices, latches=lat, faults=[])
+        done = "complete" if plan.meta.get("complete") else "partial"
+        draw_structure(st, path, region=shape, title=f"replay: {plan.n_links} links ({done})")
+        return
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -188,8 +187,9 @@ def _run(args) -> int:
     write = out.write
     show_frames = not args.summary and (args.frames or not (args.reconstruct or args.reinject))
     dec = Decoder()
-    on_frame = None
-    if show_frames:
+    if not show_frames:
+        frame_cb = None
+    else:
         if args.json:
             fmt = dec.json_line
         else:
@@ -197,7 +197,7 @@ def _run(args) -> int:
                 return h(f, it)
         buf: list[str] = []
 
-        def on_frame(lineno, f, it):
+        def frame_cb(lineno, f, it):
             buf.append(fmt(lineno, f, it))
             if len(buf) >= 4096:
                 buf.append("")
@@ -216,7 +216,7 @@ def _run(args) -> int:
     try:
         summ, rec, src = scan(args.log, strict=args.strict, bitrate=args.bitrate,
                               window=args.window, reconstruct=args.reconstruct,
-                              on_frame=on_frame, on_error=on_error, fmt=args.fmt)
+                              on_frame=frame_cb, on_error=on_error, fmt=args.fmt)
     except LogOpenError as e:
         raise _Fatal(str(e)) from None
     except LogFormatError as e:

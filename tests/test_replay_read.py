@@ -252,3 +252,28 @@ def test_stdin(monkeypatch, capsys):
     monkeypatch.setattr("sys.stdin", io.TextIOWrapper(io.BytesIO(text.encode())))
     assert cmd_replay.main(["-", "--json", "--no-summary"]) == 0
     assert json.loads(capsys.readouterr().out)["node"] == 7
+
+
+def test_fast_line_parser_agrees_with_bus_logs():
+    from bus.logs import parse_candump_line
+    from chainfold.replay.reader import parse_line
+    r = random.Random(3)
+    lines = [l for l, _ in LINES] + GARBAGE + ["", "  ", "(1.5) can0 123#", "(1.5) can0 123#\n",
+                                                "(1.5)  can0 123#00", " (1.5) can0 123#00",
+                                                "(1.5) can0 800#00", "(1.5) can0 1FFFFFFF#00",
+                                                "(1.5) can0 20000000#00", "(1e3) can0 123#00",
+                                                "(1.5) ca#n0 123#00", "(1.5) can0 123#0g"]
+    for _ in range(3000):
+        ident = r.choice(["%03X" % r.getrandbits(12), "%08X" % r.getrandbits(31),
+                          "%08x" % r.getrandbits(29), "%02X" % r.getrandbits(8)])
+        data = "".join(r.choice("0123456789abcdefABCDEF") for _ in range(r.randint(0, 18)))
+        lines.append(f"({r.randint(0, 2**31)}.{r.randint(0, 999999):06d}) can{r.randint(0, 9)} "
+                     f"{ident}#{data}" + r.choice(["", "\n", " ", " R\n"]))
+    for i, line in enumerate(lines):
+        def run(fn):
+            try:
+                f = fn(line, i)
+            except LogFormatError as e:
+                return ("error", e.lineno)
+            return None if f is None else (f.key(), f.timestamp, f.channel)
+        assert run(parse_line) == run(parse_candump_line), line

@@ -79,7 +79,10 @@ def test_base_pose_from_plan_and_verify(tmp_path):
     turns = plan.turns.tolist()
     path = write(tmp_path, fold_log(turns, lands=LANDS))
     out = tmp_path / "structure.json"
-    assert cmd_replay.main([path, "--reconstruct", "--plan", str(pf), "-o", str(out)]) == 0
+    png = tmp_path / "s.png"
+    assert cmd_replay.main([path, "--reconstruct", "--plan", str(pf), "-o", str(out),
+                            "--png", str(png)]) == 0
+    assert png.stat().st_size > 1000
     got = Plan.load(out)
     assert got.n_links == 6
     assert np.allclose(got.vertices, plan.vertices, atol=1e-9)

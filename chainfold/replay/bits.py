@@ -61,7 +61,21 @@ def _stuff_table(k: int) -> list[int]:
 
 _ST8 = _stuff_table(8)
 _ST7 = _stuff_table(7)
-_HEAD: dict[tuple, tuple[int, int, int, int]] = {}
+_HEAD: dict[int, tuple[int, int, int, int]] = {}
+
+
+def _crc_lead(k: int) -> list[int]:
+    out = []
+    for val in range(1 << k):
+        c = 0
+        for i in range(k):
+            c = _crc_bit(c, (val >> (k - 1 - i)) & 1)
+        out.append(c)
+    return out
+
+
+_CRC_LEAD = {3: _crc_lead(3), 7: _crc_lead(7)}
+_ST_LEAD = {3: _stuff_table(3), 7: _ST7}
 
 
 def _header(arb: int, dlc: int, extended: bool, remote: bool) -> tuple[int, int, int, int]:
@@ -73,13 +87,11 @@ def _header(arb: int, dlc: int, extended: bool, remote: bool) -> tuple[int, int,
     else:  # SOF, ID, RTR, IDE=0, r0, DLC
         v = (arb << 3 | (4 if remote else 0)) << 4 | dlc
         nb = 19
-    lead = nb % 8  # 7 (extended) or 3 (standard) leading bits one by one, then bytes
-    crc, st, c = 0, _START, 0
-    for i in range(lead):
-        b = (v >> (nb - 1 - i)) & 1
-        crc = _crc_bit(crc, b)
-        st, a = _stuff_bit(st, b)
-        c += a
+    lead = nb % 8  # 7 (extended) or 3 (standard) leading bits by table, then bytes
+    lv = v >> (nb - lead)
+    crc = _CRC_LEAD[lead][lv]
+    x = _ST_LEAD[lead][(_START << lead) | lv]
+    st, c = x >> 3, x & 7
     for byte in (v & ((1 << (nb - lead)) - 1)).to_bytes((nb - lead) // 8, "big"):
         crc = ((crc << 8) & 0x7FFF) ^ _CRC_T[((crc >> 7) ^ byte) & 0xFF]
         x = _ST8[(st << 8) | byte]
@@ -91,7 +103,7 @@ def _header(arb: int, dlc: int, extended: bool, remote: bool) -> tuple[int, int,
 def classic_bits(arb: int, data: bytes, extended: bool = True, remote: bool = False) -> int:
     """Exact length on the wire (stuffing, delimiters, ACK, EOF, 3-bit IFS included)."""
     dlc = len(data)
-    key = (arb, dlc, extended, remote)
+    key = (arb << 6) | (dlc << 2) | (2 if extended else 0) | (1 if remote else 0)
     h = _HEAD.get(key)
     if h is None:
         if len(_HEAD) > 500_000:
@@ -124,6 +136,8 @@ def fd_bits_estimate(data_len: int, extended: bool = True) -> int:
 
 def wire_bits(frame) -> int:
     """Bits of a :class:`bus.frame.Frame` on the wire (exact for classic CAN)."""
+    if frame.is_extended and not (frame.is_error or frame.is_fd or frame.is_remote):
+        return classic_bits(frame.arbitration_id, frame.data)
     if frame.is_error:
         return ERROR_FRAME_BITS
     if frame.is_fd:

@@ -98,6 +98,12 @@ class Item(NamedTuple):
     reason: str | None
 
 
+_ERROR = Item("error", None, None, None, None, None)
+_REMOTE = Item("foreign", None, None, None, None, "remote")
+_FD = Item("foreign", None, None, None, None, "fd")
+_STD = Item("foreign", None, None, None, None, "standard_id")
+
+
 def ident_str(frame) -> str:
     if frame.is_error:
         return f"{(frame.arbitration_id & 0x1FFFFFFF) | 0x20000000:08X}"
@@ -122,6 +128,63 @@ def _fmt_value(sig, unit: str | None):
     return str
 
 
+def _compile_human(spec, units: dict, host: bool):
+    """``f(ts, arb, node, sig) -> line`` for one message: a single generated f-string."""
+    env: dict = {}
+    parts = []
+    for i, sg in enumerate(spec.sigs):
+        unit = units.get(sg.name)
+        v = f"s[{sg.name!r}]"
+        if sg.choices:
+            env[f"C{i}"] = sg.choices
+            parts.append(f"{sg.name}={{C{i}.get({v}, {v})}}")
+        elif unit == "60deg":
+            parts.append(f"{sg.name}={{{v}:+d}}({{60 * {v}:+d}}deg)")
+        elif sg.name == "Crc":
+            parts.append(f"{sg.name}=0x{{{v}:08X}}")
+        elif not sg.is_int:
+            digits = len(repr(sg.scale).split(".")[-1]) if sg.scale < 1 else 0
+            parts.append(f"{sg.name}={{{v}:.{digits}f}}{unit or ''}")
+        else:
+            parts.append(f"{sg.name}={{{v}}}{unit or ''}")
+    if spec.fn == Fn.PLAN_CHUNK:
+        turns = ",".join(f"{{s['Turn{i}']:+d}}" for i in range(20))
+        body = (f"{spec.name:<14} chunk={{node:<5}} Session={{s['Session']}} "
+                f"Turns[{{20 * node}}..{{20 * node + 19}}]={turns}")
+    else:
+        who = "{('to=all' if node == 0 else 'to=' + str(node)):<10}" if host else \
+            "{'from=' + str(node):<10}"
+        body = f"{spec.name:<14} {who} " + " ".join(parts)
+    src = f"def _h(ts, arb, node, s):\n    return f\"({{ts:.6f}}) {{arb:08X}} {body}\"\n"
+    exec(src, env)
+    return env["_h"]
+
+
+def _compile_json(spec, host: bool):
+    """``f(ts, lineno, arb, node, sig, chan) -> JSON text`` for one message (names and choice
+    strings are identifiers, values numbers: nothing to escape; floats by repr as json)."""
+    env: dict = {"_r": float.__repr__}
+    parts = []
+    lines = ["def _j(ts, lineno, arb, node, s, chan):"]
+    for i, sg in enumerate(spec.sigs):
+        lines.append(f"    v{i} = s[{sg.name!r}]")
+        if sg.choices:
+            env[f"C{i}"] = {k: '"' + n + '"' for k, n in sg.choices.items()}
+            parts.append(f'"{sg.name}":{{C{i}.get(v{i}, v{i})}}')
+        elif sg.is_int:
+            parts.append(f'"{sg.name}":{{v{i}}}')
+        else:
+            parts.append(f'"{sg.name}":{{_r(v{i})}}')
+    sig = ",".join(parts)
+    who = "host" if host else "link"
+    text = ('{{"t":{_r(ts)},"line":{lineno},"id":"{arb:08X}","kind":"msg",'
+            f'"dlc":{spec.length},{{chan}}"msg":"{spec.name}","fn":{spec.fn},"node":{{node}},'
+            f'"from":"{who}","signals":{{{{{sig}}}}}}}}}')
+    lines.append(f"    return f\'\'\'{text}\'\'\'")
+    exec("\n".join(lines), env)
+    return env["_j"]
+
+
 class Decoder:
     """Classify and format frames. ``choices`` in JSON: value-table names instead of ints."""
 
@@ -136,18 +199,36 @@ class Decoder:
             self._fmt[fn] = [(s.name, _fmt_value(s, units.get(s.name))) for s in spec.sigs]
             self._choice_sigs[fn] = [(s.name, s.choices) for s in spec.sigs if s.choices]
         self._decode = self.codec.decode
+        self._by_fn = dict(self.codec.by_fn)
+        self._human_fast = {}
+        self._json_fast = {}
+        for fn, spec in self.codec.by_fn.items():
+            units = {sg.name: sg.unit for sg in spec.cantools.signals}
+            self._human_fast[fn] = _compile_human(spec, units, fn in self.host_fns)
+            self._json_fast[fn] = _compile_json(spec, fn in self.host_fns)
+        self._chan_cache: dict = {}
 
     def classify(self, frame) -> Item:
         if frame.is_error:
-            return Item("error", None, None, None, None, None)
+            return _ERROR
         if frame.is_remote:
-            return Item("foreign", None, None, None, None, "remote")
+            return _REMOTE
         if frame.is_fd:
-            return Item("foreign", None, None, None, None, "fd")
+            return _FD
         if not frame.is_extended:
-            return Item("foreign", None, None, None, None, "standard_id")
+            return _STD
+        arb = frame.arbitration_id
+        data = frame.data
+        # the codec's own fast path, inlined (same checks; anything odd goes to codec.decode)
+        spec = self._by_fn.get(arb >> 16)
+        if spec is not None and len(data) == spec.length:
+            v = int.from_bytes(data, "little")
+            if not v & spec.reserved:
+                sig = spec.fast_decode(v)
+                if sig is not None:
+                    return Item("msg", spec.name, arb & 0xFFFF, sig, spec.fn, None)
         try:
-            d = self._decode(frame.arbitration_id, frame.data)
+            d = self._decode(arb, data)
         except DecodeError as e:
             return Item("foreign", None, None, None, None, e.kind)
         return Item("msg", d.name, d.node, d.signals, d.fn, None)
@@ -157,6 +238,24 @@ class Decoder:
 
     # -- human -------------------------------------------------------------------------------
     def human(self, frame, item: Item) -> str:
+        if item.kind == "msg":
+            return self._human_fast[item.fn](frame.timestamp, frame.arbitration_id, item.node,
+                                             item.signals)
+        return self.human_slow(frame, item)
+
+    def json_line(self, lineno: int, frame, item: Item) -> str:
+        if item.kind == "msg":
+            ch = frame.channel
+            c = self._chan_cache.get(ch)
+            if c is None:
+                c = "" if ch is None else f'"channel":{json.dumps(ch)},'
+                if len(self._chan_cache) < 1000:
+                    self._chan_cache[ch] = c
+            return self._json_fast[item.fn](frame.timestamp, lineno, frame.arbitration_id,
+                                            item.node, item.signals, c)
+        return json.dumps(self.record(lineno, frame, item), separators=(",", ":"))
+
+    def human_slow(self, frame, item: Item) -> str:
         head = f"({frame.timestamp:.6f}) {ident_str(frame):<8} "
         if item.kind == "msg":
             fn = item.fn
@@ -205,7 +304,7 @@ class Decoder:
                 r["fd"] = True
         return r
 
-    def json_line(self, lineno: int, frame, item: Item) -> str:
+    def json_line_slow(self, lineno: int, frame, item: Item) -> str:
         return json.dumps(self.record(lineno, frame, item), separators=(",", ":"))
 
 

@@ -13,13 +13,34 @@ from __future__ import annotations
 
 import io
 import os
+import re
 import sys
 from typing import Callable, Iterator
 
 from bus.frame import Frame
 from bus.logs import LogFormatError, parse_candump_line
 
-__all__ = ["LogSource", "LogOpenError", "LogFormatError", "detect_format"]
+__all__ = ["LogSource", "LogOpenError", "LogFormatError", "detect_format", "parse_line"]
+
+# the common line, "(1700000000.000100) can0 00300007#E370170100": parsed here directly; any
+# other form (error flag, FD, remote, '.', '_X', direction flags, odd spacing, errors) goes
+# to bus.logs.parse_candump_line, so both give the same frames (tests check it)
+_FAST = re.compile(r"\((\d+\.\d+)\) (\S+) ([0-9A-Fa-f]{8}|[0-9A-Fa-f]{3})#((?:[0-9A-Fa-f]{2}){0,8})\n?")
+
+
+def parse_line(line: str, lineno: int = 0, _fast=_FAST.fullmatch, _slow=parse_candump_line):
+    """One candump line -> Frame (None for a blank line); LogFormatError if malformed."""
+    m = _fast(line)
+    if m is not None:
+        ts, ch, ident, data = m.groups()
+        arb = int(ident, 16)
+        if len(ident) == 8:
+            if arb < 0x20000000:
+                return Frame(arb, bytes.fromhex(data), timestamp=float(ts), channel=ch)
+        elif arb <= 0x7FF:
+            return Frame(arb, bytes.fromhex(data), is_extended=False, timestamp=float(ts),
+                         channel=ch)
+    return _slow(line, lineno)
 
 
 class LogOpenError(OSError):
@@ -90,7 +111,7 @@ class LogSource:
             except OSError as e:
                 raise LogOpenError(f"cannot read {self.path}: {e.strerror or e}") from None
             own = True
-        parse = parse_candump_line
+        parse = parse_line
         try:
             lineno = 0
             try:

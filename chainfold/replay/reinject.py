@@ -130,9 +130,9 @@ async def reinject_async(path, *, base=None, plan_json=None, shape=None, n_links
     off = float(time_offset or 0.0)
     loop = asyncio.get_running_loop()
     t0 = loop.time()
-    if isinstance(faults, str):
+    if isinstance(faults, str):  # as chainfold run / chainfold.sim.harness builds it
         from bus.faults import parse_fault_spec
-        faults = parse_fault_spec(faults) if faults.strip() else None
+        faults = parse_fault_spec(faults, seed=seed) if faults.strip() else None
     bus = SimBus(bitrate, seed=seed, faults=faults)
     if plan_json is not None:
         world = World.from_plan(plan_json, n_links=links, target=shape)
@@ -207,6 +207,10 @@ async def reinject_async(path, *, base=None, plan_json=None, shape=None, n_links
 
     fleet = Fleet(bus, links, world=world, shared_chunks=shared_chunks)
     fleet.start()
+    if faults is not None and getattr(faults, "extra", None):  # node=5:reboot@2.0 and such
+        from chainfold.sim.harness import SimContext, schedule_node_events
+        schedule_node_events(SimContext(bus, fleet, world, None, None, loop, None),
+                             faults.extra)
     schedule(next_host())
     await asyncio.sleep(max(0.0, t_end))
     await asyncio.sleep(0)

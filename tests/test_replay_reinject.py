@@ -66,3 +66,18 @@ def test_lossy_run_differs_from_a_clean_fleet_but_not_with_its_faults(tmp_path):
     assert not clean.identical and clean.first_diff["index"] is not None
     same = reinject(str(log), plan_json=pj, faults=spec, seed=3)
     assert same.identical, same.text()
+
+
+def test_wall_clock_stamps(run_log, tmp_path):
+    log, pf, _ = run_log
+    out = []
+    for line in log.read_text().splitlines():
+        ts, rest = line[1:].split(")", 1)
+        out.append(f"({float(ts) + 1700000000.0:.6f}){rest}")
+    shifted = tmp_path / "epoch.log"
+    shifted.write_text("\n".join(out) + "\n")
+    pj = json.loads(pf.read_text())
+    res = reinject(str(shifted), plan_json=pj, time_offset=1700000000.0)
+    assert res.identical and res.max_dt < 2e-6
+    auto = reinject(str(shifted), plan_json=pj)
+    assert auto.identical and "wall-clock" in auto.notes[0]

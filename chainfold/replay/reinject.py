@@ -73,15 +73,18 @@ class ReinjectResult:
         return "\n".join(out)
 
 
-def _scan_links(path, strict, fmt, dec: Decoder) -> tuple[int, float | None, int]:
-    """(links from the log, last timestamp, frames): the tail's enumeration report if any."""
+def _scan_links(path, strict, fmt, dec: Decoder) -> tuple[int, float | None, int, float | None]:
+    """(links from the log, last timestamp, frames, first timestamp): the tail's enumeration
+    report if any."""
     enum = None
     top = 0
-    last = None
+    last = first = None
     n = 0
     for _, f in LogSource(path, strict=strict, fmt=fmt):
         n += 1
         last = f.timestamp
+        if first is None:
+            first = f.timestamp
         it = dec.classify(f)
         if it.kind != "msg" or it.fn in dec.host_fns:
             continue
@@ -89,7 +92,7 @@ def _scan_links(path, strict, fmt, dec: Decoder) -> tuple[int, float | None, int
             enum = it.signals["Count"]
         if it.node > top:
             top = it.node
-    return (enum or top), last, n
+    return (enum or top), last, n, first
 
 
 def _describe(dec: Decoder, f) -> str:
@@ -119,7 +122,7 @@ async def reinject_async(path, *, base=None, plan_json=None, shape=None, n_links
 
     dec = Decoder()
     res = ReinjectResult()
-    links, t_last, nlog = _scan_links(path, strict, fmt, dec)
+    links, t_last, nlog, t_first = _scan_links(path, strict, fmt, dec)
     if n_links:
         links = n_links
     if not links:
@@ -127,6 +130,12 @@ async def reinject_async(path, *, base=None, plan_json=None, shape=None, n_links
         res.log_frames = nlog
         return res
     res.n_links = links
+    if time_offset is None and t_first is not None and t_first > 1e6:
+        # wall-clock stamps (candump, an epoch offset): power the fleet on just before the
+        # first frame; the exact instant is not in the log, so timing-dependent answers may differ
+        time_offset = t_first - 0.001
+        res.notes.append(f"log stamps look like wall-clock time: fleet powered on at log time "
+                         f"{time_offset:.6f} (--time-offset to set it)")
     off = float(time_offset or 0.0)
     loop = asyncio.get_running_loop()
     t0 = loop.time()

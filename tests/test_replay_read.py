@@ -277,3 +277,21 @@ def test_fast_line_parser_agrees_with_bus_logs():
                 return ("error", e.lineno)
             return None if f is None else (f.key(), f.timestamp, f.channel)
         assert run(parse_line) == run(parse_candump_line), line
+
+
+def test_streams_in_bounded_memory(tmp_path):
+    import tracemalloc
+    fr = [mkframe("FOLD_DONE", node=k, Session=1, Angle=60.0, Turn=1) for k in range(1, 51)]
+    p = tmp_path / "big.log"
+    with open(p, "w") as fh:
+        for i in range(10_000):
+            f = fr[i % 50]
+            f.timestamp = 1.0 + i * 1e-4
+            fh.write(format_candump(f) + "\n")
+    scan(str(p))  # warm the caches (codec, header bits)
+    tracemalloc.start()
+    summ, _, _ = scan(str(p))
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert summ.frames == 10_000
+    assert peak < 1_000_000, peak  # 10k frames held as Frame objects would be ~2 MB

@@ -122,6 +122,8 @@ class HostConfig:
     plan_timeout_s: float = 0.5          # + the download's own bus time
     plan_retries: int = 24
     nack_gather_s: float = 0.005
+    resend_span: int = 8                 # a nack of chunk k resends k..k+span-1 (losses come
+                                         # in bursts; the nack names only the first gap)
     chunk_window: int | None = 16        # pace the download: this many frames, then wait so
     plan_max_load: float = 0.25          # that it fills at most this share of the bus
     chunk_gap_s: float | None = None     # (None: from plan_max_load and the bitrate)
@@ -400,7 +402,10 @@ class HostCore:
             frames = list(self._plan_frames)
             self.counters["plan_resend_all"] += 1
         else:
-            frames = [self._plan_frames[1 + k] for k in sorted(self._nacked)]
+            nch = n_chunks(len(self.turns))
+            span = max(1, self.cfg.resend_span)
+            want = sorted({j for k in self._nacked for j in range(k, min(nch, k + span))})
+            frames = [self._plan_frames[1 + k] for k in want]
             self.counters["chunk_resends"] += len(frames)
             frames.append(self._plan_frames[-1])
         self._nacked.clear()

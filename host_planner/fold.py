@@ -221,7 +221,9 @@ def fresh_strip(w: Walk, x: int, lo: int, hi: int) -> None:
         w.folded.add((x, k))
 
 
-def zigzag_strip(w: Walk, f: Callable, x: int, a: int, b: int, mark: Callable, top_used: bool) -> None:
+def zigzag_strip(
+    w: Walk, f: Callable, x: int, a: int, b: int, mark: Callable, top_used: bool, outside: bool = False
+) -> None:
     """Zig-zag up the east side of column x-1 binding column x, folding rows a..b of column x.
 
     Pattern coordinates: the tip is at Bp(a-1) = B(x-1, a-1); column x-1's right line is rigid on
@@ -234,7 +236,10 @@ def zigzag_strip(w: Walk, f: Callable, x: int, a: int, b: int, mark: Callable, t
     zl, sl = f"zigzag:{x - 1}|{x},{a}", f"strip:{x},{a}"
     Z = lambda p: w.step(f(p), zl)  # noqa: E731
     S = lambda p: w.step(f(p), sl)  # noqa: E731
-    Z(A(x, a))
+    if outside:  # the walk comes up the new strip's own line from A(a-1) (a climbing layer)
+        w.step(f(A(x, a)), "connector")
+    else:
+        Z(A(x, a))
     for k in range(a, b):
         Z(B(x - 1, k))
         Z(A(x, k + 1))
@@ -302,7 +307,13 @@ def stacked_part(w: Walk, f: Callable, x: int, s: int, hi: int, mark: Callable, 
     S = lambda p: w.step(f(p), lab)  # noqa: E731
     if not from_corner:
         S(B(x, s))
-    S(A(x, s))
+        S(A(x, s))
+    elif not w.is_used(f(A(x, s)), f(B(x, s - 1))):
+        # B(s) -> B(s-1) -> A(s): uses rv(s) and the part's bottom edge, leaves diag(s) out
+        S(B(x, s - 1))
+        S(A(x, s))
+    else:
+        S(A(x, s))
     for k in range(s, hi):
         S(A(x, k + 1))
         S(B(x, k))
@@ -368,6 +379,28 @@ def _arrive(w: Walk, u: Vertex):
                 top_used = w.is_used(f(B(x - 1, b)), f(A(x, b + 1)))
                 if top_used and f(A(x, b + 1)) not in w.rigid:
                     raise FoldError(f"internal: zig-zag top at column {x} rows {a}..{b} used but not rigid")
+                if (
+                    b == a
+                    and top_used
+                    and f(B(x, a)) in w.rigid
+                    and not w.is_used(f(A(x, a + 1)), f(B(x, a)))
+                ):
+                    # one shared row under a folded row: fold it like the top of a hanging part
+                    # and go on down the rows below it, if any (their zig-zag edge is left out)
+                    zl, sl = f"zigzag:{x - 1}|{x},{a}", f"strip:{x},{a}"
+                    w.step(f(A(x, a)), zl)
+                    for p in (A(x, a + 1), B(x, a), B(x, a - 1), A(x, a)):
+                        w.step(f(p), sl)
+                    mark(x, a)
+                    w.patterns["zigzag+strip"] += 1
+                    lo = a
+                    while unf(x, lo - 1):
+                        lo -= 1
+                    if lo < a:
+                        hanging_part(w, f, x, lo, a - 1, mark)
+                        w.patterns["hanging"] += 1
+                        return f(A(x, lo)), f(A(x, lo + 1))
+                    return f(A(x, a)), f(B(x - 1, a - 1))
                 w.one_row_end = None
                 zigzag_strip(w, f, x, a, b, mark, top_used)
                 w.patterns["zigzag+strip"] += 1
@@ -387,6 +420,32 @@ def _arrive(w: Walk, u: Vertex):
                 w.patterns["stacked"] += 1
                 return f(B(xs, hi)), f(B(xs, hi - 1))
         else:
+            # zig-zag + strip reached from outside: tip at A(x, a-1) just below the new strip's
+            # foot, on a climbing layer beside the folded column x-1
+            x = i >> 1
+            a = (Y >> 1) + 1
+            if (
+                unf(x, a)
+                and fol(x - 1, a)
+                and not unf(x, a - 1)
+                and f(B(x - 1, a - 1)) in w.rigid
+                and f(A(x, a)) not in w.rigid
+                and not w.is_used(u, f(A(x, a)))
+                and not w.reserved(u, f(A(x, a)))
+            ):
+                b = a
+                while fol(x - 1, b + 1) and unf(x, b + 1):
+                    b += 1
+                top_used = w.is_used(f(B(x - 1, b)), f(A(x, b + 1)))
+                w.one_row_end = None
+                if b > a or not top_used:
+                    zigzag_strip(w, f, x, a, b, mark, top_used, outside=True)
+                    w.patterns["zigzag+strip"] += 1
+                    if w.one_row_end:
+                        return w.one_row_end
+                    if b == a:
+                        return f(A(x, a + 1)), f(B(x, a))
+                    return f(A(x, a)), u
             # stacked, reached from the top-left corner A(xs+1, s) of the east neighbour
             xs = (i >> 1) - 1
             s = Y >> 1

@@ -94,7 +94,8 @@ async def run_host(args, plan, bus, out=sys.stdout) -> dict:
     finally:
         if ticker is not None:
             ticker.cancel()
-    await asyncio.sleep(0.1)  # let the last frames (ESTOPs) leave
+    # let the last frames (ESTOPs) leave; after a halt, stop again any link that still moves
+    await asyncio.sleep(0.1 if outcome.ok else 2.0)
     stats = bus.stats
     n = expect.n_links
     report = {

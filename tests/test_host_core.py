@@ -283,3 +283,19 @@ def test_random_frames_never_crash_the_core(frames):
     for arb, data in frames:
         d._run(d.core.handle(FrameIn(d.t, arb, data)))
     assert d.core.counters["rx"] + d.core.counters["bad_frames"] >= len(frames) - 0
+
+
+def test_after_a_halt_a_link_still_moving_is_stopped_again():
+    d = Driver()
+    d.to_fold()
+    d.done(1)
+    d.frame("EMCY", 2, FaultCode=int(FaultCode.stall), Session=1, State=int(State.fault),
+            Detail=0, Angle=0.0)
+    d.fire("estop")
+    assert d.outcome.outcome == "halted"
+    n0 = [x.name for x in d.sent].count("ESTOP")
+    out = d.done(3)  # link 3 missed both ESTOPs and finished a fold
+    assert [f.name for f in out] == ["ESTOP"] and out[0].signals["Culprit"] == 2
+    for _ in range(40):
+        d.done(3)
+    assert [x.name for x in d.sent].count("ESTOP") == n0 + HostConfig().estop_extra

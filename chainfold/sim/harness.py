@@ -163,7 +163,7 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
             ticker.cancel()
     t_end = outcome.time if outcome.time else loop.time()
     # let the last frames (ESTOPs, late answers) go out; links hold still afterwards
-    await asyncio.sleep(0.05 if outcome.ok else 0.5)
+    await asyncio.sleep(0.05 if outcome.ok else 3.0)
     await bus.wait_idle()
     if progress is not None:
         progress(_progress(host, bus, t_end - t0, n))
@@ -204,6 +204,8 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
             "status_requests": hc.get("tx_STATUS_REQ", 0),
             "fold_commands": hc.get("tx_FOLD_CMD", 0),
             "bad_frames": hc.get("bad_frames", 0),
+            # links still moving at the end (after a halt: must be 0, every link holds still)
+            "moving_at_end": sum(1 for sh in fleet if int(sh.fw.state) in (5, 6, 7)),
         },
         "world_ok": not wbad,
         "world_check": wbad,

@@ -140,6 +140,7 @@ class HostConfig:
     # stop
     estop_repeats: int = 2
     estop_gap_s: float = 0.02
+    estop_extra: int = 16                # re-ESTOPs after a halt when a link still reports motion
     heartbeat_idle_s: float | None = None  # NMT set_heartbeat if set (0 = off)
     heartbeat_active_s: float = 2.0
 
@@ -215,6 +216,8 @@ class HostCore:
         out: list = []
         self.now = ev.now
         if self.outcome is not None and not isinstance(ev, TimerFired):
+            if type(ev) is FrameIn and not self.outcome.ok:
+                self._after_halt(ev.arbitration_id, out)
             return out
         t = type(ev)
         if t is FrameIn:
@@ -276,6 +279,22 @@ class HostCore:
             self._timer(out, "estop", self.cfg.estop_gap_s)
         else:
             self._finish(out, self._pending_outcome)
+
+    _MOTION_REPORTS = frozenset({int(Fn.FOLD_DONE), int(Fn.ACK), int(Fn.PROBE_RESULT),
+                                 int(Fn.BOUNDARY_EVENT)})
+
+    def _after_halt(self, arb: int, out) -> None:
+        """After a halt, a link that reports motion (a FOLD_DONE, an ACK of a command) missed
+        the ESTOP: stop it again, at most ``estop_extra`` times (the pipeline only goes on
+        through FOLD_DONEs, which the host hears too)."""
+        if (arb >> FUNCTION_SHIFT) not in self._MOTION_REPORTS:
+            return
+        if self.counters["estop_extra"] >= self.cfg.estop_extra:
+            return
+        self.counters["estop_extra"] += 1
+        reason, culprit = getattr(self, "_estop_args", (int(EstopReason.host_abort), 0))
+        self._send(out, "ESTOP", 0, Reason=reason, Session=self.session,
+                   Culprit=max(0, min(0xFFFF, culprit)))
 
     def _finish(self, out, oc: Outcome) -> None:
         oc.time = self.now

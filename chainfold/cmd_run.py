@@ -129,7 +129,8 @@ def run(args) -> int:
     cfg = HostConfig(session=args.session)
     progress, close_progress = _progress_bar(plan.n_links, args.quiet)
     kw = dict(seed=args.seed, log=args.log, faults=args.faults, links=args.links,
-              target=region, config=cfg, progress=progress)
+              target=region, config=cfg, progress=progress,
+              bitrate=int(getattr(args, "bitrate", None) or 1_000_000))  # -b: SimBus too
     try:
         if _bus_requested(args):
             report = _run_on_interface(args, plan, kw)

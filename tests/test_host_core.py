@@ -299,3 +299,15 @@ def test_after_a_halt_a_link_still_moving_is_stopped_again():
     for _ in range(40):
         d.done(3)
     assert [x.name for x in d.sent].count("ESTOP") == n0 + HostConfig().estop_extra
+
+
+def test_a_second_different_report_is_a_deviation():
+    d = Driver()
+    d.to_fold()
+    d.done(1)
+    d.done(2)
+    assert d.done(2) == []  # the same again: a duplicate
+    out = d.done(2, angle=60.0 * X.node_turn(2) - 30)
+    assert out[0].name == "ESTOP"
+    d.fire("estop")
+    assert "reported its fold again, differently" in d.outcome.reason

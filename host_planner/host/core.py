@@ -670,6 +670,13 @@ class HostCore:
             return
         if k in self.reports:
             self.counters["dup_fold_done"] += 1
+            r = self.reports[k]
+            if abs(s["Angle"] - r.angle) > self.cfg.angle_tol_deg or \
+                    (s["Latch"] == Latch.engaged) != (r.latch == Latch.engaged):
+                self._halt(out, "deviation", f"link {k} reported its fold again, differently "
+                           f"(angle {r.angle:.2f} -> {s['Angle']:.2f} deg, latch "
+                           f"{_latch(r.latch)} -> {_latch(s['Latch'])})", k,
+                           EstopReason.deviation)
             return
         self._accept(k, Report(s["Angle"], s["Latch"], s["Contact"], s["Turn"], s["Seq"],
                                "fold_done", self.now), out)

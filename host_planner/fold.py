@@ -221,61 +221,83 @@ def fresh_strip(w: Walk, x: int, lo: int, hi: int) -> None:
         w.folded.add((x, k))
 
 
-def zigzag_strip(
-    w: Walk, f: Callable, x: int, a: int, b: int, mark: Callable, top_used: bool, outside: bool = False
-) -> None:
-    """Zig-zag up the east side of column x-1 binding column x, folding rows a..b of column x.
+def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable, x: int, a: int, outside: bool = False):
+    """Zig-zag up the east side of column x-1 binding column x, folding the rows they share.
 
-    Pattern coordinates: the tip is at Bp(a-1) = B(x-1, a-1); column x-1's right line is rigid on
-    rows a-1..b.  Going up, each row k adds the zig-zag point A(k+1) and the strip point B(k)
-    (``A(k) Bp(k) A(k+1) A(k) B(k) A(k+1)``); at the top the strip's far line B(b) is closed and the
-    chain comes straight down the far line, ending at A(x, a), the zig-zag's foot on the new strip.
-    The top edge A(b+1)B(b) of the folded rows is left to the part above.  ``top_used``: the
-    zig-zag's last edge Bp(b)A(b+1) was already laid by a neighbouring junction (A(b+1) rigid).
+    Pattern coordinates: the tip is at Bp(a-1) = B(x-1, a-1) (or, ``outside``, at A(x, a-1) on a
+    climbing layer); column x-1's right line is rigid from row a-1 up.  Going up, each row k adds
+    the zig-zag point A(k+1) and the strip point B(k) (``A(k) Bp(k) A(k+1) A(k) B(k) A(k+1)``); the
+    question "does the shared part go on at row k+1?" is asked with the tip at A(k+1), next to the
+    component.  At the top the far line is closed and the chain comes straight down it, ending at
+    A(x, a), the zig-zag's foot.  The top edge A(b+1)B(b) is left to the part above.  When the
+    zig-zag's last edge was laid by a neighbouring junction (A(b+1) rigid), the top is A(b+1) B(b).
+    Returns (tip, previous boundary vertex).
     """
     zl, sl = f"zigzag:{x - 1}|{x},{a}", f"strip:{x},{a}"
     Z = lambda p: w.step(f(p), zl)  # noqa: E731
     S = lambda p: w.step(f(p), sl)  # noqa: E731
-    if outside:  # the walk comes up the new strip's own line from A(a-1) (a climbing layer)
+    used = lambda p, q: w.is_used(f(p), f(q))  # noqa: E731
+    foot_prev = u0 = w.tip
+    if used(B(x - 1, a), A(x, a + 1)):
+        if f(A(x, a + 1)) not in w.rigid:
+            raise FoldError(f"internal: zig-zag top at column {x} row {a} used but not rigid")
+        if f(B(x, a)) in w.rigid and not used(A(x, a + 1), B(x, a)):
+            # one shared row under a folded row: fold it like the top of a hanging part and go on
+            # down the rows below it, if any (the row's diagonal and a zig-zag edge stay out)
+            if outside:
+                w.step(f(A(x, a)), "connector")
+            else:
+                Z(A(x, a))
+            for q in (A(x, a + 1), B(x, a), B(x, a - 1), A(x, a)):
+                S(q)
+            mark(x, a)
+            if unf(x, a - 1):
+                lo = hanging_part(w, f, unf, x, a - 1, mark)
+                w.patterns["hanging"] += 1
+                return f(A(x, lo)), f(A(x, lo + 1))
+            return f(A(x, a)), (u0 if outside else f(B(x - 1, a - 1)))
+        if outside:
+            return None
+        Z(A(x, a))
+        for q in (A(x, a + 1), B(x, a), A(x, a), B(x, a - 1), B(x, a)):
+            S(q)
+        mark(x, a)
+        return f(B(x, a)), f(B(x, a - 1))
+    if outside:
         w.step(f(A(x, a)), "connector")
     else:
         Z(A(x, a))
-    for k in range(a, b):
+    k = a
+    while True:
+        if used(B(x - 1, k), A(x, k + 1)):  # the junction above laid the top already
+            S(A(x, k + 1))
+            S(B(x, k))
+            break
         Z(B(x - 1, k))
         Z(A(x, k + 1))
+        if fol(x - 1, k + 1) and unf(x, k + 1):
+            S(A(x, k))
+            S(B(x, k))
+            S(A(x, k + 1))
+            k += 1
+            continue
+        if k == a:
+            end = _one_row(w, f, x, a, sl)
+            mark(x, a)
+            return end if end else (f(A(x, a + 1)), f(B(x, a)))
         S(A(x, k))
         S(B(x, k))
-        S(A(x, k + 1))
-    if b == a:
-        if top_used:
-            S(A(x, a + 1))
-            S(B(x, a))
-            S(A(x, a))
-            S(B(x, a - 1))
-            S(B(x, a))
-            w.one_row_end = f(B(x, a)), f(B(x, a - 1))
-        else:
-            Z(B(x - 1, a))
-            Z(A(x, a + 1))
-            _one_row(w, f, x, a, sl)
-    else:
-        if top_used:
-            S(A(x, b + 1))
-            S(B(x, b))
-        else:
-            Z(B(x - 1, b))
-            Z(A(x, b + 1))
-            S(A(x, b))
-            S(B(x, b))
-        for k in range(b - 1, a - 2, -1):
-            S(B(x, k))
-        S(A(x, a))
-        w.one_row_end = None
-    for k in range(a, b + 1):
-        mark(x, k)
+        break
+    b = k
+    for j in range(b - 1, a - 2, -1):
+        S(B(x, j))
+    S(A(x, a))
+    for j in range(a, b + 1):
+        mark(x, j)
+    return f(A(x, a)), (u0 if outside else f(B(x - 1, a - 1)))
 
 
-def _one_row(w: Walk, f: Callable, x: int, a: int, sl: str) -> None:
+def _one_row(w: Walk, f: Callable, x: int, a: int, sl: str):
     """A junction one row high: the tip is at A(a+1) (pending), A(a) rigid."""
     S = lambda p: w.step(f(p), sl)  # noqa: E731
     S(A(x, a))  # lv(a): fixes A(a+1)
@@ -289,19 +311,19 @@ def _one_row(w: Walk, f: Callable, x: int, a: int, sl: str) -> None:
         w.step(f(A(x, a)), "connector")  # lv(a-1)
         S(B(x, a))  # diag(a)
         S(B(x, a - 1))  # rv(a), fixes B(a)
-        w.one_row_end = f(B(x, a - 1)), below
+        return f(B(x, a - 1)), below
     else:
         # triangle only: A(a) -> B(a) -> A(a+1); B(a-1) and the bottom edge are left out
         S(B(x, a))
         S(A(x, a + 1))
-        w.one_row_end = None
+        return None
 
 
-def stacked_part(w: Walk, f: Callable, x: int, s: int, hi: int, mark: Callable, from_corner: bool = False) -> None:
-    """Fresh order upwards from the folded edge A(s)B(s-1); tip at B(s-1). Ends at B(hi).
+def stacked_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Callable, from_corner: bool = False) -> int:
+    """Fresh order upwards from the folded edge A(s)B(s-1); tip at B(s-1). Ends at B(hi); returns hi.
 
-    ``from_corner``: B(s) was just placed from the east neighbour's corner A(x+1, s) (a connector),
-    so the part starts with B(s) -> A(s) and rv(s) stays unused.
+    Whether row k+1 belongs to the part is asked with the tip at A(k+1).  ``from_corner``: B(s)
+    was just placed from the east neighbour's corner A(x+1, s) (a connector).
     """
     lab = f"strip:{x},{s}"
     S = lambda p: w.step(f(p), lab)  # noqa: E731
@@ -314,28 +336,36 @@ def stacked_part(w: Walk, f: Callable, x: int, s: int, hi: int, mark: Callable, 
         S(A(x, s))
     else:
         S(A(x, s))
-    for k in range(s, hi):
+    k = s
+    while True:
+        mark(x, k)
         S(A(x, k + 1))
+        more = unf(x, k + 1)
         S(B(x, k))
+        if not more:
+            return k
         S(B(x, k + 1))
         S(A(x, k + 1))
-    S(A(x, hi + 1))
-    S(B(x, hi))
-    for k in range(s, hi + 1):
-        mark(x, k)
+        k += 1
 
 
-def hanging_part(w: Walk, f: Callable, x: int, lo: int, t: int, mark: Callable) -> None:
-    """Fresh order downwards from the folded edge A(t+1)B(t); tip at A(t+1). Ends at A(lo)."""
+def hanging_part(w: Walk, f: Callable, unf: Callable, x: int, t: int, mark: Callable) -> int:
+    """Fresh order downwards from the folded edge A(t+1)B(t); tip at A(t+1). Ends at A(lo); returns lo.
+
+    Row t is known to belong to the part; whether row k-1 does is asked with the tip at A(k).
+    """
     lab = f"strip:{x},{t}"
     S = lambda p: w.step(f(p), lab)  # noqa: E731
-    for k in range(t, lo - 1, -1):
+    k = t
+    while True:
         S(A(x, k))
         S(B(x, k))
         S(B(x, k - 1))
         S(A(x, k))
-    for k in range(lo, t + 1):
         mark(x, k)
+        if not unf(x, k - 1):
+            return k
+        k -= 1
 
 
 # --------------------------------------------------------------------------------------------
@@ -373,50 +403,14 @@ def _arrive(w: Walk, u: Vertex):
             x = (i + 1) >> 1
             a = (Y + 1) >> 1
             if fol(x - 1, a) and unf(x, a) and not w.is_used(f(B(x - 1, a - 1)), f(A(x, a))):
-                b = a
-                while fol(x - 1, b + 1) and unf(x, b + 1):
-                    b += 1
-                top_used = w.is_used(f(B(x - 1, b)), f(A(x, b + 1)))
-                if top_used and f(A(x, b + 1)) not in w.rigid:
-                    raise FoldError(f"internal: zig-zag top at column {x} rows {a}..{b} used but not rigid")
-                if (
-                    b == a
-                    and top_used
-                    and f(B(x, a)) in w.rigid
-                    and not w.is_used(f(A(x, a + 1)), f(B(x, a)))
-                ):
-                    # one shared row under a folded row: fold it like the top of a hanging part
-                    # and go on down the rows below it, if any (their zig-zag edge is left out)
-                    zl, sl = f"zigzag:{x - 1}|{x},{a}", f"strip:{x},{a}"
-                    w.step(f(A(x, a)), zl)
-                    for p in (A(x, a + 1), B(x, a), B(x, a - 1), A(x, a)):
-                        w.step(f(p), sl)
-                    mark(x, a)
-                    w.patterns["zigzag+strip"] += 1
-                    lo = a
-                    while unf(x, lo - 1):
-                        lo -= 1
-                    if lo < a:
-                        hanging_part(w, f, x, lo, a - 1, mark)
-                        w.patterns["hanging"] += 1
-                        return f(A(x, lo)), f(A(x, lo + 1))
-                    return f(A(x, a)), f(B(x - 1, a - 1))
-                w.one_row_end = None
-                zigzag_strip(w, f, x, a, b, mark, top_used)
+                got = junction(w, f, unf, fol, mark, x, a)
                 w.patterns["zigzag+strip"] += 1
-                if w.one_row_end:
-                    return w.one_row_end
-                if b == a:
-                    return f(A(x, a + 1)), f(B(x, a))
-                return f(A(x, a)), f(B(x - 1, a - 1))
+                return got
             # stacked: tip at B(x, s-1), rows s.. unfolded above folded row s-1
             xs = (i - 1) >> 1
             s = (Y + 1) >> 1
             if unf(xs, s) and fol(xs, s - 1) and f(A(xs, s)) in w.rigid:
-                hi = s
-                while unf(xs, hi + 1):
-                    hi += 1
-                stacked_part(w, f, xs, s, hi, mark)
+                hi = stacked_part(w, f, unf, xs, s, mark)
                 w.patterns["stacked"] += 1
                 return f(B(xs, hi)), f(B(xs, hi - 1))
         else:
@@ -433,19 +427,10 @@ def _arrive(w: Walk, u: Vertex):
                 and not w.is_used(u, f(A(x, a)))
                 and not w.reserved(u, f(A(x, a)))
             ):
-                b = a
-                while fol(x - 1, b + 1) and unf(x, b + 1):
-                    b += 1
-                top_used = w.is_used(f(B(x - 1, b)), f(A(x, b + 1)))
-                w.one_row_end = None
-                if b > a or not top_used:
-                    zigzag_strip(w, f, x, a, b, mark, top_used, outside=True)
+                got = junction(w, f, unf, fol, mark, x, a, outside=True)
+                if got is not None:
                     w.patterns["zigzag+strip"] += 1
-                    if w.one_row_end:
-                        return w.one_row_end
-                    if b == a:
-                        return f(A(x, a + 1)), f(B(x, a))
-                    return f(A(x, a)), u
+                    return got
             # stacked, reached from the top-left corner A(xs+1, s) of the east neighbour
             xs = (i >> 1) - 1
             s = Y >> 1
@@ -456,21 +441,15 @@ def _arrive(w: Walk, u: Vertex):
                 and not w.is_used(u, f(B(xs, s)))
                 and f(B(xs, s)) not in w.rigid
             ):
-                hi = s
-                while unf(xs, hi + 1):
-                    hi += 1
                 w.step(f(B(xs, s)), "connector")
-                stacked_part(w, f, xs, s, hi, mark, from_corner=True)
+                hi = stacked_part(w, f, unf, xs, s, mark, from_corner=True)
                 w.patterns["stacked"] += 1
                 return f(B(xs, hi)), (f(B(xs, hi - 1)) if hi > s else u)
             # hanging: tip at A(x, t+1), rows ..t unfolded below folded row t+1
             x = i >> 1
             t = (Y >> 1) - 1
             if unf(x, t) and fol(x, t + 1) and f(B(x, t)) in w.rigid:
-                lo = t
-                while unf(x, lo - 1):
-                    lo -= 1
-                hanging_part(w, f, x, lo, t, mark)
+                lo = hanging_part(w, f, unf, x, t, mark)
                 w.patterns["hanging"] += 1
                 return f(A(x, lo)), f(A(x, lo + 1))
     return None

@@ -151,7 +151,9 @@ def run(args) -> int:
     if args.png:
         from chainfold.sim.draw import draw_structure
         draw_structure(report["_structure"], args.png, plan=plan, region=region,
-                       title=f"{report['outcome']}: {report['links']} links")
+                       title=(f"folded: {report['links']} links" if report["ok"] else
+                              f"{report['outcome']}: {len(report['vertices']) - 1} of "
+                              f"{report['links']} links laid ({report['reason'][:60]})"))
     out = public_report(report)
     if args.report:
         Path(args.report).write_text(json.dumps(out, indent=1) + "\n")

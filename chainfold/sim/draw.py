@@ -8,14 +8,36 @@ import numpy as np
 
 def draw_structure(structure: Any, path: str, *, plan: Any = None, region: Any = None,
                    title: str | None = None) -> None:
-    """Links in chain order (colour = fold order), latched tips as dots, the target region
-    and, faintly, the plan's links where the world differs from it."""
+    """The world's structure drawn with the planner's pictures (``host_planner.draw``) when it
+    is there, links where the world differs from the plan highlighted; else a simple picture
+    of its own: links in chain order (colour = fold order), latched tips as dots, the region
+    and, dashed, the plan where the world differs from it."""
+    V = np.asarray(structure.vertices, float).reshape(-1, 2)
+    try:
+        from host_planner.draw import draw_plan
+    except ImportError:
+        draw_plan = None
+    if draw_plan is not None and len(V) >= 2:
+        hl = None
+        if plan is not None:
+            P = np.asarray(plan.vertices, float)
+            m = min(len(P), len(V))
+            off = np.zeros(len(V) - 1, bool)
+            tol = 0.02 * float(plan.link_length)
+            d = np.hypot(*(V[1:m] - P[1:m]).T) > tol
+            off[: len(d)] = d
+            hl = off if off.any() else None
+        try:
+            draw_plan(V, path, region, title=title, link_length=getattr(plan, "link_length", None),
+                      highlight=hl)
+            return
+        except TypeError:  # another signature: fall back to the simple picture
+            pass
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
 
-    V = np.asarray(structure.vertices, float).reshape(-1, 2)
     fig, ax = plt.subplots(figsize=(8, 8), dpi=120)
     if region is not None:
         polys = getattr(region, "geoms", [region])

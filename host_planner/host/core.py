@@ -719,9 +719,11 @@ class HostCore:
                    else EstopReason.host_abort)
 
     def _on_bootup(self, k: int, s: dict, out) -> None:
+        if self.phase == "init":
+            return  # the chain powering on before the host started: not a reboot
         self.rebooted[k] += 1
         self.counters["reboots"] += 1
-        if k > self.n or self.phase in ("init", "enumerate"):
+        if k > self.n or self.phase == "enumerate":
             return
         if self.phase == "download":
             # its plan is gone: send the whole plan again (links that hold it ignore it)

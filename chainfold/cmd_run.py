@@ -64,6 +64,13 @@ class InputError(Exception):
 
 
 def load_region(spec: str):
+    """A shape from a file or a built-in name (``chainfold plan``'s resolver when present)."""
+    try:
+        from chainfold.cmd_plan import resolve_shape
+    except ImportError:
+        resolve_shape = None
+    if resolve_shape is not None:
+        return resolve_shape(spec)[0]
     from host_planner.shape_io import builtin_shape, load_shape
     if Path(spec).exists():
         return load_shape(spec)

@@ -22,8 +22,13 @@ vertices (the links fold from the turns).  Checks (see docs/verifier.md):
   distances);
 * ``coverage_out`` (shape given) no link point farther than 3 l outside the shape (links sampled
   every l/4: the reported value is within l/8 of the true Hausdorff distance);
-* ``holes``        (shape given) the number of bounded faces of the link graph that are not
-  lattice triangles equals the shape's number of holes.
+* ``holes``        (shape given) the number of holes of the structure equals the shape's.  A
+  hole is a bounded face of the (planar) link graph that is not a lattice triangle and has a
+  lattice vertex strictly inside it (so it is at least the hexagon around a missing vertex).
+  Smaller unfilled faces (a rhombus with a missing diagonal, a run of triangles along a missing
+  zig-zag edge) are *gaps*: counted and reported, not failed.  The number of non-triangle faces
+  is computed twice, by Euler's formula (E - V + C - T) and by labelling the lattice triangles of
+  the bounding box into faces, and the two must agree.
 
 Figures: triangles (lattice triangles all of whose edges are links), links per triangle, pieces,
 holes (also the hole count of the union of the filled triangles), max nonrigid count and the first
@@ -70,7 +75,10 @@ class VerifyReport:
     pieces: int = 0
     triangles: int = 0
     links_per_triangle: float | None = None
-    holes: int | None = None  # bounded non-triangle faces of the link graph
+    holes: int | None = None  # bounded non-triangle faces holding a lattice vertex inside
+    faces: int | None = None  # bounded non-triangle faces of the link graph (holes + gaps)
+    gaps: int | None = None  # bounded non-triangle faces without a lattice vertex inside
+    max_gap: int | None = None  # size of the largest gap, in lattice triangles
     filled_holes: int | None = None  # holes of the union of filled triangles
     shape_holes: int | None = None
     coverage_in: float | None = None  # max distance shape point -> structure, units of l
@@ -78,6 +86,7 @@ class VerifyReport:
     coverage_out: float | None = None  # max distance of a link point outside the shape, units of l
     coverage_out_at: list | None = None
     coverage_bound: float = 3.0
+    coverage_grid: float | None = None  # interior sampling grid used, units of l
     timings: dict[str, float] = field(default_factory=dict)
 
     def to_json(self) -> dict:
@@ -113,7 +122,8 @@ class VerifyReport:
         if self.holes is not None:
             sh = f" (shape: {self.shape_holes})" if self.shape_holes is not None else ""
             lines.append(
-                f"  [{mark('holes')}] holes: {self.holes}{sh}; holes of the filled triangles: {self.filled_holes}"
+                f"  [{mark('holes')}] holes: {self.holes}{sh}; gaps (unfilled faces of <= 1 vertex spacing): "
+                f"{self.gaps} (largest {self.max_gap} triangles); holes of the filled triangles: {self.filled_holes}"
             )
         lpt = f"{self.links_per_triangle:.3f}" if self.links_per_triangle else "-"
         lines.append(f"  triangles: {self.triangles}, links per triangle: {lpt}, vertices: {self.vertices}")
@@ -344,7 +354,14 @@ def verify_vertices(
         q = tol * l * 10.0
         keys = np.round(V / q).astype(np.int64)
         P = V
-    uniq, inv = np.unique(keys, axis=0, return_inverse=True)
+    kmin = keys.min(axis=0)
+    span = keys.max(axis=0) - kmin + 1
+    if float(span[0]) * float(span[1]) < 2**62:
+        flat = (keys[:, 0] - kmin[0]) * span[1] + (keys[:, 1] - kmin[1])
+        ukeys, inv = np.unique(flat, return_inverse=True)
+        uniq = np.stack([ukeys // span[1] + kmin[0], ukeys % span[1] + kmin[1]], axis=1)
+    else:
+        uniq, inv = np.unique(keys, axis=0, return_inverse=True)
     inv = inv.reshape(-1)
     nv = len(uniq)
     rep.vertices = nv
@@ -356,9 +373,12 @@ def verify_vertices(
     lo = np.minimum(a, b).astype(np.int64)
     hi = np.maximum(a, b).astype(np.int64)
     ekey = lo * nv + hi
-    _, first_idx, counts = np.unique(ekey, return_index=True, return_counts=True)
-    is_first = np.zeros(N, bool)
-    is_first[first_idx] = True
+    order = np.argsort(ekey, kind="stable")
+    sk = ekey[order]
+    is_first = np.empty(N, bool)
+    firsts = np.ones(N, bool)
+    firsts[1:] = sk[1:] != sk[:-1]
+    is_first[order] = firsts
     repeat = ~is_first & ~zero
     rep.repeated_edges = int(repeat.sum())
     rep.first_repeated_link = int(np.argmax(repeat)) + 1 if rep.repeated_edges else None
@@ -400,7 +420,7 @@ def verify_vertices(
     rep.timings["rigidity"] = time.perf_counter() - t0
 
     # 4. pieces, triangles, holes (on unique edges)
-    ue = np.unique(ekey[~zero])
+    ue = sk[firsts & (lo[order] != hi[order])]
     eu, ev = ue // nv, ue % nv
     rep.edges = len(ue)
     rep.pieces = _components(nv, eu, ev)
@@ -410,15 +430,22 @@ def verify_vertices(
     if on_lattice:
         tri, holes, filled_holes = _triangles_and_holes(uniq, eu, ev, nv, rep.pieces)
         rep.triangles = tri
-        rep.holes = holes
+        rep.faces = holes
         rep.filled_holes = filled_holes
+        rep.holes, rep.gaps, rep.max_gap = 0, 0, 0
+        if holes > 0:
+            n_faces, rep.holes, rep.gaps, rep.max_gap = _classify_faces(uniq, ue, nv)
+            if n_faces != holes:  # two independent counts of the same faces
+                fails.append(f"internal: face count {n_faces} != Euler count {holes}")
+                checks["faces_consistent"] = False
         rep.links_per_triangle = N / tri if tri else None
     rep.timings["topology"] = time.perf_counter() - t0
 
     # 5. shape
     if shape is not None:
         rep.shape_holes = len(shape.interiors)
-        cin, cin_at, cout, cout_at = _coverage(shape, eu, ev, pos, l)
+        cin, cin_at, cout, cout_at, grid = _coverage(shape, eu, ev, pos, l, coverage * l)
+        rep.coverage_grid = grid / l
         rep.coverage_in, rep.coverage_in_at = cin / l, cin_at
         rep.coverage_out, rep.coverage_out_at = cout / l, cout_at
         checks["coverage_in"] = rep.coverage_in <= coverage
@@ -428,7 +455,7 @@ def verify_vertices(
         if not checks["coverage_out"]:
             fails.append(f"link point {np.round(cout_at, 4).tolist()} is {rep.coverage_out:.3f} l outside the shape")
         if rep.holes is not None:
-            checks["holes"] = rep.holes == rep.shape_holes
+            checks["holes"] = rep.holes == rep.shape_holes and checks.get("faces_consistent", True)
             if not checks["holes"]:
                 fails.append(f"the structure has {rep.holes} hole(s), the shape {rep.shape_holes}")
         rep.timings["coverage"] = time.perf_counter() - t0
@@ -564,63 +591,211 @@ def _point_segment_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
     return np.linalg.norm(p - q, axis=-1)
 
 
-def _dist_to_segments(pts: np.ndarray, A: np.ndarray, B: np.ndarray, l: float) -> np.ndarray:
-    """Exact distance from points to the union of segments of length <= l (cKDTree on midpoints)."""
+def _dist_to_segments(pts: np.ndarray, A: np.ndarray, B: np.ndarray, l: float, bound: float) -> np.ndarray:
+    """Distance from points to the union of segments of length <= l (cKDTree on midpoints).
+
+    Exact for every point whose distance is <= ``bound``; for points farther than that, an upper
+    bound at most l/2 above the true distance (enough to report and to fail the check).
+    """
     from scipy.spatial import cKDTree
 
     M = (A + B) / 2
     tree = cKDTree(M)
-    k = min(8, len(M))
-    dm, im = tree.query(pts, k=k)
-    if k == 1:
-        dm, im = dm[:, None], im[:, None]
-    dist = np.full(len(pts), np.inf)
-    for c in range(k):
-        dist = np.minimum(dist, _point_segment_dist(pts, A[im[:, c]], B[im[:, c]]))
-    # exact unless a segment beyond the k-th midpoint could be closer
-    unsure = np.flatnonzero(dist > dm[:, -1] - l / 2) if k < len(M) else np.zeros(0, np.int64)
-    for n in unsure:
-        cand = tree.query_ball_point(pts[n], dist[n] + l / 2 + 1e-12)
-        cand = np.asarray(cand, dtype=np.int64)
-        if len(cand):
-            dist[n] = min(dist[n], float(_point_segment_dist(pts[n][None, :].repeat(len(cand), 0), A[cand], B[cand]).min()))
-    return dist
+    k = min(4, len(M))
+    out = np.empty(len(pts))
+    CH = 200_000
+    for s0 in range(0, len(pts), CH):
+        P = pts[s0 : s0 + CH]
+        # search only up to the bound (far points are expensive for a kd-tree and fail anyway)
+        dm, im = tree.query(P, k=k, distance_upper_bound=bound + l)
+        if k == 1:
+            dm, im = dm[:, None], im[:, None]
+        far = ~np.isfinite(dm[:, 0])
+        im = np.where(np.isfinite(dm), im, im[:, :1].clip(max=len(M) - 1))
+        im = np.minimum(im, len(M) - 1)
+        dist = np.full(len(P), np.inf)
+        for c in range(k):
+            dist = np.minimum(dist, _point_segment_dist(P, A[im[:, c]], B[im[:, c]]))
+        if far.any():
+            # farther than bound + l/2 for sure: report a few of them exactly-ish, the rest as the bound
+            fi = np.flatnonzero(far)
+            sub = fi[:: max(1, len(fi) // 256)]
+            d1, i1 = tree.query(P[sub], k=1)
+            dist[fi] = bound + l / 2
+            dist[sub] = np.maximum(d1 - l / 2, bound + l / 2)
+        dm = np.where(np.isfinite(dm), dm, np.inf)
+        # a segment beyond the k nearest midpoints is >= dm[:, -1] - l/2 away; refine only where
+        # that could matter for the bound
+        unsure = np.flatnonzero((dist > dm[:, -1] - l / 2) & (dist > bound) & (dm[:, 0] - l / 2 <= bound))
+        if k < len(M) and len(unsure):
+            cands = tree.query_ball_point(P[unsure], dist[unsure] + l / 2 + 1e-12)
+            for n, cand in zip(unsure, cands):
+                cand = np.asarray(cand, dtype=np.int64)
+                if len(cand):
+                    q = np.repeat(P[n][None, :], len(cand), 0)
+                    dist[n] = min(dist[n], float(_point_segment_dist(q, A[cand], B[cand]).min()))
+        out[s0 : s0 + CH] = dist
+    return out
 
 
-def _coverage(shape, eu, ev, pos, l: float):
+def _interior_grid(shape, g: float) -> np.ndarray:
+    """Points of the grid (x0 + g/2 + m g, y0 + g/2 + n g) strictly inside the shape (scanlines)."""
+    minx, miny, maxx, maxy = shape.bounds
+    rings = [np.asarray(shape.exterior.coords)] + [np.asarray(r.coords) for r in shape.interiors]
+    E0 = np.concatenate([r[:-1] for r in rings])
+    E1 = np.concatenate([r[1:] for r in rings])
+    y0, y1 = E0[:, 1], E1[:, 1]
+    ylo, yhi = np.minimum(y0, y1), np.maximum(y0, y1)
+    # rows Y_n = miny + g/2 + n g with ylo <= Y_n < yhi
+    n_lo = np.ceil((ylo - miny - g / 2) / g).astype(np.int64)
+    n_hi = np.ceil((yhi - miny - g / 2) / g).astype(np.int64) - 1
+    cnt = np.maximum(n_hi - n_lo + 1, 0)
+    if cnt.sum() == 0:
+        return np.zeros((0, 2))
+    e = np.repeat(np.arange(len(E0)), cnt)
+    first = np.repeat(np.cumsum(cnt) - cnt, cnt)
+    n = n_lo[e] + (np.arange(len(e)) - first)
+    Y = miny + g / 2 + n * g
+    t = (Y - y0[e]) / (y1[e] - y0[e])
+    X = E0[e, 0] + t * (E1[e, 0] - E0[e, 0])
+    order = np.lexsort((X, n))
+    n, X = n[order], X[order]
+    xa, xb, rows = X[0::2], X[1::2], n[0::2]
+    m_lo = np.floor((xa - minx - g / 2) / g).astype(np.int64) + 1
+    m_hi = np.ceil((xb - minx - g / 2) / g).astype(np.int64) - 1
+    c = np.maximum(m_hi - m_lo + 1, 0)
+    k = np.repeat(np.arange(len(c)), c)
+    f = np.repeat(np.cumsum(c) - c, c)
+    m = m_lo[k] + (np.arange(len(k)) - f)
+    return np.stack([minx + g / 2 + m * g, miny + g / 2 + rows[k] * g], axis=1)
+
+
+def _coverage(shape, eu, ev, pos, l: float, bound: float):
     import shapely
     from scipy.spatial import cKDTree
 
     from .feature_size import sample_boundary
 
     A, B = pos[eu], pos[ev]
-    # shape -> structure: boundary every l/4, interior grid at l/2
+    n_edges = len(eu)
+    # shape -> structure: boundary every l/4, interior grid at l/2 (coarser for huge plans, so
+    # that the grid has at most about 2 points per link)
     bs = sample_boundary(shape, l / 4)
-    minx, miny, maxx, maxy = shape.bounds
-    g = l / 2
-    xs = np.arange(minx + g / 2, maxx, g)
-    ys = np.arange(miny + g / 2, maxy, g)
-    GX, GY = np.meshgrid(xs, ys)
-    GX, GY = GX.ravel(), GY.ravel()
-    inside = shapely.contains_xy(shape, GX, GY)
-    pts = np.concatenate([bs.points, np.stack([GX[inside], GY[inside]], axis=1)])
-    din = _dist_to_segments(pts, A, B, l)
+    g = max(l / 2, math.sqrt(shape.area / max(1.0, 2.0 * n_edges)))
+    pts = np.concatenate([bs.points, _interior_grid(shape, g)])
+    din = _dist_to_segments(pts, A, B, l, bound)
     i = int(np.argmax(din))
     cin, cin_at = float(din[i]), pts[i].tolist()
-    # structure -> shape: link points every l/4 outside the shape, distance to the boundary
+    # structure -> shape: links within l of the boundary (or outside), sampled every l/4
+    fine = sample_boundary(shape, l / 8)
+    btree = cKDTree(fine.points)
+    dv, _ = btree.query(pos, distance_upper_bound=1.5 * l)
+    inside_v = shapely.contains_xy(shape, pos[:, 0], pos[:, 1])
+    deep = inside_v & (dv > 1.01 * l)  # the whole of any link from a deep vertex is inside
+    near = ~(deep[eu] | deep[ev])
+    An, Bn = A[near], B[near]
     t = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
-    S = (A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]).reshape(-1, 2)
-    outside = ~shapely.intersects_xy(shape, S[:, 0], S[:, 1])
+    S = (An[:, None, :] + t[None, :, None] * (Bn - An)[:, None, :]).reshape(-1, 2)
+    outside = ~shapely.intersects_xy(shape, S[:, 0], S[:, 1]) if len(S) else np.zeros(0, bool)
     if outside.any():
         So = S[outside]
-        fine = sample_boundary(shape, l / 32)
-        dd, _ = cKDTree(fine.points).query(So)
+        dd, _ = btree.query(So, distance_upper_bound=bound + l)
+        far = ~np.isfinite(dd)
+        if far.any():
+            fi = np.flatnonzero(far)
+            sub = fi[:: max(1, len(fi) // 256)]
+            dd[fi] = bound + l
+            dd[sub] = np.maximum(btree.query(So[sub])[0], bound + l)
         # refine the worst few exactly
         worst = np.argsort(dd)[-64:]
-        exact = shapely.distance(shapely.points(So[worst]), shape.boundary)
-        dd[worst] = exact
+        dd[worst] = shapely.distance(shapely.points(So[worst]), shape.boundary)
         j = int(np.argmax(dd))
         cout, cout_at = float(dd[j]), So[j].tolist()
     else:
         cout, cout_at = 0.0, None
-    return cin, cin_at, cout, cout_at
+    return cin, cin_at, cout, cout_at, g
+
+
+def _classify_faces(uniq: np.ndarray, ue: np.ndarray, nv: int):
+    """Label the lattice triangles of the bounding box into faces of the link graph.
+
+    Returns (bounded non-triangle faces, holes, gaps, largest gap in triangles).  Triangles
+    ``R(b, Y)``: (b, Y), (b, Y+2), (b+1, Y+1) with b = Y mod 2; ``L(b, Y)``: (b+1, Y),
+    (b+1, Y+2), (b, Y+1) with b+1 = Y mod 2.  Two triangles sharing an edge are in one face unless
+    that edge is a link.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    i0, Y0 = uniq.min(axis=0) - 2
+    i1, Y1 = uniq.max(axis=0) + 2
+    nb = int(i1 - i0 + 1)
+    nY = int(Y1 - Y0 + 1)
+    OFF = 1 << 30
+    vkey = (uniq[:, 0] + OFF) * (1 << 31) + (uniq[:, 1] + OFF)
+    eu, ev = ue // nv, ue % nv
+    ekeys = ue  # sorted
+
+    def vid(i, Y):
+        k = (i + OFF) * (1 << 31) + (Y + OFF)
+        pos = np.minimum(np.searchsorted(vkey, k), len(vkey) - 1)
+        return np.where(vkey[pos] == k, pos, -1)
+
+    def is_link(p, q):
+        a, b = vid(p[:, 0], p[:, 1]), vid(q[:, 0], q[:, 1])
+        ok = (a >= 0) & (b >= 0)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        k = np.where(ok, lo * nv + hi, -1)
+        pos = np.minimum(np.searchsorted(ekeys, k), len(ekeys) - 1)
+        return ok & (ekeys[pos] == k)
+
+    B, Y = np.meshgrid(np.arange(i0, i1 + 1), np.arange(Y0, Y1 + 1), indexing="ij")
+    B, Y = B.ravel(), Y.ravel()
+    # node index: 2 * (cell) + (0 for R, 1 for L); a cell (b, Y) holds R if b = Y mod 2 else L
+    cell = (B - i0) * nY + (Y - Y0)
+    isR = (B - Y) % 2 == 0
+    node = cell  # one triangle per (b, Y): R or L by parity
+
+    def nid(b, y):
+        ok = (b >= i0) & (b <= i1) & (y >= Y0) & (y <= Y1)
+        return np.where(ok, (b - i0) * nY + (y - Y0), -1)
+
+    P = lambda a, b: np.stack([a, b], axis=1)
+    src, dst = [], []
+    # R(b,Y): neighbours L(b, Y-1) via (b,Y)-(b+1,Y+1); L(b, Y+1) via (b,Y+2)-(b+1,Y+1);
+    #         L(b-1, Y) via the vertical (b,Y)-(b,Y+2)
+    r = isR
+    b, y = B[r], Y[r]
+    for nb_b, nb_y, p, q in (
+        (b, y - 1, P(b, y), P(b + 1, y + 1)),
+        (b, y + 1, P(b, y + 2), P(b + 1, y + 1)),
+        (b - 1, y, P(b, y), P(b, y + 2)),
+    ):
+        other = nid(nb_b, nb_y)
+        ok = (other >= 0) & ~is_link(p, q)
+        src.append(node[r][ok])
+        dst.append(other[ok])
+    A = coo_matrix((np.ones(sum(len(x) for x in src), np.int8), (np.concatenate(src), np.concatenate(dst))),
+                   shape=(len(node), len(node)))
+    n, lab = connected_components(A, directed=False)
+    # faces touching the bounding box border are the outer face
+    border = (B == i0) | (B == i1) | (Y == Y0) | (Y == Y1) | (Y == Y1 - 1)
+    outer = np.zeros(n, bool)
+    outer[lab[border]] = True
+    # triangle vertices, filled triangles
+    v1 = np.where(isR[:, None], np.stack([B, Y, B, Y + 2, B + 1, Y + 1], 1), np.stack([B + 1, Y, B + 1, Y + 2, B, Y + 1], 1))
+    a = vid(v1[:, 0], v1[:, 1])
+    b2 = vid(v1[:, 2], v1[:, 3])
+    c3 = vid(v1[:, 4], v1[:, 5])
+    filled = is_link(v1[:, 0:2], v1[:, 2:4]) & is_link(v1[:, 2:4], v1[:, 4:6]) & is_link(v1[:, 0:2], v1[:, 4:6])
+    size = np.bincount(lab, minlength=n)
+    face_filled = np.zeros(n, bool)
+    face_filled[lab[filled]] = True  # a filled triangle is a face of its own
+    bounded = ~outer & ~face_filled
+    has_free_vertex = np.zeros(n, bool)
+    free = (a < 0) | (b2 < 0) | (c3 < 0)
+    has_free_vertex[lab[free]] = True
+    holes = bounded & has_free_vertex
+    gaps = bounded & ~has_free_vertex
+    max_gap = int(size[gaps].max()) if gaps.any() else 0
+    return int(bounded.sum()), int(holes.sum()), int(gaps.sum()), max_gap

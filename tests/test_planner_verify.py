@@ -80,7 +80,7 @@ def test_fig1c_like_order_rejected_for_rigidity():
     assert not rep.checks["rigid_steps"] and not rep.checks["rigid_final"]
     assert rep.first_exceeded_link == 3  # (0,4) and (1,3) both hang free after link 3
     assert rep.max_nonrigid == 4 and rep.final_nonrigid == 4
-    assert rep.holes == 1 and rep.triangles == 0
+    assert rep.faces == 1 and rep.gaps == 1 and rep.holes == 0 and rep.triangles == 0
     assert rep.checks["lengths"] and rep.checks["lattice"] and rep.checks["simple"]
 
 
@@ -282,3 +282,23 @@ def test_pebble_game_basics():
     assert g.rigidly_connected(0, 1, 4)
     assert not g.add_edge(1, 4)  # now redundant
     assert g.free_dof == 3
+
+
+def test_holes_and_gaps():
+    fr = LatticeFrame(1.0)
+    hexagon = [(0, 2), (1, 1), (1, -1), (0, -2), (-1, -1), (-1, 1), (0, 2)]  # (0,0) missing inside
+    rep = verify_plan(plan_json(hexagon, fr))
+    assert (rep.faces, rep.holes, rep.gaps) == (1, 1, 0)
+    outline = [(0, 0), (0, 2), (0, 4), (1, 3), (2, 2), (1, 1), (0, 0)]  # 4 triangles, no vertex inside
+    rep = verify_plan(plan_json(outline, fr))
+    assert (rep.faces, rep.holes, rep.gaps, rep.max_gap) == (1, 0, 1, 4)
+    # against a shape with one hole the hexagon's hole is right, the filled triangle's is not
+    from shapely.geometry import Point
+
+    W = fr.vertices_to_world(hexagon)
+    ring = Polygon(W).buffer(0.3).difference(Point(0, 0).buffer(0.4))
+    rep = verify_plan(plan_json(hexagon, fr), ring)
+    assert rep.shape_holes == 1 and rep.checks["holes"]
+    tri = Polygon(FRAME.vertices_to_world([(0, 0), (2, 2), (0, 4)])).buffer(0.1)
+    rep = verify_plan(plan_json(FIG1B), tri)
+    assert rep.holes == 0 and rep.checks["holes"]

@@ -1,0 +1,140 @@
+"""``chainfold plan``: from a shape to a fold plan (and pictures).
+
+    chainfold plan                                  # the built-in default shape
+    chainfold plan shape.geojson -l 0.5 --angle 15 -o plan.json --png plan.png
+    chainfold plan disc --json                      # built-in shapes: default, disc, crescent, ell
+
+SHAPE is a GeoJSON, WKT or SVG file, a built-in shape name, or WKT/GeoJSON text.  The link length
+defaults to r/4, r the estimated minimum local feature size of the boundary (docs/plan-format.md,
+"Link length").  Exit status: 0 planned (and, with --verify, verified), 1 --verify failed, 2 bad
+input or a shape that cannot be folded at this link length (one line on stderr, no plan written).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    doc = __doc__.split("\n\n")
+    p = subparsers.add_parser(
+        "plan", help="plan the fold of a shape (GeoJSON/WKT/SVG or built-in)",
+        description=doc[0], epilog="\n\n".join(doc[1:]), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("shape", nargs="?", metavar="SHAPE", default=None,
+                   help="shape file, built-in name or WKT text (default: the built-in 'default')")
+    p.add_argument("-l", "--link-length", dest="l", type=float, default=None, metavar="L",
+                   help="link length (default: r/4)")
+    p.add_argument("--angle", type=float, default=0.0, metavar="DEG",
+                   help="rotate the lattice against the shape (default 0: strips vertical)")
+    p.add_argument("-o", "--output", metavar="PLAN.json", help="write the plan (chainfold.plan/1)")
+    p.add_argument("--png", metavar="FILE", help="draw the plan (PNG)")
+    p.add_argument("--svg", metavar="FILE", help="draw the plan (SVG)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--verify", action="store_true", help="also run the verifier against the shape")
+    p.set_defaults(func=run)
+    return p
+
+
+def resolve_shape(spec: str | None):
+    """(polygon, name) from a file, a built-in name, or WKT/GeoJSON text; ShapeError otherwise."""
+    from host_planner.shape_io import ShapeError, builtin_shape, builtin_shape_names, load_shape, parse_shape_text
+
+    if spec is None:
+        return builtin_shape("default"), "default"
+    p = Path(spec)
+    if p.exists():
+        return load_shape(p), p.name
+    if spec in builtin_shape_names():
+        return builtin_shape(spec), spec
+    text = spec.strip()
+    if text[:1] in "{[" or text.split("(", 1)[0].strip().upper() in ("POLYGON", "MULTIPOLYGON", "GEOMETRYCOLLECTION"):
+        return parse_shape_text(text, name="SHAPE"), "SHAPE"
+    raise ShapeError(
+        f"cannot read shape {spec!r}: no such file, and no built-in shape of that name "
+        f"(built-ins: {', '.join(builtin_shape_names())})"
+    )
+
+
+def run(args) -> int:
+    from host_planner.errors import PlannerError
+
+    try:
+        return _run(args)
+    except (PlannerError, OSError) as e:
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        print(f"chainfold plan: error: {msg}", file=sys.stderr)
+        return 2
+
+
+def _run(args) -> int:
+    from host_planner.errors import LatticeError
+    from host_planner.feature_size import estimate_feature_size
+    from host_planner.planner import plan_shape
+
+    t0 = time.perf_counter()
+    poly, name = resolve_shape(args.shape)
+    t_shape = time.perf_counter()
+    fs = estimate_feature_size(poly)
+    r = fs.r
+    t_lfs = time.perf_counter()
+    if args.l is not None:
+        if not (args.l > 0 and args.l < float("inf")):
+            raise LatticeError(f"link length must be a positive number (got {args.l})")
+        l = float(args.l)
+    else:
+        l = r / 4.0
+    res = plan_shape(poly, l, args.angle, r=r)
+    t_plan = time.perf_counter()
+    plan = res.plan
+    plan.meta.setdefault("shape", name)
+    plan.meta.setdefault("angle_deg", args.angle)
+    summary = {
+        "shape": name,
+        "r": r,
+        "r_at": list(fs.argmin),
+        "link_length": l,
+        "l_over_r": l / r if r > 0 else None,
+        "angle_deg": args.angle,
+        "links": plan.n_links,
+        **res.membership.summary(),
+        "lattice": plan.lattice.to_json() if plan.lattice else None,
+        "lattice_attempt": res.attempt,
+        "links_by_kind": res.fold.stats.get("links_by_kind"),
+        "time_s": {"shape": t_shape - t0, "feature_size": t_lfs - t_shape, "plan": t_plan - t_lfs},
+    }
+    rc = 0
+    if args.verify:
+        from host_planner.verify import verify_plan
+
+        rep = verify_plan(plan, poly)
+        summary["verify"] = rep.to_json()
+        rc = 0 if rep.ok else 1
+    if args.output:
+        plan.save(args.output)
+        summary["output"] = args.output
+    for path in (args.png, args.svg):
+        if path:
+            from host_planner.draw import draw_plan
+
+            draw_plan(plan.vertices, path, poly, link_length=l, labels=plan.labels,
+                      title=f"{name}: {plan.n_links} links, l = {l:.4g} (r = {r:.4g}), angle {args.angle:g}°")
+    summary["time_s"]["total"] = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        kinds = ", ".join(f"{k} {v}" for k, v in (summary["links_by_kind"] or {}).items())
+        print(f"{name}: {plan.n_links} links ({kinds})")
+        print(f"  r = {r:.6g} (at {fs.argmin[0]:.4g}, {fs.argmin[1]:.4g}), l = {l:.6g} = {l / r:.3g} r, angle {args.angle:g} deg")
+        print(f"  {summary['components']} components in {summary['strips']} strips, {summary['zigzags']} zig-zags, "
+              f"lattice offset attempt {res.attempt}")
+        print(f"  planned in {t_plan - t_lfs:.3f} s (feature size {t_lfs - t_shape:.3f} s)")
+        if args.verify:
+            print("  verify: " + ("PASS" if rc == 0 else "FAIL"))
+            if rc:
+                print("\n".join("    " + s for s in summary["verify"]["failures"]))
+        if args.output:
+            print(f"  plan written to {args.output}")
+    return rc

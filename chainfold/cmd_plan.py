@@ -18,6 +18,9 @@ import time
 from pathlib import Path
 
 
+MAX_COMPONENTS = 2_000_000  # about 10^7 links: refuse rather than plan for minutes
+
+
 def add_parser(subparsers) -> argparse.ArgumentParser:
     doc = __doc__.split("\n\n")
     p = subparsers.add_parser(
@@ -67,6 +70,15 @@ def run(args) -> int:
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         print(f"chainfold plan: error: {msg}", file=sys.stderr)
         return 2
+    except Exception as e:  # a bug: still one line, unless CHAINFOLD_DEBUG is set
+        import os
+
+        if os.environ.get("CHAINFOLD_DEBUG"):
+            raise
+        msg = str(e).splitlines()[0] if str(e) else ""
+        print(f"chainfold plan: internal error: {type(e).__name__}: {msg} (set CHAINFOLD_DEBUG=1 for a traceback)",
+              file=sys.stderr)
+        return 1
 
 
 def _run(args) -> int:
@@ -77,15 +89,19 @@ def _run(args) -> int:
     t0 = time.perf_counter()
     poly, name = resolve_shape(args.shape)
     t_shape = time.perf_counter()
-    fs = estimate_feature_size(poly)
+    if args.l is not None and not (args.l > 0 and args.l < float("inf")):
+        raise LatticeError(f"link length must be a positive number (got {args.l})")
+    fs = estimate_feature_size(poly, refine=args.l is None)  # with -l, r is only reported
     r = fs.r
     t_lfs = time.perf_counter()
-    if args.l is not None:
-        if not (args.l > 0 and args.l < float("inf")):
-            raise LatticeError(f"link length must be a positive number (got {args.l})")
-        l = float(args.l)
-    else:
-        l = r / 4.0
+    l = float(args.l) if args.l is not None else r / 4.0
+    est = poly.area / (0.866 * l * l)  # parallelogram components, about 4.5 links each
+    if est > MAX_COMPONENTS:
+        raise LatticeError(
+            f"l = {l:.4g} would need about {est:.3g} parallelogram components (> {MAX_COMPONENTS:.0e}); "
+            f"the shape's smallest feature r = {r:.4g} is at ({fs.argmin[0]:.4g}, {fs.argmin[1]:.4g}): "
+            f"give a larger -l/--link-length"
+        )
     res = plan_shape(poly, l, args.angle, r=r)
     t_plan = time.perf_counter()
     plan = res.plan

@@ -40,6 +40,15 @@ def run(args) -> int:
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         print(f"chainfold verify: error: {msg}", file=sys.stderr)
         return 2
+    except Exception as e:  # a bug: still one line, unless CHAINFOLD_DEBUG is set
+        import os
+
+        if os.environ.get("CHAINFOLD_DEBUG"):
+            raise
+        msg = str(e).splitlines()[0] if str(e) else ""
+        print(f"chainfold verify: internal error: {type(e).__name__}: {msg} (set CHAINFOLD_DEBUG=1 for a traceback)",
+              file=sys.stderr)
+        return 1
 
 
 def _run(args) -> int:

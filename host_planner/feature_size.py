@@ -57,7 +57,7 @@ __all__ = ["FeatureSize", "estimate_feature_size", "local_feature_size", "sample
 
 CORNER_DOMINANCE = 0.6
 INITIAL_SAMPLES = 4000
-MAX_SAMPLES = 200_000
+MAX_SAMPLES = 100_000
 REFINE_FACTOR = 16.0  # final spacing <= r / REFINE_FACTOR (unless MAX_SAMPLES caps it)
 
 
@@ -242,8 +242,11 @@ def local_feature_size(polygon, spacing: float):
     return bs.points, d, med, inside, bs
 
 
-def estimate_feature_size(polygon, *, spacing: float | None = None) -> FeatureSize:
-    """Estimate r, the minimum local feature size of the boundary of ``polygon``."""
+def estimate_feature_size(polygon, *, spacing: float | None = None, refine: bool = True) -> FeatureSize:
+    """Estimate r, the minimum local feature size of the boundary of ``polygon``.
+
+    ``refine=False`` skips the second, finer pass (a quick estimate, e.g. only for reporting).
+    """
     perim = float(polygon.exterior.length + sum(h.length for h in polygon.interiors))
     if not (perim > 0):
         raise ShapeError("shape has an empty boundary")
@@ -252,7 +255,7 @@ def estimate_feature_size(polygon, *, spacing: float | None = None) -> FeatureSi
         pts, lfs, med, inside, bs = local_feature_size(polygon, spacing)
         r = float(lfs.min())
         fine = max(r / REFINE_FACTOR, perim / MAX_SAMPLES)
-        if fine < spacing * 0.999:
+        if refine and fine < spacing * 0.999:
             spacing = fine
             pts, lfs, med, inside, bs = local_feature_size(polygon, spacing)
     else:

@@ -1,0 +1,121 @@
+"""chainfold plan / verify through main() and one real subprocess: outputs, exit codes, refusals."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from chainfold.cli import main
+from host_planner.plan import Plan
+
+from test_planner_shape_io import BAD
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run_cli(capsys, *argv):
+    try:
+        rc = main(list(argv))
+    except SystemExit as e:  # argparse usage errors
+        rc = e.code
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_plan_default_then_verify(tmp_path, capsys):
+    plan = tmp_path / "p.json"
+    png, svg = tmp_path / "p.png", tmp_path / "p.svg"
+    rc, out, err = run_cli(capsys, "plan", "-o", str(plan), "--png", str(png), "--svg", str(svg), "--json")
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["shape"] == "default" and s["l_over_r"] == pytest.approx(0.25)
+    assert 200 <= s["links"] <= 2000  # a few hundred links at the default l
+    p = Plan.load(plan)
+    assert p.n_links == s["links"] and len(p.labels) == p.n_links and p.r == pytest.approx(s["r"])
+    assert png.stat().st_size > 10_000 and svg.read_text().startswith("<?xml")
+    rc, out, err = run_cli(capsys, "verify", str(plan), "default", "--json")
+    rep = json.loads(out)
+    assert rc == 0 and rep["ok"], rep["failures"]
+    assert rep["max_nonrigid"] <= 1 and rep["final_nonrigid"] == 0
+    assert rep["coverage_in"] <= 3 and rep["coverage_out"] <= 3
+
+
+def test_plan_options_and_builtins(tmp_path, capsys):
+    rc, out, err = run_cli(capsys, "plan", "disc", "-l", "2.0", "--angle", "20", "--json", "--verify")
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["link_length"] == 2.0 and s["angle_deg"] == 20 and s["verify"]["ok"]
+    assert s["lattice"]["angle_deg"] == 20
+    rc, out, err = run_cli(capsys, "plan", "POLYGON ((0 0, 10 0, 10 6, 0 6, 0 0))", "-l", "1")
+    assert rc == 0 and "links" in out
+
+
+@pytest.mark.parametrize("name,text,needle", BAD, ids=[b[0] for b in BAD])
+def test_plan_refusals_exit_2_one_line(tmp_path, capsys, name, text, needle):
+    path = tmp_path / name
+    if text is not None:
+        path.write_text(text)
+    rc, out, err = run_cli(capsys, "plan", str(path))
+    assert rc == 2
+    assert needle in err and err.count("\n") == 1 and "Traceback" not in err
+    assert out == ""
+
+
+def test_plan_cannot_fold_refusals(tmp_path, capsys):
+    from shapely.geometry import Point, box
+
+    db = Point(0, 0).buffer(3).union(Point(20, 0).buffer(3)).union(box(0, 0.3, 20, 0.32))
+    f = tmp_path / "db.wkt"
+    f.write_text(db.wkt)
+    rc, out, err = run_cli(capsys, "plan", str(f), "-l", "1")
+    assert rc == 2 and "falls apart into 2 pieces" in err
+    rc, out, err = run_cli(capsys, "plan", "disc", "-l", "1000")
+    assert rc == 2 and "too thin" in err
+    rc, out, err = run_cli(capsys, "plan", "disc", "-l", "-1")
+    assert rc == 2 and "positive" in err
+    rc, out, err = run_cli(capsys, "plan", "no-such-shape")
+    assert rc == 2 and "no such file" in err and "built-ins" in err
+    rc, out, err = run_cli(capsys, "plan", "disc", "-l", "abc")
+    assert rc == 2  # argparse
+
+
+def test_verify_exit_codes(tmp_path, capsys):
+    good = tmp_path / "g.json"
+    V = [[0, 0], [1, 0], [0.5, np.sqrt(3) / 2], [0, 0]]
+    good.write_text(json.dumps({"link_length": 1, "vertices": V}))
+    rc, out, err = run_cli(capsys, "verify", str(good))
+    assert rc == 0 and out.startswith("PASS")
+    bad = tmp_path / "b.json"
+    bad.write_text(json.dumps({"link_length": 1, "vertices": [[0, 0], [1, 0], [2, 0], [3, 0]]}))
+    png = tmp_path / "b.png"
+    rc, out, err = run_cli(capsys, "verify", str(bad), "--png", str(png))
+    assert rc == 1 and out.startswith("FAIL") and "nonrigid" in out and png.exists()
+    for content, needle in [("{", "bad JSON"), ('{"vertices": []}', "link_length"),
+                            ('{"link_length": 1, "vertices": [[0, 0, 0], [1, 0, 0]]}', "vertices")]:
+        bad.write_text(content)
+        rc, out, err = run_cli(capsys, "verify", str(bad))
+        assert rc == 2 and needle in err and err.count("\n") == 1
+    rc, out, err = run_cli(capsys, "verify", str(tmp_path / "missing.json"))
+    assert rc == 2 and "no such file" in err
+    rc, out, err = run_cli(capsys, "verify", str(good), str(tmp_path / "missing.geojson"))
+    assert rc == 2 and "no such file" in err
+
+
+def test_subprocess_no_traceback(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env.pop("CHAINFOLD_DEBUG", None)
+    bad = tmp_path / "bow.wkt"
+    bad.write_text("POLYGON ((0 0, 2 2, 2 0, 0 2, 0 0))")
+    r = subprocess.run([sys.executable, "-m", "chainfold.cli", "plan", str(bad)], capture_output=True, text=True,
+                       env=env, cwd=tmp_path, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.startswith("chainfold plan: error:") and "Self-intersection" in r.stderr
+    assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_plan_refuses_absurd_link_counts(capsys):
+    rc, out, err = run_cli(capsys, "plan", "disc", "-l", "0.001")
+    assert rc == 2 and "would need about" in err and "give a larger" in err

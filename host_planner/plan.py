@@ -22,7 +22,8 @@ __all__ = ["Plan", "FORMAT", "LABEL_KINDS", "chain_turns", "chain_directions", "
 
 FORMAT = "chainfold.plan/1"
 
-#: Label kinds a planner may use; a label is ``kind`` or ``kind:id`` (id of the strip/zig-zag).
+#: Label kinds a planner may use; a label is ``kind`` or ``kind:id``; the fold walk writes
+#: ``strip:c,j`` (strip column c, part starting at row j), ``zigzag:c|c+1,j``, ``connector``, ``climb``.
 LABEL_KINDS = ("strip", "zigzag", "connector", "climb", "extra", "pipe", "other")
 
 # (di, dY) -> direction code lookup table indexed by (di + 1) * 5 + (dY + 2); -1 = not an edge
@@ -56,12 +57,10 @@ def chain_turns(dirs: np.ndarray) -> np.ndarray:
     return t.astype(np.int8)
 
 
-def parse_label(label: str) -> tuple[str, int | None]:
-    """``"strip:3"`` -> ``("strip", 3)``; ``"climb"`` -> ``("climb", None)``."""
+def parse_label(label: str) -> tuple[str, str | None]:
+    """``"strip:3,0"`` -> ``("strip", "3,0")``; ``"climb"`` -> ``("climb", None)``."""
     kind, sep, rest = label.partition(":")
-    if sep and rest.lstrip("-").isdigit():
-        return kind, int(rest)
-    return label, None
+    return (kind, rest) if sep else (label, None)
 
 
 @dataclass(eq=False)

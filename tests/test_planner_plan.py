@@ -88,6 +88,6 @@ def test_minimal_plan_loads_and_bad_files_refused(tmp_path):
 
 
 def test_parse_label():
-    assert parse_label("strip:3") == ("strip", 3)
-    assert parse_label("zigzag:-1") == ("zigzag", -1)
+    assert parse_label("strip:3,0") == ("strip", "3,0")
+    assert parse_label("zigzag:2|3,-1") == ("zigzag", "2|3,-1")
     assert parse_label("climb") == ("climb", None)

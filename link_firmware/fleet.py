@@ -70,7 +70,8 @@ class Fleet:
         for i, sh in enumerate(self.shells, start=1):
             # pre-program the filters of the number the link will get, so the bus does not
             # re-index 10^4 ports at enumeration (the firmware reprograms them if it differs)
-            sh.attach(self.bus, filters=list(link_filters(i, chunks=not self.shared_chunks)))
+            sh.attach(self.bus, filters=list(link_filters(i, chunks=not self.shared_chunks)),
+                      node=i)  # node tag: fault specs select links by number (node=5:cut, rx=5)
             if self.shared_chunks:
                 sh.program_filters = False
         if self.shared_chunks:

@@ -124,6 +124,8 @@ class HostConfig:
     nack_gather_s: float = 0.005
     resend_span: int = 8                 # a nack of chunk k resends k..k+span-1 (losses come
                                          # in bursts; the nack names only the first gap)
+    nack_holdoff_s: float = 0.02         # a nack of a chunk resent less than this ago answers
+                                         # an older PLAN_END (late, reordered): wait, then resend
     chunk_window: int | None = 16        # pace the download: this many frames, then wait so
     plan_max_load: float = 0.25          # that it fills at most this share of the bus
     chunk_gap_s: float | None = None     # (None: from plan_max_load and the bitrate)
@@ -202,6 +204,10 @@ class HostCore:
         self._plan_frames = plan_frames(self.turns, self.session, self.codec)
         self._tx_queue: list = []
         self._nacked: dict[int, int] = {}   # chunk -> a node that asked for it
+        self._chunk_sent: dict[int, float] = {}  # chunk -> when it was last queued
+        self._first_gap: dict[int, int] = {}     # node -> first missing chunk it nacked
+        self._plan_progress = False              # a node's first gap moved on since the last
+        self._plan_rounds = 0                    # resend (that round is not a failed retry)
         self._resend_all = False
         self._last_nack_node = 0
         self._estops_left = 0
@@ -217,7 +223,7 @@ class HostCore:
         self.now = ev.now
         if self.outcome is not None and not isinstance(ev, TimerFired):
             if type(ev) is FrameIn and not self.outcome.ok:
-                self._after_halt(ev.arbitration_id, out)
+                self._after_halt(ev.arbitration_id, out, ev.data)
             return out
         t = type(ev)
         if t is FrameIn:
@@ -283,12 +289,17 @@ class HostCore:
     _MOTION_REPORTS = frozenset({int(Fn.FOLD_DONE), int(Fn.ACK), int(Fn.PROBE_RESULT),
                                  int(Fn.BOUNDARY_EVENT)})
 
-    def _after_halt(self, arb: int, out) -> None:
+    def _after_halt(self, arb: int, out, data: bytes | None = None) -> None:
         """After a halt, a link that reports motion (a FOLD_DONE, an ACK of a command) missed
         the ESTOP: stop it again, at most ``estop_extra`` times (the pipeline only goes on
         through FOLD_DONEs, which the host hears too)."""
-        if (arb >> FUNCTION_SHIFT) not in self._MOTION_REPORTS:
+        fn = arb >> FUNCTION_SHIFT
+        if fn not in self._MOTION_REPORTS:
             return
+        if fn == Fn.ACK and data is not None and len(data) >= 2 and \
+                (int.from_bytes(data[:2], "little") & 0x1FFF) not in (Fn.FOLD_CMD,
+                                                                     Fn.PROBE_CMD):
+            return  # a late plan nack or an NMT ack: no motion
         if self.counters["estop_extra"] >= self.cfg.estop_extra:
             return
         self.counters["estop_extra"] += 1
@@ -354,6 +365,7 @@ class HostCore:
         out.append(CancelTimer("enum"))
         self.phase = "download"
         self._plan_tries = 1
+        self._chunk_sent = dict.fromkeys(range(len(self._plan_frames) - 2), self.now)
         self._queue_frames(list(self._plan_frames), out)
         self._timer(out, "plan", self.cfg.plan_timeout_s + 2 * self._download_time())
 
@@ -389,6 +401,21 @@ class HostCore:
             k = s["Detail"]
             if k < n_chunks(len(self.turns)):
                 self._nacked.setdefault(k, node)
+                if k > self._first_gap.get(node, -1):
+                    if node in self._first_gap:
+                        self._plan_progress = True
+                    self._first_gap[node] = k
+                hold = self._chunk_sent.get(k, -1e9) + self.cfg.nack_holdoff_s
+                if hold > self.now and not self._resend_all:
+                    # the chunk was just resent: this nack may answer an older PLAN_END
+                    # (delayed or reordered frames); gather until the hold-off is over, so that
+                    # late nacks do not cascade into resends of resends
+                    self.counters["plan_nacks_held"] += 1
+                    if not self._gathering or hold > self._gather_until:
+                        self._gathering = True
+                        self._gather_until = hold
+                        out.append(SetTimer("nack", hold))
+                    return
         elif reason == AckReason.bad_crc:
             self._resend_all = True
         elif reason == AckReason.stale_session:
@@ -402,13 +429,20 @@ class HostCore:
             return
         if not self._gathering:
             self._gathering = True
+            self._gather_until = self.now + self.cfg.nack_gather_s
             self._timer(out, "nack", self.cfg.nack_gather_s)
 
     _gathering = False
+    _gather_until = 0.0
 
     def _resend(self, out) -> None:
         self._gathering = False
-        self._plan_tries += 1
+        self._plan_rounds += 1
+        if self._plan_progress and self._plan_rounds <= 8 * (self.cfg.plan_retries + 1):
+            # links are getting further (a first gap moved on): not a failed retry
+            self._plan_progress = False
+        else:
+            self._plan_tries += 1
         if self._plan_tries > self.cfg.plan_retries + 1:
             node = self._last_nack_node
             what = (f"link {node} still misses plan chunks" if node else
@@ -420,12 +454,15 @@ class HostCore:
         if self._resend_all:
             frames = list(self._plan_frames)
             self.counters["plan_resend_all"] += 1
+            self._chunk_sent = dict.fromkeys(range(len(frames) - 2), self.now)
         else:
             nch = n_chunks(len(self.turns))
             span = max(1, self.cfg.resend_span)
             want = sorted({j for k in self._nacked for j in range(k, min(nch, k + span))})
             frames = [self._plan_frames[1 + k] for k in want]
             self.counters["chunk_resends"] += len(frames)
+            for k in want:
+                self._chunk_sent[k] = self.now
             frames.append(self._plan_frames[-1])
         self._nacked.clear()
         self._resend_all = False

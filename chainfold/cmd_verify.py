@@ -59,8 +59,23 @@ def _run(args) -> int:
     from host_planner.verify import verify_plan
 
     d = load_plan_json(args.plan)
+    if not isinstance(d, dict) or "link_length" not in d or "vertices" not in d:
+        rep = verify_plan(d)  # raises the PlanFormatError naming the problem
+    try:
+        V = np.asarray(d["vertices"], dtype=float)
+        l = float(d["link_length"])
+    except (TypeError, ValueError):
+        from host_planner.errors import PlanFormatError
+
+        raise PlanFormatError("plan 'link_length' must be a number and 'vertices' a list of [x, y]") from None
+    turns = d.get("turns")
+    try:
+        turns = None if turns is None else np.asarray(turns, dtype=np.int64)
+    except (TypeError, ValueError):
+        pass  # left as it is: the verifier reports turns that do not match
+    del d  # the parsed JSON of a big plan is several times the size of its arrays
     poly = resolve_shape(args.shape)[0] if args.shape else None
-    rep = verify_plan(d, poly, max_nonrigid=args.max_nonrigid)
+    rep = verify_plan({"link_length": l, "vertices": V, "turns": turns}, poly, max_nonrigid=args.max_nonrigid)
     if args.json:
         print(json.dumps(rep.to_json(), indent=2))
     else:
@@ -69,7 +84,6 @@ def _run(args) -> int:
         if path:
             from host_planner.draw import draw_plan
 
-            V = np.asarray(d["vertices"], dtype=float)
             hl = np.zeros(len(V) - 1, bool)
             for k in (rep.first_exceeded_link, rep.first_repeated_link):
                 if k:

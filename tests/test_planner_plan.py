@@ -91,3 +91,15 @@ def test_parse_label():
     assert parse_label("strip:3,0") == ("strip", "3,0")
     assert parse_label("zigzag:2|3,-1") == ("zigzag", "2|3,-1")
     assert parse_label("climb") == ("climb", None)
+
+
+@pytest.mark.parametrize("hide_orjson", [False, True])
+def test_save_with_and_without_orjson(tmp_path, monkeypatch, hide_orjson):
+    import sys
+
+    if hide_orjson:
+        monkeypatch.setitem(sys.modules, "orjson", None)  # import raises ImportError
+    fr = LatticeFrame(0.1, 7.0, (1.0 / 3.0, 2.0 / 7.0))
+    p = Plan.from_lattice_chain(FIG1B, [f"strip:0,{k}" for k in range(9)], fr, r=0.4)
+    p.save(tmp_path / "p.json")
+    assert Plan.load(tmp_path / "p.json") == p

@@ -36,6 +36,11 @@ def run(args) -> int:
 
     try:
         return _run(args)
+    except BrokenPipeError:  # output piped into head & co.: not an error
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except (PlannerError, OSError) as e:
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         print(f"chainfold verify: error: {msg}", file=sys.stderr)

@@ -79,6 +79,7 @@ class VerifyReport:
     faces: int | None = None  # bounded non-triangle faces of the link graph (holes + gaps)
     gaps: int | None = None  # bounded non-triangle faces without a lattice vertex inside
     max_gap: int | None = None  # size of the largest gap, in lattice triangles
+    faces_classified: bool = True  # False: bounding box too large, every face counted as a hole
     filled_holes: int | None = None  # holes of the union of filled triangles
     shape_holes: int | None = None
     coverage_in: float | None = None  # max distance shape point -> structure, units of l
@@ -433,7 +434,14 @@ def verify_vertices(
         rep.faces = holes
         rep.filled_holes = filled_holes
         rep.holes, rep.gaps, rep.max_gap = 0, 0, 0
-        if holes > 0:
+        span = uniq.max(axis=0) - uniq.min(axis=0) + 5
+        cells = float(span[0]) * float(span[1])
+        if holes > 0 and cells > max(8e6, 40.0 * N):
+            # bounding box far larger than the structure (a long diagonal shape): do not label
+            # faces; conservatively every non-triangle face counts as a hole
+            rep.holes, rep.gaps, rep.max_gap = holes, None, None
+            rep.faces_classified = False
+        elif holes > 0:
             n_faces, rep.holes, rep.gaps, rep.max_gap = _classify_faces(uniq, ue, nv)
             if n_faces != holes:  # two independent counts of the same faces
                 fails.append(f"internal: face count {n_faces} != Euler count {holes}")

@@ -53,3 +53,10 @@ def test_orientation_and_scale_invariance():
     r1 = estimate_feature_size(p).r
     r2 = estimate_feature_size(Polygon(np.asarray(p.exterior.coords)[::-1] * 3)).r
     assert r2 == pytest.approx(3 * r1, rel=1e-3)
+
+
+def test_shape_with_hole_ready_for_issue_6():
+    ring = Point(0, 0).buffer(6, quad_segs=64).difference(Point(0.5, 0).buffer(3, quad_segs=64))
+    assert len(ring.interiors) == 1
+    # narrowest part: 6 - 3.5 = 2.5 wide on the +x side -> r = 1.25 (feet on two rings)
+    assert estimate_feature_size(ring).r == pytest.approx(1.25, rel=0.01)

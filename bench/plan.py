@@ -29,7 +29,7 @@ sys.path.insert(0, ROOT)
 REF_L, REF_LINKS = 0.5, 4516
 
 
-def one(target: float, nx_limit: float) -> dict:
+def one(target: float, nx_limit: float, plan_only: bool = False) -> dict:
     t_start = time.perf_counter()
     import numpy as np
     from shapely.geometry import Point
@@ -51,6 +51,8 @@ def one(target: float, nx_limit: float) -> dict:
         "links_per_s": n / t_plan,
         "climb_share": res.fold.stats["links_by_kind"].get("climb", 0) / n,
     }
+    if plan_only:
+        return out
     t0 = time.perf_counter()
     rep = verify_plan(res.plan, None)
     out["verify_s"] = time.perf_counter() - t0
@@ -83,9 +85,10 @@ def main() -> int:
     ap.add_argument("--sizes", nargs="*", type=float, default=[1e3, 1e4, 1e5, 1e6])
     ap.add_argument("--one", type=float)
     ap.add_argument("--nx-limit", type=float, default=2e5, help="largest plan handed to networkx")
+    ap.add_argument("--plan-only", action="store_true", help="with --one: plan and exit")
     a = ap.parse_args()
     if a.one:
-        print(json.dumps(one(a.one, a.nx_limit)))
+        print(json.dumps(one(a.one, a.nx_limit, a.plan_only)))
         return 0
     rows = []
     for s in a.sizes:
@@ -101,15 +104,19 @@ def main() -> int:
             continue
         d = json.loads(r.stdout.strip().splitlines()[-1])
         d["whole_process_s"] = wall
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, os.path.abspath(__file__), "--one", str(s), "--plan-only"],
+                       capture_output=True, text=True, check=True)
+        d["plan_process_s"] = time.perf_counter() - t0
         rows.append(d)
-    print(f"{'links':>9} {'plan s':>8} {'links/s':>9} {'verify s':>9} {'process s':>9} {'peak MB':>8} "
+    print(f"{'links':>9} {'plan s':>8} {'links/s':>9} {'plan proc':>9} {'verify s':>9} {'all proc':>9} {'peak MB':>8} "
           f"{'nrig':>4} {'nx s':>8} {'nx/ours':>8} {'nx nrig':>7}")
     for d in rows:
         nx_s = d.get("nx_s")
         nx_col = f"{nx_s:8.3f}" if nx_s is not None else "       -"
         ratio_col = f"{nx_s / d['plan_s']:8.1f}" if nx_s is not None else "       -"
         print(
-            f"{d['links']:9d} {d['plan_s']:8.3f} {d['links_per_s']:9.0f} {d['verify_s']:9.3f} "
+            f"{d['links']:9d} {d['plan_s']:8.3f} {d['links_per_s']:9.0f} {d['plan_process_s']:9.2f} {d['verify_s']:9.3f} "
             f"{d['whole_process_s']:9.2f} {d['peak_rss_mb']:8.0f} {d['max_nonrigid']:4d} "
             f"{nx_col} {ratio_col} "
             f"{d.get('nx_max_nonrigid', '-'):>7}"
@@ -120,7 +127,8 @@ def main() -> int:
             a_, b_ = big[0], big[-1]
             k = math.log(b_["plan_s"] / a_["plan_s"]) / math.log(b_["links"] / a_["links"])
             print(f"scaling exponent of planning time between {a_['links']} and {b_['links']} links: {k:.2f}")
-    print("targets (issue 2/6): 10^6 links planned in < 2 s whole process, < 500 MB; exponent <= 1.1")
+    print("plan proc: a whole process that imports, plans and exits; all proc: plan + verify + networkx")
+    print("targets (issue 2/6): 10^6 links planned in < 2 s whole process, verified in < 4 s, < 500 MB; exponent <= 1.1")
     return 0
 
 

@@ -47,6 +47,9 @@ from .lattice import DIRECTIONS, DIRECTION_OF, LatticeFrame, Vertex
 
 __all__ = ["FoldError", "FoldResult", "plan_fold", "fold_components", "Walk"]
 
+_BIT = tuple(1 << d for d in range(6))
+_RBIT = tuple(1 << ((d + 3) % 6) for d in range(6))
+
 
 class FoldError(PlannerError):
     """The walk cannot continue (a configuration the patterns do not handle at this l)."""
@@ -84,7 +87,6 @@ class Walk:
         self.m = membership
         self.chain: list[Vertex] = []
         self.labels: list[str] = []
-        self.used: set[tuple[Vertex, Vertex]] = set()
         self.adj: dict[Vertex, int] = {}  # bitmask of used directions at a vertex
         self.rigid: set[Vertex] = set()
         self.pending: Vertex | None = None
@@ -92,7 +94,6 @@ class Walk:
         self.folded: set[tuple[int, int]] = set()
         self.max_links = max_links
         self._cache: dict[tuple[int, int], bool] = {}
-        self.counts = {"strip": 0, "zigzag": 0, "climb": 0, "connector": 0}
         self.patterns = {"fresh": 0, "zigzag+strip": 0, "stacked": 0, "hanging": 0}
 
     # --- membership ---------------------------------------------------------------------------
@@ -117,47 +118,60 @@ class Walk:
         return self.chain[-1]
 
     def step(self, v: Vertex, label: str) -> None:
-        u = self.chain[-1]
+        """Lay one link from the tip to lattice vertex v, keeping the rigidity bookkeeping."""
+        chain = self.chain
+        u = chain[-1]
         d = DIRECTION_OF.get((v[0] - u[0], v[1] - u[1]))
         if d is None:
             raise FoldError(f"internal: {u} -> {v} is not a lattice edge")
-        e = (u, v) if u <= v else (v, u)
-        if e in self.used:
-            raise FoldError(f"internal: lattice edge {u}-{v} used twice (link {len(self.chain)})")
-        if self.max_links is not None and len(self.chain) > self.max_links:
+        adj = self.adj
+        mu = adj.get(u, 0)
+        if mu >> d & 1:
+            raise FoldError(f"internal: lattice edge {u}-{v} used twice (link {len(chain)})")
+        if self.max_links is not None and len(chain) > self.max_links:
             raise FoldError(f"fold exceeds {self.max_links} links")
-        self.used.add(e)
-        self.adj[u] = self.adj.get(u, 0) | (1 << d)
-        self.adj[v] = self.adj.get(v, 0) | (1 << ((d + 3) % 6))
-        if len(self.chain) == 1:
-            self.rigid.add(v)  # the first link is the initial rigid body
-        elif v in self.rigid:
-            if self.pending is not None:
-                if self.pending != u:
-                    raise FoldError(f"internal: pending vertex {self.pending} is not the tip")
+        adj[u] = mu | _BIT[d]
+        adj[v] = adj.get(v, 0) | _RBIT[d]
+        rigid = self.rigid
+        if v in rigid:
+            p = self.pending
+            if p is not None:
+                if p != u:
+                    raise FoldError(f"internal: pending vertex {p} is not the tip")
                 a = self.pending_from
-                if (v[0] - u[0], v[1] - u[1]) == (u[0] - a[0], u[1] - a[1]):
+                if v[0] - u[0] == u[0] - a[0] and v[1] - u[1] == u[1] - a[1]:
                     raise FoldError(f"internal: straight joint at {u} would leave it nonrigid")
-                self.rigid.add(u)
+                rigid.add(u)
                 self.pending = None
+        elif len(chain) == 1:
+            rigid.add(v)  # the first link is the initial rigid body
         else:
             if self.pending is not None:
                 raise FoldError(
-                    f"internal: link {len(self.chain)} to new vertex {v} while {self.pending} is nonrigid"
+                    f"internal: link {len(chain)} to new vertex {v} while {self.pending} is nonrigid"
                 )
             self.pending = v
             self.pending_from = u
-        self.chain.append(v)
+        chain.append(v)
         self.labels.append(label)
-        kind = label.split(":")[0]
-        self.counts[kind] = self.counts.get(kind, 0) + 1
+
+    @property
+    def counts(self) -> dict:
+        from collections import Counter
+
+        out: dict[str, int] = {"strip": 0, "zigzag": 0, "climb": 0, "connector": 0}
+        for lab, n in Counter(self.labels).items():
+            k = lab.split(":", 1)[0]
+            out[k] = out.get(k, 0) + n
+        return out
 
     def path(self, vs: Iterable[Vertex], label: str) -> None:
         for v in vs:
             self.step(v, label)
 
     def is_used(self, u: Vertex, v: Vertex) -> bool:
-        return ((u, v) if u <= v else (v, u)) in self.used
+        d = DIRECTION_OF.get((v[0] - u[0], v[1] - u[1]))
+        return d is not None and bool(self.adj.get(u, 0) >> d & 1)
 
     # --- which edges belong to the unfolded sub-lattice ----------------------------------------
     def reserved(self, u: Vertex, v: Vertex) -> bool:
@@ -234,8 +248,13 @@ def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable,
     Returns (tip, previous boundary vertex).
     """
     zl, sl = f"zigzag:{x - 1}|{x},{a}", f"strip:{x},{a}"
-    Z = lambda p: w.step(f(p), zl)  # noqa: E731
-    S = lambda p: w.step(f(p), sl)  # noqa: E731
+    step = w.step
+    if f is _ident:
+        Z = lambda p: step(p, zl)  # noqa: E731
+        S = lambda p: step(p, sl)  # noqa: E731
+    else:
+        Z = lambda p: step(f(p), zl)  # noqa: E731
+        S = lambda p: step(f(p), sl)  # noqa: E731
     used = lambda p, q: w.is_used(f(p), f(q))  # noqa: E731
     foot_prev = u0 = w.tip
     if used(B(x - 1, a), A(x, a + 1)):
@@ -268,17 +287,18 @@ def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable,
     else:
         Z(A(x, a))
     k = a
+    xl, xr, xp = 2 * x, 2 * x + 1, 2 * x - 1  # the strip's near and far lines, the neighbour's line
     while True:
         if used(B(x - 1, k), A(x, k + 1)):  # the junction above laid the top already
             S(A(x, k + 1))
             S(B(x, k))
             break
-        Z(B(x - 1, k))
-        Z(A(x, k + 1))
+        Z((xp, 2 * k + 1))
+        Z((xl, 2 * k + 2))
         if fol(x - 1, k + 1) and unf(x, k + 1):
-            S(A(x, k))
-            S(B(x, k))
-            S(A(x, k + 1))
+            S((xl, 2 * k))
+            S((xr, 2 * k + 1))
+            S((xl, 2 * k + 2))
             k += 1
             continue
         if k == a:
@@ -290,7 +310,7 @@ def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable,
         break
     b = k
     for j in range(b - 1, a - 2, -1):
-        S(B(x, j))
+        S((xr, 2 * j + 1))
     S(A(x, a))
     for j in range(a, b + 1):
         mark(x, j)

@@ -113,11 +113,17 @@ class LatticeFrame:
 
     def local_to_world(self, pts: np.ndarray) -> np.ndarray:
         pts = np.asarray(pts, dtype=float)
-        return pts @ self._rot().T + np.asarray(self.origin, dtype=float)
+        a = math.radians(self.angle_deg)
+        c, s = math.cos(a), math.sin(a)
+        x, y = pts[..., 0], pts[..., 1]
+        return np.stack([c * x - s * y + self.origin[0], s * x + c * y + self.origin[1]], axis=-1)
 
     def world_to_local(self, pts: np.ndarray) -> np.ndarray:
         pts = np.asarray(pts, dtype=float)
-        return (pts - np.asarray(self.origin, dtype=float)) @ self._rot()
+        a = math.radians(self.angle_deg)
+        c, s = math.cos(a), math.sin(a)
+        x, y = pts[..., 0] - self.origin[0], pts[..., 1] - self.origin[1]
+        return np.stack([c * x + s * y, -s * x + c * y], axis=-1)
 
     def vertices_to_world(self, iy: np.ndarray) -> np.ndarray:
         """Integer lattice vertices (n, 2) -> world points (n, 2)."""

@@ -222,17 +222,16 @@ def rigidity_steps(
     every link (``counts``, length N), the max, the first link reaching it, the first link where
     the count exceeds ``allowed``, and the final count.
     """
-    ids = [int(x) for x in ids]
+    ids = np.asarray(ids, dtype=np.int64).tolist()
     n_links = len(ids) - 1
     nv = max(ids) + 1 if ids else 0
-    px = [float(x) for x in pos[:, 0]]
-    py = [float(y) for y in pos[:, 1]]
+    px = np.asarray(pos[:, 0], dtype=float).tolist()
+    py = np.asarray(pos[:, 1], dtype=float).tolist()
     rigid = bytearray(nv)
     seen = bytearray(nv)
     first = [None] * nv  # first rigid neighbour of a pending vertex: (dx, dy)
     padj: dict[int, list[int]] = {}
-    counts = np.zeros(n_links, dtype=np.int64)
-    skip_l = [False] * n_links if skip is None else [bool(s) for s in skip]
+    skip_l = [False] * n_links if skip is None else np.asarray(skip, dtype=bool).tolist()
     pending = 0
     eps = 1e-6
 
@@ -263,25 +262,37 @@ def rigidity_steps(
     if n_links >= 1:
         a, b = ids[0], ids[1]
         rigid[a] = rigid[b] = seen[a] = seen[b] = 1
+    counts_l = [0] * n_links
     for k in range(1, n_links):
-        a, b = ids[k], ids[k + 1]
+        a = ids[k]
+        b = ids[k + 1]
         if not seen[b]:
             seen[b] = 1
             pending += 1
         if not skip_l[k] and a != b:
-            ra, rb = rigid[a], rigid[b]
+            ra = rigid[a]
+            rb = rigid[b]
             if ra and rb:
                 pass
-            elif ra:
-                if attach(b, a):
-                    make_rigid(b)
-            elif rb:
-                if attach(a, b):
-                    make_rigid(a)
+            elif ra or rb:
+                w, r = (b, a) if ra else (a, b)
+                # inlined attach(w, r)
+                dx = px[r] - px[w]
+                dy = py[r] - py[w]
+                f = first[w]
+                if f is None:
+                    first[w] = (dx, dy)
+                elif abs(f[0] * dy - f[1] * dx) > eps * math.hypot(dx, dy) * math.hypot(f[0], f[1]):
+                    if w in padj:
+                        make_rigid(w)
+                    else:
+                        rigid[w] = 1
+                        pending -= 1
             else:
                 padj.setdefault(a, []).append(b)
                 padj.setdefault(b, []).append(a)
-        counts[k] = pending
+        counts_l[k] = pending
+    counts = np.asarray(counts_l, dtype=np.int64)
     mx = int(counts.max()) if n_links else 0
     mx_link = int(np.argmax(counts)) + 1 if mx > 0 else None
     over = np.flatnonzero(counts > allowed)
@@ -727,83 +738,70 @@ def _coverage(shape, eu, ev, pos, l: float, bound: float):
 def _classify_faces(uniq: np.ndarray, ue: np.ndarray, nv: int):
     """Label the lattice triangles of the bounding box into faces of the link graph.
 
-    Returns (bounded non-triangle faces, holes, gaps, largest gap in triangles).  Triangles
-    ``R(b, Y)``: (b, Y), (b, Y+2), (b+1, Y+1) with b = Y mod 2; ``L(b, Y)``: (b+1, Y),
-    (b+1, Y+2), (b, Y+1) with b+1 = Y mod 2.  Two triangles sharing an edge are in one face unless
-    that edge is a link.
+    Returns (bounded non-triangle faces, holes, gaps, largest gap in triangles).  The cell
+    (b, Y) of the box holds one triangle: ``R(b, Y)`` = (b, Y), (b, Y+2), (b+1, Y+1) when
+    b = Y (mod 2), else ``L(b, Y)`` = (b+1, Y), (b+1, Y+2), (b, Y+1).  Two triangles sharing an
+    edge are in one face unless that edge is a link.  Dense grids: vertex presence and, per
+    vertex, its links in directions 0 (up), 1 (up-right), 2 (down-right).
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    i0, Y0 = uniq.min(axis=0) - 2
-    i1, Y1 = uniq.max(axis=0) + 2
-    nb = int(i1 - i0 + 1)
-    nY = int(Y1 - Y0 + 1)
-    OFF = 1 << 30
-    vkey = (uniq[:, 0] + OFF) * (1 << 31) + (uniq[:, 1] + OFF)
+    i0, Y0 = (uniq.min(axis=0) - 3).tolist()
+    i1, Y1 = (uniq.max(axis=0) + 3).tolist()
+    nb, nY = i1 - i0 + 1, Y1 - Y0 + 1
+    present = np.zeros((nb, nY), bool)
+    present[uniq[:, 0] - i0, uniq[:, 1] - Y0] = True
     eu, ev = ue // nv, ue % nv
-    ekeys = ue  # sorted
+    P, Q = uniq[eu], uniq[ev]
+    swap = (Q[:, 0] < P[:, 0]) | ((Q[:, 0] == P[:, 0]) & (Q[:, 1] < P[:, 1]))
+    P, Q = np.where(swap[:, None], Q, P), np.where(swap[:, None], P, Q)
+    d = Q - P  # (0, 2), (1, 1) or (1, -1)
+    E = np.zeros((3, nb, nY), bool)
+    code = np.where(d[:, 0] == 0, 0, np.where(d[:, 1] > 0, 1, 2))
+    E[code, P[:, 0] - i0, P[:, 1] - Y0] = True
+    E0, E1, E2 = E
 
-    def vid(i, Y):
-        k = (i + OFF) * (1 << 31) + (Y + OFF)
-        pos = np.minimum(np.searchsorted(vkey, k), len(vkey) - 1)
-        return np.where(vkey[pos] == k, pos, -1)
-
-    def is_link(p, q):
-        a, b = vid(p[:, 0], p[:, 1]), vid(q[:, 0], q[:, 1])
-        ok = (a >= 0) & (b >= 0)
-        lo, hi = np.minimum(a, b), np.maximum(a, b)
-        k = np.where(ok, lo * nv + hi, -1)
-        pos = np.minimum(np.searchsorted(ekeys, k), len(ekeys) - 1)
-        return ok & (ekeys[pos] == k)
-
-    B, Y = np.meshgrid(np.arange(i0, i1 + 1), np.arange(Y0, Y1 + 1), indexing="ij")
+    B, Y = np.meshgrid(np.arange(nb - 1), np.arange(nY - 2), indexing="ij")  # local coordinates
     B, Y = B.ravel(), Y.ravel()
-    # node index: 2 * (cell) + (0 for R, 1 for L); a cell (b, Y) holds R if b = Y mod 2 else L
-    cell = (B - i0) * nY + (Y - Y0)
-    isR = (B - Y) % 2 == 0
-    node = cell  # one triangle per (b, Y): R or L by parity
-
-    def nid(b, y):
-        ok = (b >= i0) & (b <= i1) & (y >= Y0) & (y <= Y1)
-        return np.where(ok, (b - i0) * nY + (y - Y0), -1)
-
-    P = lambda a, b: np.stack([a, b], axis=1)
+    node = B * nY + Y
+    isR = ((B + i0) - (Y + Y0)) % 2 == 0
+    n_nodes = nb * nY
     src, dst = [], []
-    # R(b,Y): neighbours L(b, Y-1) via (b,Y)-(b+1,Y+1); L(b, Y+1) via (b,Y+2)-(b+1,Y+1);
-    #         L(b-1, Y) via the vertical (b,Y)-(b,Y+2)
-    r = isR
-    b, y = B[r], Y[r]
-    for nb_b, nb_y, p, q in (
-        (b, y - 1, P(b, y), P(b + 1, y + 1)),
-        (b, y + 1, P(b, y + 2), P(b + 1, y + 1)),
-        (b - 1, y, P(b, y), P(b, y + 2)),
-    ):
-        other = nid(nb_b, nb_y)
-        ok = (other >= 0) & ~is_link(p, q)
-        src.append(node[r][ok])
-        dst.append(other[ok])
-    A = coo_matrix((np.ones(sum(len(x) for x in src), np.int8), (np.concatenate(src), np.concatenate(dst))),
-                   shape=(len(node), len(node)))
+    bR, yR, nR = B[isR], Y[isR], node[isR]
+    # R(b,Y) -- L(b, Y-1) across (b,Y)-(b+1,Y+1): E1[b, Y]
+    m = (yR >= 1) & ~E1[bR, yR]
+    src.append(nR[m]); dst.append(nR[m] - 1)
+    # R(b,Y) -- L(b, Y+1) across (b,Y+2)-(b+1,Y+1): E2[b, Y+2]
+    m = (yR + 1 < nY - 2) & ~E2[bR, yR + 2]
+    src.append(nR[m]); dst.append(nR[m] + 1)
+    # R(b,Y) -- L(b-1, Y) across the vertical (b,Y)-(b,Y+2): E0[b, Y]
+    m = (bR >= 1) & ~E0[bR, yR]
+    src.append(nR[m]); dst.append(nR[m] - nY)
+    src = np.concatenate(src)
+    dst = np.concatenate(dst)
+    A = coo_matrix((np.ones(len(src), np.int8), (src, dst)), shape=(n_nodes, n_nodes))
     n, lab = connected_components(A, directed=False)
-    # faces touching the bounding box border are the outer face
-    border = (B == i0) | (B == i1) | (Y == Y0) | (Y == Y1) | (Y == Y1 - 1)
+    lab = lab[node]
+    border = (B == 0) | (B == nb - 2) | (Y <= 1) | (Y >= nY - 4)
     outer = np.zeros(n, bool)
     outer[lab[border]] = True
-    # triangle vertices, filled triangles
-    v1 = np.where(isR[:, None], np.stack([B, Y, B, Y + 2, B + 1, Y + 1], 1), np.stack([B + 1, Y, B + 1, Y + 2, B, Y + 1], 1))
-    a = vid(v1[:, 0], v1[:, 1])
-    b2 = vid(v1[:, 2], v1[:, 3])
-    c3 = vid(v1[:, 4], v1[:, 5])
-    filled = is_link(v1[:, 0:2], v1[:, 2:4]) & is_link(v1[:, 2:4], v1[:, 4:6]) & is_link(v1[:, 0:2], v1[:, 4:6])
+    # filled triangles and triangles with a vertex that is not in the structure
+    filledR = E0[B, Y] & E1[B, Y] & E2[B, np.minimum(Y + 2, nY - 1)]
+    filledL = E0[B + 1, Y] & E2[B, np.minimum(Y + 1, nY - 1)] & E1[B, np.minimum(Y + 1, nY - 1)]
+    filled = np.where(isR, filledR, filledL)
+    Yc2 = np.minimum(Y + 2, nY - 1)
+    Yc1 = np.minimum(Y + 1, nY - 1)
+    freeR = ~present[B, Y] | ~present[B, Yc2] | ~present[B + 1, Yc1]
+    freeL = ~present[B + 1, Y] | ~present[B + 1, Yc2] | ~present[B, Yc1]
+    free = np.where(isR, freeR, freeL)
     size = np.bincount(lab, minlength=n)
     face_filled = np.zeros(n, bool)
     face_filled[lab[filled]] = True  # a filled triangle is a face of its own
-    bounded = ~outer & ~face_filled
-    has_free_vertex = np.zeros(n, bool)
-    free = (a < 0) | (b2 < 0) | (c3 < 0)
-    has_free_vertex[lab[free]] = True
-    holes = bounded & has_free_vertex
-    gaps = bounded & ~has_free_vertex
+    bounded = ~outer & ~face_filled & (size > 0)
+    has_free = np.zeros(n, bool)
+    has_free[lab[free]] = True
+    holes = bounded & has_free
+    gaps = bounded & ~has_free
     max_gap = int(size[gaps].max()) if gaps.any() else 0
     return int(bounded.sum()), int(holes.sum()), int(gaps.sum()), max_gap

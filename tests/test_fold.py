@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given, reject, settings
 from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon
 
@@ -141,7 +141,7 @@ def test_random_shapes_plans_pass_the_invariants(seed, amp, angle, lf):
     try:
         res = plan_shape(poly, lf, angle)
     except FoldError:
-        pytest.skip("planner refused (counted in bench/plan.py)")
+        reject()  # a clear refusal is allowed (rate measured in docs/folding.md); a wrong plan is not
     rep = verify_plan(res.plan, poly)
     assert rep.max_nonrigid <= 1, rep.failures
     assert rep.final_nonrigid == 0, rep.failures

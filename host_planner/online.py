@@ -1,0 +1,388 @@
+"""Online folding: the fold walk driven by boundary-sensor probes instead of the shape.
+
+The walk of :mod:`host_planner.fold` asks the shape one question, ``contains(c, j)``: *is
+parallelogram component (c, j) in the sub-lattice* (one of its three feature points inside the
+shape).  Online nobody knows the shape: :class:`ProbeMembership` answers from probe results
+(cached), and raises :class:`NeedMembership` for a component it has not sensed yet.
+
+The walk is deterministic given the same answers, so :class:`OnlineFolder` drives it by
+*restart with cache*: run the walk until it asks an unknown component, hand the chain planned
+so far (a prefix of the final chain, whatever the answer) and the question to the caller, who
+folds the prefix physically, probes the component's feature points from the chain's tip and
+calls :meth:`OnlineFolder.answer`; the walk is then re-run from scratch (same prefix, one
+answer further).
+
+Two things the offline walk is given are not known online:
+
+* the start strip ``(c, lo, hi)``: the base is placed at the bottom-left corner ``A(lo)`` of the
+  left-downmost strip, so ``(c, lo)`` is given; ``hi`` is probed row by row while the first
+  strip is folded (the fresh-strip order for ``hi`` is a prefix of the one for ``hi + 1``);
+* the number of components: the walk stops by itself (``stop``):
+
+  - ``"frontier"`` (default): every component known to be in is folded and every lattice
+    neighbour (``(c, j±1)``, ``(c±1, j)``) of those has been sensed.  The sub-lattice is
+    connected through those neighbours (strips are runs of rows, zig-zags join columns that
+    share a row), so nothing is left;
+  - ``"lap"``: no new component was folded during one full counter-clockwise lap of the climb
+    around the structure (accumulated turning of the chain reaching +360 degrees since the
+    last fold);
+
+  ``"frontier"`` also stops on a full lap (a bound when a neighbour is never asked about).
+
+The climb after the last fold is extra chain that the offline walk (which knows the total)
+does not lay: the online chain is the offline chain followed by that tail, identical only when
+the last fold already closes the frontier.  See docs/online.md.
+
+Everything here is pure; the CAN side is :class:`host_planner.online_host.OnlineHost`
+(asyncio) and the simulation wiring ``chainfold.sim.online``.
+"""
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from . import fold as _fold
+from .fold import A, B, FoldError, Walk, fresh_strip
+from .lattice import DIRECTION_OF, DIRECTIONS, LatticeFrame, Vertex, turn_code
+from .sublattice import Membership
+
+__all__ = ["NeedMembership", "ProbeMembership", "OnlineFolder", "OnlineResult", "fresh_chain",
+           "feature_points", "fold_online", "start_from_membership"]
+
+
+class NeedMembership(Exception):
+    """The walk asked about component (c, j), which has not been sensed yet."""
+
+    def __init__(self, c: int, j: int):
+        super().__init__(f"component ({c}, {j}) not sensed yet")
+        self.c = int(c)
+        self.j = int(j)
+        self.chain: list[Vertex] | None = None  # chain planned before the question (set by the driver)
+
+
+class ProbeMembership(Membership):
+    """Membership answered from probe results only: a cache of sensed components.
+
+    Tracks the *frontier*: lattice neighbours of components known to be in that are not sensed
+    yet (for the ``"frontier"`` stopping rule).
+    """
+
+    def __init__(self):
+        self.known: dict[tuple[int, int], bool] = {}
+        self.n_in = 0
+        self.frontier: set[tuple[int, int]] = set()
+
+    def contains(self, c: int, j: int) -> bool:
+        r = self.known.get((c, j))
+        if r is None:
+            raise NeedMembership(c, j)
+        return r
+
+    def set(self, c: int, j: int, inside: bool) -> None:
+        key = (int(c), int(j))
+        if key in self.known:
+            return
+        self.known[key] = bool(inside)
+        self.frontier.discard(key)
+        if inside:
+            self.n_in += 1
+            for nb in ((c, j - 1), (c, j + 1), (c - 1, j), (c + 1, j)):
+                if nb not in self.known:
+                    self.frontier.add(nb)
+
+
+def fresh_chain(x: int, lo: int, hi: int) -> list[Vertex]:
+    """Vertices of the fresh-strip order of strip (x, lo..hi) (as :func:`fold.fresh_strip`)."""
+    ch = [A(x, lo), B(x, lo - 1), B(x, lo), A(x, lo)]
+    for k in range(lo, hi):
+        ch += [A(x, k + 1), B(x, k), B(x, k + 1), A(x, k + 1)]
+    ch += [A(x, hi + 1), B(x, hi)]
+    return ch
+
+
+def feature_points(frame: LatticeFrame, c: int, j: int) -> np.ndarray:
+    """The three feature points of component (c, j) in world coordinates, shape (3, 2)."""
+    return frame.feature_points_world(np.array([c]), np.array([j]))[0]
+
+
+def start_from_membership(membership) -> tuple[int, int]:
+    """(c, lo) of the left-downmost strip (simulation only: where the operator puts the base)."""
+    s = _fold._start_strip(membership)
+    return int(s[0]), int(s[1])
+
+
+@dataclass
+class OnlineResult:
+    chain: list[Vertex]
+    labels: list[str]
+    stats: dict = field(default_factory=dict)
+
+
+class OnlineFolder:
+    """Restart-with-cache driver of the fold walk.
+
+    ``step()`` returns ``NeedMembership`` (with ``.chain``: the prefix planned before the
+    question) or an :class:`OnlineResult` when the walk has stopped; ``answer(c, j, inside)``
+    records a sensed component.
+    """
+
+    def __init__(self, start: tuple[int, int], *, stop: str = "frontier",
+                 max_links: int | None = None, lap_deg: float | None = None,
+                 frame: LatticeFrame | None = None, reach: float = 1.0):
+        if stop not in ("frontier", "lap"):
+            raise ValueError(f"stop must be 'frontier' or 'lap', not {stop!r}")
+        self.start = (int(start[0]), int(start[1]))
+        self.stop = stop
+        self.max_links = max_links
+        # a lap by turning: 360 degrees, but partial sums around a concave structure overshoot
+        self.lap_deg = lap_deg if lap_deg is not None else (720.0 if stop == "frontier" else 450.0)
+        self.frame = frame  # for speculative probes of the frontier (None: none)
+        self.speculative = 0
+        self.reach = float(reach)  # speculative probes: feature points within reach * l of the tip
+        self._far: dict = {}
+        self.m = ProbeMembership()
+        # the base stands on the bottom-left corner of the first strip: (c, lo) is in
+        self.m.set(self.start[0], self.start[1], True)
+        self._asked = [0]
+        self._snap = [(self.m.n_in, len(self.m.frontier))]
+        self._q_len = 0
+        self.runs = 0
+        self.walk_steps = 0
+
+    def answer(self, c: int, j: int, inside: bool, at: int | None = None) -> None:
+        """Record a sensed component.
+
+        ``at``: how many chain vertices were folded when it was sensed (default: the whole
+        prefix of the last question).  Sensing may happen before the whole prefix is folded
+        (the tip passes near the component earlier), never before what was folded already.
+        """
+        if (int(c), int(j)) in self.m.known:
+            return
+        n = self._q_len if at is None else int(at)
+        if n < self._asked[-1] or n > self._q_len:
+            raise ValueError(f"sensed with {n} vertices folded: before an earlier answer "
+                             f"({self._asked[-1]}) or beyond the prefix ({self._q_len})")
+        self.m.set(c, j, inside)
+        self._asked.append(n)
+        self._snap.append((self.m.n_in, len(self.m.frontier)))
+
+    def _state_at(self, n: int) -> tuple[int, int]:
+        """(components known in, unsensed frontier) from the answers asked with <= n vertices.
+
+        The stopping rule must only use what was known when the chain was that long: answers
+        obtained later (with the chain further on) must not stop the walk earlier than the chain
+        already folded."""
+        i = bisect_right(self._asked, n) - 1
+        return self._snap[i]
+
+    def step(self):
+        self.runs += 1
+        try:
+            return self._run()
+        except NeedMembership as q:
+            self._q_len = len(q.chain)
+            return q
+
+    # ------------------------------------------------------------------------------------------
+    def _run(self):
+        m = self.m
+        w = Walk(m, max_links=self.max_links)
+        x, lo = self.start
+        hi = lo
+        while True:  # the first strip, one row at a time with the tip at A(hi+1)
+            try:
+                more = w.inside(x, hi + 1)
+            except NeedMembership as q:
+                q.chain = fresh_chain(x, lo, hi)[:-1]
+                raise
+            if not more:
+                break
+            hi += 1
+        fresh_strip(w, x, lo, hi)
+        w.patterns["fresh"] += 1
+        tip, prev = B(x, hi), B(x, hi - 1)
+        stop_reason = None
+        n_fold = len(w.folded) + self._state_at(len(w.chain))[0]
+        turn_from = len(w.chain) - 1  # joints from here on count towards the lap
+        turning = 0.0
+        steps = 0
+        try:
+            while True:
+                n_now = len(w.chain)
+                n_in, n_front = self._state_at(n_now)
+                # lap bookkeeping: turning of the chain since the last fold or discovery
+                if len(w.folded) + n_in != n_fold:
+                    n_fold = len(w.folded) + n_in
+                    turn_from = len(w.chain) - 1
+                    turning = 0.0
+                else:
+                    ch = w.chain
+                    while turn_from < len(ch) - 1:
+                        k = turn_from
+                        if k >= 1:
+                            d_in = DIRECTION_OF[(ch[k][0] - ch[k - 1][0], ch[k][1] - ch[k - 1][1])]
+                            d_out = DIRECTION_OF[(ch[k + 1][0] - ch[k][0], ch[k + 1][1] - ch[k][1])]
+                            turning += 60.0 * turn_code(d_in, d_out)
+                        turn_from += 1
+                if self.stop == "frontier" and len(w.folded) >= n_in:
+                    if not n_front:
+                        stop_reason = "frontier"
+                        break
+                    if self.frame is not None and n_now >= self._asked[-1]:
+                        self._speculate(w.chain[-1])
+                if turning >= self.lap_deg and len(w.folded) >= n_in:
+                    stop_reason = "lap"
+                    break
+                steps += 1
+                self._body(w, tip, prev, steps)
+                tip, prev = self._tp
+        except NeedMembership as q:
+            q.chain = list(w.chain)
+            self.walk_steps += len(w.chain)
+            raise
+        self.walk_steps += len(w.chain)
+        stats = {
+            "links": len(w.chain) - 1,
+            "components": len(w.folded),
+            "links_by_kind": dict(w.counts),
+            "patterns": dict(w.patterns),
+            "start_strip": [x, lo, hi],
+            "stop": stop_reason,
+            "sensed_components": len(m.known),
+            "components_in": m.n_in,
+            "unsensed_frontier": len(m.frontier),
+            "walk_runs": self.runs,
+            "speculative_probes": self.speculative,
+        }
+        return OnlineResult(chain=list(w.chain), labels=list(w.labels), stats=stats)
+
+    def _speculate(self, tip: Vertex) -> None:
+        """Everything known is folded: ask about unsensed neighbours within reach of the tip."""
+        t = self.frame.vertices_to_world(np.array([tip]))[0]
+        reach = self.reach + 1e-9
+        for cj in sorted(self.m.frontier):
+            if cj in self._far.get(tip, ()):
+                continue
+            pts = feature_points(self.frame, *cj)
+            if float(np.hypot(*(pts - t).T).max()) <= reach * self.frame.link_length:
+                self.speculative += 1
+                raise NeedMembership(*cj)
+            self._far.setdefault(tip, set()).add(cj)
+
+    def _body(self, w: Walk, tip: Vertex, prev: Vertex, steps: int) -> None:
+        """One iteration of :func:`host_planner.fold.fold_components`' loop (kept in step with it)."""
+        budget = 20 * max(1, len(w.folded)) + 1000
+        if steps > budget:
+            raise FoldError(f"the online walk climbed {steps} steps without stopping")
+        nxt = w.next_boundary(tip, prev)
+        d = DIRECTION_OF[(nxt[0] - tip[0], nxt[1] - tip[1])]
+        dx, dy = DIRECTIONS[(d + 1) % 6]
+        v = (tip[0] + dx, tip[1] + dy)
+        if w.reserved(tip, v) or w.reserved(v, nxt):
+            got = _fold._arrive(w, tip)
+            if got is None:
+                raise FoldError(
+                    f"the walk reached unfolded sub-lattice at lattice vertex {tip} in a configuration "
+                    f"it cannot fold; try a smaller link length or another --angle")
+            self._tp = got
+            return
+        far = w.next_boundary(nxt, tip)
+        if (far != tip and far != v and (far[0] - v[0], far[1] - v[1]) in DIRECTION_OF
+                and not w.is_used(tip, v) and not w.is_used(v, far) and not w.reserved(v, far)):
+            w.step(v, "climb")
+            w.step(far, "climb")
+            self._tp = (far, v)
+            return
+        if v in w.rigid:
+            if w.is_used(tip, v):
+                raise FoldError(f"internal: climbing stuck at {tip}")
+            w.step(v, "climb")
+            if w.is_used(v, nxt) or _fold._closed_beyond(w, v, nxt, tip):
+                self._tp = (v, tip)
+            else:
+                w.step(nxt, "climb")
+                self._tp = (nxt, v)
+            return
+        w.step(v, "climb")
+        w.step(nxt, "climb")
+        self._tp = (nxt, v)
+
+
+# ----------------------------------------------------------------------------------------------
+# In-process online fold: the oracle senses points directly (no bus); for tests and the bench.
+# ----------------------------------------------------------------------------------------------
+
+
+def probe_component(frame: LatticeFrame, c: int, j: int, tip: Vertex, sense: Callable,
+                    log: list | None = None) -> bool:
+    """Sense the feature points of (c, j) nearest first from the tip; in as soon as one is."""
+    pts = feature_points(frame, c, j)
+    t = frame.vertices_to_world(np.array([tip]))[0]
+    dist = np.hypot(*(pts - t).T)
+    for k in np.argsort(dist, kind="stable"):
+        inside = bool(sense(float(pts[k][0]), float(pts[k][1])))
+        if log is not None:
+            log.append((c, j, int(k), float(dist[k]) / frame.link_length, inside))
+        if inside:
+            return True
+    return False
+
+
+def sensing_index(frame: LatticeFrame, c: int, j: int, chain: list, folded: int,
+                  reach: float = 1.0) -> int:
+    """Where to sense (c, j) from: the first vertex of ``chain[folded - 1:]`` (the folded tip
+    and the planned prefix after it) within reach l of all three feature points, else the one
+    nearest to them (fewest links folded on ties)."""
+    lo = max(0, folded - 1)
+    V = frame.vertices_to_world(np.asarray(chain[lo:], float))
+    pts = feature_points(frame, c, j)
+    dmax = np.hypot(V[:, None, 0] - pts[None, :, 0], V[:, None, 1] - pts[None, :, 1]).max(axis=1)
+    ok = np.flatnonzero(dmax <= frame.link_length * (reach + 1e-9))
+    return lo + int(ok[0] if len(ok) else np.argmin(dmax))
+
+
+def fold_online(sense: Callable[[float, float], bool], frame: LatticeFrame, start: tuple[int, int],
+                *, stop: str = "frontier", max_links: int | None = None,
+                lazy: bool = True, reach: float = 1.0) -> tuple[OnlineResult, list]:
+    """Fold online in process: ``sense(x, y)`` is the boundary sensor at a world point.
+
+    ``lazy``: fold only as far along the planned prefix as needed to reach the component.
+    Returns the result and the probe log ``[(c, j, feature index, distance from tip / l,
+    inside), ...]``.
+    """
+    folder = OnlineFolder(start, stop=stop, max_links=max_links, frame=frame, reach=reach)
+    log: list = []
+    folded = 1
+    while True:
+        r = folder.step()
+        if isinstance(r, OnlineResult):
+            r.stats["probes"] = len(log)
+            r.stats["probe_reach_violations"] = sum(1 for e in log if e[3] > 1.0 + 1e-9)
+            r.stats["probe_reach_max"] = max((e[3] for e in log), default=0.0)
+            return r, log
+        k = sensing_index(frame, r.c, r.j, r.chain, folded) if lazy else len(r.chain) - 1
+        folded = max(folded, k + 1)
+        inside = probe_component(frame, r.c, r.j, r.chain[k], sense, log)
+        folder.answer(r.c, r.j, inside, at=folded)
+
+
+def compare_chains(online: list, offline: list) -> dict:
+    """identical / offline is a prefix of online / extra links."""
+    on = [tuple(map(int, v)) for v in online]
+    off = [tuple(map(int, v)) for v in offline]
+    prefix = len(on) >= len(off) and on[: len(off)] == off
+    common = 0
+    for a, b in zip(on, off):
+        if a != b:
+            break
+        common += 1
+    return {"identical": on == off, "offline_is_prefix": prefix,
+            "extra_links": len(on) - len(off), "common_prefix_links": max(0, common - 1)}
+
+
+def _dist(a, b) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])

@@ -54,6 +54,13 @@ PLAN_STATES = frozenset({State.idle, State.holding_plan, State.armed, State.fold
 #: states where the node number may change (enumeration)
 RENUMBER_STATES = frozenset({State.wait_node, State.idle, State.holding_plan})
 MAX_BUFFERED_CHUNKS = 4096
+#: functions only links send, each with its own node number in the ID: one of these carrying our
+#: number was sent by someone else (a CAN node never receives its own frames)
+LINK_FUNCTIONS = (Fn.EMCY, Fn.FOLD_DONE, Fn.PROBE_RESULT, Fn.BOUNDARY_EVENT, Fn.ACK, Fn.STATUS,
+                  Fn.CHAIN_REPORT, Fn.HEARTBEAT, Fn.BOOTUP)
+_LINK_FN_SET = frozenset(int(f) for f in LINK_FUNCTIONS)
+#: EMCY reports of frames with our ID per boot (a forger must not make us flood the bus)
+MAX_OWN_ID_REPORTS = 4
 
 
 @dataclass
@@ -74,7 +81,9 @@ def link_filters(node: int | None, chunks: bool = True) -> tuple:
 
     ESTOP (any node field), NMT broadcast and own, FOLD_CMD / PROBE_CMD / STATUS_REQ own (and
     STATUS_REQ broadcast), PLAN_BEGIN / PLAN_END broadcast, every PLAN_CHUNK, and FOLD_DONE of
-    the predecessor (the pipeline).
+    the predecessor (the pipeline); and the link frames carrying its own number (exact IDs), which
+    only another node can have sent: a forger or a second link with the same number
+    (docs/security.md).
     """
     f = [(int(Fn.ESTOP) << FUNCTION_SHIFT, FUNCTION_ID_MASK),
          (int(Fn.NMT) << FUNCTION_SHIFT, FULL)]
@@ -89,6 +98,7 @@ def link_filters(node: int | None, chunks: bool = True) -> tuple:
             f.append((i(Fn.PLAN_CHUNK), FUNCTION_ID_MASK))
         if k >= 2:
             f.append((i(Fn.FOLD_DONE, k - 1), FULL))
+        f += [(i(fn, k), FULL) for fn in LINK_FUNCTIONS]
     return tuple(f)
 
 
@@ -448,6 +458,9 @@ class Firmware:
                 return
         self.counters["rx"] += 1
         fn = d.fn
+        if fn in _LINK_FN_SET and d.node == self._node and self._node is not None:
+            self._own_id_heard(fn, out)
+            return
         if fn == Fn.PLAN_CHUNK:
             if self.node is not None:
                 self.on_chunk(d.node, ev.data, out)
@@ -462,6 +475,17 @@ class Firmware:
             self.counters["not_enumerated"] += 1
             return
         h(self, d.node, d.signals, out)
+
+    def _own_id_heard(self, fn: int, out) -> None:
+        """A link frame with our own number that we did not send: never acted on; reported
+        (EMCY bus_error, Detail = its function code, at most MAX_OWN_ID_REPORTS times) so
+        that the host stops the fold. The state does not change."""
+        self.counters["own_id_conflict"] += 1
+        if self.counters["own_id_reported"] >= MAX_OWN_ID_REPORTS:
+            return
+        self.counters["own_id_reported"] += 1
+        self._send(out, "EMCY", FaultCode=int(FaultCode.bus_error), Session=self.session,
+                   State=int(self.state), Detail=int(fn), Angle=_angle_sig(self.angle))
 
     # -- ESTOP ----------------------------------------------------------------------------
     def _f_estop(self, node, s, out) -> None:

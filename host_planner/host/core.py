@@ -143,6 +143,11 @@ class HostConfig:
     estop_repeats: int = 2
     estop_gap_s: float = 0.02
     estop_extra: int = 16                # re-ESTOPs after a halt when a link still reports motion
+    # security (docs/security.md): a host frame (ESTOP, NMT, FOLD_CMD, PROBE_CMD, STATUS_REQ,
+    # PLAN_*) that this host did not send is forged (or a second host): halt. A frame equal to
+    # one sent within echo_window_s is taken for an echo of ours (loopback interfaces).
+    halt_on_foreign_host_frames: bool = True
+    echo_window_s: float = 2.0
     heartbeat_idle_s: float | None = None  # NMT set_heartbeat if set (0 = off)
     heartbeat_active_s: float = 2.0
 
@@ -169,6 +174,9 @@ class _Req:
 
 
 _FN_NAMES = {int(f): f.name for f in Fn}
+_LINK_FN_CODES = frozenset(int(f) for f in (Fn.EMCY, Fn.FOLD_DONE, Fn.PROBE_RESULT,
+                                            Fn.BOUNDARY_EVENT, Fn.ACK, Fn.STATUS,
+                                            Fn.CHAIN_REPORT, Fn.HEARTBEAT, Fn.BOOTUP))
 
 
 class HostCore:
@@ -213,6 +221,7 @@ class HostCore:
         self._estops_left = 0
         self._pending_outcome: Outcome | None = None
         self._deadline_for: int | None = None
+        self._sent_at: dict[tuple[int, bytes], float] = {}   # (id, data) -> last sent
         self.now = 0.0
 
     # ------------------------------------------------------------------------------------
@@ -232,7 +241,30 @@ class HostCore:
             self._on_timer(ev.name, out)
         elif t is Start:
             self._start(out)
+        if out:
+            sent = self._sent_at
+            for a in out:
+                if type(a) is SendFrame:
+                    sent[(a.arbitration_id, bytes(a.data))] = self.now
         return out
+
+    def _foreign_host_frame(self, arb: int, data: bytes, d, out) -> None:
+        """A frame with a host function code: ours echoed, or someone else's (forged)."""
+        t = self._sent_at.get((arb, bytes(data)))
+        if t is not None and self.now - t <= self.cfg.echo_window_s:
+            self.counters["host_frames_echoed"] += 1
+            return
+        self.counters["forged_host_frames"] += 1
+        if not self.cfg.halt_on_foreign_host_frames or self.phase == "init":
+            return
+        k = d.node if d.fn not in (Fn.PLAN_CHUNK,) and 1 <= d.node <= self.n else 0
+        what = f"{d.name} to link {d.node}" if d.node and d.fn != Fn.PLAN_CHUNK else (
+            f"PLAN_CHUNK {d.node}" if d.fn == Fn.PLAN_CHUNK else f"{d.name} (broadcast)")
+        sig = ", ".join(f"{n}={v:g}" if isinstance(v, float) else f"{n}={v}"
+                        for n, v in list(d.signals.items())[:4])
+        self._halt(out, "forged", f"a frame this host did not send is on the bus: {what} "
+                   f"({sig}); another node sends host commands (forged, or a second host)",
+                   k, EstopReason.deviation)
 
     # -- progress (for displays) --------------------------------------------------------------
     @property
@@ -796,6 +828,13 @@ class HostCore:
             self.counters["fault_cleared"] += 1
             return
         self.counters["emcy"] += 1
+        if code == FaultCode.bus_error and s["Detail"] in _LINK_FN_CODES:
+            # the link heard a frame with its own number that it did not send (docs/security.md)
+            self.counters["own_id_conflicts"] += 1
+            self._halt(out, "forged", f"link {k}: another node sends "
+                       f"{_FN_NAMES[s['Detail']]} frames with its ID (forged, or two links "
+                       f"with one number)", k, EstopReason.deviation)
+            return
         self._halt(out, "link_fault", f"link {k}: fault {_fault(code)} (state "
                    f"{_state(s['State'])}, angle {s['Angle']:.2f} deg, detail {s['Detail']})",
                    k, EstopReason.link_fault)
@@ -928,6 +967,7 @@ class HostCore:
                                                         Fn.STATUS_REQ, Fn.PLAN_BEGIN,
                                                         Fn.PLAN_CHUNK, Fn.PLAN_END):
             self.counters["host_frames_heard"] += 1  # another host? (or a loopback)
+            self._foreign_host_frame(arb, data, d, out)
             return
         self.last_heard[k] = self.now
         if fn == Fn.FOLD_DONE:

@@ -256,7 +256,8 @@ def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable,
         Z = lambda p: step(f(p), zl)  # noqa: E731
         S = lambda p: step(f(p), sl)  # noqa: E731
     used = lambda p, q: w.is_used(f(p), f(q))  # noqa: E731
-    foot_prev = u0 = w.tip
+    u0 = w.tip
+    before = w.chain[-2] if len(w.chain) > 1 else u0
     if used(B(x - 1, a), A(x, a + 1)):
         if f(A(x, a + 1)) not in w.rigid:
             raise FoldError(f"internal: zig-zag top at column {x} row {a} used but not rigid")
@@ -311,10 +312,15 @@ def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable,
     b = k
     for j in range(b - 1, a - 2, -1):
         S((xr, 2 * j + 1))
-    S(A(x, a))
     for j in range(a, b + 1):
         mark(x, j)
-    return f(A(x, a)), (u0 if outside else f(B(x - 1, a - 1)))
+    if outside:
+        # back to the climbing layer: B(a-1) is fixed by A(a-1), the bottom edge stays out, and
+        # the walk goes on from where it came up
+        w.step(u0, "connector")
+        return u0, before
+    S(A(x, a))
+    return f(A(x, a)), f(B(x - 1, a - 1))
 
 
 def _one_row(w: Walk, f: Callable, x: int, a: int, sl: str):
@@ -521,7 +527,7 @@ def fold_components(membership, start: tuple[int, int, int], total: int, *, max_
                 continue
         if v in w.rigid:
             if w.is_used(tip, v):
-                raise FoldError(f"internal: climbing stuck at {tip}")
+                raise FoldError(f"internal: climbing stuck at {tip} (from {prev}, next {nxt}, apex {v})")
             w.step(v, "climb")
             if w.is_used(v, nxt) or _closed_beyond(w, v, nxt, tip):
                 tip, prev = v, tip

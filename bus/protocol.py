@@ -177,6 +177,7 @@ class Edge(IntEnum):
 FLAG_NO_PIPELINE = 0x1
 FLAG_RETRY = 0x2
 FLAG_PROBE_RETURN = 0x1
+FLAG_PROBE_AIM = 0x2  # PROBE_CMD: swing to Aim, read the sensor strip at Station (docs/online.md)
 
 #: (message, signal) -> enum of its value table, for every signal that has one.
 VALUE_TABLES: dict[tuple[str, str], type[IntEnum]] = {

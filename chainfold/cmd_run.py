@@ -55,6 +55,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="fault spec for the simulated bus (docs/faults.md)")
     p.add_argument("--session", type=int, default=1, help="plan session number 1..15")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument("--online", action="store_true",
+                   help="fold online: the shape goes only to the world under the sensors, the "
+                        "host decides every fold from probe answers (docs/online.md)")
     from bus.pcan import add_bus_arguments
     add_bus_arguments(p)
 
@@ -114,6 +117,9 @@ def _bus_requested(args) -> bool:
 
 
 def run(args) -> int:
+    if getattr(args, "online", False):
+        from chainfold.sim.online import run_cli
+        return run_cli(args, InputError, load_region, summary_text)
     try:
         plan, region = get_plan(args)
         if args.links is not None and args.links < plan.n_links:

@@ -5,7 +5,8 @@ A link module carries (see ``docs/hardware.md`` for the parameters and why they 
 * a revolute **actuator** on joint ``k-1`` (node ``k``) with a trapezoidal velocity profile
   (max speed, acceleration), a settle tolerance and time, an absolute encoder and stall detection;
 * a **latch** at its tip (engage, release, a contact sensor, an engaged sensor);
-* a **boundary sensor** at its tip (is the tip over the target region?);
+* a **boundary sensor** at its tip (is the tip over the target region?), a strip along the link
+  that can be read at any station (``SimBoundarySensor.read_at``, docs/online.md);
 * the **chain line**: a daisy-chained neighbour line (input from the predecessor, output to the
   successor) used for enumeration and for the plan-ready AND-chain.
 
@@ -558,6 +559,13 @@ class SimBoundarySensor:
     @property
     def inside(self) -> bool:
         return self._inside
+
+    def read_at(self, angle_deg: float, station: float = 0.0) -> bool:
+        """The sensor strip read at ``station`` (link lengths from the hinge; 0 = the tip) with
+        the joint at ``angle_deg`` (docs/online.md). A lying sensor lies here too."""
+        if self.lie is not None:
+            return self.lie
+        return bool(self.world.boundary_at(self.node, angle_deg, station))
 
     def refresh(self) -> None:
         v = self._read()

@@ -364,6 +364,25 @@ class World:
             return False
         return self._target_fn(*t)
 
+    def sense_point(self, node: int, angle_deg: float, station: float = 0.0) -> tuple[float, float] | None:
+        """The point node's sensor strip reads at ``station`` (link lengths from its hinge,
+        0 = the tip) with its joint at ``angle_deg`` relative to its predecessor: the free link
+        swung about the chain's tip p(node-1). None if the hinge is not laid out yet."""
+        if node < 1 or node - 1 > self.laid:
+            return None
+        d = (station if station > 0 else 1.0) * self.link_length
+        prev = self.direction_deg if node == 1 else float(self._theta[node - 1])
+        r = math.radians(prev + angle_deg)
+        bx, by = self._pos[node - 1]
+        return (float(bx + d * math.cos(r)), float(by + d * math.sin(r)))
+
+    def boundary_at(self, node: int, angle_deg: float, station: float = 0.0) -> bool:
+        """Is :meth:`sense_point` over the target region (station 0 / 1: the tip sensor)."""
+        p = self.sense_point(node, angle_deg, station)
+        if p is None or self._target_fn is None:
+            return False
+        return self._target_fn(*p)
+
     @property
     def has_target(self) -> bool:
         return self._target_fn is not None

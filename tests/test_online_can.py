@@ -1,0 +1,110 @@
+"""Online folds over the simulated CAN bus: the host gets frames only, the shape is in the world."""
+import json
+
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import Point, Polygon
+
+from chainfold import cli
+from chainfold.sim.online import StationProbeFirmware, run_online, simulate_online
+from host_planner.online import compare_chains, fold_online, start_from_membership
+from host_planner.plan import Plan
+from host_planner.planner import plan_shape
+from host_planner.verify import verify_plan
+
+DISC = Point(0, 0).buffer(3.0, 32)
+# edges off the lattice's rational heights (the lattice origin follows the bounding box): a
+# feature point exactly on the boundary is a coin toss for a sensor whose aim is quantised
+U = Polygon([(0, 0), (7, 0), (7, 5.03), (5.04, 5.03), (5.04, 2.07), (2.06, 2.07), (2.06, 5.03),
+             (0, 5.03)])
+FIELDS = ["ok", "outcome", "links", "vertices", "frames", "frames_per_link", "bus_load_mean",
+          "bus_load_max", "sim_time_s", "actuation_bound_s", "wall_time_s", "faults", "online",
+          "identical_to_offline", "probes", "probes_per_link", "probe_reach_violations",
+          "fold_time_vs_offline"]
+
+
+def _inprocess(poly, l):
+    off = plan_shape(poly, l)
+    shapely.prepare(poly)
+    res, log = fold_online(lambda x, y: bool(shapely.contains_xy(poly, x, y)), off.frame,
+                           start_from_membership(off.membership))
+    return off, res, log
+
+
+@pytest.mark.parametrize("poly,l", [(DISC, None), (U, 0.5)], ids=["disc", "u-concave"])
+def test_online_fold_over_can(poly, l):
+    off, res, log = _inprocess(poly, l)
+    rep = run_online(poly, l, seed=1, offline=False)
+    assert rep["ok"] and rep["outcome"] == "folded" and rep["world_ok"], rep["reason"]
+    chain = [tuple(v) for v in rep["_chain"]]
+    assert chain == [tuple(v) for v in res.chain]  # the same walk as in process
+    assert rep["probes"] == len(log)
+    assert rep["offline_is_prefix"]
+    assert rep["identical_to_offline"] == compare_chains(chain, off.fold.chain)["identical"]
+    plan = Plan.from_lattice_chain(chain, None, off.frame)
+    assert verify_plan(plan, shape=poly).ok
+    # the world's joints are the online chain, spare links still in the spool
+    assert np.allclose(rep["vertices"], plan.vertices, atol=0.02 * off.frame.link_length)
+    assert rep["faults"]["world_faults"] == 0 and rep["faults"]["probe_retries"] == 0
+
+
+def test_lost_probe_answers_are_retried_never_guessed():
+    clean = run_online(DISC, None, seed=5, offline=False)
+    lossy = run_online(DISC, None, seed=5, offline=False,
+                       faults="loss=0.4/fn=PROBE_RESULT,loss=0.1/fn=FOLD_DONE|ACK")
+    assert lossy["ok"], lossy["reason"]
+    assert lossy["faults"]["injected_by_kind"].get("loss", 0) > 0
+    assert lossy["faults"]["probe_retries"] > 0
+    assert [tuple(v) for v in lossy["_chain"]] == [tuple(v) for v in clean["_chain"]]
+    assert lossy["probes"] == clean["probes"]
+    assert lossy["sim_time_s"] > clean["sim_time_s"]
+
+
+def test_a_halt_names_the_link():
+    # a chain too short for the shape: the host stops when it runs out of links
+    rep = run_online(DISC, None, links=40, offline=False)
+    assert not rep["ok"] and rep["outcome"] == "halted"
+    assert "only 40 links" in rep["reason"]
+
+
+def test_station_probe_firmware_reads_the_strip():
+    from bus.codec import encode, decode
+    from link_firmware.events import FrameReceived, SetTimer
+
+    class Sensor:
+        def __init__(self):
+            self.asked = []
+
+        def read_at(self, aim, station):
+            self.asked.append((aim, station))
+            return True
+
+    s = Sensor()
+    fw = StationProbeFirmware(sensor=s)
+    fw.node = 3  # as after enumeration
+    fw.state = fw.state.__class__.idle
+    arb, data = encode("PROBE_CMD", dict(Session=1, Seq=9, Turn=-2, Flags=2, Aim=-150.0,
+                                         Station=0.5774), node=3)
+    out = fw.handle(FrameReceived(arb, data))
+    timers = [a for a in out if isinstance(a, SetTimer)]
+    assert timers and timers[0].name == "probe_aim"
+    out = fw.handle(__import__("link_firmware.events", fromlist=["TimerExpired"]).TimerExpired(
+        "probe_aim", 1.0))
+    frames = [decode(a.arbitration_id, a.data) for a in out if hasattr(a, "arbitration_id")]
+    res = [f for f in frames if f.name == "PROBE_RESULT"]
+    assert res and res[0].signals["Boundary"] == 1 and res[0].signals["Seq"] == 9
+    assert s.asked == [(-150.0, 0.5774)]
+
+
+def test_chainfold_run_online_report(tmp_path, capsys):
+    rep = tmp_path / "r.json"
+    rc = cli.main(["run", "disc", "-l", "0.75", "--online", "--report", str(rep), "--seed", "2"])
+    r = json.loads(rep.read_text())
+    assert rc == 0, r.get("reason")
+    for f in FIELDS:
+        assert f in r, f
+    assert r["online"] is True and r["ok"] is True
+    assert r["fold_time_vs_offline"] > 1.0
+    assert "identical to offline" in capsys.readouterr().out
+    assert cli.main(["run", "disc", "--online", "--plan", "x.json"]) == 2

@@ -505,8 +505,8 @@ def fold_components(membership, start: tuple[int, int, int], total: int, *, max_
             got = _arrive(w, tip)
             if got is None:
                 raise FoldError(
-                    f"the walk reached unfolded sub-lattice at lattice vertex {tip} in a configuration "
-                    f"it cannot fold; try a smaller link length or another --angle"
+                    f"the walk reached unfolded sub-lattice at lattice vertex {tip} (next {nxt}, apex {v}) "
+                    f"in a configuration it cannot fold; try a smaller link length or another --angle"
                 )
             tip, prev = got
             continue

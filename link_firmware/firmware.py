@@ -451,6 +451,11 @@ class Firmware:
             except DecodeError as e:
                 self.counters["bad_frames"] += 1
                 self.counters["bad_" + e.kind] += 1
+                if e.kind != "not_data" and 0 <= ev.arbitration_id <= FULL and \
+                        (ev.arbitration_id >> FUNCTION_SHIFT) == Fn.ESTOP:
+                    # fail-safe: the ESTOP ID stops the link whatever its payload
+                    self.counters["estop_malformed"] += 1
+                    self._f_estop(0, None, out)
                 return
             except Exception:  # anything else a malformed frame could raise
                 self.counters["bad_frames"] += 1

@@ -955,6 +955,13 @@ class HostCore:
         except DecodeError as e:
             self.counters["bad_frames"] += 1
             self.counters["bad_" + e.kind] += 1
+            if 0 <= arb <= 0x1FFFFFFF and (arb >> FUNCTION_SHIFT) == Fn.ESTOP and \
+                    self.phase != "init" and self.cfg.halt_on_foreign_host_frames:
+                # the links stop on the ESTOP ID whatever its payload (fail-safe): so do we
+                self.counters["forged_host_frames"] += 1
+                self._halt(out, "forged", f"a malformed ESTOP frame that this host did not "
+                           f"send is on the bus ({e.kind}, {len(data)} bytes): the links stop "
+                           f"on it", 0, EstopReason.deviation)
             return
         except Exception:
             self.counters["bad_frames"] += 1

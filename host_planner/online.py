@@ -405,8 +405,9 @@ class OnlineHalt(Exception):
 @dataclass
 class OnlineHostConfig:
     session: int = 1
-    fold_timeout_s: float = 1.5      # FOLD_CMD -> FOLD_DONE (motion + settle + latch + margin)
-    probe_timeout_s: float = 1.5     # PROBE_CMD -> PROBE_RESULT
+    model: object = None             # host_planner.host.timing.LinkModel (None: its defaults)
+    timeout_factor: float = 1.5      # deadline = factor * expected motion time + margin
+    timeout_margin_s: float = 0.1
     enum_timeout_s: float = 0.5
     retries: int = 10                # per command, then halt (never guess an answer)
     busy_wait_s: float = 0.05
@@ -511,6 +512,16 @@ class OnlineHost:
                 return k, f.result()
         return None, None
 
+    @property
+    def _model(self):
+        if self.cfg.model is None:
+            from .host.timing import LinkModel
+            self.cfg.model = LinkModel()
+        return self.cfg.model
+
+    def _deadline(self, expected_s: float) -> float:
+        return self.cfg.timeout_factor * expected_s + self.cfg.timeout_margin_s
+
     def _next_seq(self) -> int:
         self._seq = self._seq % 255 + 1
         return self._seq
@@ -550,6 +561,7 @@ class OnlineHost:
 
     async def fold_to(self, n_vertices: int) -> None:
         """Fold links until ``n_vertices`` chain vertices are laid (node k lays p(k))."""
+        from .host.timing import fold_time
         from .lattice import direction, turn_code as tc
         while self.folded < n_vertices:
             k = self.folded  # node k lays chain[k]
@@ -557,11 +569,13 @@ class OnlineHost:
                 raise OnlineHalt(f"the chain has only {self.chain_count} links")
             ch = self.chain
             turn = 0 if k == 1 else tc(direction(ch[k - 2], ch[k - 1]), direction(ch[k - 1], ch[k]))
-            s = await self._command("FOLD_CMD", k, "done", self.cfg.fold_timeout_s, Turn=turn, Flags=0)
+            contact = ch[k] in self._seen_before(k)
+            s = await self._command("FOLD_CMD", k, "done",
+                                    self._deadline(fold_time(turn, contact, self._model)),
+                                    Turn=turn, Flags=0)
             self._count("folds")
             if abs(float(s["Angle"]) - 60.0 * turn) > self.cfg.angle_tol_deg:
                 raise OnlineHalt(f"link {k} folded to {float(s['Angle']):.1f} deg, not {60 * turn}", k)
-            contact = ch[k] in self._seen_before(k)
             latched = int(s["Latch"]) == 2
             if contact != latched:
                 raise OnlineHalt(f"link {k}: latch {'not ' if contact else ''}engaged, the walk "
@@ -578,6 +592,7 @@ class OnlineHost:
 
     async def probe(self, c: int, j: int, at: int) -> bool:
         """Sense (c, j) from chain vertex ``at`` (folded): the free link ``at + 1`` swings."""
+        from .host.timing import move_time
         fr = self.frame
         tipv = self.chain[at]
         pts = feature_points(fr, c, j)
@@ -591,7 +606,10 @@ class OnlineHost:
             aim = (math.degrees(math.atan2(dy, dx)) - base_dir + 180.0) % 360.0 - 180.0
             station = float(dist[k]) / fr.link_length
             turn = max(-2, min(2, int(round(aim / 60.0))))
-            s = await self._command("PROBE_CMD", node, "probe", self.cfg.probe_timeout_s,
+            m = self._model
+            swing = move_time(abs(aim), m.max_speed_dps, m.accel_dps2)  # out from straight, back
+            s = await self._command("PROBE_CMD", node, "probe",
+                                    self._deadline(2 * swing + m.settle_s),
                                     Turn=turn, Flags=2, Aim=round(aim, 2),
                                     Station=min(6.5535, round(station, 4)))
             if int(s["Outcome"]) != 0:

@@ -147,11 +147,7 @@ async def simulate_online_async(polygon, frame, start, *, links: int, seed: int 
         sh.fw = StationProbeFirmware(fleet.config, sensor=sh.hw.boundary, actuator=act)
     m = link_model()
     cfg = config or OnlineHostConfig()
-    # a fold of 120 degrees, settle and latch, with margin (lost frames cost one of these)
-    cfg.fold_timeout_s = max(cfg.fold_timeout_s, 1.5 * move_time(120.0, act.max_speed_dps,
-                                                                  act.accel_dps2) + m.settle_s + m.latch_s + 0.3)
-    cfg.probe_timeout_s = max(cfg.probe_timeout_s, 2 * move_time(360.0, act.max_speed_dps,
-                                                                   act.accel_dps2) + m.settle_s + 0.3)
+    cfg.model = m  # the host's link model: the hardware's own parameters (as offline)
     host = OnlineHost(bus, frame, start, cfg)  # hears the chain from power-on
     fleet.start()
     await asyncio.sleep(power_on_s if power_on_s is not None else 0.01 + 20e-6 * links)
@@ -160,7 +156,9 @@ async def simulate_online_async(polygon, frame, start, *, links: int, seed: int 
     if faults is not None and getattr(faults, "extra", None):
         schedule_node_events(SimpleNamespace(fleet=fleet, loop=loop, bus=bus), faults.extra)
     try:
-        out = await asyncio.wait_for(host.run(), timeout if timeout is not None else 3600.0)
+        # simulated time: a link costs about a second (fold + its share of probes)
+        out = await asyncio.wait_for(host.run(), timeout if timeout is not None
+                                     else 20.0 * links + 600.0)
     except asyncio.TimeoutError:
         out = {"ok": False, "outcome": "halted", "reason": "timeout", "culprit": 0,
                "time": loop.time()}

@@ -71,6 +71,11 @@ MIXES = [
     ("stuck", "loss=0.1,dup=0.02,node={k}:stuck@FOLD_DONE:{k1}", "hardware"),
     ("latch_fail", "loss=0.1,reorder=0.02,node={kc}:latch_fail", "hardware"),
     ("sensor_lie", "loss=0.1,node={k}:sensor_lie", "frame"),
+    # a rogue port forging FOLD_DONE / FOLD_CMD / PLAN_CHUNK / ESTOP / STATUS / junk frames
+    # during the fold (docs/security.md); "plan checks": the host's check of host frames it did
+    # not send switched off, so that the links' own-ID reports and the plan checks must do it
+    ("rogue", "loss=0.05", "rogue"),
+    ("rogue, plan checks", "loss=0.05", "rogue2"),
 ]
 
 _cache: dict = {}
@@ -137,14 +142,73 @@ def classify(r: dict, plan) -> str:
     return "halted"
 
 
+def rogue_setup(plan_name: str, seed: int):
+    """A setup hook: a rogue port sends 1..8 forged frames when a random link's FOLD_DONE
+    goes on the wire (plus a random delay)."""
+    from bus.codec import default_codec, plan_frames
+    from bus.frame import Frame
+    from bus.protocol import Fn, Latch, State
+    plan, _region, x = get_plan(plan_name)
+    n = plan.n_links
+    rng = random.Random(f"rogue/{plan_name}/{seed}")
+    C = default_codec()
+    frames = []
+    for _ in range(rng.randint(1, 8)):
+        kind = rng.choice(["FOLD_DONE", "FOLD_CMD", "PLAN_CHUNK", "ESTOP", "STATUS", "junk"])
+        k = rng.randint(1, n)
+        t = x.node_turn(k)
+        if kind == "FOLD_DONE":
+            c = x.contacts[k - 1]
+            frames.append(C.encode("FOLD_DONE", dict(
+                Session=1, Latch=int(Latch.engaged if c else Latch.open), Contact=int(c),
+                Boundary=0, Angle=rng.choice([60.0 * t, 0.0, 60.0 * rng.randint(-2, 2)]),
+                Turn=t, Seq=0), k))
+        elif kind == "FOLD_CMD":
+            frames.append(C.encode("FOLD_CMD", dict(Session=rng.choice([1, 1, 2]), Flags=0,
+                                                    Seq=rng.randint(0, 255),
+                                                    Turn=rng.randint(-2, 2)), k))
+        elif kind == "PLAN_CHUNK":
+            f = plan_frames([rng.randint(-2, 2) for _ in range(n - 1)], rng.choice([1, 2]))
+            f = rng.choice(f[1:-1])
+            frames.append((f.arbitration_id, f.data))
+        elif kind == "ESTOP":
+            frames.append(C.encode("ESTOP", dict(Reason=6, Session=0, Culprit=0), 0))
+        elif kind == "STATUS":
+            frames.append(C.encode("STATUS", dict(
+                State=int(State.folded), Session=1, Angle=60.0 * t, Latch=0, Contact=0,
+                Boundary=0, PlanOk=1, Turn=t, Seq=rng.randint(0, 255), FaultCode=0), k))
+        else:
+            spec = rng.choice(list(C.by_name.values()))
+            ln = rng.choice([i for i in range(9) if i != spec.length])
+            frames.append(((spec.fn << 16) | rng.randint(0, n), rng.randbytes(ln)))
+    when = (int(Fn.FOLD_DONE) << 16) | rng.randint(1, max(1, n - 1))
+    delay = rng.uniform(0.0, 1.0)
+
+    def setup(ctx):
+        rogue = ctx.bus.attach("rogue")
+        fired = []
+
+        def tap(fr):
+            if not fired and fr.arbitration_id == when:
+                fired.append(1)
+                ctx.loop.call_later(delay, lambda: [rogue.send(Frame(a, d)) for a, d in frames])
+        ctx.bus.add_tap(tap)
+    return setup
+
+
 def one(job) -> dict:
     plan_name, mix, seed = job
     name, template, kind = next(m for m in MIXES if m[0] == mix)
     plan, region, _x = get_plan(plan_name)
     spec, target = fault_spec(template, plan_name, seed)
+    kw = {}
+    if kind in ("rogue", "rogue2"):
+        from host_planner.host import HostConfig
+        kw = dict(setup=rogue_setup(plan_name, seed),
+                  config=HostConfig(halt_on_foreign_host_frames=kind == "rogue"))
     t0 = time.perf_counter()
     try:
-        r = simulate(plan, seed=seed, faults=spec or None, target=region)
+        r = simulate(plan, seed=seed, faults=spec or None, target=region, **kw)
     except Exception as e:  # a crash is a wrong run too
         import traceback
         return {"plan": plan_name, "mix": mix, "seed": seed, "spec": spec, "cls": "wrong",
@@ -164,7 +228,7 @@ def table(rows: list[dict], base: dict) -> str:
     by = defaultdict(list)
     for r in rows:
         by[r["mix"]].append(r)
-    head = (f"{'mix':<13} {'runs':>5} {'correct':>8} {'halted':>7} {'named':>6} {'wrong':>6} "
+    head = (f"{'mix':<18} {'runs':>5} {'correct':>8} {'halted':>7} {'named':>6} {'wrong':>6} "
             f"{'extra frames':>13} {'extra time':>11} {'max extra t':>12}")
     lines = [head, "-" * len(head)]
 
@@ -178,7 +242,7 @@ def table(rows: list[dict], base: dict) -> str:
         ef_s = f"{100 * sum(ef) / len(ef):+.1f} %" if ef else "-"
         et_s = f"{sum(et) / len(et):+.2f} s" if et else "-"
         mt_s = f"{max(et):+.2f} s" if et else "-"
-        lines.append(f"{label:<13} {len(rs):>5} {c['correct']:>8} {c['halted']:>7} "
+        lines.append(f"{label:<18} {len(rs):>5} {c['correct']:>8} {c['halted']:>7} "
                      f"{(str(named) if hw else '-'):>6} {c['wrong']:>6} {ef_s:>13} {et_s:>11} "
                      f"{mt_s:>12}")
     for m, *_ in MIXES:
@@ -214,7 +278,8 @@ def main(argv=None) -> int:
     wall = time.perf_counter() - t0
     print(f"\nwall {wall:.1f} s on {a.jobs} processes "
           f"({sum(r.get('wall_s', 0) for r in rows):.1f} s of simulation)")
-    unexpected = [r for r in rows if r["cls"] == "halted" and r.get("kind") != "hardware"]
+    unexpected = [r for r in rows if r["cls"] == "halted" and r.get("kind") not in (
+        "hardware", "rogue", "rogue2")]
     if unexpected:
         print(f"\nhalts outside the hardware mixes ({len(unexpected)}):")
         for r in unexpected[:12]:
@@ -230,12 +295,15 @@ def main(argv=None) -> int:
     if a.fuzz:
         env = dict(os.environ, FAULT_FUZZ_EXAMPLES=str(a.fuzz))
         t1 = time.perf_counter()
-        p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                            os.path.join(ROOT, "tests", "test_faults_fuzz.py"), "-s"],
-                           env=env, cwd=ROOT)
+        # firmware and host tests in parallel (two processes)
+        procs = [subprocess.Popen([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                                   os.path.join(ROOT, "tests", "test_faults_fuzz.py"), "-k", k],
+                                  env=env, cwd=ROOT) for k in ("firmware", "not firmware")]
+        codes = [p.wait() for p in procs]
+        ok = all(c == 0 for c in codes)
         print(f"fuzz with {a.fuzz} examples per test: "
-              f"{'passed' if p.returncode == 0 else 'FAILED'} in {time.perf_counter() - t1:.1f} s")
-        rc = rc or p.returncode
+              f"{'passed' if ok else 'FAILED'} in {time.perf_counter() - t1:.1f} s")
+        rc = rc or (0 if ok else 1)
     return rc
 
 

@@ -448,6 +448,7 @@ class OnlineHost:
         self.result: OnlineResult | None = None
         self._seen: set = set()
         self._seen_n = 0
+        self._halt: OnlineHalt | None = None
 
     # --- frames ---------------------------------------------------------------------------------
     def _count(self, k: str, n: int = 1) -> None:
@@ -483,15 +484,23 @@ class OnlineHost:
                 self._wake(("emcy",), (node, s))
 
     def _wake(self, key, value) -> None:
+        if key == ("emcy",):
+            # a fault report interrupts whatever is waited for
+            from bus.protocol import FaultCode
+            node, sig = value
+            try:
+                code = FaultCode(int(sig["FaultCode"])).name
+            except ValueError:
+                code = str(int(sig["FaultCode"]))
+            if self._halt is None:
+                self._halt = OnlineHalt(f"link {node} reported a fault: {code}", node)
+            for f in self._waiters.values():
+                if not f.done():
+                    f.set_result(None)
+            return
         fut = self._waiters.get(key)
         if fut is not None and not fut.done():
             fut.set_result(value)
-        # an EMCY interrupts whatever is waited for
-        if key == ("emcy",):
-            for k, f in list(self._waiters.items()):
-                if not f.done():
-                    f.set_exception(OnlineHalt(f"link {value[0]} reported fault "
-                                               f"{int(value[1]['FaultCode'])}", value[0]))
 
     async def _wait(self, keys, timeout: float):
         import asyncio
@@ -501,12 +510,16 @@ class OnlineHost:
             f = loop.create_future()
             self._waiters[k] = f
             futs[k] = f
+        if self._halt is not None:
+            raise self._halt
         try:
             done, _ = await asyncio.wait(list(futs.values()), timeout=timeout,
                                          return_when=asyncio.FIRST_COMPLETED)
         finally:
             for k in keys:
                 self._waiters.pop(k, None)
+        if self._halt is not None:
+            raise self._halt
         for k, f in futs.items():
             if f in done:
                 return k, f.result()

@@ -108,3 +108,18 @@ def test_chainfold_run_online_report(tmp_path, capsys):
     assert r["fold_time_vs_offline"] > 1.0
     assert "identical to offline" in capsys.readouterr().out
     assert cli.main(["run", "disc", "--online", "--plan", "x.json"]) == 2
+
+
+def test_a_stuck_link_halts_the_online_fold_naming_it():
+    rep = run_online(DISC, None, offline=False, faults="node=30:stuck@5")
+    assert not rep["ok"] and rep["outcome"] == "halted"
+    assert rep["culprit"] == 30 and "stall" in rep["reason"]
+    assert rep["links"] == 29  # what was folded before the stop
+
+
+def test_mixed_frame_faults_same_fold():
+    clean = run_online(DISC, None, seed=2, offline=False)
+    rep = run_online(DISC, None, seed=2, offline=False,
+                     faults="loss=0.1,dup=0.05,reorder=0.05,delay=2ms:1ms:0.2,corrupt=0.01:retx")
+    assert rep["ok"], rep["reason"]
+    assert [tuple(v) for v in rep["_chain"]] == [tuple(v) for v in clean["_chain"]]

@@ -184,7 +184,8 @@ async def simulate_online_async(polygon, frame, start, *, links: int, seed: int 
     report = {
         "ok": bool(out["ok"] and not wbad),
         "outcome": out["outcome"],
-        "reason": out.get("reason"),
+        "reason": out.get("reason") or (f"{n} links folded online, {len(host.probe_log)} probes"
+                                        + ("" if not wbad else "; the world differs")),
         "culprit": out.get("culprit", 0),
         "links": n,
         "vertices": [[float(x), float(y)] for x, y in structure.vertices],

@@ -53,6 +53,8 @@ FRAME_MIXES = [
     "loss=0.3/fn=FOLD_DONE", "loss=0.3/fn=ACK|STATUS|CHAIN_REPORT",
     "loss=0.3/fn=ESTOP|NMT|FOLD_CMD|STATUS_REQ", "rxloss=0.3/fn=PLAN_CHUNK|PLAN_END|PLAN_BEGIN",
     "loss=0.1,rxloss=0.1,dup=0.05,reorder=0.05:2,delay=1ms:2ms:0.3,corrupt=0.05",
+    "loss=0.3,delay=50ms:200ms:0.5",      # delays beyond the host's status timeout
+    "loss=0.1,reorder=0.3:20,dup=0.2",
 ]
 
 
@@ -150,3 +152,46 @@ def test_hardware_fault_under_heavy_faults_never_wrong():
         assert cls != "wrong", (spec, r["reason"])
         if kind in ("stuck", "latch_fail"):
             assert cls == "halted" and r["culprit"] == k, (spec, r["reason"])
+
+
+def test_a_late_status_answer_to_an_earlier_request_counts():
+    # delays longer than the status timeout: the answer to attempt 1 arrives after attempt 2
+    # went out; it used to be dropped (seq mismatch) until the link was declared silent
+    from bus.codec import default_codec, plan_crc
+    from bus.protocol import ChainKind, Latch, State
+    from host_planner.host import HostConfig, HostCore
+    from host_planner.host.core import FrameIn, SendFrame, SetTimer, Start, TimerFired
+    C = default_codec()
+    plan = plan_of("strip2")
+    x = Expectation.from_plan(plan)
+    core = HostCore(x, HostConfig())
+    timers = {}
+
+    def feed(ev):
+        out = core.handle(ev)
+        for a in out:
+            if isinstance(a, SetTimer):
+                timers[a.name] = a.at
+        return [C.decode(a.arbitration_id, a.data) for a in out if isinstance(a, SendFrame)]
+
+    def frame(t, name, node, **sig):
+        return feed(FrameIn(t, *C.encode(name, sig, node)))
+    feed(Start(0.0))
+    frame(0.0, "CHAIN_REPORT", 9, Kind=int(ChainKind.enumerated), Session=0, Count=9, Crc=0)
+    while "plan_tx" in timers:
+        feed(TimerFired(timers.pop("plan_tx"), "plan_tx"))
+    frame(0.1, "CHAIN_REPORT", 9, Kind=int(ChainKind.plan_ready), Session=1, Count=9,
+          Crc=plan_crc(x.turns))
+    t = x.node_turn(1)
+    frame(0.2, "FOLD_DONE", 1, Session=1, Latch=0, Contact=0, Boundary=0, Angle=0.0, Turn=t,
+          Seq=0)
+    (req1,) = feed(TimerFired(timers["fold"], "fold"))
+    (req2,) = feed(TimerFired(timers["q2"], "q2"))
+    assert req1.name == req2.name == "STATUS_REQ" and req1.signals["Seq"] != req2.signals["Seq"]
+    c = x.contacts[1]
+    out = frame(timers["q2"] - 0.01, "STATUS", 2, State=int(State.folded), Session=1,
+                Angle=60.0 * x.node_turn(2), Latch=int(Latch.engaged if c else Latch.open),
+                Contact=int(c), Boundary=0, PlanOk=1, Turn=x.node_turn(2),
+                Seq=req1.signals["Seq"], FaultCode=0)
+    assert core.counters["late_status"] == 1 and 2 in core.reports
+    assert [d.name for d in out] == ["FOLD_CMD"] and out[0].node == 3

@@ -171,6 +171,7 @@ class _Req:
     seq: int
     attempts: int = 1
     acked: bool = False
+    old: tuple = ()    # seqs of the earlier attempts of a status request: a late answer counts
 
 
 _FN_NAMES = {int(f): f.name for f in Fn}
@@ -603,7 +604,10 @@ class HostCore:
 
     def _status_req(self, k: int, out, attempts: int = 1) -> None:
         seq = self._next_seq()
-        self.pending[k] = _Req("status", seq, attempts)
+        prev = self.pending.get(k)
+        old = (prev.old + (prev.seq,))[-16:] if attempts > 1 and prev is not None and \
+            prev.kind == "status" else ()
+        self.pending[k] = _Req("status", seq, attempts, old=old)
         self._send(out, "STATUS_REQ", k, Session=self.session, Seq=seq)
         self._timer(out, f"q{k}", self.cfg.status_timeout_s)
 
@@ -671,9 +675,12 @@ class HostCore:
                        f"(state {_state(st)}, angle {s['Angle']:.2f} deg)", k,
                        EstopReason.link_fault)
             return
-        if req is None or req.kind != "status" or s["Seq"] != req.seq:
+        if req is None or req.kind != "status" or (s["Seq"] != req.seq and
+                                                   s["Seq"] not in req.old):
             self.counters["unsolicited_status"] += 1
             return
+        if s["Seq"] != req.seq:
+            self.counters["late_status"] += 1  # the answer to an earlier attempt (delayed)
         if self.phase == "enumerate":
             del self.pending[k]
             out.append(CancelTimer(f"q{k}"))

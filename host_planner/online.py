@@ -134,7 +134,8 @@ class OnlineFolder:
 
     def __init__(self, start: tuple[int, int], *, stop: str = "frontier",
                  max_links: int | None = None, lap_deg: float | None = None,
-                 frame: LatticeFrame | None = None, reach: float = 1.0):
+                 frame: LatticeFrame | None = None, reach: float = 1.0,
+                 speculate: str = "always"):
         if stop not in ("frontier", "lap"):
             raise ValueError(f"stop must be 'frontier' or 'lap', not {stop!r}")
         self.start = (int(start[0]), int(start[1]))
@@ -145,7 +146,9 @@ class OnlineFolder:
         self.frame = frame  # for speculative probes of the frontier (None: none)
         self.speculative = 0
         self.reach = float(reach)  # speculative probes: feature points within reach * l of the tip
-        self._far: dict = {}
+        # "always": sense unsensed neighbours whenever the tip passes them; "end": only when
+        # everything known is folded
+        self.speculate = speculate
         self.m = ProbeMembership()
         # the base stands on the bottom-left corner of the first strip: (c, lo) is in
         self.m.set(self.start[0], self.start[1], True)
@@ -230,12 +233,13 @@ class OnlineFolder:
                             d_out = DIRECTION_OF[(ch[k + 1][0] - ch[k][0], ch[k + 1][1] - ch[k][1])]
                             turning += 60.0 * turn_code(d_in, d_out)
                         turn_from += 1
-                if self.stop == "frontier" and len(w.folded) >= n_in:
-                    if not n_front:
+                if self.stop == "frontier":
+                    if not n_front and len(w.folded) >= n_in:
                         stop_reason = "frontier"
                         break
-                    if self.frame is not None and n_now >= self._asked[-1]:
-                        self._speculate(w.chain[-1])
+                    if self.frame is not None and n_now >= self._asked[-1] and (
+                            self.speculate == "always" or len(w.folded) >= n_in):
+                        self._speculate(w.chain)
                 if turning >= self.lap_deg and len(w.folded) >= n_in:
                     stop_reason = "lap"
                     break
@@ -262,18 +266,31 @@ class OnlineFolder:
         }
         return OnlineResult(chain=list(w.chain), labels=list(w.labels), stats=stats)
 
-    def _speculate(self, tip: Vertex) -> None:
-        """Everything known is folded: ask about unsensed neighbours within reach of the tip."""
-        t = self.frame.vertices_to_world(np.array([tip]))[0]
-        reach = self.reach + 1e-9
-        for cj in sorted(self.m.frontier):
-            if cj in self._far.get(tip, ()):
+    def _speculate(self, chain: list) -> None:
+        """Ask about unsensed neighbours of the folded part while the tip is near them.
+
+        Every such neighbour has to be sensed before the walk may stop; asking while the chain
+        passes within reach costs no more probes than later, and saves climbing back to them.
+        Looks along the chain planned since the last answer (the host has folded up to there
+        and senses from the first vertex within reach)."""
+        fr = self.m.frontier
+        if not fr:
+            return
+        lim = (self.reach + 1e-9) * self.frame.link_length
+        lo = max(1, self._asked[-1] - 1)
+        for idx in range(lo, len(chain)):
+            i, Y = chain[idx]
+            c0, j0 = i >> 1, Y >> 1
+            near = [(c, j) for c in (c0 - 1, c0, c0 + 1) for j in range(j0 - 2, j0 + 3)
+                    if (c, j) in fr]
+            if not near:
                 continue
-            pts = feature_points(self.frame, *cj)
-            if float(np.hypot(*(pts - t).T).max()) <= reach * self.frame.link_length:
-                self.speculative += 1
-                raise NeedMembership(*cj)
-            self._far.setdefault(tip, set()).add(cj)
+            t = self.frame.vertices_to_world(np.array([chain[idx]]))[0]
+            for cj in near:
+                pts = feature_points(self.frame, *cj)
+                if float(np.hypot(*(pts - t).T).max()) <= lim:
+                    self.speculative += 1
+                    raise NeedMembership(*cj)
 
     def _body(self, w: Walk, tip: Vertex, prev: Vertex, steps: int) -> None:
         """One iteration of :func:`host_planner.fold.fold_components`' loop (kept in step with it)."""

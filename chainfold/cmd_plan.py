@@ -62,28 +62,9 @@ def resolve_shape(spec: str | None):
 
 
 def run(args) -> int:
-    from host_planner.errors import PlannerError
+    from chainfold.boundary import guarded
 
-    try:
-        return _run(args)
-    except BrokenPipeError:  # output piped into head & co.: not an error
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
-    except (PlannerError, OSError) as e:
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        print(f"chainfold plan: error: {msg}", file=sys.stderr)
-        return 2
-    except Exception as e:  # a bug: still one line, unless CHAINFOLD_DEBUG is set
-        import os
-
-        if os.environ.get("CHAINFOLD_DEBUG"):
-            raise
-        msg = str(e).splitlines()[0] if str(e) else ""
-        print(f"chainfold plan: internal error: {type(e).__name__}: {msg} (set CHAINFOLD_DEBUG=1 for a traceback)",
-              file=sys.stderr)
-        return 1
+    return guarded("plan", _run, args)
 
 
 def _run(args) -> int:

@@ -84,28 +84,30 @@ class Dispatcher:
         self._seq += 1
         seq = self._seq
         out = []
-        for p in self.exact.get(arb, _EMPTY).values():
+        for p in tuple(self.exact.get(arb, _EMPTY).values()):
             if p._seen != seq:
                 p._seen = seq
                 out.append(p)
         fb = self.by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, _EMPTY)
-        for p, cid, mask in fb.values():
+        for p, cid, mask in tuple(fb.values()):
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
                 out.append(p)
-        for p, cid, mask in self.general.values():
+        for p, cid, mask in tuple(self.general.values()):
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
                 out.append(p)
         return [p for p in out if (p is not sender or p.receive_own) and p.online]
 
     def dispatch(self, frame, sender=None) -> int:
-        """Deliver ``frame`` to every interested port; returns how many got it."""
+        """Deliver ``frame`` to every interested port; returns how many got it. The receivers
+        are those of the filters when the frame ends: a port that changes its filters (or a
+        port that attaches) while the frame is delivered takes effect from the next frame."""
         arb = frame.arbitration_id
         self._seq += 1
         seq = self._seq
         n = 0
-        for p in self.exact.get(arb, _EMPTY).values():
+        for p in tuple(self.exact.get(arb, _EMPTY).values()):
             if p._seen != seq:
                 p._seen = seq
                 if p is not sender or p.receive_own:
@@ -118,7 +120,7 @@ class Dispatcher:
                     else:
                         p.rx_missed += 1
         fb = self.by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, _EMPTY)
-        for p, cid, mask in fb.values():
+        for p, cid, mask in tuple(fb.values()):
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
                 if p is not sender or p.receive_own:
@@ -130,7 +132,7 @@ class Dispatcher:
                         n += 1
                     else:
                         p.rx_missed += 1
-        for p, cid, mask in self.general.values():
+        for p, cid, mask in tuple(self.general.values()):
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
                 if p is not sender or p.receive_own:

@@ -74,9 +74,13 @@ class FirmwareConfig:
     latch_deadline_s: float = 0.25
     angle_tol_deg: float = 1.0    # settled angle must be within this of the target
     boundary_events_on_fold: bool = False
+    # plan nacks (missing_chunk, bad_crc) wait (node % 32) slots and are dropped when another
+    # link's identical nack is heard first: one lost chunk costs a few nacks, not one per link
+    # (0: at once, no listening)
+    nack_slot_s: float = 0.0002
 
 
-def link_filters(node: int | None, chunks: bool = True) -> tuple:
+def link_filters(node: int | None, chunks: bool = True, nacks: bool = False) -> tuple:
     """Acceptance filters of link ``node`` (None: not enumerated yet): ``((id, mask), ...)``.
 
     ESTOP (any node field), NMT broadcast and own, FOLD_CMD / PROBE_CMD / STATUS_REQ own (and
@@ -99,6 +103,9 @@ def link_filters(node: int | None, chunks: bool = True) -> tuple:
         if k >= 2:
             f.append((i(Fn.FOLD_DONE, k - 1), FULL))
         f += [(i(fn, k), FULL) for fn in LINK_FUNCTIONS]
+        if nacks:
+            f.append((i(Fn.ACK), FUNCTION_ID_MASK))  # other links' acks, while a plan nack
+                                                     # of ours waits (suppression)
     return tuple(f)
 
 
@@ -244,6 +251,7 @@ class Firmware:
         self.boundary_count = 0
         self.ready_reported: tuple | None = None
         self.filters: tuple = ()
+        self.nack_pending: tuple | None = None   # (session, reason, detail) of a delayed nack
 
     # ------------------------------------------------------------------------------------
     # entry point
@@ -305,7 +313,7 @@ class Firmware:
         self.state = s
 
     def _compute_filters(self) -> tuple:
-        return link_filters(self.node)
+        return link_filters(self.node, nacks=self.nack_pending is not None)
 
     def _update_filters(self, out) -> None:
         f = self._compute_filters()
@@ -474,6 +482,9 @@ class Firmware:
             return
         h = self._FRAME_HANDLERS.get(fn)
         if h is None:
+            if fn == Fn.ACK and self.nack_pending is not None:
+                self._other_nack(d.signals, out)
+                return
             self.counters["link_traffic"] += 1  # frames from other links: not for us
             return
         if self.node is None and fn not in (Fn.ESTOP, Fn.NMT):
@@ -789,7 +800,7 @@ class Firmware:
         if dl.complete():
             self._finish_download(out)
         else:
-            self._ack(out, Fn.PLAN_END, 0, sess, AckReason.missing_chunk, dl.next)
+            self._plan_nack(out, sess, AckReason.missing_chunk, dl.next)
 
     def _finish_download(self, out) -> None:
         dl = self.dl
@@ -798,7 +809,7 @@ class Firmware:
         if not dl.crc_ok():
             self.counters["bad_crc"] += 1
             dl.reset_chunks()
-            self._ack(out, Fn.PLAN_END, 0, dl.session, AckReason.bad_crc, 0)
+            self._plan_nack(out, dl.session, AckReason.bad_crc, 0)
             return
         self.session = dl.session
         if self.state == State.armed:
@@ -814,6 +825,49 @@ class Firmware:
             self._set_state(State.holding_plan)
         self.counters["plans"] += 1
         self._drive_line(out)
+
+    def _plan_nack(self, out, sess: int, reason: int, detail: int) -> None:
+        """Nack a download, after this link's slot unless another link nacks the same first."""
+        slot = self.cfg.nack_slot_s * ((self.node or 0) % 32)
+        if slot <= 0:
+            self.nack_pending = None
+            self._ack(out, Fn.PLAN_END, 0, sess, reason, detail)
+            return
+        pend = self.nack_pending
+        if pend is None:
+            out.append(SetTimer("nack", slot))
+        elif pend[0] == sess and pend[1] == AckReason.bad_crc:
+            return  # a bad CRC asks for everything again: it covers any missing chunk
+        self.nack_pending = (sess, int(reason), int(detail))
+        self._update_filters(out)  # hear the other links' nacks until ours is sent or dropped
+
+    def _other_nack(self, s: dict, out) -> None:
+        sess, reason, detail = self.nack_pending
+        if s["Function"] == Fn.PLAN_END and s["Result"] == AckResult.nack and \
+                s["Session"] == sess and s["Reason"] == reason and \
+                (reason != AckReason.missing_chunk or s["Detail"] == detail):
+            self.nack_pending = None
+            out.append(CancelTimer("nack"))
+            self._update_filters(out)
+            self.counters["nack_suppressed"] += 1
+        else:
+            self.counters["link_traffic"] += 1
+
+    def _nack_timer(self, out) -> None:
+        pend, self.nack_pending = self.nack_pending, None
+        if pend is None:
+            self.counters["stale_timer"] += 1
+            return
+        self._update_filters(out)
+        sess, reason, _detail = pend
+        dl = self.dl
+        if reason == AckReason.missing_chunk:
+            if dl is None or dl.session != sess or dl.complete():
+                self.counters["nack_dropped"] += 1  # the gap filled meanwhile
+                return
+            self._ack(out, Fn.PLAN_END, 0, sess, reason, dl.next)
+        else:
+            self._ack(out, Fn.PLAN_END, 0, sess, reason, 0)
 
     # -- folding --------------------------------------------------------------------------
     def _deadline(self, target: float) -> float:
@@ -1166,6 +1220,8 @@ class Firmware:
                        TxErrors=0, RxErrors=0,
                        BadFrames=min(255, self.counters["bad_frames"]))
             out.append(SetTimer("hb", period))
+        elif name == "nack":
+            self._nack_timer(out)
         elif name == "motion":
             if self.state in MOTION:
                 if self.probe is not None:

@@ -266,6 +266,8 @@ def test_stale_and_replayed_plans_are_rejected():
                                                                Crc=plan_crc(TURNS)), 0)))
     for fr in pf[1:-1]:
         out += fw.handle(FrameReceived(fr.arbitration_id, fr.data))
+    from link_firmware.events import TimerExpired
+    out += fw.handle(TimerExpired("nack"))  # plan nacks wait for the link's slot
     assert any(d.name == "ACK" and d.signals["Reason"] == AckReason.bad_crc for d in sent(out))
     assert fw.session == 5 and fw.own_turn == TURNS[1] and fw.plan_crc == crc
 

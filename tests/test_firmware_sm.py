@@ -198,6 +198,7 @@ def test_missing_chunk_nack_then_resend():
         if f.arbitration_id == ((int(Fn.PLAN_CHUNK) << 16) | 1):
             continue
         out += fw.handle(FrameReceived(f.arbitration_id, f.data))
+    out += fw.handle(TimerExpired("nack"))  # plan nacks wait for the link's slot
     a = ack_of(out)
     assert a["Function"] == Fn.PLAN_END and a["Result"] == 1
     assert a["Reason"] == AckReason.missing_chunk and a["Detail"] == 1
@@ -216,6 +217,7 @@ def test_bad_crc_nack():
     out = fw.handle(FrameReceived(*bad_begin))
     out += fw.handle(FrameReceived(fs[1].arbitration_id, fs[1].data))
     out += fw.handle(FrameReceived(*bad_end))
+    out += fw.handle(TimerExpired("nack"))  # plan nacks wait for the link's slot
     reasons = [d.signals["Reason"] for d in sent(out) if d.name == "ACK"]
     assert AckReason.bad_crc in reasons and not fw.plan_ok
     assert fw.counters["bad_crc"] >= 1

@@ -1,0 +1,95 @@
+"""Plan nacks under losses: one lost chunk costs a few nacks, not one per link.
+
+A link that misses a chunk waits its slot (``FirmwareConfig.nack_slot_s`` x (node % 32)),
+listening to the other links' acks meanwhile, and drops its nack when another link nacks the
+same (session, reason, first missing chunk) first; the host resends from that chunk either way.
+"""
+from bus.codec import default_codec, plan_frames
+from bus.protocol import FUNCTION_ID_MASK, AckReason, Fn
+from chainfold.sim import simulate
+from chainfold.sim.plans import strip_plan
+from link_firmware.events import (CancelTimer, FrameReceived, SetAcceptanceFilters, SetTimer,
+                                  TimerExpired)
+from link_firmware.firmware import FirmwareConfig
+from link_firmware.testing import boot, frame, sent
+
+C = default_codec()
+TURNS = list(range(-2, 3)) * 10  # 50 turns: 3 chunks
+ACK_ALL = ((int(Fn.ACK) << 16), FUNCTION_ID_MASK)
+
+
+def missing_chunk_1(node=30, config=None):
+    fw, _ = boot(node, config=config)
+    fs = plan_frames(TURNS, 2)
+    out = []
+    for f in fs:
+        if f.arbitration_id != ((int(Fn.PLAN_CHUNK) << 16) | 1):
+            out += fw.handle(FrameReceived(f.arbitration_id, f.data))
+    return fw, fs, out
+
+
+def nack(node, detail, session=2, reason=AckReason.missing_chunk):
+    return frame("ACK", node, Function=int(Fn.PLAN_END), Result=1, Session=session, Seq=0,
+                 Reason=int(reason), Detail=detail)
+
+
+def listens(actions):
+    fl = [a for a in actions if isinstance(a, SetAcceptanceFilters)]
+    return ACK_ALL in fl[-1].filters if fl else None
+
+
+def test_nack_waits_its_slot_listening():
+    fw, _fs, out = missing_chunk_1(30)
+    assert [d.name for d in sent(out)] == []
+    (t,) = [a for a in out if isinstance(a, SetTimer) and a.name == "nack"]
+    assert abs(t.after - 30 * FirmwareConfig().nack_slot_s) < 1e-12
+    assert listens(out) is True
+    out = fw.handle(TimerExpired("nack"))
+    (a,) = sent(out)
+    assert a.name == "ACK" and a.signals["Reason"] == AckReason.missing_chunk
+    assert a.signals["Detail"] == 1 and listens(out) is False
+
+
+def test_an_identical_nack_of_another_link_suppresses_ours():
+    fw, _fs, _ = missing_chunk_1(30)
+    out = fw.handle(nack(7, 1))
+    assert any(isinstance(a, CancelTimer) and a.name == "nack" for a in out)
+    assert listens(out) is False and fw.counters["nack_suppressed"] == 1
+    assert sent(fw.handle(TimerExpired("nack"))) == []  # a late timer sends nothing
+
+
+def test_another_gap_or_session_does_not_suppress():
+    for other in (nack(7, 0), nack(7, 2), nack(7, 1, session=3),
+                  nack(7, 0, reason=AckReason.bad_crc),
+                  frame("ACK", 7, Function=int(Fn.FOLD_CMD), Result=0, Session=2, Seq=4,
+                        Reason=0, Detail=0)):
+        fw, _fs, _ = missing_chunk_1(30)
+        fw.handle(other)
+        (a,) = sent(fw.handle(TimerExpired("nack")))
+        assert a.signals["Detail"] == 1
+
+
+def test_a_gap_filled_meanwhile_drops_the_nack():
+    fw, fs, _ = missing_chunk_1(30)
+    out = fw.handle(FrameReceived(fs[2].arbitration_id, fs[2].data))
+    assert fw.plan_ok
+    assert sent(out + fw.handle(TimerExpired("nack"))) == []
+    assert fw.counters["nack_dropped"] == 1
+
+
+def test_slot_zero_and_config_zero_nack_at_once():
+    _fw, _fs, out = missing_chunk_1(32)  # 32 % 32 = 0: the first slot
+    assert [d.signals["Detail"] for d in sent(out) if d.name == "ACK"] == [1]
+    _fw, _fs, out = missing_chunk_1(30, FirmwareConfig(nack_slot_s=0.0))
+    assert [d.signals["Detail"] for d in sent(out) if d.name == "ACK"] == [1]
+
+
+def test_one_nack_per_round_on_the_bus():
+    # chunk 1 is lost every time for all 49 links: one nack per PLAN_END, not 49
+    r = simulate(strip_plan(12), faults="loss=1/id=0x1010001")
+    fm = r["frames_by_message"]
+    assert r["outcome"] == "halted" and "misses plan chunks" in r["reason"]
+    assert fm["ACK"] <= fm["PLAN_END"] + 2
+    # 10 % loss on 101 links: a handful of nacks, the fold completes
+    r = simulate(strip_plan(25), faults="loss=0.1", seed=4)
+    assert r["ok"] and r["frames_by_message"].get("ACK", 0) < 40

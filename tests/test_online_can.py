@@ -99,7 +99,7 @@ def test_station_probe_firmware_reads_the_strip():
 
 def test_chainfold_run_online_report(tmp_path, capsys):
     rep = tmp_path / "r.json"
-    rc = cli.main(["run", "disc", "-l", "0.75", "--online", "--report", str(rep), "--seed", "2"])
+    rc = cli.main(["run", "disc", "-l", "1.6", "--online", "--report", str(rep), "--seed", "2"])
     r = json.loads(rep.read_text())
     assert rc == 0, r.get("reason")
     for f in FIELDS:

@@ -195,6 +195,7 @@ class OnlineFolder:
     # ------------------------------------------------------------------------------------------
     def _run(self):
         m = self.m
+        self._spec_from = 0
         w = Walk(m, max_links=self.max_links)
         x, lo = self.start
         hi = lo
@@ -277,7 +278,9 @@ class OnlineFolder:
         if not fr:
             return
         lim = (self.reach + 1e-9) * self.frame.link_length
-        lo = max(1, self._asked[-1] - 1)
+        # within one run the frontier does not change: each vertex is looked at once
+        lo = max(1, self._asked[-1] - 1, self._spec_from)
+        self._spec_from = len(chain)
         for idx in range(lo, len(chain)):
             i, Y = chain[idx]
             c0, j0 = i >> 1, Y >> 1

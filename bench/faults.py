@@ -229,7 +229,7 @@ def table(rows: list[dict], base: dict) -> str:
     for r in rows:
         by[r["mix"]].append(r)
     head = (f"{'mix':<18} {'runs':>5} {'correct':>8} {'halted':>7} {'named':>6} {'wrong':>6} "
-            f"{'extra frames':>13} {'extra time':>11} {'max extra t':>12}")
+            f"{'extra frames':>13} {'extra time':>11} {'(rel)':>7} {'max extra t':>12}")
     lines = [head, "-" * len(head)]
 
     def line(label, rs):
@@ -237,14 +237,17 @@ def table(rows: list[dict], base: dict) -> str:
         done = [r for r in rs if r["cls"] == "correct"]
         ef = [(r["frames"] - base[r["plan"]]["frames"]) / base[r["plan"]]["frames"] for r in done]
         et = [r["sim_time_s"] - base[r["plan"]]["sim_time_s"] for r in done]
+        er = [(r["sim_time_s"] - base[r["plan"]]["sim_time_s"]) / base[r["plan"]]["sim_time_s"]
+              for r in done]
         named = sum(1 for r in rs if r.get("named"))
         hw = any(r.get("kind") == "hardware" for r in rs)
         ef_s = f"{100 * sum(ef) / len(ef):+.1f} %" if ef else "-"
         et_s = f"{sum(et) / len(et):+.2f} s" if et else "-"
+        er_s = f"{100 * sum(er) / len(er):+.1f}%" if er else "-"
         mt_s = f"{max(et):+.2f} s" if et else "-"
         lines.append(f"{label:<18} {len(rs):>5} {c['correct']:>8} {c['halted']:>7} "
                      f"{(str(named) if hw else '-'):>6} {c['wrong']:>6} {ef_s:>13} {et_s:>11} "
-                     f"{mt_s:>12}")
+                     f"{er_s:>7} {mt_s:>12}")
     for m, *_ in MIXES:
         if by.get(m):
             line(m, by[m])

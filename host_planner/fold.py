@@ -45,7 +45,7 @@ from typing import Callable, Iterable
 from .errors import PlannerError
 from .lattice import DIRECTIONS, DIRECTION_OF, LatticeFrame, Vertex
 
-__all__ = ["FoldError", "FoldResult", "plan_fold", "fold_components", "Walk"]
+__all__ = ["FoldError", "FoldResult", "plan_fold", "fold_components", "climb_step", "Walk"]
 
 _BIT = tuple(1 << d for d in range(6))
 _RBIT = tuple(1 << ((d + 3) % 6) for d in range(6))
@@ -497,48 +497,53 @@ def fold_components(membership, start: tuple[int, int, int], total: int, *, max_
                 f"the walk did not reach the remaining {total - len(w.folded)} components "
                 f"(climbed {steps} steps); the shape is too intricate for this link length"
             )
-        nxt = w.next_boundary(tip, prev)
-        d = DIRECTION_OF[(nxt[0] - tip[0], nxt[1] - tip[1])]
-        dx, dy = DIRECTIONS[(d + 1) % 6]
-        v = (tip[0] + dx, tip[1] + dy)
-        if w.reserved(tip, v) or w.reserved(v, nxt):
-            got = _arrive(w, tip)
-            if got is None:
-                raise FoldError(
-                    f"the walk reached unfolded sub-lattice at lattice vertex {tip} (next {nxt}, apex {v}) "
-                    f"in a configuration it cannot fold; try a smaller link length or another --angle"
-                )
-            tip, prev = got
-            continue
-        # a reflex corner: the apex also touches the vertex after nxt; hop straight there
-        far = w.next_boundary(nxt, tip)
-        if (
-            far != tip
-            and far != v
-            and (far[0] - v[0], far[1] - v[1]) in DIRECTION_OF
-            and not w.is_used(tip, v)
-            and not w.is_used(v, far)
-            and not w.reserved(v, far)
-        ):
-            if True:
-                w.step(v, "climb")
-                w.step(far, "climb")
-                tip, prev = far, v
-                continue
-        if v in w.rigid:
-            if w.is_used(tip, v):
-                raise FoldError(f"internal: climbing stuck at {tip} (from {prev}, next {nxt}, apex {v})")
-            w.step(v, "climb")
-            if w.is_used(v, nxt) or _closed_beyond(w, v, nxt, tip):
-                tip, prev = v, tip
-            else:
-                w.step(nxt, "climb")
-                tip, prev = nxt, v
-            continue
-        w.step(v, "climb")
-        w.step(nxt, "climb")
-        tip, prev = nxt, v
+        tip, prev = climb_step(w, tip, prev)
     return w
+
+
+def climb_step(w: Walk, tip: Vertex, prev: Vertex) -> tuple[Vertex, Vertex]:
+    """One step of the walk around the folded structure; returns the new (tip, previous vertex).
+
+    Either a climbing hop over the next boundary edge (or links between rigid vertices at a
+    reflex corner), or, when the hop would use an edge of the unfolded sub-lattice, the pattern
+    that folds what has been reached.
+    """
+    nxt = w.next_boundary(tip, prev)
+    d = DIRECTION_OF[(nxt[0] - tip[0], nxt[1] - tip[1])]
+    dx, dy = DIRECTIONS[(d + 1) % 6]
+    v = (tip[0] + dx, tip[1] + dy)
+    if w.reserved(tip, v) or w.reserved(v, nxt):
+        got = _arrive(w, tip)
+        if got is None:
+            raise FoldError(
+                f"the walk reached unfolded sub-lattice at lattice vertex {tip} (next {nxt}, apex {v}) "
+                f"in a configuration it cannot fold; try a smaller link length or another --angle"
+            )
+        return got
+    # a reflex corner: the apex also touches the vertex after nxt; hop straight there
+    far = w.next_boundary(nxt, tip)
+    if (
+        far != tip
+        and far != v
+        and (far[0] - v[0], far[1] - v[1]) in DIRECTION_OF
+        and not w.is_used(tip, v)
+        and not w.is_used(v, far)
+        and not w.reserved(v, far)
+    ):
+        w.step(v, "climb")
+        w.step(far, "climb")
+        return far, v
+    if v in w.rigid:
+        if w.is_used(tip, v):
+            raise FoldError(f"internal: climbing stuck at {tip} (from {prev}, next {nxt}, apex {v})")
+        w.step(v, "climb")
+        if w.is_used(v, nxt) or _closed_beyond(w, v, nxt, tip):
+            return v, tip
+        w.step(nxt, "climb")
+        return nxt, v
+    w.step(v, "climb")
+    w.step(nxt, "climb")
+    return nxt, v
 
 
 def _closed_beyond(w: Walk, v: Vertex, x: Vertex, u: Vertex) -> bool:

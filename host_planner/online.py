@@ -49,7 +49,7 @@ import numpy as np
 
 from . import fold as _fold
 from .fold import A, B, FoldError, Walk, fresh_strip
-from .lattice import DIRECTION_OF, DIRECTIONS, LatticeFrame, Vertex, turn_code
+from .lattice import DIRECTION_OF, LatticeFrame, Vertex, turn_code
 from .sublattice import Membership
 
 __all__ = ["NeedMembership", "ProbeMembership", "OnlineFolder", "OnlineResult", "fresh_chain",
@@ -296,42 +296,11 @@ class OnlineFolder:
                     raise NeedMembership(*cj)
 
     def _body(self, w: Walk, tip: Vertex, prev: Vertex, steps: int) -> None:
-        """One iteration of :func:`host_planner.fold.fold_components`' loop (kept in step with it)."""
+        """One iteration of :func:`host_planner.fold.fold_components`' loop (the same climb step)."""
         budget = 20 * max(1, len(w.folded)) + 1000
         if steps > budget:
             raise FoldError(f"the online walk climbed {steps} steps without stopping")
-        nxt = w.next_boundary(tip, prev)
-        d = DIRECTION_OF[(nxt[0] - tip[0], nxt[1] - tip[1])]
-        dx, dy = DIRECTIONS[(d + 1) % 6]
-        v = (tip[0] + dx, tip[1] + dy)
-        if w.reserved(tip, v) or w.reserved(v, nxt):
-            got = _fold._arrive(w, tip)
-            if got is None:
-                raise FoldError(
-                    f"the walk reached unfolded sub-lattice at lattice vertex {tip} in a configuration "
-                    f"it cannot fold; try a smaller link length or another --angle")
-            self._tp = got
-            return
-        far = w.next_boundary(nxt, tip)
-        if (far != tip and far != v and (far[0] - v[0], far[1] - v[1]) in DIRECTION_OF
-                and not w.is_used(tip, v) and not w.is_used(v, far) and not w.reserved(v, far)):
-            w.step(v, "climb")
-            w.step(far, "climb")
-            self._tp = (far, v)
-            return
-        if v in w.rigid:
-            if w.is_used(tip, v):
-                raise FoldError(f"internal: climbing stuck at {tip}")
-            w.step(v, "climb")
-            if w.is_used(v, nxt) or _fold._closed_beyond(w, v, nxt, tip):
-                self._tp = (v, tip)
-            else:
-                w.step(nxt, "climb")
-                self._tp = (nxt, v)
-            return
-        w.step(v, "climb")
-        w.step(nxt, "climb")
-        self._tp = (nxt, v)
+        self._tp = _fold.climb_step(w, tip, prev)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -155,6 +155,42 @@ class Walk:
         chain.append(v)
         self.labels.append(label)
 
+    def run(self, vs, label: str) -> None:
+        """``step`` for each vertex of ``vs`` in turn (the same checks, without a call per link)."""
+        chain = self.chain
+        labels = self.labels
+        adj = self.adj
+        rigid = self.rigid
+        dof = DIRECTION_OF
+        for v in vs:
+            u = chain[-1]
+            d = dof.get((v[0] - u[0], v[1] - u[1]))
+            mu = adj.get(u, 0)
+            if d is None or mu >> d & 1 or len(chain) == 1 or self.max_links is not None:
+                self.step(v, label)  # the rare cases, with their messages
+                continue
+            adj[u] = mu | _BIT[d]
+            adj[v] = adj.get(v, 0) | _RBIT[d]
+            if v in rigid:
+                p = self.pending
+                if p is not None:
+                    a = self.pending_from
+                    if p != u or (v[0] - u[0] == u[0] - a[0] and v[1] - u[1] == u[1] - a[1]):
+                        adj[u] = mu
+                        chain_len = len(chain)
+                        raise FoldError(f"internal: link {chain_len} leaves {p} nonrigid")
+                    rigid.add(u)
+                    self.pending = None
+            else:
+                if self.pending is not None:
+                    raise FoldError(
+                        f"internal: link {len(chain)} to new vertex {v} while {self.pending} is nonrigid"
+                    )
+                self.pending = v
+                self.pending_from = u
+            chain.append(v)
+            labels.append(label)
+
     @property
     def counts(self) -> dict:
         from collections import Counter
@@ -294,12 +330,18 @@ def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable,
             S(A(x, k + 1))
             S(B(x, k))
             break
-        Z((xp, 2 * k + 1))
-        Z((xl, 2 * k + 2))
+        if f is _ident:
+            w.run(((xp, 2 * k + 1), (xl, 2 * k + 2)), zl)
+        else:
+            Z((xp, 2 * k + 1))
+            Z((xl, 2 * k + 2))
         if fol(x - 1, k + 1) and unf(x, k + 1):
-            S((xl, 2 * k))
-            S((xr, 2 * k + 1))
-            S((xl, 2 * k + 2))
+            if f is _ident:
+                w.run(((xl, 2 * k), (xr, 2 * k + 1), (xl, 2 * k + 2)), sl)
+            else:
+                S((xl, 2 * k))
+                S((xr, 2 * k + 1))
+                S((xl, 2 * k + 2))
             k += 1
             continue
         if k == a:
@@ -310,8 +352,11 @@ def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable,
         S(B(x, k))
         break
     b = k
-    for j in range(b - 1, a - 2, -1):
-        S((xr, 2 * j + 1))
+    if f is _ident:
+        w.run([(xr, 2 * j + 1) for j in range(b - 1, a - 2, -1)], sl)
+    else:
+        for j in range(b - 1, a - 2, -1):
+            S((xr, 2 * j + 1))
     for j in range(a, b + 1):
         mark(x, j)
     if outside:

@@ -7,7 +7,6 @@ numbers every link in folding order (colour: fold order; dashed: climbing and co
 """
 from __future__ import annotations
 
-import math
 import os
 import sys
 

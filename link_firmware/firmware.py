@@ -29,7 +29,6 @@ Decisions (documented in docs/firmware.md):
 """
 from __future__ import annotations
 
-import math
 import zlib
 from collections import Counter
 from dataclasses import dataclass

@@ -6,12 +6,12 @@ from bus.frame import Frame
 from bus.protocol import (AckReason, ChainKind, FaultCode, Fn, Latch, NmtCommand, ProbeOutcome,
                           State)
 from link_firmware.events import (ActuatorArrived, ActuatorSettled, ActuatorStalled,
-                                  BoundaryChanged, CancelTimer, ChainLineIn, EngageLatch,
+                                  BoundaryChanged, ChainLineIn, EngageLatch,
                                   FrameReceived, HoldActuator, LatchContact, LatchEngaged,
-                                  LineValue, PowerOn, Reboot, ReleaseLatch, RequestReboot,
-                                  SetAcceptanceFilters, SetActuatorTarget, SetChainLineOut,
+                                  LineValue, Reboot, ReleaseLatch, RequestReboot,
+                                  SetAcceptanceFilters, SetChainLineOut,
                                   SetTimer, TimerExpired)
-from link_firmware.firmware import Firmware, FirmwareConfig, link_filters, session_newer
+from link_firmware.firmware import link_filters, session_newer
 from link_firmware.testing import boot, download, frame, holding, hw, moves, names, of, sent
 
 C = default_codec()

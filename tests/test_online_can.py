@@ -7,7 +7,7 @@ import shapely
 from shapely.geometry import Point, Polygon
 
 from chainfold import cli
-from chainfold.sim.online import StationProbeFirmware, run_online, simulate_online
+from chainfold.sim.online import StationProbeFirmware, run_online
 from host_planner.online import compare_chains, fold_online, start_from_membership
 from host_planner.plan import Plan
 from host_planner.planner import plan_shape

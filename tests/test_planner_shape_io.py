@@ -3,7 +3,6 @@ import json
 
 import numpy as np
 import pytest
-import shapely
 from shapely.geometry import Polygon
 
 from host_planner import shape_io

@@ -9,7 +9,7 @@ from shapely.geometry import Point, Polygon, box
 
 from host_planner.errors import LatticeError
 from host_planner.lattice import LatticeFrame
-from host_planner.sublattice import Membership, SetMembership, ShapeMembership, Strip, ZigZag, make_frame
+from host_planner.sublattice import Membership, SetMembership, ShapeMembership, Strip, make_frame
 
 H = math.sqrt(3) / 2
 F0 = LatticeFrame(1.0, 0.0, (0.0, 0.0))

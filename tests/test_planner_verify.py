@@ -25,7 +25,7 @@ from shapely.geometry import Polygon, box
 from host_planner.lattice import DIRECTIONS, LatticeFrame
 from host_planner.pebble import PebbleGame, rigid_component_of_edge
 from host_planner.plan import Plan
-from host_planner.verify import rigidity_steps, verify_plan, verify_vertices
+from host_planner.verify import rigidity_steps, verify_plan
 
 FIG1B = [(1, 1), (0, 0), (0, 2), (1, 1), (1, 3), (0, 2), (0, 4), (1, 3), (2, 2), (1, 1)]
 FRAME = LatticeFrame(1.0, 23.0, (3.0, -1.0))

@@ -42,7 +42,6 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Any
 
 from bus.codec import DecodeError, default_codec, n_chunks, plan_crc, plan_frames
 from bus.protocol import (FLAG_RETRY, FUNCTION_SHIFT, AckReason, AckResult, ChainKind,

@@ -7,6 +7,7 @@ stays small in memory); equality compares values.
 """
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import dataclass, field
@@ -107,7 +108,13 @@ class Plan:
         meta: dict | None = None,
     ) -> "Plan":
         """Plan from lattice vertices p0..pN (integer (i, Y)), labels (N strings) and the frame."""
-        chain = np.asarray(chain_vertices, dtype=np.int64).reshape(-1, 2)
+        if isinstance(chain_vertices, list) and chain_vertices and isinstance(chain_vertices[0], tuple):
+            # the fold walk's list of (i, Y) tuples: fromiter is several times faster than asarray
+            chain = np.fromiter(
+                itertools.chain.from_iterable(chain_vertices), dtype=np.int64, count=2 * len(chain_vertices)
+            ).reshape(-1, 2)
+        else:
+            chain = np.asarray(chain_vertices, dtype=np.int64).reshape(-1, 2)
         if len(chain) < 2:
             raise ValueError("a plan needs at least one link")
         if np.any((chain[:, 0] - chain[:, 1]) % 2 != 0):
@@ -116,7 +123,7 @@ class Plan:
         dirs = chain_directions(chain)
         turns = chain_turns(dirs)
         if labels is not None:
-            labels = [str(s) for s in labels]
+            labels = list(map(str, labels))
             if len(labels) != len(chain) - 1:
                 raise ValueError(f"{len(labels)} labels for {len(chain) - 1} links")
         return cls(

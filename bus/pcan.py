@@ -265,11 +265,24 @@ def add_bus_arguments(parser: argparse.ArgumentParser, **kw) -> None:
     can.cli.add_bus_arguments(parser, **kw)
 
 
+class BusOpenError(OSError):
+    """A python-can bus could not be opened; the message is one line."""
+
+
 def from_namespace(ns: argparse.Namespace, **kw) -> PcanBus:
     """Open a :class:`PcanBus` from arguments added by :func:`add_bus_arguments`; missing ones
     come from python-can's config file and environment variables."""
     import can.cli
-    raw = can.cli.create_bus_from_namespace(ns)
+    try:
+        raw = can.cli.create_bus_from_namespace(ns)
+    except Exception as e:  # python-can: no interface configured, no such channel, ...
+        cause = e.__cause__ or e
+        where = ", ".join(f"{k} {getattr(ns, k)!r}" for k in ("interface", "channel") if getattr(ns, k, None))
+        raise BusOpenError(
+            f"cannot open the CAN bus{' (' + where + ')' if where else ''}: "
+            f"{str(cause).splitlines()[0] if str(cause) else type(cause).__name__}"
+            + ("" if where else " (give -i/--interface and -c/--channel, or a python-can config file)")
+        ) from e
     pb = PcanBus(raw, **kw)
     pb.owns_bus = True
     if getattr(ns, "bitrate", None):

@@ -15,7 +15,7 @@ def guarded(command: str, body: Callable, args) -> int:
     except BrokenPipeError:  # output piped into head & co.: not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    except (PlannerError, OSError) as e:
+    except (PlannerError, OSError, ValueError) as e:  # bad input (ValueError: a bad argument)
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         print(f"chainfold {command}: error: {msg}", file=sys.stderr)
         return 2

@@ -128,7 +128,16 @@ async def run_fleet(args, bus, out=sys.stdout) -> dict:
 
 
 def run(args) -> int:
+    from chainfold.boundary import guarded
+
+    return guarded("fleet", _run, args)
+
+
+def _run(args) -> int:
     from bus.pcan import from_namespace
+
+    if args.links is not None and args.links < 1:
+        raise ValueError(f"--links {args.links}: must be at least 1")
 
     async def main():
         bus = from_namespace(args)

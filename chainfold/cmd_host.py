@@ -139,8 +139,8 @@ def run(args) -> int:
     async def main():
         try:
             bus = from_namespace(args)
-        except Exception as e:  # python-can: no such interface / channel
-            print(f"chainfold host: error: cannot open the bus: {e}", file=sys.stderr)
+        except OSError as e:  # bus.pcan.BusOpenError: one line already
+            print(f"chainfold host: error: {e}", file=sys.stderr)
             return None
         try:
             return await run_host(args, plan, bus)

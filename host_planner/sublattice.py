@@ -113,6 +113,8 @@ def make_frame(polygon, link_length: float, angle_deg: float = 0.0) -> LatticeFr
     """Lattice frame whose origin puts the shape's lattice-coordinate bounding box at (0, 0)."""
     if not (link_length > 0 and math.isfinite(link_length)):
         raise LatticeError(f"link length must be a positive number (got {link_length})")
+    if not math.isfinite(angle_deg):
+        raise LatticeError(f"lattice angle must be a finite number of degrees (got {angle_deg})")
     f0 = LatticeFrame(float(link_length), float(angle_deg), (0.0, 0.0))
     pts = np.asarray(polygon.exterior.coords)
     loc = f0.world_to_local(pts)

@@ -53,7 +53,7 @@ class Dispatcher:
         for can_id, mask in (p.filters or [(0, 0)]):
             if mask == FULL_MASK:
                 b = self.exact.setdefault(can_id & mask, {})
-                b[id(p)] = p
+                b[id(p)] = (p, can_id & mask, mask)
                 keys.append((self.exact, can_id & mask, id(p)))
             elif mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
                 fn = (can_id >> FUNCTION_SHIFT) & FUNCTION_MASK
@@ -78,22 +78,20 @@ class Dispatcher:
                     del index[key]
         p._dkeys = []
 
+    def _candidates(self, arb: int) -> tuple:
+        """(port, id, mask) of every filter that may accept ``arb``: the exact-ID bucket, the
+        function-code bucket, the general list (a snapshot: filters changed meanwhile apply
+        from the next frame)."""
+        fb = self.by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, _EMPTY)
+        return (*self.exact.get(arb, _EMPTY).values(), *fb.values(), *self.general.values())
+
     def receivers(self, arb: int, sender=None) -> list:
         """Online ports whose filters accept ``arb``, each once; the sender only if it asked
         for its own frames."""
         self._seq += 1
         seq = self._seq
         out = []
-        for p in tuple(self.exact.get(arb, _EMPTY).values()):
-            if p._seen != seq:
-                p._seen = seq
-                out.append(p)
-        fb = self.by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, _EMPTY)
-        for p, cid, mask in tuple(fb.values()):
-            if p._seen != seq and arb & mask == cid:
-                p._seen = seq
-                out.append(p)
-        for p, cid, mask in tuple(self.general.values()):
+        for p, cid, mask in self._candidates(arb):
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
                 out.append(p)
@@ -107,32 +105,7 @@ class Dispatcher:
         self._seq += 1
         seq = self._seq
         n = 0
-        for p in tuple(self.exact.get(arb, _EMPTY).values()):
-            if p._seen != seq:
-                p._seen = seq
-                if p is not sender or p.receive_own:
-                    if p.online:
-                        try:
-                            p._deliver(frame)
-                        except Exception as e:
-                            self.error(p, frame, e)
-                        n += 1
-                    else:
-                        p.rx_missed += 1
-        fb = self.by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, _EMPTY)
-        for p, cid, mask in tuple(fb.values()):
-            if p._seen != seq and arb & mask == cid:
-                p._seen = seq
-                if p is not sender or p.receive_own:
-                    if p.online:
-                        try:
-                            p._deliver(frame)
-                        except Exception as e:
-                            self.error(p, frame, e)
-                        n += 1
-                    else:
-                        p.rx_missed += 1
-        for p, cid, mask in tuple(self.general.values()):
+        for p, cid, mask in self._candidates(arb):
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
                 if p is not sender or p.receive_own:

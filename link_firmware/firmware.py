@@ -559,7 +559,7 @@ class Firmware:
         elif cmd == NmtCommand.clear_fault:
             self._nmt_clear(out, addressed)
         elif cmd == NmtCommand.drop_plan:
-            if self.state in (State.idle, State.holding_plan, State.armed, State.folded):
+            if self.state in PLAN_STATES:
                 self._drop_plan()
                 if self.state in (State.holding_plan, State.armed):
                     self._set_state(State.idle)
@@ -961,21 +961,30 @@ class Firmware:
             return AckReason.estopped
         return None
 
-    def _f_fold_cmd(self, node, s, out) -> None:
+    def _cmd_accepted(self, fn, node, s, out, *, turn_checked: bool = True) -> bool:
+        """The checks every direct command (FOLD_CMD, PROBE_CMD) starts with: addressed to this
+        node, not a repeat (a repeat is answered as before), not in fault / ESTOP, a valid turn.
+        False when the command has been answered (or ignored) already."""
         if node != self.node:
             self.counters["foreign"] += 1
-            return
-        sess, seq, turn = s["Session"], s["Seq"], s["Turn"]
-        fn = Fn.FOLD_CMD
+            return False
+        sess, seq = s["Session"], s["Seq"]
         if self._cmd_dup(fn, sess, seq, out):
-            return
+            return False
         r = self._busy_reason()
         if r is not None:
             self._ack(out, fn, seq, sess, r)
-            return
-        if not -2 <= turn <= 2:
+            return False
+        if turn_checked and not -2 <= s["Turn"] <= 2:
             self._ack(out, fn, seq, sess, AckReason.bad_value)
+            return False
+        return True
+
+    def _f_fold_cmd(self, node, s, out) -> None:
+        fn = Fn.FOLD_CMD
+        if not self._cmd_accepted(fn, node, s, out):
             return
+        sess, seq, turn = s["Session"], s["Seq"], s["Turn"]
         st = self.state
         if st in ACTIVE:
             if self.op == "fold" and turn == self.fold_turn and sess == self.session:
@@ -985,7 +994,7 @@ class Firmware:
             else:
                 self._ack(out, fn, seq, sess, AckReason.busy)
             return
-        if st not in (State.idle, State.holding_plan, State.armed, State.folded):
+        if st not in PLAN_STATES:
             self._ack(out, fn, seq, sess, AckReason.bad_state)
             return
         if not self._cmd_session(sess, fn, seq, out):
@@ -1028,25 +1037,15 @@ class Firmware:
 
     # -- probing --------------------------------------------------------------------------
     def _f_probe_cmd(self, node, s, out) -> None:
-        if node != self.node:
-            self.counters["foreign"] += 1
+        fn = Fn.PROBE_CMD
+        if not self._cmd_accepted(fn, node, s, out):
             return
         sess, seq, turn, flags = s["Session"], s["Seq"], s["Turn"], s["Flags"]
-        fn = Fn.PROBE_CMD
-        if self._cmd_dup(fn, sess, seq, out):
-            return
-        r = self._busy_reason()
-        if r is not None:
-            self._ack(out, fn, seq, sess, r)
-            return
-        if not -2 <= turn <= 2:
-            self._ack(out, fn, seq, sess, AckReason.bad_value)
-            return
         st = self.state
         if st in ACTIVE:
             self._ack(out, fn, seq, sess, AckReason.busy)
             return
-        if st not in (State.idle, State.holding_plan, State.armed, State.folded):
+        if st not in PLAN_STATES:
             self._ack(out, fn, seq, sess, AckReason.bad_state)
             return
         if self.latch == Latch.engaged:

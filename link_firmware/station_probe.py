@@ -5,15 +5,14 @@ The free link swings to ``Aim`` relative to its predecessor, reads its boundary 
 """
 from __future__ import annotations
 
-from bus.protocol import FLAG_PROBE_AIM, AckReason, Fn, ProbeOutcome, State
+from bus.protocol import FLAG_PROBE_AIM, AckReason, Fn, ProbeOutcome
 
 from .events import SendFrame, SetTimer
-from .firmware import ACTIVE, Firmware
+from .firmware import ACTIVE, PLAN_STATES, Firmware
 from .hardware import ActuatorParams, move_time
 
 __all__ = ["StationProbeFirmware"]
 
-_PROBE_STATES = (State.idle, State.holding_plan, State.armed, State.folded)
 
 
 class StationProbeFirmware(Firmware):
@@ -36,21 +35,14 @@ class StationProbeFirmware(Firmware):
     def _f_probe_station(self, node, s, out) -> None:
         if not int(s.get("Flags", 0)) & FLAG_PROBE_AIM:
             return Firmware._f_probe_cmd(self, node, s, out)
-        if node != self.node:
-            self.counters["foreign"] += 1
+        fn = Fn.PROBE_CMD
+        if not self._cmd_accepted(fn, node, s, out, turn_checked=False):
             return
         sess, seq = s["Session"], s["Seq"]
-        fn = Fn.PROBE_CMD
-        if self._cmd_dup(fn, sess, seq, out):
-            return
-        r = self._busy_reason()
-        if r is not None:
-            self._ack(out, fn, seq, sess, r)
-            return
         if self.state in ACTIVE or self._aim is not None:
             self._ack(out, fn, seq, sess, AckReason.busy)
             return
-        if self.state not in _PROBE_STATES or self.latch == 2:
+        if self.state not in PLAN_STATES or self.latch == 2:
             self._ack(out, fn, seq, sess, AckReason.bad_state)
             return
         if not self._cmd_session(sess, fn, seq, out):

@@ -168,19 +168,7 @@ class Plan:
         fmt = d.get("format", FORMAT)
         if fmt != FORMAT:
             raise PlanFormatError(f"unknown plan format {fmt!r} (expected {FORMAT!r})")
-        if "link_length" not in d or "vertices" not in d:
-            raise PlanFormatError("plan needs at least 'link_length' and 'vertices'")
-        try:
-            l = float(d["link_length"])
-            V = np.asarray(d["vertices"], dtype=float)
-        except (TypeError, ValueError):
-            raise PlanFormatError("plan 'link_length' must be a number and 'vertices' a list of [x, y]") from None
-        if not (l > 0 and math.isfinite(l)):
-            raise PlanFormatError(f"plan 'link_length' must be positive (got {d['link_length']!r})")
-        if V.ndim != 2 or V.shape[1] != 2 or len(V) < 2:
-            raise PlanFormatError("plan 'vertices' must be a list of at least two [x, y] pairs")
-        if not np.all(np.isfinite(V)):
-            raise PlanFormatError("plan 'vertices' has non-finite coordinates")
+        l, V = core_fields(d)
         n = len(V) - 1
         try:
             lv = d.get("lattice_vertices")
@@ -244,6 +232,31 @@ class Plan:
             and self.labels == other.labels
             and self.meta == other.meta
         )
+
+
+def checked_chain(link_length: Any, vertices: Any) -> tuple[float, np.ndarray]:
+    """(l, V) checked: l a positive number, V at least two finite [x, y] points."""
+    try:
+        l = float(link_length)
+        V = np.asarray(vertices, dtype=float)
+    except (TypeError, ValueError):
+        raise PlanFormatError("plan 'link_length' must be a number and 'vertices' a list of [x, y]") from None
+    if not (l > 0 and math.isfinite(l)):
+        raise PlanFormatError(f"plan 'link_length' must be positive (got {link_length!r})")
+    if V.ndim != 2 or V.shape[1] != 2 or len(V) < 2:
+        raise PlanFormatError("plan 'vertices' must be a list of at least two [x, y] pairs")
+    if not np.all(np.isfinite(V)):
+        raise PlanFormatError("plan 'vertices' has non-finite coordinates")
+    return l, V
+
+
+def core_fields(d: Any) -> tuple[float, np.ndarray]:
+    """The two fields every plan must have, from a plan's JSON object (anything else derived)."""
+    if not isinstance(d, dict):
+        raise PlanFormatError("plan is not a JSON object")
+    if "link_length" not in d or "vertices" not in d:
+        raise PlanFormatError("plan needs at least 'link_length' and 'vertices'")
+    return checked_chain(d["link_length"], d["vertices"])
 
 
 def load_plan_json(path: str | Path) -> Any:

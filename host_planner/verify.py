@@ -44,8 +44,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import PlanFormatError
 from .lattice import DIRECTIONS, LatticeFrame
+from .plan import checked_chain, core_fields
 
 __all__ = ["VerifyReport", "verify_plan", "verify_vertices", "infer_lattice", "rigidity_steps"]
 
@@ -152,15 +152,7 @@ def _plan_fields(plan: Any) -> tuple[float, np.ndarray, Any]:
         return float(plan[0]), np.asarray(plan[1], dtype=float), None
     if hasattr(plan, "vertices") and hasattr(plan, "link_length"):
         return float(plan.link_length), np.asarray(plan.vertices, dtype=float), getattr(plan, "turns", None)
-    if not isinstance(plan, dict):
-        raise PlanFormatError("plan is not a JSON object")
-    if "link_length" not in plan or "vertices" not in plan:
-        raise PlanFormatError("plan needs at least 'link_length' and 'vertices'")
-    try:
-        l = float(plan["link_length"])
-        V = np.asarray(plan["vertices"], dtype=float)
-    except (TypeError, ValueError):
-        raise PlanFormatError("plan 'link_length' must be a number and 'vertices' a list of [x, y]") from None
+    l, V = core_fields(plan)
     return l, V, plan.get("turns")
 
 
@@ -322,15 +314,9 @@ def verify_vertices(
     max_nonrigid: int = 1,
     coverage: float = 3.0,
 ) -> VerifyReport:
-    rep = VerifyReport(link_length=float(l), coverage_bound=coverage)
+    l, V = checked_chain(l, V)
+    rep = VerifyReport(link_length=l, coverage_bound=coverage)
     t0 = time.perf_counter()
-    V = np.asarray(V, dtype=float)
-    if not (l > 0 and math.isfinite(l)):
-        raise PlanFormatError(f"plan 'link_length' must be positive (got {l!r})")
-    if V.ndim != 2 or V.shape[1] != 2 or len(V) < 2:
-        raise PlanFormatError("plan 'vertices' must be a list of at least two [x, y] pairs")
-    if not np.all(np.isfinite(V)):
-        raise PlanFormatError("plan 'vertices' has non-finite coordinates")
     N = len(V) - 1
     rep.n_links = N
     checks = rep.checks

@@ -606,31 +606,9 @@ def _closed_beyond(w: Walk, v: Vertex, x: Vertex, u: Vertex) -> bool:
 
 
 def _start_strip(membership) -> tuple[int, int, int]:
-    strips = getattr(membership, "strips", None)
-    if strips:
-        s = strips[membership.start_strip()] if hasattr(membership, "start_strip") else strips[0]
-        return s.c, s.lo, s.hi
-    comps = None
-    if hasattr(membership, "components"):
-        comps = [tuple(map(int, cj)) for cj in membership.components()]
-    elif hasattr(membership, "_set"):
-        comps = sorted(membership._set)
-    if not comps:
-        raise FoldError("the sub-lattice is empty")
-    c, j = min(comps)
-    hi = membership.run_end(c, j, +1)
-    return c, j, hi
-
-
-def _total(membership) -> int:
-    n = getattr(membership, "n_components", None)
-    if isinstance(n, int):
-        return n
-    if hasattr(membership, "_set"):
-        return len(membership._set)
-    if hasattr(membership, "components"):
-        return len(membership.components())
-    raise FoldError("the membership oracle cannot tell how many components there are")
+    """(c, lo, hi) of the left-downmost strip."""
+    c, j = membership.start_component()
+    return c, j, membership.run_end(c, j, +1)
 
 
 def plan_fold(membership, frame: LatticeFrame | None = None, *, max_links: int | None = None) -> FoldResult:
@@ -638,7 +616,7 @@ def plan_fold(membership, frame: LatticeFrame | None = None, *, max_links: int |
     if hasattr(membership, "check"):
         membership.check()
     start = _start_strip(membership)
-    total = _total(membership)
+    total = int(membership.n_components)
     w = fold_components(membership, start, total, max_links=max_links)
     stats = {
         "links": len(w.chain) - 1,

@@ -95,6 +95,23 @@ class Membership(ABC):
         """Sorted rows j with (c, j) in the sub-lattice (offline oracles only)."""
         raise NotImplementedError(f"{type(self).__name__} cannot list a column")
 
+    def components(self) -> np.ndarray:
+        """All components (c, j), shape (n, 2) (offline oracles only: where the walk starts,
+        and how many components it must fold)."""
+        raise NotImplementedError(f"{type(self).__name__} cannot list its components")
+
+    @property
+    def n_components(self) -> int:
+        return len(self.components())
+
+    def start_component(self) -> tuple[int, int]:
+        """The bottom of the left-downmost strip, where Algorithm 1 starts (offline only)."""
+        comps = np.asarray(self.components(), dtype=np.int64).reshape(-1, 2)
+        if not len(comps):
+            raise LatticeError("the sub-lattice is empty")
+        k = int(np.lexsort((comps[:, 1], comps[:, 0]))[0])
+        return int(comps[k, 0]), int(comps[k, 1])
+
     # helpers built on contains() only, so that they work for any oracle
     def run_end(self, c: int, j: int, step: int) -> int:
         """Last row reached from (c, j) (which must be in) going by ``step`` (+1 up, -1 down)."""
@@ -251,6 +268,10 @@ class ShapeMembership(Membership):
         j = np.repeat(self._strip_lo, lens) + (np.arange(lens.sum()) - first)
         return np.stack([c, j], axis=1)
 
+    def start_component(self) -> tuple[int, int]:
+        s = self.strips[self.start_strip()]
+        return s.c, s.lo
+
     def start_strip(self) -> int:
         """Id of the left-downmost strip (where Algorithm 1 starts)."""
         self.columns  # raises if empty
@@ -344,3 +365,6 @@ class SetMembership(Membership):
 
     def column_rows(self, c: int) -> np.ndarray:
         return np.array(sorted(j for cc, j in self._set if cc == c), dtype=np.int64)
+
+    def components(self) -> np.ndarray:
+        return np.array(sorted(self._set), dtype=np.int64).reshape(-1, 2)

@@ -93,16 +93,26 @@ def test_stacked_and_hanging_parts_are_folded():
 
 
 def test_walk_only_asks_membership():
-    calls = []
+    """An oracle that can only answer contains() (as the link sensors will) gives the same walk."""
+    from host_planner.fold import fold_components
+    from host_planner.sublattice import Membership
 
-    class Counting(SetMembership):
+    comps = [(c, j) for c in range(5) for j in range(c % 2, 6 - c // 2)]
+    offline = plan_fold(SetMembership(comps))
+    asked = []
+
+    class OnlyContains(Membership):
         def contains(self, c, j):
-            calls.append((c, j))
-            return super().contains(c, j)
+            asked.append((c, j))
+            return (c, j) in set(comps)
 
-    comps = [(c, j) for c in range(4) for j in range(4 - c // 2)]
-    plan_fold(Counting(comps))
-    assert calls and all(isinstance(c, int) and isinstance(j, int) for c, j in calls)
+    m = OnlyContains()
+    with pytest.raises(NotImplementedError):
+        m.components()
+    w = fold_components(m, (0, 0, 5), len(comps))
+    assert w.chain == offline.chain and w.labels == offline.labels
+    # every component beyond the given first strip was asked about: the answers drove the walk
+    assert set(comps) - {(0, j) for j in range(6)} <= set(asked)
 
 
 SHAPES = {

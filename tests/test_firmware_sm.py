@@ -844,7 +844,9 @@ def test_chunk_index_beyond_plan_ignored():
 
 def test_unknown_event_counted():
     fw = _in_state(State.idle)
-    assert fw.handle(object()) == [] or True
+    state = fw.state
+    assert fw.handle(object()) == []  # no action, no state change, only counted
+    assert fw.state == state
     assert fw.counters["unknown_event"] == 1
 
 

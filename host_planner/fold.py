@@ -83,8 +83,9 @@ def B(x: int, k: int) -> Vertex:
 class Walk:
     """State of one fold: the chain, which edges are used, which vertices are rigid."""
 
-    def __init__(self, membership, max_links: int | None = None):
+    def __init__(self, membership, max_links: int | None = None, pair: bool = True):
         self.m = membership
+        self.pair = pair  # fold a stacked part together with the strip beside it (paired_part)
         self.chain: list[Vertex] = []
         self.labels: list[str] = []
         self.adj: dict[Vertex, int] = {}  # bitmask of used directions at a vertex
@@ -94,7 +95,11 @@ class Walk:
         self.folded: set[tuple[int, int]] = set()
         self.max_links = max_links
         self._cache: dict[tuple[int, int], bool] = {}
-        self.patterns = {"fresh": 0, "zigzag+strip": 0, "stacked": 0, "hanging": 0}
+        self.patterns = {"fresh": 0, "zigzag+strip": 0, "stacked": 0, "hanging": 0, "paired": 0}
+        self.pipes: dict[int, tuple[int, int]] = {}  # column -> (lo, hi) of pipes still open
+        self.pipe_cells: set[tuple[int, int]] = set()
+        self.dropped: set[tuple[int, int]] = set()  # pipe rows next to a hole, left open
+        self.pipe_filled: dict[int, list[int]] = {}  # pipe column -> rows filled
 
     # --- membership ---------------------------------------------------------------------------
     def inside(self, c: int, j: int) -> bool:
@@ -106,7 +111,12 @@ class Walk:
         return r
 
     def unfolded(self, c: int, j: int) -> bool:
-        return self.inside(c, j) and (c, j) not in self.folded
+        key = (c, j)
+        return self.inside(c, j) and key not in self.folded and key not in self.pipe_cells
+
+    def live(self, c: int, j: int) -> bool:
+        """In the sub-lattice and not in a pipe still open."""
+        return self.inside(c, j) and (c, j) not in self.pipe_cells
 
     # --- emitting links -----------------------------------------------------------------------
     def start(self, p0: Vertex) -> None:
@@ -219,6 +229,7 @@ class Walk:
             c = i >> 1
             k = (u[1] >> 1) if i % 2 == 0 else ((u[1] + 1) >> 1)
             # left line A(k)-A(k+1): lv(k) of comp k; right line B(k-1)-B(k): rv(k) of comp k
+            # (a pipe's verticals are free: the walk climbs along them on its way to the hole)
             return self.unfolded(c, k)
         lo = min(u[0], v[0])
         a, b = (u, v) if u[0] == lo else (v, u)  # a on line lo, b on line lo+1
@@ -226,17 +237,20 @@ class Walk:
             c = lo >> 1
             ka = a[1] >> 1
             kb = (b[1] - 1) >> 1
+            pc = self.pipe_cells
             if kb == ka:  # diag(k)
-                return self.unfolded(c, ka)
+                return self.unfolded(c, ka) or (c, ka) in pc
             # A(k)-B(k-1): bottom of comp k, top of comp k-1
-            return self.unfolded(c, ka) or self.unfolded(c, ka - 1)
+            return (
+                self.unfolded(c, ka) or self.unfolded(c, ka - 1) or (c, ka) in pc or (c, ka - 1) in pc
+            )
         # zig-zag band between column c (right line lo = 2c+1) and column c+1 (left line)
         c = (lo - 1) >> 1
         kb = (a[1] - 1) >> 1
         ka = b[1] >> 1
         rows = (kb,) if ka == kb else (kb, kb + 1)
         for r in rows:
-            if self.inside(c, r) and self.inside(c + 1, r):
+            if self.live(c, r) and self.live(c + 1, r):
                 if (c, r) not in self.folded or (c + 1, r) not in self.folded:
                     return True
         return False
@@ -271,6 +285,19 @@ def fresh_strip(w: Walk, x: int, lo: int, hi: int) -> None:
         w.folded.add((x, k))
 
 
+def _slabel(f: Callable, x: int, j: int) -> str:
+    """Label of strip column x's part starting at row j (pattern coordinates -> the lattice)."""
+    c, k = _real(f, x, j)
+    return f"strip:{c},{k}"
+
+
+def _zlabel(f: Callable, x: int, j: int) -> str:
+    """Label of the zig-zag between columns x and x+1 starting at row j (pattern coordinates)."""
+    if f is _ident:
+        return f"zigzag:{x}|{x + 1},{j}"
+    return f"zigzag:{-x - 1}|{-x},{-j}"
+
+
 def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable, x: int, a: int, outside: bool = False):
     """Zig-zag up the east side of column x-1 binding column x, folding the rows they share.
 
@@ -283,7 +310,7 @@ def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable,
     zig-zag's last edge was laid by a neighbouring junction (A(b+1) rigid), the top is A(b+1) B(b).
     Returns (tip, previous boundary vertex).
     """
-    zl, sl = f"zigzag:{x - 1}|{x},{a}", f"strip:{x},{a}"
+    zl, sl = _zlabel(f, x - 1, a), _slabel(f, x, a)
     step = w.step
     if f is _ident:
         Z = lambda p: step(p, zl)  # noqa: E731
@@ -308,9 +335,9 @@ def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable,
                 S(q)
             mark(x, a)
             if unf(x, a - 1):
-                lo = hanging_part(w, f, unf, x, a - 1, mark)
+                lo, end = hanging_part(w, f, unf, x, a - 1, mark)
                 w.patterns["hanging"] += 1
-                return f(A(x, lo)), f(A(x, lo + 1))
+                return end or (f(A(x, lo)), f(A(x, lo + 1)))
             return f(A(x, a)), (u0 if outside else f(B(x - 1, a - 1)))
         if outside:
             return None
@@ -390,13 +417,16 @@ def _one_row(w: Walk, f: Callable, x: int, a: int, sl: str):
         return None
 
 
-def stacked_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Callable, from_corner: bool = False) -> int:
-    """Fresh order upwards from the folded edge A(s)B(s-1); tip at B(s-1). Ends at B(hi); returns hi.
+def stacked_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Callable, from_corner: bool = False):
+    """Fresh order upwards from the folded edge A(s)B(s-1); tip at B(s-1). Ends at B(hi).
+
+    Returns (hi, None), or (N's last row, (tip, previous boundary vertex)) when it met a pipe
+    and filled it (:func:`fill_pipe`).
 
     Whether row k+1 belongs to the part is asked with the tip at A(k+1).  ``from_corner``: B(s)
     was just placed from the east neighbour's corner A(x+1, s) (a connector).
     """
-    lab = f"strip:{x},{s}"
+    lab = _slabel(f, x, s)
     S = lambda p: w.step(f(p), lab)  # noqa: E731
     if not from_corner:
         S(B(x, s))
@@ -413,30 +443,157 @@ def stacked_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Call
         S(A(x, k + 1))
         more = unf(x, k + 1)
         S(B(x, k))
+        if w.pipe_cells and pipe_row(w, f, x, k) and not more:
+            end = pipe_mouth(w, f, x, k)
+            close_pipe(w, _real(f, x + 1, k)[0])
+            return k, end
         if not more:
-            return k
+            return k, None
         S(B(x, k + 1))
         S(A(x, k + 1))
         k += 1
 
 
+def can_pair(w: Walk, f: Callable, unf: Callable, x: int, s: int) -> bool:
+    """Can the stacked part of column x from row s be folded together with column x+1 beside it?
+
+    The tip is at B(x, s-1), coming up the east side: the last climbing hop left its apex
+    A(x+1, s-1) rigid.  Column x+1 must be unfolded at row s and its foot free.
+    """
+    As0, As1, Bs0 = f(A(x + 1, s - 1)), f(A(x + 1, s)), f(B(x + 1, s - 1))
+    if not unf(x + 1, s) or As0 not in w.rigid or As1 in w.rigid or Bs0 in w.rigid:
+        return False
+    Bn0 = f(B(x, s - 1))
+    for p, q in ((Bn0, As1), (As1, As0), (As0, Bs0)):
+        if w.is_used(p, q) or w.reserved(p, q):
+            return False
+    return True
+
+
+def paired_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Callable) -> int:
+    """The stacked part of column x (N) and the rows of column x+1 (S) beside it, folded together.
+
+    A stacked part folded alone (:func:`stacked_part`) ends at its top and the walk never comes
+    back down its east side, so a strip beside it would be left behind.  Here the tip is at
+    B(x, s-1) with the apex A(x+1, s-1) of the last climbing hop rigid (:func:`can_pair`).  A
+    connector triangle fixes S's foot A(x+1, s); then, row by row going up, N's row k
+    (``A_S(k) B_N(k) A_N(k) A_N(k+1) B_N(k)``) and S's row k (``A_S(k+1) A_S(k) B_S(k)``); the
+    question "do both go on at row k+1?" is asked with the tip at B_S(k).  At the top S's far
+    line comes straight down to B(x+1, s-1), so the walk goes on up S's east side, and N's east
+    line verticals stay out (one unbraced rhombus per row: N's rows are fixed through the
+    zig-zag).  Parts of N or S above the last shared row are folded later as stacked parts.
+    Found by exhaustive search over Henneberg trails for 1..3 rows (no trail folds these rows
+    with fewer left-out edges, and none exists without the climbing apex).  Returns the top row.
+    """
+    ln, ls, lz = _slabel(f, x, s), _slabel(f, x + 1, s), _zlabel(f, x, s)
+    step = w.step
+    step(f(A(x + 1, s)), lz)
+    step(f(A(x + 1, s - 1)), "connector")
+    step(f(B(x + 1, s - 1)), "connector")
+    step(f(A(x + 1, s)), ls)
+    k = s
+    while True:
+        step(f(B(x, k)), lz)
+        step(f(A(x, k)), ln)
+        step(f(A(x, k + 1)), ln)
+        step(f(B(x, k)), ln)
+        mark(x, k)
+        step(f(A(x + 1, k + 1)), lz)
+        step(f(A(x + 1, k)), ls)
+        step(f(B(x + 1, k)), ls)
+        mark(x + 1, k)
+        if not (unf(x, k + 1) and unf(x + 1, k + 1)):
+            break
+        step(f(A(x + 1, k + 1)), ls)
+        k += 1
+    for j in range(k - 1, s - 2, -1):
+        step(f(B(x + 1, j)), ls)
+    return k
+
+
+def _real(f: Callable, c: int, j: int) -> tuple[int, int]:
+    return (c, j) if f is _ident else (-c, -j)
+
+
+def pipe_row(w: Walk, f: Callable, x: int, k: int) -> bool:
+    """Fill row k of the pipe east of column x while a stacked part of column x passes it.
+
+    Section VI (Fig. 15): the walk climbed into the hole along the pipe's far wall, so the pipe's
+    far line B(x+1, .) is a line of rigid climbing apexes; the walk comes back out folding the
+    strip on the pipe's near side (a stacked part here; a hanging part rotated) and fills the pipe
+    on the way.  Called with the tip at B(x, k), N's row k just folded; lays
+    ``A_P(k) B_P(k) A_P(k+1) B_N(k)``: the two zig-zag edges, the pipe's diagonal and top edge of
+    row k (its near-line verticals stay out: one unbraced rhombus per row).  Found by exhaustive
+    search over Henneberg trails: no periodic order fills the pipe with fewer edges left out
+    when the apexes' verticals may already be used by a second climb.  Returns False (laying
+    nothing) when row k is not a pipe row that can be filled here.
+    """
+    key = _real(f, x + 1, k)
+    if key not in w.pipe_cells:
+        return False
+    bn, ap0, bp, ap1 = f(B(x, k)), f(A(x + 1, k)), f(B(x + 1, k)), f(A(x + 1, k + 1))
+    if bp not in w.rigid or ap1 in w.rigid or w.tip != bn:
+        return False
+    for p, q in ((bn, ap0), (ap0, bp), (bp, ap1), (ap1, bn)):
+        if w.is_used(p, q):
+            return False
+    lab = f"pipe:{key[0]}"
+    for v in (ap0, bp, ap1, bn):
+        w.step(v, lab)
+    w.pipe_cells.discard(key)
+    w.folded.add(key)
+    w.pipe_filled.setdefault(key[0], []).append(key[1])
+    return True
+
+
+def pipe_mouth(w: Walk, f: Callable, x: int, k: int):
+    """Fill the rows of a pipe beyond the last row k of the strip beside it (its mouth).
+
+    Each row m: a connector link up the strip's (empty) line to B(x, m), then the same four links
+    as :func:`pipe_row`.  Returns (tip, previous boundary vertex), or None if there is nothing to
+    fill.
+    """
+    m = k + 1
+    end = None
+    while _real(f, x + 1, m) in w.pipe_cells:
+        bn = f(B(x, m))
+        if bn in w.rigid or w.is_used(f(B(x, m - 1)), bn) or w.reserved(f(B(x, m - 1)), bn):
+            break
+        w.step(bn, "connector")
+        if not pipe_row(w, f, x, m):
+            raise FoldError(f"internal: pipe at {_real(f, x + 1, m)} cannot be filled at its mouth")
+        end = (bn, f(A(x + 1, m + 1)))
+        m += 1
+    return end
+
+
+def close_pipe(w: Walk, c: int) -> None:
+    """The pipe in column c is filled from its mouth to some row t: rows beyond t (next to the
+    hole, where the strip beside it had not started yet) are left open, part of the hole.
+    Raises FoldError if a row between the mouth and t is not filled (the hole would stay open)."""
+    lo, hi, mouth = w.pipes.pop(c)
+    filled = set(w.pipe_filled.get(c, ()))
+    rows = list(range(lo, hi + 1)) if mouth < 0 else list(range(hi, lo - 1, -1))
+    n = 0
+    while n < len(rows) and rows[n] in filled:
+        n += 1
+    rest = rows[n:]
+    if n == 0 or any(k in filled for k in rest) or any((c, k) not in w.pipe_cells for k in rest):
+        raise FoldError(f"the pipe in column {c} (rows {lo}..{hi}) could not be filled from its mouth")
+    for k in rest:
+        w.pipe_cells.discard((c, k))
+        w.dropped.add((c, k))
+
+
 def hanging_part(w: Walk, f: Callable, unf: Callable, x: int, t: int, mark: Callable) -> int:
     """Fresh order downwards from the folded edge A(t+1)B(t); tip at A(t+1). Ends at A(lo); returns lo.
 
-    Row t is known to belong to the part; whether row k-1 does is asked with the tip at A(k).
+    The 180-degree rotation of :func:`stacked_part` (column x, row t map to column -x, row -t),
+    so it also fills a pipe beside it.
     """
-    lab = f"strip:{x},{t}"
-    S = lambda p: w.step(f(p), lab)  # noqa: E731
-    k = t
-    while True:
-        S(A(x, k))
-        S(B(x, k))
-        S(B(x, k - 1))
-        S(A(x, k))
-        mark(x, k)
-        if not unf(x, k - 1):
-            return k
-        k -= 1
+    g, ung, _, markg = _frames(w)[1 if f is _ident else 0]
+    hi, end = stacked_part(w, g, ung, -x, -t, markg)
+    return -hi, end
 
 
 # --------------------------------------------------------------------------------------------
@@ -466,7 +623,18 @@ def _arrive(w: Walk, u: Vertex):
 
     Returns (new tip, previous boundary vertex) or None if no pattern applies.
     """
-    for f, unf, fol, mark in _frames(w):
+    frames = _frames(w)
+    if w.pair:
+        # a stacked part (or, rotated, a hanging part) with an unfolded strip beside it
+        for f, unf, fol, mark in frames:
+            i, Y = f(u)
+            if i % 2 == 1:
+                xs, s = (i - 1) >> 1, (Y + 1) >> 1
+                if unf(xs, s) and fol(xs, s - 1) and f(A(xs, s)) in w.rigid and can_pair(w, f, unf, xs, s):
+                    paired_part(w, f, unf, xs, s, mark)
+                    w.patterns["paired"] += 1
+                    return f(B(xs + 1, s - 1)), f(A(xs + 1, s - 1))
+    for f, unf, fol, mark in frames:
         p = f(u)  # f is an involution, so it also maps lattice -> pattern coordinates
         i, Y = p
         # zig-zag + strip: tip on a right line B(x-1, a-1), column x unfolded at row a
@@ -481,9 +649,9 @@ def _arrive(w: Walk, u: Vertex):
             xs = (i - 1) >> 1
             s = (Y + 1) >> 1
             if unf(xs, s) and fol(xs, s - 1) and f(A(xs, s)) in w.rigid:
-                hi = stacked_part(w, f, unf, xs, s, mark)
+                hi, end = stacked_part(w, f, unf, xs, s, mark)
                 w.patterns["stacked"] += 1
-                return f(B(xs, hi)), f(B(xs, hi - 1))
+                return end or (f(B(xs, hi)), f(B(xs, hi - 1)))
         else:
             # zig-zag + strip reached from outside: tip at A(x, a-1) just below the new strip's
             # foot, on a climbing layer beside the folded column x-1
@@ -513,29 +681,38 @@ def _arrive(w: Walk, u: Vertex):
                 and f(B(xs, s)) not in w.rigid
             ):
                 w.step(f(B(xs, s)), "connector")
-                hi = stacked_part(w, f, unf, xs, s, mark, from_corner=True)
+                hi, end = stacked_part(w, f, unf, xs, s, mark, from_corner=True)
                 w.patterns["stacked"] += 1
-                return f(B(xs, hi)), (f(B(xs, hi - 1)) if hi > s else u)
+                return end or (f(B(xs, hi)), (f(B(xs, hi - 1)) if hi > s else u))
             # hanging: tip at A(x, t+1), rows ..t unfolded below folded row t+1
             x = i >> 1
             t = (Y >> 1) - 1
             if unf(x, t) and fol(x, t + 1) and f(B(x, t)) in w.rigid:
-                lo = hanging_part(w, f, unf, x, t, mark)
+                lo, end = hanging_part(w, f, unf, x, t, mark)
                 w.patterns["hanging"] += 1
-                return f(A(x, lo)), f(A(x, lo + 1))
+                return end or (f(A(x, lo)), f(A(x, lo + 1)))
     return None
 
 
-def fold_components(membership, start: tuple[int, int, int], total: int, *, max_links: int | None = None) -> Walk:
-    """Run the walk from strip ``start = (c, lo, hi)`` until ``total`` components are folded."""
+def fold_components(
+    membership, start: tuple[int, int, int], total: int, *, max_links: int | None = None, pipes=()
+) -> Walk:
+    """Run the walk from strip ``start = (c, lo, hi)`` until ``total`` components are folded.
+
+    ``pipes``: (c, lo, hi) strips cut out of the sub-lattice so that the walk reaches every hole
+    (Section VI); each is filled when the walk comes back to its mouth.
+    """
     w = Walk(membership, max_links=max_links)
+    for c, plo, phi, *mouth in pipes:
+        w.pipes[c] = (plo, phi, mouth[0] if mouth else -1)
+        w.pipe_cells.update((c, k) for k in range(plo, phi + 1))
     x, lo, hi = start
     fresh_strip(w, x, lo, hi)
     w.patterns["fresh"] += 1
     tip, prev = B(x, hi), B(x, hi - 1)
     budget = 20 * total + 1000  # climbing is bounded by the boundary length; this only stops loops
     steps = 0
-    while len(w.folded) < total:
+    while len(w.folded) + len(w.dropped) < total:
         steps += 1
         if steps > budget:
             raise FoldError(
@@ -611,13 +788,15 @@ def _start_strip(membership) -> tuple[int, int, int]:
     return c, j, membership.run_end(c, j, +1)
 
 
-def plan_fold(membership, frame: LatticeFrame | None = None, *, max_links: int | None = None) -> FoldResult:
+def plan_fold(
+    membership, frame: LatticeFrame | None = None, *, max_links: int | None = None, pipes=()
+) -> FoldResult:
     """Plan the fold of the sub-lattice given by ``membership`` (Algorithm 1)."""
     if hasattr(membership, "check"):
         membership.check()
     start = _start_strip(membership)
     total = int(membership.n_components)
-    w = fold_components(membership, start, total, max_links=max_links)
+    w = fold_components(membership, start, total, max_links=max_links, pipes=pipes)
     stats = {
         "links": len(w.chain) - 1,
         "components": total,

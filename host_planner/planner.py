@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from .errors import LatticeError
 from .fold import FoldError, FoldResult, plan_fold
 from .lattice import LatticeFrame
+from .pipes import check_holes, pipe_choices
 from .plan import Plan
 from .sublattice import ShapeMembership, make_frame
 
@@ -67,24 +68,50 @@ def plan_shape(
     base = make_frame(polygon, float(link_length), float(angle_deg))
     failures: list[str] = []
     last: Exception | None = None
-    for k, frame in enumerate(lattice_offsets(base, attempts)):
+    holes = len(polygon.interiors)
+    refusal: LatticeError | None = None
+    n_offsets = attempts if not len(polygon.interiors) else max(attempts, 36)
+    for k, frame in enumerate(lattice_offsets(base, n_offsets)):
         membership = ShapeMembership(polygon, frame)
         membership.check()  # refusals (empty, too thin, falls apart) do not depend on the offset much
-        try:
-            res = plan_fold(membership, frame)
-        except FoldError as e:
-            failures.append(str(e))
-            last = e
-            continue
-        plan = Plan.from_lattice_chain(
-            res.chain,
-            res.labels,
-            frame,
-            r=r,
-            meta={"fold": res.stats, "lattice_attempt": k, "components": membership.n_components},
-        )
-        return PlanningResult(plan, membership, frame, res, r, k, failures)
+        choices: list = [[]]
+        if holes:
+            try:
+                check_holes(polygon, membership, frame)
+                choices = list(pipe_choices(polygon, membership, frame, limit=6))
+            except LatticeError as e:  # a hole too close to another or to the outside, here
+                refusal = refusal or e
+                failures.append(str(e))
+                continue
+        for pipes in choices:
+            try:
+                res = plan_fold(membership, frame, pipes=pipes)
+            except FoldError as e:
+                failures.append(str(e))
+                last = e
+                continue
+            plan = Plan.from_lattice_chain(
+                res.chain,
+                res.labels,
+                frame,
+                r=r,
+                meta={"fold": res.stats, "lattice_attempt": k, "components": membership.n_components},
+            )
+            if holes:
+                # the climb round a hole must not close it, nor the pipes leave it open: check the
+                # structure's holes before returning the plan (never a wrong plan)
+                from .verify import verify_plan
+
+                rep = verify_plan(plan, polygon)
+                if not rep.ok:
+                    failures.append("; ".join(rep.failures))
+                    last = FoldError("; ".join(rep.failures))
+                    continue
+                plan.meta["pipes"] = [list(p) for p in pipes]
+            return PlanningResult(plan, membership, frame, res, r, k, failures)
+    if refusal is not None and last is None:
+        raise refusal
     raise FoldError(
-        f"the fold walk failed at {attempts} lattice offsets (last: {last}); "
+        f"the fold walk failed at {n_offsets} lattice offsets (last: {last}); "
         f"try another --angle or a smaller link length"
     )

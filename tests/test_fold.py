@@ -76,7 +76,7 @@ def test_two_strips_zigzag_then_strip_exact():
     kinds = [lab.split(":")[0] for lab in r.labels]
     assert kinds.count("zigzag") == 5  # 2*rows + 1
     assert kinds.count("climb") == 8
-    assert r.stats["patterns"] == {"fresh": 1, "zigzag+strip": 1, "stacked": 0, "hanging": 0}
+    assert r.stats["patterns"] == {"fresh": 1, "zigzag+strip": 1, "stacked": 0, "hanging": 0, "paired": 0}
 
 
 def test_stacked_and_hanging_parts_are_folded():

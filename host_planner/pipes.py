@@ -1,0 +1,142 @@
+"""Pipes (Section VI of the paper): how the walk reaches and leaves the holes of a shape.
+
+The fold walk goes counter-clockwise around what it has folded, so on its own it never gets
+inside a hole.  For every hole a *pipe* is cut: the strip of one column between the hole and the
+outer boundary is taken out of the sub-lattice for the walk, so that the hole is part of the
+outside.  The walk climbs into the hole along the pipe's west wall (leaving a line of rigid
+climbing apexes on the pipe's near line), goes round the hole, and fills the pipe on its way out
+while it folds the strip east of the pipe downwards (:func:`host_planner.fold.pipe_row`).
+
+Which column: the fill happens when the strip east of the pipe is folded from above, past the
+pipe, which is how the walk folds the first column beyond the hole's east end.  So the
+candidates for each hole are the columns under the hole from its east end westwards whose strip
+just below the hole reaches the outer boundary (no other strip below it).  The planner tries
+them in that order (:func:`pipe_choices`).
+
+Holes too close to each other or to the outer boundary for the link length: the sub-lattice does
+not separate them (:func:`check_holes`), or no column below them can be cut; both are refused
+with a message naming the hole.
+"""
+from __future__ import annotations
+
+import math
+from typing import Iterator
+
+import numpy as np
+
+from .errors import LatticeError
+from .lattice import LatticeFrame
+
+__all__ = ["Pipe", "pipe_candidates", "pipe_choices", "check_holes", "hole_name"]
+
+Pipe = tuple[int, int, int, int]  # (column, lowest row, highest row, mouth: -1 bottom, +1 top)
+
+
+def hole_name(polygon, n: int) -> str:
+    """``hole 2 (around (3.1, -2.0))``: 1-based, in the shape's own coordinates."""
+    p = polygon.interiors[n - 1]
+    from shapely.geometry import Polygon
+
+    c = Polygon(p).representative_point()
+    return f"hole {n} (around ({c.x:.4g}, {c.y:.4g}))"
+
+
+def pipe_candidates(polygon, membership, frame: LatticeFrame, n: int) -> list[Pipe]:
+    """Columns under hole ``n`` (1-based) that can be cut open, east end first."""
+    ring = polygon.interiors[n - 1]
+    pts = frame.world_to_local(np.asarray(ring.coords))
+    h2 = 2.0 * frame.h
+    l = frame.link_length
+    cx0, cx1 = int(math.floor(pts[:, 0].min() / h2)), int(math.floor(pts[:, 0].max() / h2))
+    below: list[Pipe] = []
+    above: list[Pipe] = []
+    for c in range(cx1, cx0 - 1, -1):
+        sel = pts[(pts[:, 0] >= c * h2) & (pts[:, 0] <= (c + 1) * h2)]
+        if len(sel) == 0:
+            continue
+        j_mid = int(math.floor(0.5 * (sel[:, 1].min() + sel[:, 1].max()) / l))  # a row in the hole
+        if membership.contains(c, j_mid):
+            continue  # the column's sub-lattice runs through the hole here (it is thin)
+        strips = membership.column_strips(c)
+        low = [s for s in strips if s.hi < j_mid]
+        if len(low) == 1 and (membership.contains(c + 1, low[0].lo) or membership.contains(c + 1, low[0].hi)):
+            below.append((low[0].c, low[0].lo, low[0].hi, -1))  # mouth at the bottom
+        high = [s for s in strips if s.lo > j_mid]
+        if len(high) == 1 and (membership.contains(c - 1, high[0].lo) or membership.contains(c - 1, high[0].hi)):
+            above.append((high[0].c, high[0].lo, high[0].hi, +1))  # mouth at the top
+    # the 180-degree rotation maps a pipe below a hole's east end onto one above its west end
+    return [p for pair in zip(below, reversed(above)) for p in pair] + below[len(above):] + list(reversed(above))[len(below):]
+
+
+def pipe_choices(polygon, membership, frame: LatticeFrame, limit: int = 4) -> Iterator[list[Pipe]]:
+    """Sets of pipes (one per hole) to try, best first; raises LatticeError naming a hole that
+    no column below can be cut open for."""
+    per_hole = []
+    for n in range(1, len(polygon.interiors) + 1):
+        cands = pipe_candidates(polygon, membership, frame, n)
+        if not cands:
+            raise LatticeError(
+                f"{hole_name(polygon, n)} is too close to another hole or to the outer boundary for "
+                f"l={frame.link_length:.4g}: no strip below it reaches the outside to cut a pipe; "
+                f"use a smaller link length"
+            )
+        per_hole.append(cands)
+    for k in range(limit):
+        used: set[int] = set()
+        pipes: list[Pipe] = []
+        for cands in per_hole:
+            pick = None
+            for d in range(len(cands)):
+                p = cands[(k + d) % len(cands)] if k < len(cands) else cands[d]
+                if not ({p[0] - 1, p[0], p[0] + 1} & used):
+                    pick = p
+                    break
+            if pick is None:
+                break
+            used.add(pick[0])
+            pipes.append(pick)
+        if len(pipes) == len(per_hole):
+            yield pipes
+        if all(k + 1 >= len(c) for c in per_hole):
+            return
+
+
+def check_holes(polygon, membership, frame: LatticeFrame) -> None:
+    """Refuse when the sub-lattice does not keep every hole of the shape apart.
+
+    The region of the sub-lattice (its strips and the zig-zags between them, as polygons: a few
+    per column) must have one hole per hole of the shape, each around that hole.  Otherwise
+    the hole merges with the outside or with another hole at this link length.
+    """
+    from shapely.geometry import Point, Polygon
+    from shapely.ops import unary_union
+
+    if not len(polygon.interiors):
+        return
+    polys = []
+    for s in membership.strips:
+        q = [(2 * s.c, 2 * s.lo), (2 * s.c + 1, 2 * s.lo - 1), (2 * s.c + 1, 2 * s.hi + 1), (2 * s.c, 2 * s.hi + 2)]
+        polys.append(Polygon(frame.vertices_to_world(np.asarray(q, float))))
+    for z in membership.zigzags:
+        q = [(2 * z.c + 1, 2 * z.lo - 1), (2 * z.c + 2, 2 * z.lo), (2 * z.c + 2, 2 * z.hi + 2), (2 * z.c + 1, 2 * z.hi + 1)]
+        polys.append(Polygon(frame.vertices_to_world(np.asarray(q, float))))
+    # a slight outward buffer closes the cracks that rounding leaves between neighbouring polygons
+    region = unary_union(polys).buffer(0.01 * frame.link_length, join_style=2)
+    parts = list(getattr(region, "geoms", [region]))
+    inner = [Polygon(r) for part in parts for r in part.interiors]
+    owner: dict[int, list[int]] = {}
+    for n in range(1, len(polygon.interiors) + 1):
+        pt = Polygon(polygon.interiors[n - 1]).representative_point()
+        hit = [k for k, q in enumerate(inner) if q.contains(Point(pt.x, pt.y))]
+        if not hit:
+            raise LatticeError(
+                f"{hole_name(polygon, n)} is too close to the outer boundary for l={frame.link_length:.4g}: "
+                f"the lattice does not close around it; use a smaller link length"
+            )
+        owner.setdefault(hit[0], []).append(n)
+    for ns in owner.values():
+        if len(ns) > 1:
+            raise LatticeError(
+                f"{hole_name(polygon, ns[0])} and {hole_name(polygon, ns[1])} are too close to each other "
+                f"for l={frame.link_length:.4g}: the lattice does not separate them; use a smaller link length"
+            )

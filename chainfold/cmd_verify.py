@@ -40,25 +40,18 @@ def _run(args) -> int:
     import numpy as np
 
     from chainfold.cmd_plan import resolve_shape
-    from host_planner.plan import load_plan_json
+    from host_planner.plan import core_fields, read_plan
     from host_planner.verify import verify_plan
 
-    d = load_plan_json(args.plan)
-    if not isinstance(d, dict) or "link_length" not in d or "vertices" not in d:
-        rep = verify_plan(d)  # raises the PlanFormatError naming the problem
-    try:
-        V = np.asarray(d["vertices"], dtype=float)
-        l = float(d["link_length"])
-    except (TypeError, ValueError):
-        from host_planner.errors import PlanFormatError
-
-        raise PlanFormatError("plan 'link_length' must be a number and 'vertices' a list of [x, y]") from None
+    # only what the verifier reads; vertices (and turns) straight into numpy (docs/verifier.md)
+    d = read_plan(args.plan, fields=("link_length", "vertices", "turns"))
+    l, V = core_fields(d)  # raises the PlanFormatError naming the problem
     turns = d.get("turns")
     try:
         turns = None if turns is None else np.asarray(turns, dtype=np.int64)
     except (TypeError, ValueError):
         pass  # left as it is: the verifier reports turns that do not match
-    del d  # the parsed JSON of a big plan is several times the size of its arrays
+    del d
     poly = resolve_shape(args.shape)[0] if args.shape else None
     rep = verify_plan({"link_length": l, "vertices": V, "turns": turns}, poly, max_nonrigid=args.max_nonrigid)
     if args.json:

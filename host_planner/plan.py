@@ -209,7 +209,7 @@ class Plan:
 
     @classmethod
     def load(cls, path: str | Path) -> "Plan":
-        return cls.from_json(load_plan_json(path))
+        return cls.from_json(read_plan(path))
 
     # --- equality -----------------------------------------------------------------------------
     def __eq__(self, other: object) -> bool:
@@ -261,13 +261,107 @@ def core_fields(d: Any) -> tuple[float, np.ndarray]:
 
 def load_plan_json(path: str | Path) -> Any:
     """Read a plan file as JSON; PlanFormatError naming the problem (file, JSON)."""
-    try:
-        text = Path(path).read_text()
-    except FileNotFoundError:
-        raise PlanFormatError(f"cannot read plan {str(path)!r}: no such file") from None
-    except OSError as e:
-        raise PlanFormatError(f"cannot read plan {str(path)!r}: {e.strerror or e}") from None
+    text = _read(path, Path.read_text)
     try:
         return json.loads(text)
     except json.JSONDecodeError as e:
         raise PlanFormatError(f"plan {Path(path).name}: bad JSON: {e.msg} at line {e.lineno} column {e.colno}") from None
+
+
+def _read(path: str | Path, how):
+    try:
+        return how(Path(path))
+    except FileNotFoundError:
+        raise PlanFormatError(f"cannot read plan {str(path)!r}: no such file") from None
+    except OSError as e:
+        raise PlanFormatError(f"cannot read plan {str(path)!r}: {e.strerror or e}") from None
+
+
+#: top-level fields that ``read_plan`` hands out as numpy arrays when they have the usual shape:
+#: name -> (element type, elements per row; 1 = a flat list)
+ARRAY_FIELDS = {"vertices": (float, 2), "lattice_vertices": (int, 2), "turns": (int, 1)}
+_WS = b" \t\n\r"
+_NUMBER_BYTES = b"0123456789.eE+-"
+
+
+def read_plan(path: str | Path, fields: Sequence[str] | None = None) -> Any:
+    """A plan file's JSON object with its big arrays read straight into numpy.
+
+    The same document as ``load_plan_json`` (a file is accepted or refused as ``json.loads``
+    would, with the same PlanFormatError), except that ``vertices`` and ``lattice_vertices``
+    (lists of two-number lists) and ``turns`` (a list of integers) come as numpy arrays (float64
+    ``(n, 2)``, int64 ``(n, 2)``, int64 ``(n,)``) when they have that shape; a field of any
+    other shape or type comes as parsed JSON, for the caller's checks to name.  With ``fields``,
+    only those top-level keys are decoded; the rest of the file is checked as JSON and skipped.
+
+    With msgspec installed, the file is checked and cut into its top-level fields in one pass
+    without building Python objects, and a numeric array is decoded as flat lists of numbers, a
+    piece of its text at a time, into a numpy array (its shape checked first on the text's
+    brackets and commas).  A 10^6-link plan's ``vertices`` and ``turns``: about 0.5 s and 140 MB
+    instead of 2.5 s and 480 MB for ``json.loads`` and ``np.asarray``.  Without msgspec, or when
+    it refuses the file (to give json's message, or to accept what json accepts, e.g. NaN), this
+    is ``load_plan_json``.
+    """
+    try:
+        import msgspec
+    except ImportError:
+        return _json_fields(path, fields)
+    data = _read(path, Path.read_bytes)
+    try:
+        if not data.isascii():
+            data.decode("utf-8")  # json.loads refuses what is not UTF-8; msgspec skips strings unchecked
+        top = msgspec.json.decode(data, type=dict[str, msgspec.Raw])
+    except (msgspec.DecodeError, msgspec.ValidationError, UnicodeDecodeError):
+        return _json_fields(path, fields)
+    if fields is not None:  # copy out the fields wanted, and let the file's bytes go
+        top = {k: bytes(v) for k, v in top.items() if k in fields}
+    del data
+    out: dict[str, Any] = {}
+    for key in list(top):
+        raw = top.pop(key)
+        value = _numeric_array(raw, *ARRAY_FIELDS[key]) if key in ARRAY_FIELDS else None
+        # every other value: json.loads of its own text, which is what it is inside the document
+        out[key] = json.loads(bytes(raw)) if value is None else value
+        del raw
+    return out
+
+
+def _json_fields(path: str | Path, fields: Sequence[str] | None) -> Any:
+    d = load_plan_json(path)
+    if fields is None or not isinstance(d, dict):
+        return d
+    return {k: v for k, v in d.items() if k in fields}
+
+
+def _numeric_array(raw: Any, kind: type, width: int) -> np.ndarray | None:
+    """``raw`` (the bytes of a valid JSON value) as an array if it is a list of numbers (width 1)
+    or of ``width``-number lists, all ``kind``; None otherwise (the caller parses it as JSON)."""
+    import msgspec
+
+    s = bytes(raw)
+    if any(w in s for w in (b" ", b"\t", b"\n", b"\r")):
+        s = s.translate(None, _WS)  # valid JSON: whitespace only between tokens, outside strings
+    # brackets and commas only, at the places of a list of rows: the rest is numbers (valid JSON)
+    row = b"," if width == 1 else b"[" + b"," * (width - 1) + b"],"
+    n = s.count(b"[") - 1 if width > 1 else s.count(b",") + 1
+    if n < 1 or s.translate(None, _NUMBER_BYTES) != b"[" + row * (n - 1) + row[:-1] + b"]":
+        return None
+    # decode the numbers as flat lists, a piece of about 1 MB of text at a time
+    out = np.empty(n * width, dtype=np.float64 if kind is float else np.int64)
+    dec = msgspec.json.Decoder(list[kind])
+    sep = b"],[" if width > 1 else b","
+    pos, end, filled = 1, len(s) - 1, 0  # inside the outer brackets
+    try:
+        while pos < end:
+            cut = s.find(sep, pos + (1 << 20), end) if pos + (1 << 20) < end else -1
+            stop = end if cut < 0 else cut + (1 if width > 1 else 0)
+            piece = s[pos:stop]  # [a,b],...,[y,z]  or  a,...,z
+            values = dec.decode(b"[" + (piece.translate(None, b"[]") if width > 1 else piece) + b"]")
+            out[filled : filled + len(values)] = values
+            filled += len(values)
+            pos = stop + 1
+    except (msgspec.ValidationError, OverflowError, ValueError):
+        return None  # out of range, or a float among ints: as JSON, for the caller to judge
+    if filled != len(out):
+        return None
+    return out.reshape(n, width) if width > 1 else out

@@ -116,6 +116,31 @@ def test_subprocess_no_traceback(tmp_path):
     assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1
 
 
+def test_verify_bad_files_one_line_in_a_subprocess(tmp_path):
+    """Truncated files and wrong types: exit 2, one line naming the problem, no traceback."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env.pop("CHAINFOLD_DEBUG", None)
+    V = [[0.0, 0.0], [1.0, 0.0], [0.5, 0.8660254037844386], [0.0, 0.0]] * 300
+    full = json.dumps({"link_length": 1, "vertices": V, "turns": [2] * (len(V) - 2)})
+    for name, content, needle in [
+        ("cut.json", full[: len(full) // 2], "bad JSON"),
+        ("cut-number.json", full[: full.index("0.866") + 3], "bad JSON"),
+        ("x.json", '{"vertices": "x"}', "at least 'link_length' and 'vertices'"),
+        ("y.json", '{"link_length": 1, "vertices": "x"}', "'vertices' a list of [x, y]"),
+        ("z.json", '{"link_length": "1m", "vertices": [[0, 0], [1, 0]]}', "'link_length' must be a number"),
+        ("w.json", '{"link_length": 1, "vertices": [[0, 0], [1, null]]}', "non-finite"),  # null: NaN
+        ("v.json", '{"link_length": 1, "vertices": [[0, 0], [1, 0, 0]]}', "'vertices' a list of [x, y]"),
+        ("n.json", '{"link_length": 1, "vertices": [[0, 0], [1e999, 0]]}', "non-finite"),
+        ("l.json", "[1, 2]", "not a JSON object"),
+    ]:
+        (tmp_path / name).write_text(content)
+        r = subprocess.run([sys.executable, "-m", "chainfold.cli", "verify", name], capture_output=True,
+                           text=True, env=env, cwd=tmp_path, timeout=120)
+        assert r.returncode == 2, (name, r.stdout, r.stderr)
+        assert r.stderr.startswith("chainfold verify: error:") and needle in r.stderr, (name, r.stderr)
+        assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1 and not r.stdout, name
+
+
 def test_plan_refuses_absurd_link_counts(capsys):
     rc, out, err = run_cli(capsys, "plan", "disc", "-l", "0.001")
     assert rc == 2 and "would need about" in err and "give a larger" in err

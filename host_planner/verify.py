@@ -184,108 +184,157 @@ def infer_lattice(l: float, V: np.ndarray) -> tuple[LatticeFrame, np.ndarray, np
 
 
 def _snap(frame: LatticeFrame, V: np.ndarray):
-    loc = frame.world_to_local(V)
+    """(integer (i, Y), their world positions, distances): V snapped to the nearest lattice vertex.
+
+    Local coordinates as ``frame.world_to_local``; of the two lattice lines around a point
+    (i = floor, floor + 1), the nearer row of the right parity on each, then the nearer of the
+    two.  Operations in place, a few arrays of N numbers at a time (this runs on 10^6 vertices).
+    """
     h = frame.h
     half = frame.link_length / 2.0
-    fi = loc[:, 0] / h
-    fY = loc[:, 1] / half
-    best = None
-    for i in (np.floor(fi), np.floor(fi) + 1.0):
+    a = math.radians(frame.angle_deg)
+    c, s = math.cos(a), math.sin(a)
+    x = V[:, 0] - frame.origin[0]
+    y = V[:, 1] - frame.origin[1]
+    fi = c * x + s * y
+    fi /= h
+    fY = -s * x
+    fY += c * y
+    fY /= half
+    del x, y
+
+    def candidate(i):
         par = np.mod(i, 2.0)
-        Y = 2.0 * np.round((fY - par) / 2.0) + par
-        dist = np.hypot((i - fi) * h, (Y - fY) * half)
-        if best is None:
-            best = (i, Y, dist)
-        else:
-            m = dist < best[2]
-            best = (np.where(m, i, best[0]), np.where(m, Y, best[1]), np.where(m, dist, best[2]))
-    iy = np.stack([best[0], best[1]], axis=1).astype(np.int64)
+        Y = fY - par
+        Y /= 2.0
+        np.round(Y, out=Y)
+        Y *= 2.0
+        Y += par
+        del par
+        dx = i - fi
+        dx *= h
+        dy = Y - fY
+        dy *= half
+        np.hypot(dx, dy, out=dx)
+        return Y, dx
+
+    bi = np.floor(fi)
+    bY, bd = candidate(bi)
+    i2 = bi + 1.0
+    Y2, d2 = candidate(i2)
+    m = d2 < bd
+    np.copyto(bi, i2, where=m)
+    np.copyto(bY, Y2, where=m)
+    np.copyto(bd, d2, where=m)
+    del i2, Y2, d2, m, fi, fY
+    iy = np.empty((len(V), 2), dtype=np.int64)
+    iy[:, 0] = bi
+    iy[:, 1] = bY
+    del bi, bY
     W = frame.vertices_to_world(iy)
-    return iy, W, best[2]
+    return iy, W, bd
 
 
 def rigidity_steps(
-    ids: list[int] | np.ndarray, pos: np.ndarray, skip: np.ndarray | None = None, allowed: int = 1
+    ids: list[int] | np.ndarray,
+    pos: np.ndarray,
+    skip: np.ndarray | None = None,
+    allowed: int = 1,
+    lines: np.ndarray | None = None,
 ) -> dict:
     """Strict incremental rigidity along a chain of vertex ids (one pass).
 
     ``ids[k]`` is the vertex id of p_k, ``pos[id]`` its position, ``skip[k]`` marks link k+1 as
-    adding no constraint (a repeated edge or a zero-length link).  Returns the nonrigid count after
-    every link (``counts``, length N), the max, the first link reaching it, the first link where
-    the count exceeds ``allowed``, and the final count.
+    adding no constraint (a repeated edge or a zero-length link).  Two links at a vertex are
+    collinear when the cross product of their vectors is below 1e-6 of the product of their
+    lengths; ``lines`` (optional, one integer per link) says the same exactly when it is known,
+    e.g. the lattice direction mod 3 of unit lattice links: links are collinear iff their codes
+    are equal.  Returns the nonrigid count after every link (``counts``, length N), the max, the
+    first link reaching it, the first link where the count exceeds ``allowed``, the final count.
     """
-    ids = np.asarray(ids, dtype=np.int64).tolist()
-    n_links = len(ids) - 1
-    nv = max(ids) + 1 if ids else 0
-    px = np.asarray(pos[:, 0], dtype=float).tolist()
-    py = np.asarray(pos[:, 1], dtype=float).tolist()
+    ids_a = np.asarray(ids, dtype=np.int64).reshape(-1)
+    n_links = len(ids_a) - 1
+    nv = int(ids_a.max()) + 1 if len(ids_a) else 0
     rigid = bytearray(nv)
-    seen = bytearray(nv)
-    first = [None] * nv  # first rigid neighbour of a pending vertex: (dx, dy)
-    padj: dict[int, list[int]] = {}
-    skip_l = [False] * n_links if skip is None else np.asarray(skip, dtype=bool).tolist()
-    pending = 0
-    eps = 1e-6
+    rigid_at = [0] * nv  # link (0-based) after which a vertex became rigid; 0: never or link 1
+    first = [-1] * nv  # the link of the first rigid neighbour of a pending vertex
+    padj: dict[int, list[tuple[int, int]]] = {}  # pending vertex -> [(pending neighbour, link)]
+    if n_links >= 1:
+        rigid[int(ids_a[0])] = rigid[int(ids_a[1])] = 1
+    # links 2..N that add a constraint, as (link, a, b)
+    act = np.arange(1, max(n_links, 1))
+    if skip is not None:
+        act = act[~np.asarray(skip, dtype=bool)[act]]
+    act = act[ids_a[act] != ids_a[act + 1]]
+    # per-link data as memoryviews / bytes: indexed like lists, 8 (1) bytes per link
+    if lines is None:
+        P = np.asarray(pos, dtype=float)[ids_a]
+        vec = np.diff(P, axis=0)
+        del P
+        vx = memoryview(np.ascontiguousarray(vec[:, 0]))
+        vy = memoryview(np.ascontiguousarray(vec[:, 1]))
+        nrm = memoryview(np.hypot(vec[:, 0], vec[:, 1]))
+        del vec
+        eps = 1e-6
 
-    def attach(w: int, r: int) -> bool:
-        """Record rigid neighbour r of pending w; True if w becomes rigid."""
-        dx = px[r] - px[w]
-        dy = py[r] - py[w]
-        f = first[w]
-        if f is None:
-            first[w] = (dx, dy)
-            return False
-        nrm = math.hypot(dx, dy) * math.hypot(f[0], f[1])
-        return abs(f[0] * dy - f[1] * dx) > eps * nrm
+        def bends(f: int, k: int) -> bool:
+            """Links f and k (at one vertex) are not collinear."""
+            return abs(vx[f] * vy[k] - vy[f] * vx[k]) > eps * nrm[k] * nrm[f]
+    else:
+        line = np.asarray(lines).astype(np.uint8).tobytes()  # equal codes stay equal
 
-    def make_rigid(w: int) -> None:
-        nonlocal pending
+        def bends(f: int, k: int) -> bool:
+            return line[f] != line[k]
+
+    def make_rigid(w: int, k: int) -> None:
+        """w is rigid after link k; so, in cascade, are pending neighbours that now qualify."""
         stack = [w]
         while stack:
             x = stack.pop()
             if rigid[x]:
                 continue
             rigid[x] = 1
-            pending -= 1
-            for y in padj.pop(x, ()):
-                if not rigid[y] and attach(y, x):
-                    stack.append(y)
+            rigid_at[x] = k
+            for y, e in padj.pop(x, ()):
+                if not rigid[y]:
+                    f = first[y]
+                    if f < 0:
+                        first[y] = e
+                    elif bends(f, e):
+                        stack.append(y)
 
-    if n_links >= 1:
-        a, b = ids[0], ids[1]
-        rigid[a] = rigid[b] = seen[a] = seen[b] = 1
-    counts_l = [0] * n_links
-    for k in range(1, n_links):
-        a = ids[k]
-        b = ids[k + 1]
-        if not seen[b]:
-            seen[b] = 1
-            pending += 1
-        if not skip_l[k] and a != b:
-            ra = rigid[a]
-            rb = rigid[b]
-            if ra and rb:
-                pass
-            elif ra or rb:
-                w, r = (b, a) if ra else (a, b)
-                # inlined attach(w, r)
-                dx = px[r] - px[w]
-                dy = py[r] - py[w]
-                f = first[w]
-                if f is None:
-                    first[w] = (dx, dy)
-                elif abs(f[0] * dy - f[1] * dx) > eps * math.hypot(dx, dy) * math.hypot(f[0], f[1]):
-                    if w in padj:
-                        make_rigid(w)
-                    else:
-                        rigid[w] = 1
-                        pending -= 1
+    for c0 in range(0, len(act), 1 << 16):  # in pieces: Python ints for 2^16 links at a time
+        sl = act[c0 : c0 + (1 << 16)]
+        for k, a, b in zip(sl.tolist(), ids_a[sl].tolist(), ids_a[sl + 1].tolist()):
+            if rigid[a]:
+                if rigid[b]:
+                    continue
+                w = b
+            elif rigid[b]:
+                w = a
             else:
-                padj.setdefault(a, []).append(b)
-                padj.setdefault(b, []).append(a)
-        counts_l[k] = pending
-    counts = np.asarray(counts_l, dtype=np.int64)
-    mx = int(counts.max()) if n_links else 0
+                padj.setdefault(a, []).append((b, k))
+                padj.setdefault(b, []).append((a, k))
+                continue
+            f = first[w]
+            if f < 0:
+                first[w] = k
+            elif bends(f, k):
+                if w in padj:
+                    make_rigid(w, k)
+                else:
+                    rigid[w] = 1
+                    rigid_at[w] = k
+    # nonrigid after link k+1: vertices first seen in p2..p(k+1), less those made rigid by then
+    counts = np.zeros(max(n_links, 0), dtype=np.int64)
+    if n_links >= 2:
+        _, first_seen = np.unique(ids_a, return_index=True)
+        new = np.zeros(n_links + 1, dtype=np.int64)
+        new[first_seen[first_seen >= 2]] = 1
+        made = np.bincount(np.asarray(rigid_at, dtype=np.int64), minlength=n_links)
+        made[0] = 0
+        counts[1:] = np.cumsum(new[2:]) - np.cumsum(made[1:n_links])
+    mx = int(counts.max()) if n_links > 0 else 0
     mx_link = int(np.argmax(counts)) + 1 if mx > 0 else None
     over = np.flatnonzero(counts > allowed)
     return {
@@ -293,7 +342,7 @@ def rigidity_steps(
         "max": mx,
         "max_link": mx_link,
         "first_exceeded": int(over[0]) + 1 if len(over) else None,
-        "final": int(counts[-1]) if n_links else 0,
+        "final": int(counts[-1]) if n_links > 0 else 0,
         "rigid": rigid,
     }
 
@@ -331,6 +380,10 @@ def verify_vertices(
     if not checks["lengths"]:
         k = int(np.argmax(err > tol))
         fails.append(f"link {k + 1} has length {lens[k]:.9g}, not l = {l:.9g}")
+    del lens, err
+    # (the turns are compared further down; the link vectors are not needed after that)
+    ok_t = None if turns is None else _turns_agree(d, turns)
+    del d
 
     # 2. lattice
     frame, iy, W, dev = infer_lattice(l, V)
@@ -358,6 +411,7 @@ def verify_vertices(
         flat = (keys[:, 0] - kmin[0]) * span[1] + (keys[:, 1] - kmin[1])
         ukeys, inv = np.unique(flat, return_inverse=True)
         uniq = np.stack([ukeys // span[1] + kmin[0], ukeys % span[1] + kmin[1]], axis=1)
+        del flat, ukeys
     else:
         uniq, inv = np.unique(keys, axis=0, return_inverse=True)
     inv = inv.reshape(-1)
@@ -365,6 +419,10 @@ def verify_vertices(
     rep.vertices = nv
     pos = np.zeros((nv, 2))
     pos[inv] = P
+    # every link a unit lattice edge (or of length 0, skipped): links at a vertex are collinear
+    # iff of one lattice direction mod 3, as the cross product test would say (for rigidity)
+    lines = _lattice_lines(iy) if on_lattice and checks["lengths"] else None
+    del keys, P, W, iy
 
     a, b = inv[:-1], inv[1:]
     zero = a == b
@@ -378,6 +436,8 @@ def verify_vertices(
     firsts[1:] = sk[1:] != sk[:-1]
     is_first[order] = firsts
     repeat = ~is_first & ~zero
+    ue = sk[firsts & ~zero[order]]  # the distinct edges (lo * nv + hi), sorted
+    del lo, hi, ekey, order, sk, is_first, firsts
     rep.repeated_edges = int(repeat.sum())
     rep.first_repeated_link = int(np.argmax(repeat)) + 1 if rep.repeated_edges else None
     if rep.repeated_edges:
@@ -394,14 +454,13 @@ def verify_vertices(
 
     # turns given by the plan must agree with the geometry
     if turns is not None:
-        ok_t = _turns_agree(d, turns)
         rep.turns_consistent = ok_t
         checks["turns"] = ok_t
         if not ok_t:
             fails.append("the plan's 'turns' do not match its vertices")
 
     # 3. rigidity
-    rs = rigidity_steps(inv, pos, skip=repeat | zero, allowed=max_nonrigid)
+    rs = rigidity_steps(inv, pos, skip=repeat | zero, allowed=max_nonrigid, lines=lines)
     rep.max_nonrigid = rs["max"]
     rep.max_nonrigid_link = rs["max_link"]
     rep.first_exceeded_link = rs["first_exceeded"]
@@ -418,7 +477,6 @@ def verify_vertices(
     rep.timings["rigidity"] = time.perf_counter() - t0
 
     # 4. pieces, triangles, holes (on unique edges)
-    ue = sk[firsts & (lo[order] != hi[order])]
     eu, ev = ue // nv, ue % nv
     rep.edges = len(ue)
     rep.pieces = _components(nv, eu, ev)
@@ -467,6 +525,18 @@ def verify_vertices(
     rep.ok = all(checks.values())
     rep.timings["total"] = time.perf_counter() - t0
     return rep
+
+
+def _lattice_lines(iy: np.ndarray) -> np.ndarray | None:
+    """Per link of a lattice chain: its direction mod 3 (0..2), -1 for a zero-length link; None
+    if some link is not a lattice edge."""
+    d = np.diff(iy, axis=0)
+    code = np.full(len(d), -1, dtype=np.int8)
+    for k, (di, dY) in enumerate(DIRECTIONS):
+        code[(d[:, 0] == di) & (d[:, 1] == dY)] = k % 3
+    if np.any((code < 0) & ((d[:, 0] != 0) | (d[:, 1] != 0))):
+        return None
+    return code
 
 
 def _turns_agree(d: np.ndarray, turns) -> bool:
@@ -540,7 +610,10 @@ def _triangles_and_holes(uniq: np.ndarray, eu: np.ndarray, ev: np.ndarray, nv: i
     fe = np.zeros(len(eu), bool)
     for t, _ in tri_edges:
         fe |= t
-    fv = np.unique(np.concatenate([eu[fe], ev[fe]]))
+    used = np.zeros(nv, bool)  # vertices of filled triangles (sorted, as np.unique would give)
+    used[eu[fe]] = True
+    used[ev[fe]] = True
+    fv = np.flatnonzero(used)
     remap = -np.ones(nv, np.int64)
     remap[fv] = np.arange(len(fv))
     cf = _components(len(fv), remap[eu[fe]], remap[ev[fe]])

@@ -1,5 +1,6 @@
 """chainfold plan / verify through main() and one real subprocess: outputs, exit codes, refusals."""
 import json
+import math
 import os
 import subprocess
 import sys
@@ -114,6 +115,40 @@ def test_subprocess_no_traceback(tmp_path):
     assert r.returncode == 2
     assert r.stderr.startswith("chainfold plan: error:") and "Self-intersection" in r.stderr
     assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_verify_bad_plans_from_files(tmp_path, capsys):
+    """Each check fails on its plan when read from a file (compact, indented, saved by Plan)."""
+    from host_planner.lattice import LatticeFrame
+
+    fig1b = [(1, 1), (0, 0), (0, 2), (1, 1), (1, 3), (0, 2), (0, 4), (1, 3), (2, 2), (1, 1)]
+    fr = LatticeFrame(1.0, 23.0, (3.0, -1.0))
+    good = Plan.from_lattice_chain(fig1b, None, fr)
+    W = good.vertices.tolist()
+    step = (np.array(W[-1]) + [math.sqrt(0.5), math.sqrt(0.5)]).tolist()  # length 1, off the lattice
+    bad_turns = good.turns.tolist()
+    bad_turns[3] = -bad_turns[3] or 1
+    cases = {
+        "good": ({"link_length": 1.0, "vertices": W, "turns": good.turns.tolist()}, []),
+        "edge twice": (Plan.from_lattice_chain(fig1b + [(0, 2)], None, fr).to_json(), ["simple"]),
+        "two nonrigid": (Plan.from_lattice_chain([(0, 0), (0, 2), (0, 4), (1, 3), (2, 2), (1, 1), (0, 0)],
+                                                 None, fr).to_json(), ["rigid_steps", "rigid_final"]),
+        "off the lattice": ({"link_length": 1.0, "vertices": W + [step]}, ["lattice", "rigid_final"]),
+        "length": ({"link_length": 1.001, "vertices": W}, ["lengths", "lattice"]),
+        "zero link": ({"link_length": 1.0, "vertices": W + [W[-1]]}, ["lengths", "simple"]),
+        "turns": ({"link_length": 1.0, "vertices": W, "turns": bad_turns}, ["turns"]),
+    }
+    for name, (d, failing) in cases.items():
+        for indent in (None, 2):
+            path = tmp_path / "p.json"
+            path.write_text(json.dumps(d, indent=indent))
+            rc, out, err = run_cli(capsys, "verify", str(path), "--json")
+            rep = json.loads(out)
+            assert sorted(k for k, v in rep["checks"].items() if not v) == sorted(failing), (name, rep["checks"])
+            assert rc == (1 if failing else 0) and rep["ok"] == (not failing), name
+    good.save(tmp_path / "saved.json")
+    rc, out, err = run_cli(capsys, "verify", str(tmp_path / "saved.json"))
+    assert rc == 0 and out.startswith("PASS: 9 links")
 
 
 def test_verify_bad_files_one_line_in_a_subprocess(tmp_path):

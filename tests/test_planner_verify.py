@@ -302,3 +302,43 @@ def test_holes_and_gaps():
     tri = Polygon(FRAME.vertices_to_world([(0, 0), (2, 2), (0, 4)])).buffer(0.1)
     rep = verify_plan(plan_json(FIG1B), tri)
     assert rep.holes == 0 and rep.checks["holes"]
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**32 - 1), st.integers(1, 40), st.floats(0.0, 1.0), st.booleans(), st.booleans())
+def test_rule_with_lattice_lines_is_the_rule_with_positions(seed, n, bias, reuse, with_skip):
+    """The verifier's lattice form of the collinearity test (direction mod 3) decides as the
+    cross product does, step by step, with and without repeated edges marked as skipped."""
+    rng = random.Random(seed)
+    chain = random_chain(rng, n, bias, reuse)
+    ids, pos = _ids_pos(chain, LatticeFrame(rng.uniform(0.01, 10), rng.uniform(-180, 180), (1.5, -2.0)))
+    skip = None
+    if with_skip:
+        seen, skip = set(), []
+        for t in range(len(ids) - 1):
+            e = frozenset((ids[t], ids[t + 1]))
+            skip.append(e in seen)
+            seen.add(e)
+        skip = np.array(skip)
+    lines = [DIRECTIONS.index((b[0] - a[0], b[1] - a[1])) % 3 for a, b in zip(chain, chain[1:])]
+    r0 = rigidity_steps(ids, pos, skip=skip)
+    r1 = rigidity_steps(ids, pos, skip=skip, lines=np.array(lines))
+    assert r0["counts"].tolist() == r1["counts"].tolist()
+    assert bytes(r0["rigid"]) == bytes(r1["rigid"])
+    assert all(r0[k] == r1[k] for k in ("max", "max_link", "first_exceeded", "final"))
+
+
+def test_holes_of_the_filled_triangles():
+    """Six triangles on the edges of a hexagon around a missing vertex: one hole of the union
+    of filled triangles (2-complex Euler characteristic), one hole of the link graph."""
+    fr = LatticeFrame(1.0, 10.0, (0.5, 0.5))
+    hexagon = [(0, 2), (1, 1), (1, -1), (0, -2), (-1, -1), (-1, 1)]
+    chain = []
+    for k in range(6):  # h_k -> tip of edge h_k h_k+1 -> h_k+1, then once around the hexagon
+        a, b = hexagon[k], hexagon[(k + 1) % 6]
+        chain += [a, (a[0] + b[0], a[1] + b[1])]
+    chain += hexagon + [hexagon[0]]
+    rep = verify_plan(plan_json(chain, fr))
+    assert rep.checks["simple"] and rep.checks["lengths"] and rep.checks["lattice"]
+    assert rep.triangles == 6 and rep.filled_holes == 1
+    assert (rep.faces, rep.holes, rep.gaps) == (1, 1, 0)

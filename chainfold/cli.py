@@ -19,10 +19,15 @@ COMMANDS = [
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of all subcommands, or with ``only`` (a subcommand's name) of that one alone:
+    some subcommands' arguments import what they need (python-can, cantools: 0.2 s), which a
+    ``chainfold verify`` of a big plan should not wait for."""
     p = argparse.ArgumentParser(prog="chainfold", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
+        if only is not None and name != f"chainfold.cmd_{only}":
+            continue
         try:
             mod = importlib.import_module(name)
         except ModuleNotFoundError as e:
@@ -30,11 +35,15 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         mod.add_parser(sub)
+    if only is not None and not sub.choices:
+        return build_parser()
     return p
 
 
 def main(argv=None) -> int:
-    p = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    named = argv[0] if argv and f"chainfold.cmd_{argv[0]}" in COMMANDS else None
+    p = build_parser(only=named)
     args = p.parse_args(argv)
     if not getattr(args, "func", None):
         p.print_help()

@@ -567,7 +567,70 @@ def _components(nv: int, eu: np.ndarray, ev: np.ndarray) -> int:
 
 
 def _triangles_and_holes(uniq: np.ndarray, eu: np.ndarray, ev: np.ndarray, nv: int, pieces: int):
-    """Filled lattice triangles, non-triangle bounded faces, holes of the filled-triangle union."""
+    """Filled lattice triangles, non-triangle bounded faces, holes of the filled-triangle union.
+
+    Every edge u-v (u < v) with its lattice direction c is the side of at most two triangles,
+    with apex w = u + D[c + 1] or u + D[c - 1]; a triangle is filled when both u-w and v-w are
+    links, and each filled one is seen from its three edges.
+    """
+    U = uniq[eu]
+    dd = uniq[ev] - U
+    # direction code of each edge u->v (-1: not a unit lattice edge)
+    code = np.full(len(eu), -1, dtype=np.int64)
+    for k, (di, dY) in enumerate(DIRECTIONS):
+        code[(dd[:, 0] == di) & (dd[:, 1] == dY)] = k
+    del dd
+    lo = uniq.min(axis=0)
+    nY = int(uniq[:, 1].max() - lo[1]) + 1
+    n_cells = float(uniq[:, 0].max() - lo[0] + 1) * nY
+    if len(code) and code.min() >= 0 and n_cells <= max(1 << 23, 16 * nv):
+        tri_edges = _triangle_edges_dense(uniq, eu, ev, code, lo, nY, int(n_cells))
+    else:
+        tri_edges = _triangle_edges_sorted(uniq, eu, ev, U, code, nv)
+    del U, code
+    T = sum(int(t.sum()) for t in tri_edges) // 3
+    E = len(eu)
+    holes = E - nv + pieces - T
+    # union of filled triangles as a 2-complex: holes = E_f - V_f - T + C_f
+    if T == 0:
+        return 0, holes, 0
+    fe = tri_edges[0] | tri_edges[1]
+    del tri_edges
+    used = np.zeros(nv, bool)  # vertices of filled triangles (sorted, as np.unique would give)
+    used[eu[fe]] = True
+    used[ev[fe]] = True
+    fv = np.flatnonzero(used)
+    remap = -np.ones(nv, np.int64)
+    remap[fv] = np.arange(len(fv))
+    cf = _components(len(fv), remap[eu[fe]], remap[ev[fe]])
+    filled_holes = int(fe.sum()) - len(fv) - T + cf
+    return T, int(holes), int(filled_holes)
+
+
+def _triangle_edges_dense(uniq, eu, ev, code, lo, nY: int, n_cells: int) -> list[np.ndarray]:
+    """Per side s = +1, -1: whether edge u-v (direction c) has both other sides of the triangle
+    u, v, u + D[c + s].  Unit lattice edges, bounding box of ``n_cells`` cells: one byte per
+    cell, bit k set when the vertex there has a link in direction k.  v + D[c + 2s] is the apex
+    (D[k] + D[k + 2] = D[k + 1] on the triangle lattice)."""
+    cell = (uniq[:, 0] - lo[0]) * nY + (uniq[:, 1] - lo[1])
+    cu, cv = cell[eu], cell[ev]
+    del cell
+    links = np.zeros(n_cells, np.uint8)
+    for k in range(6):  # one link per vertex and direction (edges are distinct): no repeats
+        m = code == k
+        links[cu[m]] |= np.uint8(1 << k)
+        links[cv[m]] |= np.uint8(1 << ((k + 3) % 6))
+    lu, lv = links[cu], links[cv]
+    del links, cu, cv
+    out = []
+    for s in (1, -1):
+        t = (lu >> ((code + s) % 6).astype(np.uint8)) & (lv >> ((code + 2 * s) % 6).astype(np.uint8))
+        out.append((t & 1).astype(bool))
+    return out
+
+
+def _triangle_edges_sorted(uniq, eu, ev, U, code, nv: int) -> list[np.ndarray]:
+    """The same by binary search in sorted vertex and edge keys (any bounding box, any edges)."""
     OFF = 1 << 30
     vkey = (uniq[:, 0] + OFF) * (1 << 31) + (uniq[:, 1] + OFF)  # sorted since uniq is lexsorted
     ekeys = eu * nv + ev  # sorted unique
@@ -586,39 +649,12 @@ def _triangles_and_holes(uniq: np.ndarray, eu: np.ndarray, ev: np.ndarray, nv: i
         pos = np.minimum(np.searchsorted(ekeys, k), len(ekeys) - 1)
         return ok & (ekeys[pos] == k)
 
-    U = uniq[eu]
-    Vv = uniq[ev]
-    dd = Vv - U
-    # direction code of each edge u->v
-    code = np.full(len(eu), -1)
-    for k, (di, dY) in enumerate(DIRECTIONS):
-        code[(dd[:, 0] == di) & (dd[:, 1] == dY)] = k
-    tri_edges = []
-    total = 0
+    out = []
     for s in (1, -1):
         w = U + _DIR[(code + s) % 6]
         wid = vid(w[:, 0], w[:, 1])
-        t = has_edge(eu, wid) & has_edge(ev, wid)
-        total += int(t.sum())
-        tri_edges.append((t, wid))
-    T = total // 3
-    E = len(eu)
-    holes = E - nv + pieces - T
-    # union of filled triangles as a 2-complex: holes = E_f - V_f - T + C_f
-    if T == 0:
-        return 0, holes, 0
-    fe = np.zeros(len(eu), bool)
-    for t, _ in tri_edges:
-        fe |= t
-    used = np.zeros(nv, bool)  # vertices of filled triangles (sorted, as np.unique would give)
-    used[eu[fe]] = True
-    used[ev[fe]] = True
-    fv = np.flatnonzero(used)
-    remap = -np.ones(nv, np.int64)
-    remap[fv] = np.arange(len(fv))
-    cf = _components(len(fv), remap[eu[fe]], remap[ev[fe]])
-    filled_holes = int(fe.sum()) - len(fv) - T + cf
-    return T, int(holes), int(filled_holes)
+        out.append(has_edge(eu, wid) & has_edge(ev, wid))
+    return out
 
 
 def _bad_contacts(V: np.ndarray, eps: float) -> int:
@@ -813,48 +849,59 @@ def _classify_faces(uniq: np.ndarray, ue: np.ndarray, nv: int):
     present[uniq[:, 0] - i0, uniq[:, 1] - Y0] = True
     eu, ev = ue // nv, ue % nv
     P, Q = uniq[eu], uniq[ev]
+    del eu, ev
     swap = (Q[:, 0] < P[:, 0]) | ((Q[:, 0] == P[:, 0]) & (Q[:, 1] < P[:, 1]))
-    P, Q = np.where(swap[:, None], Q, P), np.where(swap[:, None], P, Q)
+    if swap.any():  # (never: ids are ranks of lexsorted vertices and u < v)
+        P, Q = np.where(swap[:, None], Q, P), np.where(swap[:, None], P, Q)
     d = Q - P  # (0, 2), (1, 1) or (1, -1)
+    del Q, swap
     E = np.zeros((3, nb, nY), bool)
     code = np.where(d[:, 0] == 0, 0, np.where(d[:, 1] > 0, 1, 2))
+    del d
     E[code, P[:, 0] - i0, P[:, 1] - Y0] = True
+    del P, code
     E0, E1, E2 = E
 
-    B, Y = np.meshgrid(np.arange(nb - 1), np.arange(nY - 2), indexing="ij")  # local coordinates
-    B, Y = B.ravel(), Y.ravel()
-    node = B * nY + Y
-    isR = ((B + i0) - (Y + Y0)) % 2 == 0
-    n_nodes = nb * nY
+    # the cells (b, Y), b < nb - 1, Y < nY - 2, as grids (b down, Y across), so that every
+    # (b + db, Y + dY) lookup below is a slice; graph nodes numbered b * (nY - 2) + Y
+    mb, mY = nb - 1, nY - 2
+    b_ = np.arange(mb)[:, None]
+    Y_ = np.arange(mY)[None, :]
+    isR = ((b_ + i0) - (Y_ + Y0)) % 2 == 0
+    n_nodes = mb * mY
+    idx = np.int32 if n_nodes < 2**31 - 1 else np.int64
+    node = np.arange(n_nodes, dtype=idx).reshape(mb, mY)
     src, dst = [], []
-    bR, yR, nR = B[isR], Y[isR], node[isR]
     # R(b,Y) -- L(b, Y-1) across (b,Y)-(b+1,Y+1): E1[b, Y]
-    m = (yR >= 1) & ~E1[bR, yR]
-    src.append(nR[m]); dst.append(nR[m] - 1)
+    m = isR & (Y_ >= 1) & ~E1[:mb, :mY]
+    src.append(node[m]); dst.append(node[m] - 1)
     # R(b,Y) -- L(b, Y+1) across (b,Y+2)-(b+1,Y+1): E2[b, Y+2]
-    m = (yR + 1 < nY - 2) & ~E2[bR, yR + 2]
-    src.append(nR[m]); dst.append(nR[m] + 1)
+    m = isR & (Y_ + 1 < mY) & ~E2[:mb, 2:]
+    src.append(node[m]); dst.append(node[m] + 1)
     # R(b,Y) -- L(b-1, Y) across the vertical (b,Y)-(b,Y+2): E0[b, Y]
-    m = (bR >= 1) & ~E0[bR, yR]
-    src.append(nR[m]); dst.append(nR[m] - nY)
+    m = isR & (b_ >= 1) & ~E0[:mb, :mY]
+    src.append(node[m]); dst.append(node[m] - mY)
+    del node, m
     src = np.concatenate(src)
     dst = np.concatenate(dst)
     A = coo_matrix((np.ones(len(src), np.int8), (src, dst)), shape=(n_nodes, n_nodes))
+    del src, dst
     n, lab = connected_components(A, directed=False)
-    lab = lab[node]
-    border = (B == 0) | (B == nb - 2) | (Y <= 1) | (Y >= nY - 4)
+    del A
+    lab = lab.reshape(mb, mY)
+    border = (b_ == 0) | (b_ == nb - 2) | (Y_ <= 1) | (Y_ >= nY - 4)
     outer = np.zeros(n, bool)
     outer[lab[border]] = True
     # filled triangles and triangles with a vertex that is not in the structure
-    filledR = E0[B, Y] & E1[B, Y] & E2[B, np.minimum(Y + 2, nY - 1)]
-    filledL = E0[B + 1, Y] & E2[B, np.minimum(Y + 1, nY - 1)] & E1[B, np.minimum(Y + 1, nY - 1)]
+    filledR = E0[:mb, :mY] & E1[:mb, :mY] & E2[:mb, 2:]
+    filledL = E0[1:, :mY] & E2[:mb, 1 : mY + 1] & E1[:mb, 1 : mY + 1]
     filled = np.where(isR, filledR, filledL)
-    Yc2 = np.minimum(Y + 2, nY - 1)
-    Yc1 = np.minimum(Y + 1, nY - 1)
-    freeR = ~present[B, Y] | ~present[B, Yc2] | ~present[B + 1, Yc1]
-    freeL = ~present[B + 1, Y] | ~present[B + 1, Yc2] | ~present[B, Yc1]
+    del filledR, filledL, E, E0, E1, E2
+    freeR = ~present[:mb, :mY] | ~present[:mb, 2:] | ~present[1:, 1 : mY + 1]
+    freeL = ~present[1:, :mY] | ~present[1:, 2:] | ~present[:mb, 1 : mY + 1]
     free = np.where(isR, freeR, freeL)
-    size = np.bincount(lab, minlength=n)
+    del freeR, freeL
+    size = np.bincount(lab.ravel(), minlength=n)
     face_filled = np.zeros(n, bool)
     face_filled[lab[filled]] = True  # a filled triangle is a face of its own
     bounded = ~outer & ~face_filled & (size > 0)

@@ -342,3 +342,31 @@ def test_holes_of_the_filled_triangles():
     assert rep.checks["simple"] and rep.checks["lengths"] and rep.checks["lattice"]
     assert rep.triangles == 6 and rep.filled_holes == 1
     assert (rep.faces, rep.holes, rep.gaps) == (1, 1, 0)
+
+
+def test_triangle_lookups_agree(monkeypatch):
+    """The triangle count by bounding-box cells and by binary search agree (random chains, some
+    with links of two lattice steps, which only the binary search takes); the face labelling
+    agrees with Euler's count where the link graph is a plane lattice graph (unit links)."""
+    import host_planner.verify as hv
+
+    rng = random.Random(11)
+    plans = []
+    for _ in range(150):
+        chain = random_chain(rng, rng.randint(2, 60), rng.random(), True)
+        if rng.random() < 0.3:
+            k = rng.randrange(len(chain))
+            chain.insert(k + 1, (chain[k][0], chain[k][1] + 4))
+        V = FRAME.vertices_to_world(chain)
+        plans.append({"link_length": 1.0, "vertices": V.tolist()})
+    reps = [verify_plan(d).to_json() for d in plans]
+    sorted_ = hv._triangle_edges_sorted
+    monkeypatch.setattr(hv, "_triangle_edges_dense",
+                        lambda uniq, eu, ev, code, lo, nY, n: sorted_(uniq, eu, ev, uniq[eu], code, len(uniq)))
+    for d, r in zip(plans, reps):
+        r2 = verify_plan(d).to_json()
+        r.pop("timings"), r2.pop("timings")
+        assert r == r2
+        if r["checks"]["lengths"]:
+            assert "faces_consistent" not in r["checks"]
+    assert sum(r["triangles"] for r in reps) > 100 and sum(bool(r["faces"]) for r in reps) > 20

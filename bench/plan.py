@@ -5,7 +5,10 @@
     python bench/plan.py --one 1e5       # one size in this process, JSON out (used internally)
 
 Each size runs in a fresh process, so "whole process" includes interpreter start and imports.  The
-shape is a disc of radius 10 with l chosen for the target number of links.  In the same run,
+shape is a disc of radius 10 with l chosen for the target number of links.  For the largest size,
+the plan is also written to a file and checked by ``chainfold verify PLAN.json`` in a subprocess
+of its own: its wall time (interpreter start, imports, reading the file, verifying, printing) and
+its peak RSS (the child's own, from wait4) against the 4 s and 500 MB targets.  In the same run,
 ``networkx.eulerian_path`` is timed on the same structure's graph (a trail graph: exactly two odd
 vertices) where it finishes in reasonable time, and the strict incremental rigidity test reports the
 max number of nonrigid vertices along networkx's order (ours is at most 1 by construction and by
@@ -29,7 +32,7 @@ sys.path.insert(0, ROOT)
 REF_L, REF_LINKS = 0.5, 4516
 
 
-def one(target: float, nx_limit: float, plan_only: bool = False) -> dict:
+def one(target: float, nx_limit: float, plan_only: bool = False, save: str | None = None) -> dict:
     t_start = time.perf_counter()
     import numpy as np
     from shapely.geometry import Point
@@ -51,8 +54,12 @@ def one(target: float, nx_limit: float, plan_only: bool = False) -> dict:
         "links_per_s": n / t_plan,
         "climb_share": res.fold.stats["links_by_kind"].get("climb", 0) / n,
     }
+    if save:
+        res.plan.save(save)
     if plan_only:
         return out
+    import scipy.sparse.csgraph  # noqa: F401  (the verifier's, imported on first use: not timed)
+
     t0 = time.perf_counter()
     rep = verify_plan(res.plan, None)
     out["verify_s"] = time.perf_counter() - t0
@@ -86,9 +93,10 @@ def main() -> int:
     ap.add_argument("--one", type=float)
     ap.add_argument("--nx-limit", type=float, default=2e5, help="largest plan handed to networkx")
     ap.add_argument("--plan-only", action="store_true", help="with --one: plan and exit")
+    ap.add_argument("--save", metavar="PLAN.json", help="with --one: write the plan there")
     a = ap.parse_args()
     if a.one:
-        print(json.dumps(one(a.one, a.nx_limit, a.plan_only)))
+        print(json.dumps(one(a.one, a.nx_limit, a.plan_only, a.save)))
         return 0
     rows = []
     for s in a.sizes:
@@ -125,11 +133,44 @@ def main() -> int:
         big = [d for d in rows if d["links"] >= 5e3]
         if len(big) >= 2:
             a_, b_ = big[0], big[-1]
-            k = math.log(b_["plan_s"] / a_["plan_s"]) / math.log(b_["links"] / a_["links"])
-            print(f"scaling exponent of planning time between {a_['links']} and {b_['links']} links: {k:.2f}")
+            for key, what in (("plan_s", "planning"), ("verify_s", "verification (in process)")):
+                k = math.log(b_[key] / a_[key]) / math.log(b_["links"] / a_["links"])
+                print(f"scaling exponent of {what} time between {a_['links']} and {b_['links']} links: {k:.2f}")
+    if a.sizes:
+        cli_verify(max(a.sizes))
     print("plan proc: a whole process that imports, plans and exits; all proc: plan + verify + networkx")
     print("targets (issue 2/6): 10^6 links planned in < 2 s whole process, verified in < 4 s, < 500 MB; exponent <= 1.1")
     return 0
+
+
+def cli_verify(size: float) -> dict | None:
+    """Plan ``size`` links into a file, then time ``chainfold verify FILE`` as a whole process."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "plan.json")
+        r = subprocess.run([sys.executable, os.path.abspath(__file__), "--one", str(size), "--plan-only",
+                            "--save", path], capture_output=True, text=True)
+        if r.returncode != 0:
+            print(f"chainfold verify: no plan of {size:g} links: {r.stderr.strip().splitlines()[-1:]}")
+            return None
+        links = json.loads(r.stdout.strip().splitlines()[-1])["links"]
+        mb = os.path.getsize(path) / 1e6
+        env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        with open(os.path.join(tmp, "out"), "w+") as out:
+            t0 = time.perf_counter()
+            p = subprocess.Popen([sys.executable, "-m", "chainfold.cli", "verify", path], stdout=out,
+                                 stderr=subprocess.STDOUT, env=env, cwd=ROOT)
+            _, status, ru = os.wait4(p.pid, 0)  # the child's own rusage (RUSAGE_CHILDREN is a max)
+            wall = time.perf_counter() - t0
+            p.returncode = os.waitstatus_to_exitcode(status)
+            out.seek(0)
+            first = (out.read().splitlines() or ["-"])[0]
+    peak = ru.ru_maxrss / 1024.0
+    print(f"chainfold verify PLAN.json ({links} links, {mb:.0f} MB of JSON), one whole process: "
+          f"{wall:.2f} s wall ({wall / 4.0:.2f} of the 4 s target), {ru.ru_utime + ru.ru_stime:.2f} s CPU, "
+          f"peak RSS {peak:.0f} MB ({peak / 500.0:.2f} of 500 MB); exit {p.returncode}: {first}")
+    return {"links": links, "wall_s": wall, "peak_rss_mb": peak, "exit": p.returncode}
 
 
 if __name__ == "__main__":

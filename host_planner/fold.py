@@ -235,8 +235,10 @@ class Walk:
         kb = (a[1] - 1) >> 1
         ka = b[1] >> 1
         rows = (kb,) if ka == kb else (kb, kb + 1)
+        near = self.chain[-1][0] > lo  # the tip is on column c+1's side: ask about that one first
         for r in rows:
-            if self.inside(c, r) and self.inside(c + 1, r):
+            p, q = ((c + 1, r), (c, r)) if near else ((c, r), (c + 1, r))
+            if self.inside(*p) and self.inside(*q):
                 if (c, r) not in self.folded or (c + 1, r) not in self.folded:
                     return True
         return False
@@ -489,13 +491,13 @@ def _arrive(w: Walk, u: Vertex):
             # foot, on a climbing layer beside the folded column x-1
             x = i >> 1
             a = (Y >> 1) + 1
-            if (
-                unf(x, a)
-                and fol(x - 1, a)
-                and not unf(x, a - 1)
+            if (  # the folded structure first, membership last (fewer questions)
+                fol(x - 1, a)
                 and f(B(x - 1, a - 1)) in w.rigid
                 and f(A(x, a)) not in w.rigid
                 and not w.is_used(u, f(A(x, a)))
+                and unf(x, a)
+                and not unf(x, a - 1)
                 and not w.reserved(u, f(A(x, a)))
             ):
                 got = junction(w, f, unf, fol, mark, x, a, outside=True)
@@ -506,11 +508,11 @@ def _arrive(w: Walk, u: Vertex):
             xs = (i >> 1) - 1
             s = Y >> 1
             if (
-                unf(xs, s)
-                and fol(xs, s - 1)
+                fol(xs, s - 1)
                 and f(A(xs, s)) in w.rigid
                 and not w.is_used(u, f(B(xs, s)))
                 and f(B(xs, s)) not in w.rigid
+                and unf(xs, s)
             ):
                 w.step(f(B(xs, s)), "connector")
                 hi = stacked_part(w, f, unf, xs, s, mark, from_corner=True)

@@ -12,6 +12,12 @@ folds the prefix physically, probes the component's feature points from the chai
 calls :meth:`OnlineFolder.answer`; the walk is then re-run from scratch (same prefix, one
 answer further).
 
+A question asked by a climb step before it laid anything comes with the step's first link
+when that link is the same whatever the answers (``NeedMembership.ahead``, found by a dry run
+of the step over every answer, :func:`first_links`): the prefix handed out includes it, so the
+host may fold it and sense from there.  A hop across a zig-zag band asks about the component
+beyond the band, out of the free link's reach from the tip and within it from the hop's apex.
+
 Two things the offline walk is given are not known online:
 
 * the start strip ``(c, lo, hi)``: the base is placed at the bottom-left corner ``A(lo)`` of the
@@ -63,7 +69,11 @@ class NeedMembership(Exception):
         super().__init__(f"component ({c}, {j}) not sensed yet")
         self.c = int(c)
         self.j = int(j)
-        self.chain: list[Vertex] | None = None  # chain planned before the question (set by the driver)
+        # chain planned before the question, plus the link ahead if any (set by the driver)
+        self.chain: list[Vertex] | None = None
+        # the vertex the climb step lays first whatever the answers it still needs (set by the
+        # driver when the question came from a climb step before it laid anything), else None
+        self.ahead: Vertex | None = None
 
 
 class ProbeMembership(Membership):
@@ -128,8 +138,10 @@ class OnlineFolder:
     """Restart-with-cache driver of the fold walk.
 
     ``step()`` returns ``NeedMembership`` (with ``.chain``: the prefix planned before the
-    question) or an :class:`OnlineResult` when the walk has stopped; ``answer(c, j, inside)``
-    records a sensed component.
+    question, plus the link ahead when there is one) or an :class:`OnlineResult` when the walk
+    has stopped; ``answer(c, j, inside, at=...)`` records a sensed component.  Every chain
+    handed out is checked against what was folded (``at`` of the last answer): the walk never
+    changes a folded link.
     """
 
     def __init__(self, start: tuple[int, int], *, stop: str = "frontier",
@@ -157,6 +169,10 @@ class OnlineFolder:
         self._q_len = 0
         self.runs = 0
         self.walk_steps = 0
+        self.ahead_questions = 0  # questions handed with the climb step's certain first link
+        self._ahead: tuple[int, Vertex] | None = None  # (index, vertex) of the last link ahead
+        self._handed: list = []  # the last chain handed out, and how much of it is checked
+        self._same = 0
 
     def answer(self, c: int, j: int, inside: bool, at: int | None = None) -> None:
         """Record a sensed component.
@@ -187,10 +203,15 @@ class OnlineFolder:
     def step(self):
         self.runs += 1
         try:
-            return self._run()
+            r = self._run()
         except NeedMembership as q:
+            self._check_folded(q.chain)
+            if q.ahead is not None:
+                self._ahead = (len(q.chain) - 1, q.ahead)
             self._q_len = len(q.chain)
             return q
+        self._check_folded(r.chain)
+        return r
 
     # ------------------------------------------------------------------------------------------
     def _run(self):
@@ -248,7 +269,7 @@ class OnlineFolder:
                 self._body(w, tip, prev, steps)
                 tip, prev = self._tp
         except NeedMembership as q:
-            q.chain = list(w.chain)
+            q.chain = list(w.chain) + ([q.ahead] if q.ahead is not None else [])
             self.walk_steps += len(w.chain)
             raise
         self.walk_steps += len(w.chain)
@@ -264,6 +285,7 @@ class OnlineFolder:
             "unsensed_frontier": len(m.frontier),
             "walk_runs": self.runs,
             "speculative_probes": self.speculative,
+            "questions_with_link_ahead": self.ahead_questions,
         }
         return OnlineResult(chain=list(w.chain), labels=list(w.labels), stats=stats)
 
@@ -300,7 +322,122 @@ class OnlineFolder:
         budget = 20 * max(1, len(w.folded)) + 1000
         if steps > budget:
             raise FoldError(f"the online walk climbed {steps} steps without stopping")
-        self._tp = _fold.climb_step(w, tip, prev)
+        n0 = len(w.chain)
+        try:
+            self._tp = _fold.climb_step(w, tip, prev)
+        except NeedMembership as q:
+            if len(w.chain) == n0:
+                q.ahead = self._link_ahead(w, tip, prev)
+                self.ahead_questions += q.ahead is not None
+            raise
+
+    def _link_ahead(self, w: Walk, tip: Vertex, prev: Vertex) -> Vertex | None:
+        """The vertex the climb step from ``tip`` lays first whatever the answers it still
+        needs, else None (see :func:`first_links`)."""
+        firsts = first_links(w, tip, prev, self.m.known)
+        if not firsts and self._ahead is not None and self._ahead[0] == len(w.chain):
+            return self._ahead[1]  # every answer fails the walk: what was handed out stands
+        if len(firsts) != 1:
+            return None
+        (v,) = firsts
+        if v is None or (v[0] - tip[0], v[1] - tip[1]) not in DIRECTION_OF or w.is_used(tip, v):
+            return None
+        return v
+
+    def _check_folded(self, chain: list) -> None:
+        """The walk never changes what the host has folded: the first ``_asked[-1]`` vertices
+        (folded when the last answer was sensed) of every chain it hands out are the same."""
+        n = self._asked[-1]
+        if len(chain) < n or chain[self._same:n] != self._handed[self._same:n]:
+            raise FoldError(f"internal: the online walk changed its chain within the {n} "
+                            f"vertices folded")
+        self._same = n
+        self._handed = chain
+
+
+class _FirstLink(Exception):
+    pass
+
+
+class _Assumed(Membership):
+    """Sensed answers, then assumed ones; NeedMembership for the rest."""
+
+    def __init__(self, known: dict):
+        self.known = known
+        self.assume: dict = {}
+
+    def contains(self, c: int, j: int) -> bool:
+        r = self.known.get((c, j))
+        if r is None:
+            r = self.assume.get((c, j))
+            if r is None:
+                raise NeedMembership(c, j)
+        return r
+
+
+def _first_link(v, label=None):
+    raise _FirstLink(tuple(v))
+
+
+def _first_of(vs, label=None):
+    for v in vs:
+        raise _FirstLink(tuple(v))
+
+
+def first_links(w: Walk, tip: Vertex, prev: Vertex, known: dict, limit: int = 64) -> set:
+    """The first vertices the climb step from ``tip`` may lay, over every answer to the
+    components it asks about that are not in ``known`` yet (None in the set: more than
+    ``limit`` branches, or a branch that returns without a link).
+
+    The step is dry-run on assumed answers, branching lazily on the questions each branch
+    actually asks, and each branch is stopped at its first link: nothing of the walk changes
+    before a step's first link (checked), and the assumed answers are taken out of the walk's
+    memo again.  A branch that fails (FoldError) is left out: on that answer the fold fails
+    whatever was folded before.
+
+    When the set is one vertex, the host may fold that link before sensing: the walk lays it
+    whatever the answers.  That is what brings the walk's questions within the free link's
+    reach: a climbing hop across a zig-zag band asks about the component beyond the band
+    before the hop's first link (tip -> the apex on the band's far line) is laid, and from the
+    apex that component is within reach l, from the tip it is not.  A pattern does not always
+    start with the apex (a stacked part above a row whose top edge was left out starts
+    straight up), so the link has to be the same in every branch, not assumed.
+    """
+    m, cache = w.m, w._cache  # the walk's memo of answers
+    before = (len(w.chain), len(w.folded), len(w.rigid), len(w.adj), w.pending,
+              sum(w.patterns.values()))
+    hyp = _Assumed(known)
+    firsts: set = set()
+    todo: list[dict] = [{}]
+    branches = 0
+    w.m, w.step, w.run = hyp, _first_link, _first_of
+    try:
+        while todo and len(firsts) <= 1:
+            branches += 1
+            if branches > limit:
+                firsts.add(None)
+                break
+            hyp.assume = todo.pop()
+            try:
+                _fold.climb_step(w, tip, prev)
+                firsts.add(None)
+            except _FirstLink as e:
+                firsts.add(e.args[0])
+            except NeedMembership as q:
+                key = (q.c, q.j)
+                todo += [{**hyp.assume, key: False}, {**hyp.assume, key: True}]
+            except FoldError:
+                pass
+            finally:
+                for key in hyp.assume:
+                    cache.pop(key, None)
+    finally:
+        w.m = m
+        del w.step, w.run
+    if (len(w.chain), len(w.folded), len(w.rigid), len(w.adj), w.pending,
+            sum(w.patterns.values())) != before:
+        raise FoldError("internal: the dry run of a climb step changed the walk")
+    return firsts
 
 
 # ----------------------------------------------------------------------------------------------
@@ -326,8 +463,9 @@ def probe_component(frame: LatticeFrame, c: int, j: int, tip: Vertex, sense: Cal
 def sensing_index(frame: LatticeFrame, c: int, j: int, chain: list, folded: int,
                   reach: float = 1.0) -> int:
     """Where to sense (c, j) from: the first vertex of ``chain[folded - 1:]`` (the folded tip
-    and the planned prefix after it) within reach l of all three feature points, else the one
-    nearest to them (fewest links folded on ties)."""
+    and the planned prefix after it, including the link ahead) within reach l of all three
+    feature points, else the one nearest to them (fewest links folded on ties).  Only the two
+    ends of the component's short diagonal, A(j) and B(j), are within l of all three."""
     lo = max(1, folded - 1)  # the tip of a laid link: its direction is known
     V = frame.vertices_to_world(np.asarray(chain[lo:], float))
     pts = feature_points(frame, c, j)

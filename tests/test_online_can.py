@@ -40,6 +40,8 @@ def test_online_fold_over_can(poly, l):
     chain = [tuple(v) for v in rep["_chain"]]
     assert chain == [tuple(v) for v in res.chain]  # the same walk as in process
     assert rep["probes"] == len(log)
+    # every probe within the free link's reach (the station is the distance from the tip)
+    assert rep["probe_reach_violations"] == 0 and rep["probe_reach_max"] <= 1.0 + 1e-9
     assert rep["offline_is_prefix"]
     assert rep["identical_to_offline"] == compare_chains(chain, off.fold.chain)["identical"]
     plan = Plan.from_lattice_chain(chain, None, off.frame)

@@ -1,4 +1,5 @@
 """Online fold walk in process: probe-driven membership gives the offline plan (small shapes)."""
+import numpy as np
 import pytest
 import shapely
 from shapely.geometry import Point, Polygon
@@ -76,3 +77,124 @@ def test_lap_rule_stops_on_a_convex_shape():
     cmp = compare_chains(res.chain, off.fold.chain)
     assert cmp["offline_is_prefix"] and res.stats["stop"] == "lap"
     assert verify_plan(Plan.from_lattice_chain(res.chain, res.labels, off.frame), shape=poly).ok
+
+
+# --- the free link's reach: questions come with the climb step's certain first link ----------
+
+
+def _blob(seed: int, amp: float) -> Polygon:
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 2 * np.pi, 120, endpoint=False)
+    r = np.ones_like(t)
+    for m in range(2, 7):
+        r += amp / m * rng.normal() * np.cos(m * t + rng.uniform(0, 2 * np.pi))
+    return Polygon(np.c_[r * np.cos(t), r * np.sin(t)] * 10)
+
+
+REACH_CASES = [(SHAPES[n][0], SHAPES[n][1], 0.0) for n in sorted(SHAPES)] + [
+    (_blob(s, amp), lf, ang) for s, amp, lf, ang in
+    [(1, 0.3, 1.8, 117.0), (2, 0.45, 1.8, 66.5), (3, 0.2, 1.8, 10.0), (4, 0.4, 1.8, 150.0),
+     (5, 0.35, 1.8, 41.0)]]
+
+
+@pytest.mark.parametrize("k", range(len(REACH_CASES)))
+def test_every_probe_within_reach_and_the_link_ahead_is_laid(k, monkeypatch):
+    """Reach l: every probe is within l of the tip it is sensed from (the walk's questions
+    across zig-zag bands are sensed from the hop's apex, folded ahead), the result verifies and
+    starts with the offline chain, and every link handed out ahead is the one the walk lays."""
+    poly, l, angle = REACH_CASES[k]
+    off = plan_shape(poly, l, angle)
+    assert len(off.fold.chain) - 1 < 800  # keep CI fast
+    ahead = []
+    step = OnlineFolder.step
+
+    def recording(self):
+        r = step(self)
+        if isinstance(r, NeedMembership) and r.ahead is not None:
+            assert r.chain[-1] == r.ahead
+            ahead.append((len(r.chain) - 1, r.ahead))
+        return r
+
+    monkeypatch.setattr(OnlineFolder, "step", recording)
+    res, log = fold_online(_sense(poly), off.frame, start_from_membership(off.membership))
+    assert res.stats["probe_reach_max"] <= 1.0 + 1e-9, res.stats
+    assert res.stats["probe_reach_violations"] == 0 and max(e[3] for e in log) <= 1.0 + 1e-9
+    assert ahead and res.stats["questions_with_link_ahead"] == len(ahead)
+    chain = [tuple(v) for v in res.chain]
+    assert all(chain[i] == v for i, v in ahead)
+    assert compare_chains(res.chain, off.fold.chain)["offline_is_prefix"]
+    assert res.stats["stop"] == "frontier" and res.stats["unsensed_frontier"] == 0
+    assert verify_plan(Plan.from_lattice_chain(res.chain, res.labels, off.frame), shape=poly).ok
+
+
+def _random_sublattice(seed: int) -> set:
+    rng = np.random.default_rng(seed)
+    comps = {(0, 0)}
+    for _ in range(int(rng.integers(10, 90))):
+        c, j = sorted(comps)[int(rng.integers(len(comps)))]
+        dc, dj = [(0, 1), (0, -1), (1, 0), (-1, 0), (1, -1), (-1, 1)][int(rng.integers(6))]
+        comps.add((c + dc, j + dj))
+    return comps
+
+
+@pytest.mark.parametrize("seed", range(0, 240, 40))
+def test_dry_run_of_a_climb_step_contains_its_first_link(seed, monkeypatch):
+    """``first_links`` over the answers the walk has not asked yet: the link the step really
+    lays is always among them (so a single one is the link laid whatever the answers), the
+    walk is unchanged by the dry run, and the plan is the one without it."""
+    import host_planner.fold as fold
+    from host_planner.fold import FoldError, plan_fold
+    from host_planner.online import first_links
+    from host_planner.sublattice import SetMembership
+
+    real = fold.climb_step
+    seen = {"steps": 0, "single": 0}
+
+    def checked(w, tip, prev):
+        if w.m.__class__ is not SetMembership:  # the dry run's own calls
+            return real(w, tip, prev)
+        known = dict(w._cache)  # what the walk has asked so far; the rest is unknown
+        firsts = first_links(w, tip, prev, known)
+        n0 = len(w.chain)
+        out = real(w, tip, prev)
+        assert len(w.chain) > n0 and w.chain[n0] in firsts, (tip, prev, firsts)
+        seen["steps"] += 1
+        seen["single"] += len(firsts) == 1
+        return out
+
+    for s in range(seed, seed + 40):
+        m = SetMembership(_random_sublattice(s))
+        try:
+            plain = plan_fold(m)
+        except FoldError:
+            continue
+        monkeypatch.setattr(fold, "climb_step", checked)
+        try:
+            again = plan_fold(m)
+        finally:
+            monkeypatch.setattr(fold, "climb_step", real)
+        assert again.chain == plain.chain and again.labels == plain.labels
+    assert seen["steps"] > 100 and 0 < seen["single"] < seen["steps"]
+
+
+def test_a_link_ahead_the_walk_does_not_lay_is_caught(monkeypatch):
+    """The driver checks every chain it hands out against what was folded: a wrong link ahead
+    (here a forged one, folded by a host that folds the whole prefix) stops the fold."""
+    poly, l = SHAPES["ell"]
+    off = plan_shape(poly, l)
+    real = OnlineFolder._link_ahead
+
+    def wrong(self, w, tip, prev):
+        v = real(self, w, tip, prev)
+        if v is None:
+            return None
+        for dx, dy in ((0, 2), (1, 1), (1, -1), (0, -2), (-1, -1), (-1, 1)):
+            u = (tip[0] + dx, tip[1] + dy)
+            if u != v and u != prev and not w.is_used(tip, u):
+                return u
+        return v
+
+    monkeypatch.setattr(OnlineFolder, "_link_ahead", wrong)
+    from host_planner.fold import FoldError
+    with pytest.raises(FoldError, match="changed its chain"):
+        fold_online(_sense(poly), off.frame, start_from_membership(off.membership), lazy=False)

@@ -7,8 +7,8 @@
 For each shape: links offline / online, identical to the offline plan (same shape and lattice
 frame), probes per link, probes beyond the free link's reach l (and the farthest, in l), fold
 time (simulated) against the offline fold of the same shape on the same bus, wall time.
-``--reach``: how far the frontier's speculative probes may reach (in l; the walk's own
-questions come up to 1.53 l from the tip regardless, counted as violations of reach l).
+``--reach``: how far the frontier's speculative probes may reach (in l; beyond 1 they are
+counted as violations of the free link's reach l, which the walk's own questions keep).
 """
 from __future__ import annotations
 

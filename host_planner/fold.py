@@ -249,8 +249,10 @@ class Walk:
         kb = (a[1] - 1) >> 1
         ka = b[1] >> 1
         rows = (kb,) if ka == kb else (kb, kb + 1)
+        near = self.chain[-1][0] > lo  # the tip is on column c+1's side: ask about that one first
         for r in rows:
-            if self.live(c, r) and self.live(c + 1, r):
+            p, q = ((c + 1, r), (c, r)) if near else ((c, r), (c + 1, r))
+            if self.live(*p) and self.live(*q):
                 if (c, r) not in self.folded or (c + 1, r) not in self.folded:
                     return True
         return False
@@ -461,13 +463,15 @@ def can_pair(w: Walk, f: Callable, unf: Callable, x: int, s: int) -> bool:
     A(x+1, s-1) rigid.  Column x+1 must be unfolded at row s and its foot free.
     """
     As0, As1, Bs0 = f(A(x + 1, s - 1)), f(A(x + 1, s)), f(B(x + 1, s - 1))
-    if not unf(x + 1, s) or As0 not in w.rigid or As1 in w.rigid or Bs0 in w.rigid:
+    if As0 not in w.rigid or As1 in w.rigid or Bs0 in w.rigid:
         return False
     Bn0 = f(B(x, s - 1))
     for p, q in ((Bn0, As1), (As1, As0), (As0, Bs0)):
-        if w.is_used(p, q) or w.reserved(p, q):
+        if w.is_used(p, q):
             return False
-    return True
+    if not (unf(x, s) and unf(x + 1, s)):
+        return False
+    return not any(w.reserved(p, q) for p, q in ((Bn0, As1), (As1, As0), (As0, Bs0)))
 
 
 def paired_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Callable) -> int:
@@ -630,7 +634,8 @@ def _arrive(w: Walk, u: Vertex):
             i, Y = f(u)
             if i % 2 == 1:
                 xs, s = (i - 1) >> 1, (Y + 1) >> 1
-                if unf(xs, s) and fol(xs, s - 1) and f(A(xs, s)) in w.rigid and can_pair(w, f, unf, xs, s):
+                # the folded structure first, membership last (fewer questions online)
+                if fol(xs, s - 1) and f(A(xs, s)) in w.rigid and can_pair(w, f, unf, xs, s):
                     paired_part(w, f, unf, xs, s, mark)
                     w.patterns["paired"] += 1
                     return f(B(xs + 1, s - 1)), f(A(xs + 1, s - 1))
@@ -657,13 +662,13 @@ def _arrive(w: Walk, u: Vertex):
             # foot, on a climbing layer beside the folded column x-1
             x = i >> 1
             a = (Y >> 1) + 1
-            if (
-                unf(x, a)
-                and fol(x - 1, a)
-                and not unf(x, a - 1)
+            if (  # the folded structure first, membership last (fewer questions)
+                fol(x - 1, a)
                 and f(B(x - 1, a - 1)) in w.rigid
                 and f(A(x, a)) not in w.rigid
                 and not w.is_used(u, f(A(x, a)))
+                and unf(x, a)
+                and not unf(x, a - 1)
                 and not w.reserved(u, f(A(x, a)))
             ):
                 got = junction(w, f, unf, fol, mark, x, a, outside=True)
@@ -674,11 +679,11 @@ def _arrive(w: Walk, u: Vertex):
             xs = (i >> 1) - 1
             s = Y >> 1
             if (
-                unf(xs, s)
-                and fol(xs, s - 1)
+                fol(xs, s - 1)
                 and f(A(xs, s)) in w.rigid
                 and not w.is_used(u, f(B(xs, s)))
                 and f(B(xs, s)) not in w.rigid
+                and unf(xs, s)
             ):
                 w.step(f(B(xs, s)), "connector")
                 hi, end = stacked_part(w, f, unf, xs, s, mark, from_corner=True)

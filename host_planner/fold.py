@@ -83,9 +83,12 @@ def B(x: int, k: int) -> Vertex:
 class Walk:
     """State of one fold: the chain, which edges are used, which vertices are rigid."""
 
-    def __init__(self, membership, max_links: int | None = None, pair: bool = True):
+    def __init__(self, membership, max_links: int | None = None, pair: bool = False):
         self.m = membership
-        self.pair = pair  # fold a stacked part together with the strip beside it (paired_part)
+        # fold a stacked part together with the unfolded strip beside it (paired_part); on for
+        # shapes with holes only: its question about the strip beside is out of a probe's reach
+        # from the tip, and without holes it does not change how often the walk succeeds
+        self.pair = pair
         self.chain: list[Vertex] = []
         self.labels: list[str] = []
         self.adj: dict[Vertex, int] = {}  # bitmask of used directions at a vertex
@@ -446,7 +449,7 @@ def stacked_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Call
         more = unf(x, k + 1)
         S(B(x, k))
         if w.pipe_cells and pipe_row(w, f, x, k) and not more:
-            end = pipe_mouth(w, f, x, k)
+            end = pipe_mouth(w, f, x, k) or (f(B(x, k)), f(A(x + 1, k + 1)))
             close_pipe(w, _real(f, x + 1, k)[0])
             return k, end
         if not more:
@@ -707,7 +710,7 @@ def fold_components(
     ``pipes``: (c, lo, hi) strips cut out of the sub-lattice so that the walk reaches every hole
     (Section VI); each is filled when the walk comes back to its mouth.
     """
-    w = Walk(membership, max_links=max_links)
+    w = Walk(membership, max_links=max_links, pair=bool(pipes))
     for c, plo, phi, *mouth in pipes:
         w.pipes[c] = (plo, phi, mouth[0] if mouth else -1)
         w.pipe_cells.update((c, k) for k in range(plo, phi + 1))

@@ -70,19 +70,24 @@ def plan_shape(
     last: Exception | None = None
     holes = len(polygon.interiors)
     refusal: LatticeError | None = None
+    n_refused = 0
     n_offsets = attempts if not len(polygon.interiors) else max(attempts, 36)
     for k, frame in enumerate(lattice_offsets(base, n_offsets)):
         membership = ShapeMembership(polygon, frame)
-        membership.check()  # refusals (empty, too thin, falls apart) do not depend on the offset much
         choices: list = [[]]
         if holes:
             try:
+                # first, so that a hole too close to the outside is named (not "falls apart")
                 check_holes(polygon, membership, frame)
+                membership.check()
                 choices = list(pipe_choices(polygon, membership, frame, limit=6))
             except LatticeError as e:  # a hole too close to another or to the outside, here
                 refusal = refusal or e
+                n_refused += 1
                 failures.append(str(e))
                 continue
+        else:
+            membership.check()  # refusals (empty, too thin, falls apart) do not depend on the offset much
         for pipes in choices:
             try:
                 res = plan_fold(membership, frame, pipes=pipes)
@@ -109,8 +114,11 @@ def plan_shape(
                     continue
                 plan.meta["pipes"] = [list(p) for p in pipes]
             return PlanningResult(plan, membership, frame, res, r, k, failures)
-    if refusal is not None and last is None:
-        raise refusal
+    if refusal is not None:
+        if last is None:
+            raise refusal
+        raise LatticeError(f"{refusal} (at {n_refused} of {n_offsets} lattice offsets; at the others the "
+                           f"fold walk failed)")
     raise FoldError(
         f"the fold walk failed at {n_offsets} lattice offsets (last: {last}); "
         f"try another --angle or a smaller link length"

@@ -12,9 +12,9 @@ This is the only module of the planner that reads files (besides plan load/save)
   (y -> -y) so the shape is not mirrored.  Sub-paths are combined with the even-odd rule, so a
   path with an inner sub-path is a polygon with a hole and disjoint sub-paths are multi-part.
 
-Every problem raises :class:`ShapeError` with a one-line message naming it.  Holes are refused
-while :data:`HOLES_SUPPORTED` is False (issue 6 flips that single switch; callers may also pass
-``allow_holes=True``).
+Every problem raises :class:`ShapeError` with a one-line message naming it.  Shapes with holes
+are read (the planner cuts a pipe to each, see :mod:`host_planner.pipes`); a caller that cannot
+take holes passes ``allow_holes=False`` (or sets :data:`HOLES_SUPPORTED` to False).
 """
 from __future__ import annotations
 
@@ -42,8 +42,8 @@ __all__ = [
     "builtin_shape_path",
 ]
 
-#: The single switch for shapes with holes (issue 6).
-HOLES_SUPPORTED = False
+#: Shapes with holes are read unless this is False (or a caller passes ``allow_holes=False``).
+HOLES_SUPPORTED = True
 
 #: Curve flattening tolerance for SVG, relative to the drawing's bounding-box diagonal.
 SVG_FLATTEN_TOLERANCE = 1e-4
@@ -134,7 +134,7 @@ def normalize_polygon(geom: Any, *, name: str = "shape", allow_holes: bool | Non
         raise ShapeError(f"{name}: shape has zero area")
     n_holes = len(geom.interiors)
     if n_holes and not allow_holes:
-        raise ShapeError(f"{name}: shape has {n_holes} hole(s); holes are not supported yet")
+        raise ShapeError(f"{name}: shape has {n_holes} hole(s); holes are not allowed here")
     geom = shapely.remove_repeated_points(geom, tolerance=0.0)
     return orient(geom, sign=1.0)
 

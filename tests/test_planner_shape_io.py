@@ -84,13 +84,11 @@ BAD = [
     ("bowtie.wkt", "POLYGON ((0 0, 2 2, 2 0, 0 2, 0 0))", "Self-intersection"),
     ("line.wkt", "LINESTRING (0 0, 1 1)", "not a polygon"),
     ("point.geojson", json.dumps({"type": "Point", "coordinates": [0, 0]}), "not a polygon"),
-    ("hole.wkt", "POLYGON ((0 0, 10 0, 10 10, 0 10, 0 0), (2 2, 2 4, 4 4, 4 2, 2 2))", "1 hole(s); holes are not supported yet"),
     ("garbage.txt", "hello world", "unknown shape format"),
     ("badwkt.wkt", "POLYGON ((0 0, 1 1", "bad WKT"),
     ("open.svg", '<svg xmlns="http://www.w3.org/2000/svg"><path d="M0 0 L 10 0 L 10 10"/></svg>', "not closed"),
     ("twopaths.svg", '<svg xmlns="http://www.w3.org/2000/svg"><path d="M0 0 L1 0 L1 1 Z"/><path d="M5 5 L6 5 L6 6 Z"/></svg>', "2 shapes"),
     ("nopath.svg", '<svg xmlns="http://www.w3.org/2000/svg"></svg>', "empty"),
-    ("svghole.svg", '<svg xmlns="http://www.w3.org/2000/svg"><path d="M0 0 L10 0 L10 10 L0 10 Z M2 2 L4 2 L4 4 L2 4 Z"/></svg>', "hole"),
     ("svgmulti.svg", '<svg xmlns="http://www.w3.org/2000/svg"><path d="M0 0 L1 0 L1 1 Z M5 5 L6 5 L6 6 Z"/></svg>', "multi-part"),
 ]
 
@@ -107,20 +105,28 @@ def test_refusals_are_one_line_shape_errors(tmp_path, name, text, needle):
     assert "\n" not in msg
 
 
-def test_holes_switch(tmp_path, monkeypatch):
+def test_holes_are_read_and_can_be_refused(tmp_path, monkeypatch):
     wkt = "POLYGON ((0 0, 10 0, 10 10, 0 10, 0 0), (2 2, 2 4, 4 4, 4 2, 2 2))"
-    p = parse_shape_text(wkt, allow_holes=True)
+    p = parse_shape_text(wkt)
     assert len(p.interiors) == 1 and p.exterior.is_ccw and not p.interiors[0].is_ccw
-    monkeypatch.setattr(shape_io, "HOLES_SUPPORTED", True)
-    assert len(parse_shape_text(wkt).interiors) == 1
+    svg = tmp_path / "hole.svg"
+    svg.write_text('<svg xmlns="http://www.w3.org/2000/svg"><path d="M0 0 L10 0 L10 10 L0 10 Z M2 2 L4 2 L4 4 L2 4 Z"/></svg>')
+    q = load_shape(svg)
+    assert len(q.interiors) == 1 and abs(q.area - 96.0) < 1e-9
+    with pytest.raises(ShapeError, match=r"1 hole\(s\); holes are not allowed here"):
+        parse_shape_text(wkt, allow_holes=False)
+    monkeypatch.setattr(shape_io, "HOLES_SUPPORTED", False)
+    with pytest.raises(ShapeError, match="hole"):
+        parse_shape_text(wkt)
 
 
 def test_builtin_shapes():
     names = builtin_shape_names()
-    assert {"default", "disc", "crescent", "ell"} <= set(names)
+    assert {"default", "disc", "crescent", "ell", "annulus"} <= set(names)
     for n in names:
         p = builtin_shape(n)
-        assert p.is_valid and p.exterior.is_ccw and not p.interiors
+        assert p.is_valid and p.exterior.is_ccw
+        assert len(p.interiors) == (n == "annulus") and all(not r.is_ccw for r in p.interiors)
     d = builtin_shape("default")
     assert d.convex_hull.area > d.area * 1.015  # concave
     with pytest.raises(ShapeError, match="no built-in shape"):

@@ -224,6 +224,9 @@ def run_cli(args, InputError, load_region, summary_text) -> int:
             raise InputError(f"link length must be positive (got {args.l!r})")
         try:
             region = load_region(args.shape or "default")
+            if len(region.interiors):
+                raise InputError(f"{args.shape}: --online does not fold shapes with holes (a hole's "
+                                 f"pipe must be cut before the walk reaches it; fold it offline)")
             rep = run_online(region, args.l, seed=args.seed, faults=args.faults, links=args.links,
                              log=args.log, bitrate=int(getattr(args, "bitrate", None) or 1_000_000))
         except (PlannerError, OSError, ValueError) as e:

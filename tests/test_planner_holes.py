@@ -1,0 +1,178 @@
+"""Shapes with holes (Section VI): pipes cut to every hole, filled on the way out.
+
+Every plan is checked by the independent verifier, holes included: the structure has exactly as
+many holes as the shape, in one piece, rigid after every link with at most one nonrigid vertex.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely import affinity
+from shapely.geometry import Point, Polygon, box
+
+from host_planner.errors import LatticeError, PlannerError
+from host_planner.fold import FoldError
+from host_planner.fold import A, B, Walk, pipe_row
+from host_planner.planner import plan_shape
+from host_planner.shape_io import builtin_shape
+from host_planner.sublattice import SetMembership
+from host_planner.verify import verify_plan
+
+
+def disc(x, y, r, n=64):
+    return Point(x, y).buffer(r, n)
+
+
+ANNULUS = disc(0, 0, 10, 128).difference(disc(0, 0, 4))
+TWO = disc(0, 0, 12, 128).difference(disc(-5, 0, 2.5)).difference(disc(5, 1, 2.5))
+THREE = disc(0, 0, 12, 128).difference(disc(-5, -2, 2.2)).difference(disc(5, -2, 2.2)).difference(disc(0, 5, 2.2))
+NEAR = disc(0, 0, 10, 128).difference(disc(0, -6.5, 2.5))
+BAR = box(0, 0, 40, 6)
+for _x in (5, 12, 19, 26, 33):
+    BAR = BAR.difference(disc(_x, 3, 1.5, 32))
+
+
+def _check(poly, l=None, angle=0.0):
+    res = plan_shape(poly, l, angle)
+    rep = verify_plan(res.plan, poly)
+    assert rep.ok, rep.failures
+    assert rep.holes == len(poly.interiors) == rep.shape_holes
+    assert rep.pieces == 1 and rep.max_nonrigid == 1 and rep.final_nonrigid == 0
+    assert len(res.plan.meta["pipes"]) == len(poly.interiors)
+    kinds = [lab.split(":")[0] for lab in res.plan.labels]
+    assert kinds.count("pipe") > 0
+    return res, rep
+
+
+@pytest.mark.parametrize(
+    "name,poly,angle",
+    [("annulus", ANNULUS, 0.0), ("annulus-77", ANNULUS, 77.0), ("two holes", TWO, 0.0),
+     ("three holes", THREE, 0.0), ("hole near the boundary", NEAR, 0.0), ("bar of five holes", BAR, 0.0)],
+)
+def test_holed_shapes_fold_and_verify(name, poly, angle):
+    _check(poly, None, angle)
+
+
+def test_builtin_annulus():
+    res, rep = _check(builtin_shape("annulus"))
+    assert res.plan.n_links > 1000
+
+
+def test_pipe_fill_order_is_exact():
+    """Each pipe row is four links A_P(k) B_P(k) A_P(k+1) B_N(k) that come back to where they
+    started (the strip's vertex beside the pipe), the first and last being zig-zag edges."""
+    res = plan_shape(ANNULUS, None, 0.0)
+    ch, labs = res.plan.lattice_vertices, res.plan.labels
+    i = 0
+    rows = 0
+    while i < len(labs):
+        if labs[i].startswith("pipe:") and (i == 0 or not labs[i - 1].startswith("pipe:")):
+            j = i
+            while j < len(labs) and labs[j] == labs[i]:
+                j += 1
+            assert (j - i) % 4 == 0
+            for k in range(i, j, 4):
+                u = tuple(ch[k])  # the tip before the row: the strip's vertex beside the pipe
+                a0, bp, a1, back = (tuple(ch[k + 1]), tuple(ch[k + 2]), tuple(ch[k + 3]), tuple(ch[k + 4]))
+                assert back == u
+                assert a0[0] == a1[0] and abs(a1[1] - a0[1]) == 2  # the pipe's near line, one row
+                assert abs(bp[0] - a0[0]) == 1  # its far line (a climbing apex)
+                assert abs(u[0] - a0[0]) == 1 and u[0] != bp[0]  # the strip is on the other side
+                rows += 1
+            i = j
+        else:
+            i += 1
+    pipes = res.plan.meta["pipes"]
+    assert rows >= pipes[0][2] - pipes[0][1] - 2  # all but the rows next to the hole
+
+
+def test_pipe_row_refuses_without_apexes():
+    """pipe_row lays nothing unless the pipe's far line is rigid (the walk climbed it)."""
+    w = Walk(SetMembership([(0, 0), (1, 0)]))
+    w.start(A(0, 0))
+    w.pipe_cells = {(1, 0)}
+    assert pipe_row(w, lambda v: v, 0, 0) is False
+    assert len(w.chain) == 1
+
+
+def test_hole_too_close_to_the_boundary_is_refused_by_name():
+    poly = disc(0, 0, 10, 128).difference(disc(0, -9.0, 0.9))  # 0.1 from the outside
+    with pytest.raises(LatticeError) as ei:
+        plan_shape(poly, 1.0, 0.0)
+    msg = str(ei.value)
+    assert msg.startswith("hole 1 (around (") and "too close" in msg and "\n" not in msg
+
+
+def test_holes_too_close_to_each_other_are_refused_by_name():
+    poly = disc(0, 0, 10, 128).difference(disc(-1.05, 0, 1.0)).difference(disc(1.05, 0, 1.0))
+    with pytest.raises(LatticeError) as ei:
+        plan_shape(poly, 1.0, 0.0)
+    msg = str(ei.value)
+    assert "hole 1 (around (" in msg and "hole 2 (around (" in msg and "each other" in msg
+
+
+def test_cli_plans_and_verifies_a_shape_with_a_hole(tmp_path):
+    import subprocess
+    import sys
+
+    wkt = tmp_path / "ring.wkt"
+    wkt.write_text(ANNULUS.wkt)
+    out = tmp_path / "ring.json"
+    r = subprocess.run([sys.executable, "-m", "chainfold.cli", "plan", str(wkt), "-o", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([sys.executable, "-m", "chainfold.cli", "verify", str(out), str(wkt)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and "holes: 1 (shape: 1)" in r.stdout, r.stdout + r.stderr
+
+
+def _blob(rng, R, k=5, amp=0.3):
+    t = np.linspace(0, 2 * np.pi, 160, endpoint=False)
+    r = np.ones_like(t)
+    for m in range(2, k + 2):
+        r += amp / m * rng.normal() * np.cos(m * t + rng.uniform(0, 6.28))
+    return Polygon(np.c_[r * np.cos(t), r * np.sin(t)] * R)
+
+
+def _holed(seed):
+    rng = np.random.default_rng(seed)
+    poly = _blob(rng, 12.0)
+    inner = poly.buffer(-2.5)
+    for _ in range(int(rng.integers(1, 4))):
+        for _try in range(40):
+            hole = affinity.translate(_blob(rng, rng.uniform(1.2, 2.8), amp=0.2),
+                                      rng.uniform(-10, 10), rng.uniform(-10, 10))
+            if inner.contains(hole) and all(hole.distance(Polygon(h)) > 2.0 for h in poly.interiors):
+                poly = poly.difference(hole)
+                break
+    return poly
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10_000), st.sampled_from([0.0, 30.0, 77.0]))
+def test_random_smooth_shapes_with_random_holes(seed, angle):
+    """Either a plan that passes the verifier with the shape's holes, or a one-line refusal."""
+    poly = _holed(seed)
+    try:
+        res = plan_shape(poly, 0.6, angle)
+    except PlannerError as e:
+        assert "\n" not in str(e) and isinstance(e, (LatticeError, FoldError))
+        return
+    rep = verify_plan(res.plan, poly)
+    assert rep.ok and rep.holes == len(poly.interiors), rep.failures
+
+
+def test_most_random_holed_shapes_fold():
+    """The pipes work on most shapes: at least 6 of these 8 seeds plan (all verified)."""
+    ok = 0
+    for seed in range(8):
+        poly = _holed(seed)
+        try:
+            res = plan_shape(poly, 0.6, 0.0)
+        except PlannerError:
+            continue
+        assert verify_plan(res.plan, poly).ok
+        ok += 1
+    assert ok >= 6, ok

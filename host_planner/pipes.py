@@ -113,21 +113,25 @@ def check_holes(polygon, membership, frame: LatticeFrame) -> None:
 
     if not len(polygon.interiors):
         return
+    # in lattice coordinates (i, Y): integers, so the union is exact (world coordinates left
+    # slivers between neighbouring polygons that GEOS could lose whole strips to), and an affine
+    # map keeps the topology
     polys = []
     for s in membership.strips:
-        q = [(2 * s.c, 2 * s.lo), (2 * s.c + 1, 2 * s.lo - 1), (2 * s.c + 1, 2 * s.hi + 1), (2 * s.c, 2 * s.hi + 2)]
-        polys.append(Polygon(frame.vertices_to_world(np.asarray(q, float))))
+        polys.append(Polygon([(2 * s.c, 2 * s.lo), (2 * s.c + 1, 2 * s.lo - 1), (2 * s.c + 1, 2 * s.hi + 1),
+                              (2 * s.c, 2 * s.hi + 2)]))
     for z in membership.zigzags:
-        q = [(2 * z.c + 1, 2 * z.lo - 1), (2 * z.c + 2, 2 * z.lo), (2 * z.c + 2, 2 * z.hi + 2), (2 * z.c + 1, 2 * z.hi + 1)]
-        polys.append(Polygon(frame.vertices_to_world(np.asarray(q, float))))
-    # a slight outward buffer closes the cracks that rounding leaves between neighbouring polygons
-    region = unary_union(polys).buffer(0.01 * frame.link_length, join_style=2)
+        polys.append(Polygon([(2 * z.c + 1, 2 * z.lo - 1), (2 * z.c + 2, 2 * z.lo), (2 * z.c + 2, 2 * z.hi + 2),
+                              (2 * z.c + 1, 2 * z.hi + 1)]))
+    region = unary_union(polys)
     parts = list(getattr(region, "geoms", [region]))
     inner = [Polygon(r) for part in parts for r in part.interiors]
+    scale = np.array([1.0 / frame.h, 2.0 / frame.link_length])
     owner: dict[int, list[int]] = {}
     for n in range(1, len(polygon.interiors) + 1):
         pt = Polygon(polygon.interiors[n - 1]).representative_point()
-        hit = [k for k, q in enumerate(inner) if q.contains(Point(pt.x, pt.y))]
+        x, y = frame.world_to_local(np.array([[pt.x, pt.y]]))[0] * scale
+        hit = [k for k, q in enumerate(inner) if q.contains(Point(x, y))]
         if not hit:
             raise LatticeError(
                 f"{hole_name(polygon, n)} is too close to the outer boundary for l={frame.link_length:.4g}: "

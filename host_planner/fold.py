@@ -443,15 +443,20 @@ def stacked_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Call
     else:
         S(A(x, s))
     k = s
+    piped = None  # the pipe this part fills, if any
     while True:
         mark(x, k)
         S(A(x, k + 1))
         more = unf(x, k + 1)
         S(B(x, k))
-        if w.pipe_cells and pipe_row(w, f, x, k) and not more:
-            end = pipe_mouth(w, f, x, k) or (f(B(x, k)), f(A(x + 1, k + 1)))
-            close_pipe(w, _real(f, x + 1, k)[0])
-            return k, end
+        if w.pipe_cells and pipe_row(w, f, x, k):
+            piped = _real(f, x + 1, k)[0]
+            if not more:
+                end = pipe_mouth(w, f, x, k) or (f(B(x, k)), f(A(x + 1, k + 1)))
+                close_pipe(w, piped)
+                return k, end
+        elif piped is not None and piped in w.pipes:
+            close_pipe(w, piped)  # the strip goes on past the pipe's mouth
         if not more:
             return k, None
         S(B(x, k + 1))
@@ -575,21 +580,18 @@ def pipe_mouth(w: Walk, f: Callable, x: int, k: int):
 
 
 def close_pipe(w: Walk, c: int) -> None:
-    """The pipe in column c is filled from its mouth to some row t: rows beyond t (next to the
-    hole, where the strip beside it had not started yet) are left open, part of the hole.
-    Raises FoldError if a row between the mouth and t is not filled (the hole would stay open)."""
+    """The pipe in column c is filled in one run of rows: rows beyond it are left open, those next
+    to the hole as part of the hole (the strip beside the pipe had not started yet), those at the
+    mouth as a notch of the outer boundary (no climbing apex there to fill from).  Raises
+    FoldError if the filled rows are not one run (the hole would stay open)."""
     lo, hi, mouth = w.pipes.pop(c)
-    filled = set(w.pipe_filled.get(c, ()))
-    rows = list(range(lo, hi + 1)) if mouth < 0 else list(range(hi, lo - 1, -1))
-    n = 0
-    while n < len(rows) and rows[n] in filled:
-        n += 1
-    rest = rows[n:]
-    if n == 0 or any(k in filled for k in rest) or any((c, k) not in w.pipe_cells for k in rest):
-        raise FoldError(f"the pipe in column {c} (rows {lo}..{hi}) could not be filled from its mouth")
-    for k in rest:
-        w.pipe_cells.discard((c, k))
-        w.dropped.add((c, k))
+    filled = sorted(set(w.pipe_filled.get(c, ())))
+    if not filled or filled[-1] - filled[0] + 1 != len(filled):
+        raise FoldError(f"the pipe in column {c} (rows {lo}..{hi}) could not be filled in one piece")
+    for k in range(lo, hi + 1):
+        if (c, k) in w.pipe_cells:
+            w.pipe_cells.discard((c, k))
+            w.dropped.add((c, k))
 
 
 def hanging_part(w: Walk, f: Callable, unf: Callable, x: int, t: int, mark: Callable) -> int:

@@ -81,24 +81,29 @@ def pipe_choices(polygon, membership, frame: LatticeFrame, limit: int = 4) -> It
                 f"use a smaller link length"
             )
         per_hole.append(cands)
+    seen: set[tuple] = set()
     for k in range(limit):
-        used: set[int] = set()
         pipes: list[Pipe] = []
         for cands in per_hole:
-            pick = None
             for d in range(len(cands)):
-                p = cands[(k + d) % len(cands)] if k < len(cands) else cands[d]
-                if not ({p[0] - 1, p[0], p[0] + 1} & used):
-                    pick = p
+                p = cands[(k + d) % len(cands)]
+                if not any(_clash(p, q) for q in pipes):
+                    pipes.append(p)
                     break
-            if pick is None:
+            else:
                 break
-            used.add(pick[0])
-            pipes.append(pick)
-        if len(pipes) == len(per_hole):
+        key = tuple(pipes)
+        if len(pipes) == len(per_hole) and key not in seen:
+            seen.add(key)
             yield pipes
-        if all(k + 1 >= len(c) for c in per_hole):
+        if k + 1 >= max(len(c) for c in per_hole):
             return
+
+
+def _clash(p: Pipe, q: Pipe) -> bool:
+    """Two pipes in the same or neighbouring columns whose rows come within one of each other
+    (one pipe's wall would be the other pipe)."""
+    return abs(p[0] - q[0]) <= 1 and p[1] <= q[2] + 1 and q[1] <= p[2] + 1
 
 
 def check_holes(polygon, membership, frame: LatticeFrame) -> None:

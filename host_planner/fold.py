@@ -425,8 +425,9 @@ def _one_row(w: Walk, f: Callable, x: int, a: int, sl: str):
 def stacked_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Callable, from_corner: bool = False):
     """Fresh order upwards from the folded edge A(s)B(s-1); tip at B(s-1). Ends at B(hi).
 
-    Returns (hi, None), or (N's last row, (tip, previous boundary vertex)) when it met a pipe
-    and filled it (:func:`fill_pipe`).
+    Returns (hi, None), or (hi, (tip, previous boundary vertex)) when the part ended beside a
+    pipe it filled on the way (:func:`pipe_row`, :func:`pipe_mouth`): the tip is then at the
+    pipe's mouth.
 
     Whether row k+1 belongs to the part is asked with the tip at A(k+1).  ``from_corner``: B(s)
     was just placed from the east neighbour's corner A(x+1, s) (a connector).

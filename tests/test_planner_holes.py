@@ -13,8 +13,7 @@ from shapely import affinity
 from shapely.geometry import Point, Polygon, box
 
 from host_planner.errors import LatticeError, PlannerError
-from host_planner.fold import FoldError
-from host_planner.fold import A, B, Walk, pipe_row
+from host_planner.fold import A, FoldError, Walk, pipe_row
 from host_planner.planner import plan_shape
 from host_planner.shape_io import builtin_shape
 from host_planner.sublattice import SetMembership

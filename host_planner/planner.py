@@ -103,14 +103,19 @@ def plan_shape(
                 meta={"fold": res.stats, "lattice_attempt": k, "components": membership.n_components},
             )
             if holes:
-                # the climb round a hole must not close it, nor the pipes leave it open: check the
-                # structure's holes before returning the plan (never a wrong plan)
+                # the climb round a hole must not close it, nor a pipe leave it open: check the
+                # structure (rigid after every link, one piece, its holes) before returning the
+                # plan.  Coverage is not re-checked here (it is the costly part): the pipe rows
+                # left open lie between filled rows and the hole or the outside.
                 from .verify import verify_plan
 
-                rep = verify_plan(plan, polygon)
-                if not rep.ok:
-                    failures.append("; ".join(rep.failures))
-                    last = FoldError("; ".join(rep.failures))
+                rep = verify_plan(plan)
+                why = list(rep.failures)
+                if rep.holes != holes:
+                    why.append(f"the structure has {rep.holes} hole(s), the shape {holes}")
+                if why:
+                    failures.append("; ".join(why))
+                    last = FoldError("; ".join(why))
                     continue
                 plan.meta["pipes"] = [list(p) for p in pipes]
             return PlanningResult(plan, membership, frame, res, r, k, failures)

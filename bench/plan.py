@@ -1,8 +1,9 @@
 """Planning benchmark: time and links/s for ~10^3..10^6 links, scaling exponent, and networkx.
 
-    python bench/plan.py                 # all sizes (about a minute)
+    python bench/plan.py                 # all sizes, disc and holed shapes (about two minutes)
     python bench/plan.py --sizes 1e3 1e4 # some
     python bench/plan.py --one 1e5       # one size in this process, JSON out (used internally)
+    python bench/plan.py --sizes --holed annulus --holed-sizes 1e4 1e6   # only holed shapes
 
 Each size runs in a fresh process, so "whole process" includes interpreter start and imports.  The
 shape is a disc of radius 10 with l chosen for the target number of links.  For the largest size,
@@ -13,6 +14,20 @@ its peak RSS (the child's own, from wait4) against the 4 s and 500 MB targets.  
 vertices) where it finishes in reasonable time, and the strict incremental rigidity test reports the
 max number of nonrigid vertices along networkx's order (ours is at most 1 by construction and by
 the verifier).  Figures are printed as measured in this run, with ratios.
+
+Shapes with holes (``--holed``, default the built-in ``annulus`` and ``disc3``, a disc of radius 10
+minus three discs of radius 1.5) are planned at ``--holed-sizes`` links (default 10^4, 10^5, 10^6),
+each size in a fresh process, and verified against the shape there (holes verified: the
+structure's holes equal the shape's).  The planner itself verifies a holed plan before returning
+it, so a holed plan's time includes one verification; scipy is imported before the timer (the
+plan-only process, timed whole, includes it).  A link length at which the planner refuses (a
+one-line FoldError / LatticeError) is printed as a refusal.  For the largest holed size the shape
+is written as WKT and ``chainfold plan SHAPE.wkt -l L -o PLAN.json`` and ``chainfold verify
+PLAN.json SHAPE.wkt`` are timed as whole processes (wall, CPU, peak RSS from wait4) against the
+2 s / 4 s / 500 MB targets.  At ``--png-sizes`` (default 10^5) the plan's picture is drawn
+(``host_planner.draw``, as ``chainfold plan --png`` does) and timed in process; for the first
+holed shape at that size ``chainfold plan SHAPE.wkt -l L --png F`` is timed whole, with and
+without the picture.
 """
 from __future__ import annotations
 
@@ -31,8 +46,102 @@ sys.path.insert(0, ROOT)
 # links of a disc of radius 10 at l = 0.5 (measured); links scale as 1/l^2
 REF_L, REF_LINKS = 0.5, 4516
 
+# holed shapes: (description, l, links planned at that l and angle 0 (measured)); links ~ 1/l^2
+HOLED = {
+    "annulus": ("built-in annulus: disc r = 10 minus disc r = 4", 0.03082, 968830),
+    "disc3": ("disc r = 10 minus discs r = 1.5 at (4, 0), (-2, 3.5), (-2, -3.5)", 0.03248, 966434),
+}
 
-def one(target: float, nx_limit: float, plan_only: bool = False, save: str | None = None) -> dict:
+TARGET_PLAN_S, TARGET_VERIFY_S, TARGET_MB, TARGET_EXP = 2.0, 4.0, 500.0, 1.1
+
+
+def holed_shape(name: str):
+    """The holed benchmark shape ``name`` (a valid shapely Polygon with interiors)."""
+    if name == "annulus":
+        from host_planner.shape_io import builtin_shape
+
+        return builtin_shape("annulus")
+    if name == "disc3":
+        import shapely
+        from shapely.geometry import Point
+
+        from host_planner.shape_io import parse_shape_text
+
+        poly = Point(0, 0).buffer(10.0, 256)
+        for c in ((4.0, 0.0), (-2.0, 3.5), (-2.0, -3.5)):
+            poly = poly.difference(Point(*c).buffer(1.5, 128))
+        # through WKT, so that this is exactly the shape ``chainfold plan disc3.wkt`` reads
+        return parse_shape_text(shapely.to_wkt(poly, rounding_precision=-1), fmt="wkt", name="disc3")
+    raise SystemExit(f"unknown holed shape {name!r} (have: {', '.join(HOLED)})")
+
+
+def holed_l(name: str, target: float) -> float:
+    _, l_ref, n_ref = HOLED[name]
+    return l_ref * math.sqrt(n_ref / target)
+
+
+def render(plan, poly) -> float:
+    """Seconds to draw ``plan`` as ``chainfold plan --png`` does (to a temporary PNG)."""
+    import tempfile
+
+    import matplotlib
+
+    from host_planner.draw import draw_plan
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # (imported before the timer, as the plan's imports are)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        draw_plan(plan.vertices, os.path.join(tmp, "plan.png"), poly, link_length=plan.link_length,
+                  labels=plan.labels, title=f"{plan.n_links} links")
+        return time.perf_counter() - t0
+
+
+def one_holed(name: str, target: float, angle: float, plan_only: bool = False, save: str | None = None,
+              png: bool = False) -> dict:
+    t_start = time.perf_counter()
+    from host_planner.errors import PlannerError
+    from host_planner.planner import plan_shape
+    from host_planner.verify import verify_plan
+
+    poly = holed_shape(name)
+    l = holed_l(name, target)
+    out = {"shape": name, "target": target, "l": l, "angle": angle, "shape_holes": len(poly.interiors)}
+    if not plan_only:
+        import scipy.sparse.csgraph  # (the verifier's, used by the planner: not timed)
+        import scipy.spatial  # noqa: F401
+    t0 = time.perf_counter()
+    try:
+        res = plan_shape(poly, l, angle)
+    except PlannerError as e:
+        out["refused"] = f"{type(e).__name__}: {e}"
+        out["plan_s"] = time.perf_counter() - t0
+        return out
+    out["plan_s"] = t_plan = time.perf_counter() - t0
+    n = res.plan.n_links
+    out.update(links=n, links_per_s=n / t_plan, attempt=res.attempt, failed_attempts=len(res.failures),
+               pipes=len(res.plan.meta.get("pipes") or []))
+    if save:
+        res.plan.save(save)
+    if plan_only:
+        return out
+    t0 = time.perf_counter()
+    rep = verify_plan(res.plan, poly)
+    out["verify_s"] = time.perf_counter() - t0
+    out["verify_ok"] = bool(rep.ok)
+    out["failures"] = list(rep.failures)
+    out["holes"] = rep.holes
+    out["holes_ok"] = rep.holes == rep.shape_holes == len(poly.interiors)
+    out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    if png:
+        out["png_s"] = render(res.plan, poly)
+    out["process_s"] = time.perf_counter() - t_start
+    return out
+
+
+def one(target: float, nx_limit: float, plan_only: bool = False, save: str | None = None,
+        png: bool = False) -> dict:
     t_start = time.perf_counter()
     import numpy as np
     from shapely.geometry import Point
@@ -83,6 +192,8 @@ def one(target: float, nx_limit: float, plan_only: bool = False, save: str | Non
             pos[i] = (v[0] * math.sqrt(3) / 2, v[1] / 2)
         out["nx_max_nonrigid"] = rigidity_steps(seq, pos)["max"]
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    if png:
+        out["png_s"] = render(res.plan, poly)
     out["process_s"] = time.perf_counter() - t_start
     return out
 
@@ -94,18 +205,25 @@ def main() -> int:
     ap.add_argument("--nx-limit", type=float, default=2e5, help="largest plan handed to networkx")
     ap.add_argument("--plan-only", action="store_true", help="with --one: plan and exit")
     ap.add_argument("--save", metavar="PLAN.json", help="with --one: write the plan there")
+    ap.add_argument("--shape", default="disc", help=f"with --one: disc, or a holed shape ({', '.join(HOLED)})")
+    ap.add_argument("--holed", nargs="*", default=list(HOLED), help="holed shapes to plan (none: skip)")
+    ap.add_argument("--holed-sizes", nargs="*", type=float, default=[1e4, 1e5, 1e6])
+    ap.add_argument("--angle", type=float, default=0.0, help="lattice angle for the holed shapes")
+    ap.add_argument("--png-sizes", nargs="*", type=float, default=[1e5], help="sizes whose picture is timed")
+    ap.add_argument("--png", action="store_true", help="with --one: time drawing the plan's picture")
     a = ap.parse_args()
     if a.one:
-        print(json.dumps(one(a.one, a.nx_limit, a.plan_only, a.save)))
+        if a.shape == "disc":
+            d = one(a.one, a.nx_limit, a.plan_only, a.save, a.png)
+        else:
+            d = one_holed(a.shape, a.one, a.angle, a.plan_only, a.save, a.png)
+        print(json.dumps(d))
         return 0
     rows = []
     for s in a.sizes:
         t0 = time.perf_counter()
-        r = subprocess.run(
-            [sys.executable, os.path.abspath(__file__), "--one", str(s), "--nx-limit", str(a.nx_limit)],
-            capture_output=True,
-            text=True,
-        )
+        argv = ["--one", str(s), "--nx-limit", str(a.nx_limit)] + (["--png"] if s in a.png_sizes else [])
+        r = _bench(argv)
         wall = time.perf_counter() - t0
         if r.returncode != 0:
             print(f"size {s:g}: failed: {r.stderr.strip().splitlines()[-1] if r.stderr else r.returncode}")
@@ -113,12 +231,13 @@ def main() -> int:
         d = json.loads(r.stdout.strip().splitlines()[-1])
         d["whole_process_s"] = wall
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, os.path.abspath(__file__), "--one", str(s), "--plan-only"],
-                       capture_output=True, text=True, check=True)
+        _bench(["--one", str(s), "--plan-only"], check=True)
         d["plan_process_s"] = time.perf_counter() - t0
         rows.append(d)
-    print(f"{'links':>9} {'plan s':>8} {'links/s':>9} {'plan proc':>9} {'verify s':>9} {'all proc':>9} {'peak MB':>8} "
-          f"{'nrig':>4} {'nx s':>8} {'nx/ours':>8} {'nx nrig':>7}")
+    if a.sizes:
+        print("disc r = 10 (simply connected), angle 0:")
+        print(f"{'links':>9} {'plan s':>8} {'links/s':>9} {'plan proc':>9} {'verify s':>9} {'all proc':>9} {'peak MB':>8} "
+              f"{'nrig':>4} {'nx s':>8} {'nx/ours':>8} {'nx nrig':>7} {'png s':>6}")
     for d in rows:
         nx_s = d.get("nx_s")
         nx_col = f"{nx_s:8.3f}" if nx_s is not None else "       -"
@@ -127,7 +246,7 @@ def main() -> int:
             f"{d['links']:9d} {d['plan_s']:8.3f} {d['links_per_s']:9.0f} {d['plan_process_s']:9.2f} {d['verify_s']:9.3f} "
             f"{d['whole_process_s']:9.2f} {d['peak_rss_mb']:8.0f} {d['max_nonrigid']:4d} "
             f"{nx_col} {ratio_col} "
-            f"{d.get('nx_max_nonrigid', '-'):>7}"
+            f"{d.get('nx_max_nonrigid', '-'):>7} {_fmt(d.get('png_s'), 6, 2)}"
         )
     if len(rows) >= 2:
         big = [d for d in rows if d["links"] >= 5e3]
@@ -138,9 +257,140 @@ def main() -> int:
                 print(f"scaling exponent of {what} time between {a_['links']} and {b_['links']} links: {k:.2f}")
     if a.sizes:
         cli_verify(max(a.sizes))
-    print("plan proc: a whole process that imports, plans and exits; all proc: plan + verify + networkx")
+        print("plan proc: a whole process that imports, plans and exits; all proc: plan + verify + networkx")
+    if a.holed and a.holed_sizes:
+        holed(a)
     print("targets (issue 2/6): 10^6 links planned in < 2 s whole process, verified in < 4 s, < 500 MB; exponent <= 1.1")
     return 0
+
+
+def _bench(argv: list[str], check: bool = False) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, os.path.abspath(__file__), *argv], capture_output=True, text=True,
+                          check=check)
+
+
+def _fmt(x, w: int, p: int) -> str:
+    return f"{x:{w}.{p}f}" if x is not None else " " * (w - 1) + "-"
+
+
+def holed(a) -> None:
+    """The holed shapes: one process per size (plan, verify, picture), one plan-only process."""
+    for name in a.holed:
+        print(f"\n{name} ({HOLED[name][0]}), angle {a.angle:g}:")
+        print(f"{'links':>9} {'l':>8} {'plan s':>8} {'links/s':>9} {'plan proc':>9} {'verify s':>9} {'all proc':>9} "
+              f"{'peak MB':>8} {'holes':>7} {'attempt':>7} {'pipes':>5} {'png s':>6}")
+        rows = []
+        for s in a.holed_sizes:
+            argv = ["--one", str(s), "--shape", name, "--angle", str(a.angle)]
+            t0 = time.perf_counter()
+            r = _bench(argv + (["--png"] if s in a.png_sizes else []))
+            wall = time.perf_counter() - t0
+            if r.returncode != 0:
+                print(f"{s:9g}: failed: {r.stderr.strip().splitlines()[-1] if r.stderr else r.returncode}")
+                continue
+            d = json.loads(r.stdout.strip().splitlines()[-1])
+            if "refused" in d:
+                print(f"{s:9g} {d['l']:8.5f} refused after {d['plan_s']:.2f} s: {d['refused']}")
+                continue
+            d["whole_process_s"] = wall
+            t0 = time.perf_counter()
+            _bench(argv + ["--plan-only"], check=True)
+            d["plan_process_s"] = time.perf_counter() - t0
+            rows.append(d)
+            holes = f"{d['holes']}/{d['shape_holes']}" + ("" if d["holes_ok"] else "!")
+            att = f"{d['attempt']}" + (f"({d['failed_attempts']}x)" if d["failed_attempts"] else "")
+            print(
+                f"{d['links']:9d} {d['l']:8.5f} {d['plan_s']:8.3f} {d['links_per_s']:9.0f} {d['plan_process_s']:9.2f} "
+                f"{d['verify_s']:9.3f} {d['whole_process_s']:9.2f} {d['peak_rss_mb']:8.0f} {holes:>7} {att:>7} "
+                f"{d['pipes']:5d} {_fmt(d.get('png_s'), 6, 2)}"
+                + ("" if d["verify_ok"] else "  VERIFY FAILED: " + "; ".join(d["failures"]))
+            )
+        if not rows:
+            continue
+        ok = all(d["verify_ok"] and d["holes_ok"] for d in rows)
+        print(f"holes verified (structure's holes == shape's, verifier passes) at every size: {'yes' if ok else 'NO'}")
+        if len(rows) >= 2:
+            a_, b_ = rows[0], rows[-1]
+            for key, what in (("plan_s", "planning (in process, includes its verification)"),
+                              ("plan_process_s", "planning (whole process)"),
+                              ("verify_s", "verification (in process)")):
+                k = math.log(b_[key] / a_[key]) / math.log(b_["links"] / a_["links"])
+                print(f"scaling exponent of {what} between {a_['links']} and {b_['links']} links: {k:.2f} "
+                      f"({k / TARGET_EXP:.2f} of the {TARGET_EXP} target)")
+        big = rows[-1]
+        if a.png_sizes and name == a.holed[0]:
+            near = min(rows, key=lambda d: abs(math.log(d["target"] / max(a.png_sizes[0], 1.0))))
+            if "png_s" in near:
+                cli_png(name, near["l"], a.angle)
+        cl = cli_holed(name, big["l"], a.angle)
+        if cl:
+            peak = max(big["peak_rss_mb"], cl[0]["peak_rss_mb"], cl[1]["peak_rss_mb"])
+            print(f"{name}, {big['links']} links against the targets: plan whole process {cl[0]['wall_s']:.2f} s "
+                  f"({cl[0]['wall_s'] / TARGET_PLAN_S:.2f} of {TARGET_PLAN_S:g} s; plan-only bench process "
+                  f"{big['plan_process_s']:.2f} s, {big['plan_process_s'] / TARGET_PLAN_S:.2f}), verify whole process "
+                  f"{cl[1]['wall_s']:.2f} s ({cl[1]['wall_s'] / TARGET_VERIFY_S:.2f} of {TARGET_VERIFY_S:g} s), "
+                  f"peak {peak:.0f} MB ({peak / TARGET_MB:.2f} of {TARGET_MB:g} MB)")
+    print("holed: plan s includes the planner's own verification of the plan; holes: structure/shape; "
+          "attempt: lattice offset used (failed attempts before it)")
+
+
+def _timed(argv: list[str], cwd: str) -> dict:
+    """Run ``python -m chainfold.cli ARGV`` as one whole process: wall, CPU, own peak RSS (wait4)."""
+    import tempfile
+
+    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    with tempfile.TemporaryFile("w+") as out:
+        t0 = time.perf_counter()
+        p = subprocess.Popen([sys.executable, "-m", "chainfold.cli", *argv], stdout=out, stderr=subprocess.STDOUT,
+                             env=env, cwd=cwd)
+        _, status, ru = os.wait4(p.pid, 0)  # the child's own rusage (RUSAGE_CHILDREN is a max)
+        wall = time.perf_counter() - t0
+        out.seek(0)
+        first = (out.read().splitlines() or ["-"])[0]
+    return {"wall_s": wall, "cpu_s": ru.ru_utime + ru.ru_stime, "peak_rss_mb": ru.ru_maxrss / 1024.0,
+            "exit": os.waitstatus_to_exitcode(status), "first": first}
+
+
+def _write_wkt(name: str, path: str) -> None:
+    import shapely
+
+    with open(path, "w") as f:
+        f.write(shapely.to_wkt(holed_shape(name), rounding_precision=-1) + "\n")
+
+
+def cli_holed(name: str, l: float, angle: float) -> tuple[dict, dict] | None:
+    """``chainfold plan SHAPE.wkt -l L -o PLAN.json`` then ``chainfold verify PLAN.json SHAPE.wkt``, each timed whole."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        shp, plan = os.path.join(tmp, f"{name}.wkt"), os.path.join(tmp, "plan.json")
+        _write_wkt(name, shp)
+        res = []
+        for what, argv in (("plan", ["plan", shp, "-l", repr(l), "--angle", repr(angle), "-o", plan]),
+                           ("verify", ["verify", plan, shp])):
+            r = _timed(argv, tmp)
+            print(f"chainfold {what} {' '.join(os.path.basename(x) if tmp in x else x for x in argv[1:])}: "
+                  f"{r['wall_s']:.2f} s wall, {r['cpu_s']:.2f} s CPU, peak RSS {r['peak_rss_mb']:.0f} MB; "
+                  f"exit {r['exit']}: {r['first']}")
+            res.append(r)
+            if r["exit"] != 0:
+                return None
+    return res[0], res[1]
+
+
+def cli_png(name: str, l: float, angle: float) -> None:
+    """``chainfold plan SHAPE.wkt -l L`` with and without ``--png``, whole processes."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        shp = os.path.join(tmp, f"{name}.wkt")
+        _write_wkt(name, shp)
+        base = ["plan", shp, "-l", repr(l), "--angle", repr(angle)]
+        r0 = _timed(base, tmp)
+        r1 = _timed(base + ["--png", os.path.join(tmp, "plan.png")], tmp)
+    print(f"picture: chainfold plan {name}.wkt -l {l:.5g} --png F: {r1['wall_s']:.2f} s wall "
+          f"(without --png {r0['wall_s']:.2f} s: the picture adds {r1['wall_s'] - r0['wall_s']:.2f} s), "
+          f"peak RSS {r1['peak_rss_mb']:.0f} MB; exit {r1['exit']}: {r1['first']}")
 
 
 def cli_verify(size: float) -> dict | None:

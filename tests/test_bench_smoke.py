@@ -10,7 +10,9 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 CASES = {
-    "plan": ["bench/plan.py", "--sizes", "1e3", "--nx-limit", "2e3"],
+    "plan": ["bench/plan.py", "--sizes", "1e3", "--nx-limit", "2e3", "--holed"],
+    # the holed shapes, their whole-process CLI plan/verify and the picture, at a tiny size
+    "plan_holed": ["bench/plan.py", "--sizes", "--holed", "annulus", "--holed-sizes", "2e3", "--png-sizes", "2e3"],
     "run": ["bench/run.py", "--sizes", "60"],
     "bus": ["bench/bus.py", "--nodes", "10", "--budget", "0.05"],
     "replay": ["bench/replay.py", "--frames", "2000", "--no-cantools"],
@@ -22,3 +24,8 @@ def test_bench_runs(name):
     r = subprocess.run([sys.executable, *CASES[name]], cwd=ROOT, capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, (r.stdout[-2000:], r.stderr[-2000:])
     assert r.stdout.strip(), "a benchmark prints its figures"
+    if name == "plan_holed":
+        out = r.stdout
+        assert "holes verified (structure's holes == shape's, verifier passes) at every size: yes" in out, out
+        assert "chainfold verify plan.json annulus.wkt" in out and "picture: chainfold plan annulus.wkt" in out, out
+        assert "failed:" not in out, out

@@ -99,10 +99,10 @@ class Walk:
         self.max_links = max_links
         self._cache: dict[tuple[int, int], bool] = {}
         self.patterns = {"fresh": 0, "zigzag+strip": 0, "stacked": 0, "hanging": 0, "paired": 0}
-        self.pipes: dict[int, tuple[int, int]] = {}  # column -> (lo, hi) of pipes still open
-        self.pipe_cells: set[tuple[int, int]] = set()
+        self.pipes: dict[int, tuple[int, int, int, int]] = {}  # pipe id -> (column, lo, hi, mouth), open
+        self.pipe_cells: dict[tuple[int, int], int] = {}  # component -> id of the open pipe it is in
         self.dropped: set[tuple[int, int]] = set()  # pipe rows next to a hole, left open
-        self.pipe_filled: dict[int, list[int]] = {}  # pipe column -> rows filled
+        self.pipe_filled: dict[int, list[int]] = {}  # pipe id -> rows filled
 
     # --- membership ---------------------------------------------------------------------------
     def inside(self, c: int, j: int) -> bool:
@@ -450,8 +450,9 @@ def stacked_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Call
         S(A(x, k + 1))
         more = unf(x, k + 1)
         S(B(x, k))
-        if w.pipe_cells and pipe_row(w, f, x, k):
-            piped = _real(f, x + 1, k)[0]
+        filled = pipe_row(w, f, x, k) if w.pipe_cells else None
+        if filled is not None:
+            piped = filled
             if not more:
                 end = pipe_mouth(w, f, x, k) or (f(B(x, k)), f(A(x + 1, k + 1)))
                 close_pipe(w, piped)
@@ -528,7 +529,7 @@ def _real(f: Callable, c: int, j: int) -> tuple[int, int]:
     return (c, j) if f is _ident else (-c, -j)
 
 
-def pipe_row(w: Walk, f: Callable, x: int, k: int) -> bool:
+def pipe_row(w: Walk, f: Callable, x: int, k: int) -> int | None:
     """Fill row k of the pipe east of column x while a stacked part of column x passes it.
 
     Section VI (Fig. 15): the walk climbed into the hole along the pipe's far wall, so the pipe's
@@ -538,25 +539,26 @@ def pipe_row(w: Walk, f: Callable, x: int, k: int) -> bool:
     ``A_P(k) B_P(k) A_P(k+1) B_N(k)``: the two zig-zag edges, the pipe's diagonal and top edge of
     row k (its near-line verticals stay out: one unbraced rhombus per row).  Found by exhaustive
     search over Henneberg trails: no periodic order fills the pipe with fewer edges left out
-    when the apexes' verticals may already be used by a second climb.  Returns False (laying
-    nothing) when row k is not a pipe row that can be filled here.
+    when the apexes' verticals may already be used by a second climb.  Returns the pipe's id, or
+    None (laying nothing) when row k is not a pipe row that can be filled here.
     """
     key = _real(f, x + 1, k)
-    if key not in w.pipe_cells:
-        return False
+    pid = w.pipe_cells.get(key)
+    if pid is None:
+        return None
     bn, ap0, bp, ap1 = f(B(x, k)), f(A(x + 1, k)), f(B(x + 1, k)), f(A(x + 1, k + 1))
     if bp not in w.rigid or ap1 in w.rigid or w.tip != bn:
-        return False
+        return None
     for p, q in ((bn, ap0), (ap0, bp), (bp, ap1), (ap1, bn)):
         if w.is_used(p, q):
-            return False
+            return None
     lab = f"pipe:{key[0]}"
     for v in (ap0, bp, ap1, bn):
         w.step(v, lab)
-    w.pipe_cells.discard(key)
+    del w.pipe_cells[key]
     w.folded.add(key)
-    w.pipe_filled.setdefault(key[0], []).append(key[1])
-    return True
+    w.pipe_filled.setdefault(pid, []).append(key[1])
+    return pid
 
 
 def pipe_mouth(w: Walk, f: Callable, x: int, k: int):
@@ -573,25 +575,25 @@ def pipe_mouth(w: Walk, f: Callable, x: int, k: int):
         if bn in w.rigid or w.is_used(f(B(x, m - 1)), bn) or w.reserved(f(B(x, m - 1)), bn):
             break
         w.step(bn, "connector")
-        if not pipe_row(w, f, x, m):
+        if pipe_row(w, f, x, m) is None:
             raise FoldError(f"internal: pipe at {_real(f, x + 1, m)} cannot be filled at its mouth")
         end = (bn, f(A(x + 1, m + 1)))
         m += 1
     return end
 
 
-def close_pipe(w: Walk, c: int) -> None:
+def close_pipe(w: Walk, pid: int) -> None:
     """The pipe in column c is filled in one run of rows: rows beyond it are left open, those next
     to the hole as part of the hole (the strip beside the pipe had not started yet), those at the
     mouth as a notch of the outer boundary (no climbing apex there to fill from).  Raises
     FoldError if the filled rows are not one run (the hole would stay open)."""
-    lo, hi, mouth = w.pipes.pop(c)
-    filled = sorted(set(w.pipe_filled.get(c, ())))
+    c, lo, hi, mouth = w.pipes.pop(pid)
+    filled = sorted(set(w.pipe_filled.get(pid, ())))
     if not filled or filled[-1] - filled[0] + 1 != len(filled):
         raise FoldError(f"the pipe in column {c} (rows {lo}..{hi}) could not be filled in one piece")
     for k in range(lo, hi + 1):
-        if (c, k) in w.pipe_cells:
-            w.pipe_cells.discard((c, k))
+        if w.pipe_cells.get((c, k)) == pid:
+            del w.pipe_cells[(c, k)]
             w.dropped.add((c, k))
 
 
@@ -715,8 +717,9 @@ def fold_components(
     """
     w = Walk(membership, max_links=max_links, pair=bool(pipes))
     for c, plo, phi, *mouth in pipes:
-        w.pipes[c] = (plo, phi, mouth[0] if mouth else -1)
-        w.pipe_cells.update((c, k) for k in range(plo, phi + 1))
+        pid = len(w.pipes)
+        w.pipes[pid] = (c, plo, phi, mouth[0] if mouth else -1)
+        w.pipe_cells.update({(c, k): pid for k in range(plo, phi + 1)})
     x, lo, hi = start
     fresh_strip(w, x, lo, hi)
     w.patterns["fresh"] += 1

@@ -81,6 +81,9 @@ def plan_shape(
                 check_holes(polygon, membership, frame)
                 membership.check()
                 choices = list(pipe_choices(polygon, membership, frame, limit=6))
+                if not choices:
+                    failures.append("the pipes of the holes clash at this lattice offset")
+                    last = FoldError(failures[-1])
             except LatticeError as e:  # a hole too close to another or to the outside, here
                 refusal = refusal or e
                 n_refused += 1
@@ -93,7 +96,7 @@ def plan_shape(
                 res = plan_fold(membership, frame, pipes=pipes)
             except FoldError as e:
                 failures.append(str(e))
-                last = e
+                last = FoldError(str(e))  # not e: its traceback would keep the failed walk alive
                 continue
             plan = Plan.from_lattice_chain(
                 res.chain,

@@ -33,6 +33,9 @@ for _x in (5, 12, 19, 26, 33):
     BAR = BAR.difference(disc(_x, 3, 1.5, 32))
 
 
+DISC3 = disc(0, 0, 10, 128).difference(disc(4, 0, 1.5)).difference(disc(-2, 3.5, 1.5)).difference(disc(-2, -3.5, 1.5))
+
+
 def _check(poly, l=None, angle=0.0):
     res = plan_shape(poly, l, angle)
     rep = verify_plan(res.plan, poly)
@@ -52,6 +55,26 @@ def _check(poly, l=None, angle=0.0):
 )
 def test_holed_shapes_fold_and_verify(name, poly, angle):
     _check(poly, None, angle)
+
+
+@pytest.mark.parametrize("l", [1.0097227019700012, 1.1289043000148418])
+def test_two_pipes_in_one_column(l):
+    """Holes one above the other: a pipe below the upper one and one above the lower one may
+    share a column (this used to raise KeyError: the pipes were kept by column)."""
+    res, _ = _check(DISC3, l)
+    assert len(res.plan.meta["pipes"]) == 3
+    # some attempt on the way had two pipes in one column (the planner tries them in turn)
+    from host_planner.pipes import pipe_choices
+    from host_planner.planner import lattice_offsets
+    from host_planner.sublattice import ShapeMembership, make_frame
+
+    base = make_frame(DISC3, l, 0.0)
+    shared = 0
+    for fr in lattice_offsets(base, res.attempt + 1):
+        for pipes in pipe_choices(DISC3, ShapeMembership(DISC3, fr), fr, limit=6):
+            cols = [p[0] for p in pipes]
+            shared += len(cols) != len(set(cols))
+    assert shared > 0
 
 
 def test_builtin_annulus():
@@ -91,8 +114,9 @@ def test_pipe_row_refuses_without_apexes():
     """pipe_row lays nothing unless the pipe's far line is rigid (the walk climbed it)."""
     w = Walk(SetMembership([(0, 0), (1, 0)]))
     w.start(A(0, 0))
-    w.pipe_cells = {(1, 0)}
-    assert pipe_row(w, lambda v: v, 0, 0) is False
+    w.pipes = {0: (1, 0, 0, -1)}
+    w.pipe_cells = {(1, 0): 0}
+    assert pipe_row(w, lambda v: v, 0, 0) is None
     assert len(w.chain) == 1
 
 

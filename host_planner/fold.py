@@ -544,14 +544,9 @@ def pipe_row(w: Walk, f: Callable, x: int, k: int) -> int | None:
     """
     key = _real(f, x + 1, k)
     pid = w.pipe_cells.get(key)
-    if pid is None:
+    if pid is None or w.tip != f(B(x, k)) or not _pipe_row_fits(w, f, x, k):
         return None
     bn, ap0, bp, ap1 = f(B(x, k)), f(A(x + 1, k)), f(B(x + 1, k)), f(A(x + 1, k + 1))
-    if bp not in w.rigid or ap1 in w.rigid or w.tip != bn:
-        return None
-    for p, q in ((bn, ap0), (ap0, bp), (bp, ap1), (ap1, bn)):
-        if w.is_used(p, q):
-            return None
     lab = f"pipe:{key[0]}"
     for v in (ap0, bp, ap1, bn):
         w.step(v, lab)
@@ -559,6 +554,14 @@ def pipe_row(w: Walk, f: Callable, x: int, k: int) -> int | None:
     w.folded.add(key)
     w.pipe_filled.setdefault(pid, []).append(key[1])
     return pid
+
+
+def _pipe_row_fits(w: Walk, f: Callable, x: int, k: int) -> bool:
+    """The four links of :func:`pipe_row` at row k are free and fix what they place."""
+    bn, ap0, bp, ap1 = f(B(x, k)), f(A(x + 1, k)), f(B(x + 1, k)), f(A(x + 1, k + 1))
+    if bp not in w.rigid or ap1 in w.rigid:
+        return False
+    return not any(w.is_used(p, q) for p, q in ((bn, ap0), (ap0, bp), (bp, ap1), (ap1, bn)))
 
 
 def pipe_mouth(w: Walk, f: Callable, x: int, k: int):
@@ -574,9 +577,10 @@ def pipe_mouth(w: Walk, f: Callable, x: int, k: int):
         bn = f(B(x, m))
         if bn in w.rigid or w.is_used(f(B(x, m - 1)), bn) or w.reserved(f(B(x, m - 1)), bn):
             break
+        if not _pipe_row_fits(w, f, x, m):
+            break  # the rest of the mouth is left open (close_pipe)
         w.step(bn, "connector")
-        if pipe_row(w, f, x, m) is None:
-            raise FoldError(f"internal: pipe at {_real(f, x + 1, m)} cannot be filled at its mouth")
+        pipe_row(w, f, x, m)
         end = (bn, f(A(x + 1, m + 1)))
         m += 1
     return end

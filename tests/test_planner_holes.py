@@ -199,3 +199,15 @@ def test_most_random_holed_shapes_fold():
         assert verify_plan(res.plan, poly).ok
         ok += 1
     assert ok >= 6, ok
+
+
+def test_holed_plan_folds_end_to_end_on_the_simulated_bus():
+    """The annulus's plan folded by the firmware fleet on the simulated bus: the world's joints
+    are the plan's, with the pipe filled (the world checks every contact and collision)."""
+    from chainfold.sim import simulate
+
+    res = plan_shape(builtin_shape("annulus"), 1.2, 0.0)
+    r = simulate(res.plan, seed=3)
+    assert r["ok"] and r["outcome"] == "folded"
+    assert np.allclose(np.asarray(r["vertices"]), res.plan.vertices, atol=1e-6)
+    assert r["frames_per_link"] <= 1.1

@@ -33,6 +33,9 @@ vertices (the links fold from the turns).  Checks (see docs/verifier.md):
 Figures: triangles (lattice triangles all of whose edges are links), links per triangle, pieces,
 holes (also the hole count of the union of the filled triangles), max nonrigid count and the first
 link where it is reached.  Everything is one pass or a few numpy passes: linear (plus sorting).
+
+``structure_holes(lattice_vertices)`` is the hole count alone (pieces, holes, gaps, by the same
+functions), from a lattice chain: for the planner, which checks its structure before returning.
 """
 from __future__ import annotations
 
@@ -44,10 +47,10 @@ from typing import Any
 
 import numpy as np
 
-from .lattice import DIRECTIONS, LatticeFrame
+from .lattice import DIRECTION_OF, DIRECTIONS, LatticeFrame
 from .plan import checked_chain, core_fields
 
-__all__ = ["VerifyReport", "verify_plan", "verify_vertices", "infer_lattice", "rigidity_steps"]
+__all__ = ["VerifyReport", "verify_plan", "verify_vertices", "infer_lattice", "rigidity_steps", "structure_holes"]
 
 _DIR = np.array(DIRECTIONS, dtype=np.int64)
 
@@ -405,16 +408,7 @@ def verify_vertices(
         q = tol * l * 10.0
         keys = np.round(V / q).astype(np.int64)
         P = V
-    kmin = keys.min(axis=0)
-    span = keys.max(axis=0) - kmin + 1
-    if float(span[0]) * float(span[1]) < 2**62:
-        flat = (keys[:, 0] - kmin[0]) * span[1] + (keys[:, 1] - kmin[1])
-        ukeys, inv = np.unique(flat, return_inverse=True)
-        uniq = np.stack([ukeys // span[1] + kmin[0], ukeys % span[1] + kmin[1]], axis=1)
-        del flat, ukeys
-    else:
-        uniq, inv = np.unique(keys, axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
+    uniq, inv = _vertex_ids(keys)
     nv = len(uniq)
     rep.vertices = nv
     pos = np.zeros((nv, 2))
@@ -484,23 +478,13 @@ def verify_vertices(
     if rep.pieces != 1:
         fails.append(f"the structure falls into {rep.pieces} pieces")
     if on_lattice:
-        tri, holes, filled_holes = _triangles_and_holes(uniq, eu, ev, nv, rep.pieces)
-        rep.triangles = tri
-        rep.faces = holes
-        rep.filled_holes = filled_holes
-        rep.holes, rep.gaps, rep.max_gap = 0, 0, 0
-        span = uniq.max(axis=0) - uniq.min(axis=0) + 5
-        cells = float(span[0]) * float(span[1])
-        if holes > 0 and cells > max(8e6, 40.0 * N):
-            # bounding box far larger than the structure (a long diagonal shape): do not label
-            # faces; conservatively every non-triangle face counts as a hole
-            rep.holes, rep.gaps, rep.max_gap = holes, None, None
-            rep.faces_classified = False
-        elif holes > 0:
-            n_faces, rep.holes, rep.gaps, rep.max_gap = _classify_faces(uniq, ue, nv)
-            if n_faces != holes:  # two independent counts of the same faces
-                fails.append(f"internal: face count {n_faces} != Euler count {holes}")
-                checks["faces_consistent"] = False
+        tri, faces, rep.filled_holes, rep.holes, rep.gaps, rep.max_gap, n_faces = _faces(
+            uniq, ue, eu, ev, nv, rep.pieces, N)
+        rep.triangles, rep.faces = tri, faces
+        rep.faces_classified = n_faces is not None
+        if rep.faces_classified and n_faces != faces:  # two independent counts of the same faces
+            fails.append(f"internal: face count {n_faces} != Euler count {faces}")
+            checks["faces_consistent"] = False
         rep.links_per_triangle = N / tri if tri else None
     rep.timings["topology"] = time.perf_counter() - t0
 
@@ -564,6 +548,88 @@ def _components(nv: int, eu: np.ndarray, ev: np.ndarray) -> int:
     g = coo_matrix((np.ones(len(eu), dtype=np.int8), (eu, ev)), shape=(nv, nv))
     n, _ = connected_components(g, directed=False)
     return int(n)
+
+
+def _vertex_ids(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(uniq, inv): the distinct rows of the integer (n, 2) ``keys``, lexsorted, and the index
+    of every row in them (by one flat key when the bounding box allows, as np.unique would)."""
+    kmin = keys.min(axis=0)
+    span = keys.max(axis=0) - kmin + 1
+    if float(span[0]) * float(span[1]) < 2**62:
+        flat = (keys[:, 0] - kmin[0]) * span[1] + (keys[:, 1] - kmin[1])
+        ukeys, inv = np.unique(flat, return_inverse=True)
+        uniq = np.stack([ukeys // span[1] + kmin[0], ukeys % span[1] + kmin[1]], axis=1)
+        del flat, ukeys
+    else:
+        uniq, inv = np.unique(keys, axis=0, return_inverse=True)
+    return uniq, inv.reshape(-1)
+
+
+def _faces(uniq: np.ndarray, ue: np.ndarray, eu: np.ndarray, ev: np.ndarray, nv: int, pieces: int,
+           n_links: int):
+    """Section 4 on a lattice structure: (triangles, non-triangle bounded faces by Euler, holes
+    of the filled triangles, holes, gaps, largest gap, faces by labelling or None).
+
+    ``uniq`` the lexsorted lattice vertices, ``ue`` the distinct edges as lo * nv + hi (sorted),
+    ``eu``, ``ev`` their ends.  The faces are labelled (holes and gaps told apart) unless the
+    bounding box is far larger than the structure (a long diagonal shape): then conservatively
+    every non-triangle face counts as a hole, gaps and largest gap None, labelled count None.
+    """
+    tri, faces, filled_holes = _triangles_and_holes(uniq, eu, ev, nv, pieces)
+    if faces <= 0:
+        return tri, faces, filled_holes, 0, 0, 0, faces
+    span = uniq.max(axis=0) - uniq.min(axis=0) + 5
+    if float(span[0]) * float(span[1]) > max(8e6, 40.0 * n_links):
+        return tri, faces, filled_holes, faces, None, None, None
+    n_faces, holes, gaps, max_gap = _classify_faces(uniq, ue, nv)
+    return tri, faces, filled_holes, holes, gaps, max_gap, n_faces
+
+
+def structure_holes(lattice_vertices) -> tuple[int, int, int | None]:
+    """(pieces, holes, gaps) of the structure laid by a lattice chain, as ``verify_plan`` counts
+    them (section 4 of the verifier, the same functions), without lattice inference, rigidity or
+    anything else: for the planner, whose walk keeps the chain on the lattice and rigid.
+
+    ``lattice_vertices``: the chain's integer vertices (i, Y), an (N + 1, 2) array or a list of
+    pairs, consecutive ones neighbours on the lattice (or equal: a zero-length link, skipped, as
+    the verifier skips it); ValueError otherwise.  The chain is first moved to the frame the
+    verifier infers from the plan (p0 at the origin, link 1 up), so that even the choice the
+    bounding box decides (faces not labelled when it is far larger than the structure: then
+    every non-triangle face is a hole and gaps is None) is the same.
+    """
+    iy = np.asarray(lattice_vertices, dtype=np.int64)
+    if iy.ndim != 2 or iy.shape[1] != 2 or len(iy) < 2:
+        raise ValueError("structure_holes: need an (N + 1, 2) chain of lattice vertices, N >= 1")
+    n_links = len(iy) - 1
+    d = np.diff(iy, axis=0)
+    adjacent = (np.abs(d[:, 0]) + np.abs(d[:, 1]) == 2) & (np.abs(d[:, 0]) <= 1)  # (0, +-2), (+-1, +-1)
+    if not (adjacent | ((d[:, 0] == 0) & (d[:, 1] == 0))).all() or (iy[0, 0] - iy[0, 1]) % 2:
+        raise ValueError("structure_holes: consecutive vertices must be neighbours on the lattice")
+    # the verifier's frame: p0 at the origin, then turned by 60 degrees (i, Y) -> ((i + Y) / 2,
+    # (Y - 3i) / 2), which takes direction k to k + 1, until link 1 is direction 0
+    iy = iy - iy[0]
+    k = DIRECTION_OF.get((int(d[0, 0]), int(d[0, 1])), 0)
+    del d, adjacent
+    for _ in range((6 - k) % 6):
+        i, Y = iy[:, 0].copy(), iy[:, 1].copy()
+        iy[:, 0] = i + Y
+        iy[:, 0] //= 2
+        Y -= 3 * i
+        Y //= 2
+        iy[:, 1] = Y
+        del i, Y
+    uniq, inv = _vertex_ids(iy)
+    nv = len(uniq)
+    del iy
+    a, b = inv[:-1], inv[1:]
+    ekey = np.minimum(a, b) * nv + np.maximum(a, b)
+    ue = np.sort(ekey[a != b])
+    del a, b, ekey, inv
+    ue = ue[np.r_[True, ue[1:] != ue[:-1]]]  # the distinct edges (lo * nv + hi), sorted
+    eu, ev = ue // nv, ue % nv
+    pieces = _components(nv, eu, ev)
+    _, _, _, holes, gaps, _, _ = _faces(uniq, ue, eu, ev, nv, pieces, n_links)
+    return pieces, holes, gaps
 
 
 def _triangles_and_holes(uniq: np.ndarray, eu: np.ndarray, ev: np.ndarray, nv: int, pieces: int):
@@ -698,18 +764,32 @@ def _bad_contacts(V: np.ndarray, eps: float) -> int:
 
 
 def _point_segment_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ab = b - a
-    t = ((p - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300)
-    t = np.clip(t, 0.0, 1.0)
-    q = a + t[..., None] * ab
-    return np.linalg.norm(p - q, axis=-1)
+    """|p - q|, q the point of the segment a-b nearest to p (arrays of [x, y]), coordinate by
+    coordinate: the same numbers as ``norm(p - (a + t (b - a)))`` with t clipped to [0, 1]."""
+    ax, ay = a[..., 0], a[..., 1]
+    abx = b[..., 0] - ax
+    aby = b[..., 1] - ay
+    t = (p[..., 0] - ax) * abx + (p[..., 1] - ay) * aby
+    t /= np.maximum(abx * abx + aby * aby, 1e-300)
+    np.clip(t, 0.0, 1.0, out=t)
+    dx = p[..., 0] - (ax + t * abx)
+    dy = p[..., 1] - (ay + t * aby)
+    dx *= dx
+    dy *= dy
+    dx += dy
+    return np.sqrt(dx, out=dx)
 
 
 def _dist_to_segments(pts: np.ndarray, A: np.ndarray, B: np.ndarray, l: float, bound: float) -> np.ndarray:
     """Distance from points to the union of segments of length <= l (cKDTree on midpoints).
 
-    Exact for every point whose distance is <= ``bound``; for points farther than that, an upper
-    bound at most l/2 above the true distance (enough to report and to fail the check).
+    Per point, the distance to the nearest of the segments with the 4 nearest midpoints,
+    refined by a ball search where a farther one could be nearer and that distance is above
+    ``bound``; so never below the true distance, and above it (rarely: about 1 point in 10^4 on
+    random chains) when a segment beyond those 4 is nearer and the distance is within the bound.
+    Points farther than bound + l from every midpoint get bound + l/2 (a sample of them
+    max(distance to the nearest midpoint - l/2, bound + l/2)), below their true distance.  Used
+    for the coverage only when the exact maximum (``_farthest_from_links``) is beyond the bound.
     """
     from scipy.spatial import cKDTree
 
@@ -750,6 +830,203 @@ def _dist_to_segments(pts: np.ndarray, A: np.ndarray, B: np.ndarray, l: float, b
                     dist[n] = min(dist[n], float(_point_segment_dist(q, A[cand], B[cand]).min()))
         out[s0 : s0 + CH] = dist
     return out
+
+
+def _farthest_from_links(pts: np.ndarray, eu: np.ndarray, ev: np.ndarray, pos: np.ndarray,
+                         A: np.ndarray, B: np.ndarray, l: float, bound: float) -> tuple[float, int] | None:
+    """(d, i): the largest distance d from a point of ``pts`` to the union of the links
+    A[k]-B[k] = pos[eu[k]]-pos[ev[k]] (exact point-segment distances) and the first point i at
+    that distance, as ``np.argmax`` over every point's distance would give; None when
+    d > ``bound`` (or there are no links).
+
+    Only the maximum is wanted, so most points need no segment distance.  With h half the
+    longest link, a point's distance to the links is at most its distance to any link end, and
+    at least dv - h with dv the distance to the nearest end (every point of a link is within h
+    of one of its ends).  So, with L a lower bound of d (it only grows):
+
+    0. a cheap upper bound per point: the distance to some link end in its cell of a grid of
+       side 2h (one end kept per cell; none: infinite); the points with the 4096 largest and
+       4096 others evenly spread go first, the rest afterwards and only if their bound reaches
+       the L found by then;
+    1. dv (k-d tree of the link ends, k = 1); a point farther than bound + h from every end is
+       farther than bound from the links: None;
+    2. L >= max(dv) - h; only points with dv >= L can reach d;
+    3. u = the distance to the links at the nearest end: an upper bound of the point's
+       distance (nearly always equal to it), only points with u >= L go on;
+    4. the exact distance (over every link with an end within u + h of the point: the nearest
+       link's closest point is within u, its nearer end within h more), for the 64, 256, ...
+       largest u of the points left, raising L to the largest found, until no point left has
+       u >= L (or u >= the best found: the exact distance is at most u, the same numbers).
+
+    Steps 1-4 run on 2^17 points at a time, so L rises early and little is kept.  Every
+    comparison with L has a slack of 1e-9 l, so rounding cannot drop a point that reaches d.
+    When nearly every point is near the links (a shape the structure covers tightly) little is
+    pruned: the cost is then that of a k-d query and a few segment distances per point, as for
+    the per-point search (``_dist_to_segments``).
+    """
+    from scipy.spatial import cKDTree
+
+    n_links, nv, n_pts = len(eu), len(pos), len(pts)
+    if n_links == 0 or n_pts == 0:
+        return None
+    h = 0.5 * float(np.hypot(B[:, 0] - A[:, 0], B[:, 1] - A[:, 1]).max())
+    eps = 1e-9 * max(l, h)
+    end = np.zeros(nv, bool)
+    end[eu] = True
+    end[ev] = True
+    vid = np.flatnonzero(end)  # the link ends
+    del end
+    tree = cKDTree(pos[vid], balanced_tree=False, compact_nodes=False)
+
+    csr: list = []  # the links at every vertex, once many vertices are asked for
+
+    def links_at(verts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(inc, first, count): the links at verts[j] are inc[first[j] : first[j] + count[j]]."""
+        if csr or 16 * len(verts) > n_links:
+            if not csr:
+                ends = np.concatenate([eu, ev])
+                start = np.zeros(nv + 1, np.int64)
+                np.cumsum(np.bincount(ends, minlength=nv), out=start[1:])
+                csr.append((start, np.argsort(ends, kind="stable") % n_links))
+                del ends
+            start, inc = csr[0]
+            return inc, start[verts], start[verts + 1] - start[verts]
+        mark = np.zeros(nv, bool)
+        mark[verts] = True
+        near = np.flatnonzero(mark[eu] | mark[ev])  # the links at any of them
+        ends = np.concatenate([eu[near], ev[near]])
+        o = np.argsort(ends, kind="stable")
+        ends = ends[o]
+        first = np.searchsorted(ends, verts)
+        return np.concatenate([near, near])[o], first, np.searchsorted(ends, verts, side="right") - first
+
+    table: list = []  # per vertex its links, padded with its first link (once many are asked for)
+
+    def dist_at(P: np.ndarray, verts: np.ndarray) -> np.ndarray:
+        """Per point P[j], the min distance to the links at the vertex verts[j]."""
+        if not table and 16 * len(verts) <= n_links:
+            return min_dist(P, np.arange(len(P)), verts)
+        if not table:
+            inc, start, c = links_at(np.arange(nv))
+            D = max(int(c.max()), 1)
+            if D > 12:  # (not on a lattice: up to 6)
+                return min_dist(P, np.arange(len(P)), verts)
+            first = inc[np.minimum(start, len(inc) - 1)].astype(np.int32 if n_links < 2**31 else np.int64)
+            T = np.repeat(first[:, None], D, axis=1)
+            for j in range(1, D):
+                m = c > j
+                T[m, j] = inc[start[m] + j]
+            table.append(T)
+        T = table[0][verts]
+        d = _point_segment_dist(P, A[T[:, 0]], B[T[:, 0]])
+        for j in range(1, T.shape[1]):
+            np.minimum(d, _point_segment_dist(P, A[T[:, j]], B[T[:, j]]), out=d)
+        return d
+
+    def min_dist(P: np.ndarray, owner: np.ndarray, verts: np.ndarray) -> np.ndarray:
+        """Per point of P, the min distance to the links at its vertices ``verts[owner == j]``
+        (owner sorted, every point owning at least one vertex)."""
+        inc, first, c = links_at(verts)
+        own = np.repeat(owner, c)
+        links = inc[np.repeat(first - (np.cumsum(c) - c), c) + np.arange(int(c.sum()))]
+        d = _point_segment_dist(P[own], A[links], B[links])
+        return np.minimum.reduceat(d, np.flatnonzero(np.r_[True, own[1:] != own[:-1]]))
+
+    L, best, best_i = -math.inf, -math.inf, -1  # lower bound of d; the best exact so far
+
+    def exact(idx: np.ndarray, iv: np.ndarray, u: np.ndarray) -> None:
+        """Step 4 on points idx (nearest ends iv, bounds u): the ones that can still reach L or
+        tie the best, the largest u first (a point's exact distance is at most its u: the same
+        numbers over more links)."""
+        nonlocal L, best, best_i
+        size = 64
+        while True:
+            left = np.flatnonzero(u >= max(L - eps, best))
+            if not len(left):
+                return
+            if len(left) > size:
+                left = left[np.argpartition(-u[left], size)[:size]]
+            P = pts[idx[left]]
+            balls = tree.query_ball_point(P, u[left] + h + eps)
+            cnt = np.fromiter((len(b) for b in balls), np.int64, len(balls))
+            flat = np.fromiter((j for b in balls for j in b), np.int64, int(cnt.sum()))
+            # with the nearest end (its links gave u; the ball holds it but for rounding)
+            owner = np.concatenate([np.repeat(np.arange(len(P)), cnt), np.arange(len(P))])
+            verts = np.concatenate([vid[flat], iv[left]])
+            o = np.argsort(owner, kind="stable")
+            d = min_dist(P, owner[o], verts[o])
+            dm = float(d.max())
+            if dm >= best:
+                i = int(idx[left][d == dm].min())
+                best_i = i if dm > best else min(best_i, i)
+                best = dm
+            L = max(L, best)
+            u[left] = -math.inf  # done
+            size *= 4
+
+    def scan(sel: np.ndarray) -> bool:
+        """Steps 1-4 on the points where ``sel`` (a mask) is set, a piece at a time; False: one
+        of them is beyond the bound."""
+        nonlocal L
+        CH = 1 << 17
+        for s0 in range(0, n_pts, CH):
+            idx = s0 + np.flatnonzero(sel[s0 : s0 + CH])
+            if not len(idx):
+                continue
+            dv, iv = tree.query(pts[idx], k=1, distance_upper_bound=bound + h + eps)
+            if not np.isfinite(dv).all():
+                return False
+            L = max(L, float(dv.max()) - h)
+            keep = np.flatnonzero(dv >= L - eps)
+            idx, iv = idx[keep], vid[iv[keep]]
+            del dv, keep
+            if not len(idx):
+                continue
+            u = dist_at(pts[idx], iv)
+            keep = np.flatnonzero(u >= max(L - eps, best))
+            exact(idx[keep], iv[keep], u[keep])
+        return True
+
+    # 0. the cheap bound: one link end per grid cell (no grid if it would be too large)
+    ub = np.full(n_pts, np.inf)
+    c = 2.0 * h
+    x, y = pts[:, 0], pts[:, 1]
+    x0, y0 = float(x.min()) - c, float(y.min()) - c
+    if c > 0:
+        nx = int((float(x.max()) - x0) // c) + 2
+        ny = int((float(y.max()) - y0) // c) + 2
+    if c > 0 and nx * ny <= 2 * n_pts + (1 << 20):
+        cx = np.floor((pos[vid, 0] - x0) / c).astype(np.int64)
+        cy = np.floor((pos[vid, 1] - y0) / c).astype(np.int64)
+        ok = (cx >= 0) & (cx < nx) & (cy >= 0) & (cy < ny)
+        rep = np.full(nx * ny, -1, np.int64)
+        rep[cx[ok] * ny + cy[ok]] = vid[ok]
+        del cx, cy, ok
+        for s0 in range(0, n_pts, 1 << 18):  # (in pieces: a few temporaries of the points)
+            xs, ys = x[s0 : s0 + (1 << 18)], y[s0 : s0 + (1 << 18)]
+            cell = ((xs - x0) // c).astype(np.int64)
+            cell *= ny
+            cell += ((ys - y0) // c).astype(np.int64)
+            r = rep[cell]
+            has = r >= 0
+            np.maximum(r, 0, out=r)
+            np.copyto(ub[s0 : s0 + len(xs)], np.hypot(xs - pos[r, 0], ys - pos[r, 1]), where=has)
+        del rep
+    K = 4096
+    theta = -math.inf if n_pts <= K else float(np.partition(ub, n_pts - K)[n_pts - K])
+    first = ub >= theta
+    first[:: max(1, n_pts // K)] = True  # and a sample of all, for a good L early
+    if not scan(first):
+        return None
+    np.logical_not(first, out=first)
+    first &= ub >= L - eps
+    del ub
+    if not scan(first):  # the rest
+        return None
+    del first
+    if best > bound or best_i < 0:  # (best_i < 0: never, but for rounding beyond the slack)
+        return None
+    return best, best_i
 
 
 def _interior_grid(shape, g: float) -> np.ndarray:
@@ -797,9 +1074,12 @@ def _coverage(shape, eu, ev, pos, l: float, bound: float):
     bs = sample_boundary(shape, l / 4)
     g = max(l / 2, math.sqrt(shape.area / max(1.0, 2.0 * n_edges)))
     pts = np.concatenate([bs.points, _interior_grid(shape, g)])
-    din = _dist_to_segments(pts, A, B, l, bound)
-    i = int(np.argmax(din))
-    cin, cin_at = float(din[i]), pts[i].tolist()
+    far = _farthest_from_links(pts, eu, ev, pos, A, B, l, bound)
+    if far is None:  # beyond the bound (the check fails): every point's distance, as before
+        din = _dist_to_segments(pts, A, B, l, bound)
+        i = int(np.argmax(din))
+        far = float(din[i]), i
+    cin, cin_at = far[0], pts[far[1]].tolist()
     # structure -> shape: links within l of the boundary (or outside), sampled every l/4
     fine = sample_boundary(shape, l / 8)
     btree = cKDTree(fine.points)

@@ -370,3 +370,192 @@ def test_triangle_lookups_agree(monkeypatch):
         if r["checks"]["lengths"]:
             assert "faces_consistent" not in r["checks"]
     assert sum(r["triangles"] for r in reps) > 100 and sum(bool(r["faces"]) for r in reps) > 20
+
+
+# --------------------------------------------------------------------------------------------
+# coverage: the farthest shape sample from the links, exactly
+
+
+def _point_segment_dist_ref(p, a, b):
+    """The verifier's point-segment distance as it was (vector form)."""
+    ab = b - a
+    t = ((p - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300)
+    t = np.clip(t, 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
+
+
+def test_point_segment_dist_same_numbers():
+    """Coordinate by coordinate, the same floats as the vector form (degenerate links too)."""
+    from host_planner.verify import _point_segment_dist
+
+    rng = np.random.default_rng(5)
+    for scale in (1e-3, 1.0, 1e4):
+        p, a = rng.normal(size=(2, 20_000, 2)) * scale + 3.0
+        b = a + rng.normal(size=(20_000, 2)) * scale
+        b[:100] = a[:100]
+        assert np.array_equal(_point_segment_dist(p, a, b), _point_segment_dist_ref(p, a, b))
+
+
+def _structures(rng, n_cases):
+    """Random lattice chains (some jittered off the lattice) as the verifier's (eu, ev, pos),
+    with random shapes near them: hulls, boxes, the built-in annulus scaled, a disc minus two."""
+    from shapely import affinity
+    from shapely.geometry import MultiPoint, Point
+
+    from host_planner.shape_io import builtin_shape
+
+    annulus = builtin_shape("annulus")
+    out = []
+    while len(out) < n_cases:
+        chain = random_chain(rng, rng.randint(1, 100), rng.random(), False)
+        l = rng.choice([1.0, 0.37, 3.3])
+        W = LatticeFrame(l, rng.uniform(-180, 180), (rng.uniform(-5, 5), rng.uniform(-5, 5))).vertices_to_world(chain)
+        if rng.random() < 0.2:
+            W = W + np.random.default_rng(rng.randrange(2**32)).normal(0, 0.05 * l, W.shape)
+        pos, inv = np.unique(W.round(9), axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        E = sorted({(min(a, b), max(a, b)) for a, b in zip(inv[:-1].tolist(), inv[1:].tolist()) if a != b})
+        cx, cy = W.mean(axis=0)
+        kind = rng.randrange(4)
+        if kind == 0:
+            shape = MultiPoint(W).convex_hull.buffer(rng.uniform(-0.5, 2) * l)
+        elif kind == 1:
+            s = rng.uniform(0.05, 0.6) * l
+            shape = affinity.translate(affinity.scale(annulus, s, s, origin=(0, 0)), cx, cy)
+        elif kind == 2:
+            r = rng.uniform(1, 8) * l
+            shape = (Point(cx, cy).buffer(r).difference(Point(cx + 0.3 * r, cy).buffer(0.3 * r))
+                     .difference(Point(cx - 0.4 * r, cy - 0.2 * r).buffer(0.2 * r)))
+        else:
+            shape = box(*(np.array([cx, cy, cx, cy]) + np.array([-1, -1, 1, 1]) * [rng.uniform(0, 6) * l for _ in range(4)]))
+        if shape.is_empty or shape.geom_type != "Polygon":
+            continue
+        E = np.array(E, dtype=np.int64).reshape(-1, 2)
+        out.append((l, E[:, 0], E[:, 1], pos, shape))
+    return out
+
+
+def test_farthest_from_links_is_exact():
+    """The max distance of the coverage samples to the links and the first sample at it are
+    those of a brute force over every sample and link (on random chains, on and off the lattice,
+    and shapes with and without holes, samples repeated for ties); None exactly when the max is
+    beyond the bound.  The former per-sample search (still the fallback beyond the bound) gives
+    the same answer except where it overestimated a sample (a link beyond its 4 nearest
+    midpoints was nearer), which the brute force shows."""
+    from host_planner.feature_size import sample_boundary
+    from host_planner.verify import _dist_to_segments, _farthest_from_links, _interior_grid
+
+    rng = random.Random(2024)
+    n_pass = n_fail = n_same_as_before = 0
+    for l, eu, ev, pos, shape in _structures(rng, 160):
+        pts = np.concatenate([sample_boundary(shape, l / 4).points, _interior_grid(shape, l / 2)])
+        if rng.random() < 0.2:
+            pts = np.concatenate([pts, pts[::3]])
+        A, B = pos[eu], pos[ev]
+        brute = np.array([_point_segment_dist_ref(p, A, B).min() for p in pts])
+        bound = 3.0 * l
+        got = _farthest_from_links(pts, eu, ev, pos, A, B, l, bound)
+        if brute.max() > bound:
+            assert got is None
+            n_fail += 1
+            continue
+        n_pass += 1
+        assert got == (float(brute.max()), int(np.argmax(brute)))
+        before = _dist_to_segments(pts, A, B, l, bound)
+        if (float(before.max()), int(np.argmax(before))) == got:
+            n_same_as_before += 1
+        else:
+            assert before.max() > brute.max()
+    assert n_pass > 50 and n_fail > 20 and n_same_as_before >= 0.95 * n_pass
+
+
+def test_coverage_report_as_before(monkeypatch):
+    """Whole reports against a shape, planner plans (0, 1 and 3 holes) and hand-made ones
+    (passing and failing coverage) are those of the former per-sample search."""
+    import host_planner.verify as hv
+    from shapely.geometry import Point
+
+    from host_planner.planner import plan_shape
+    from host_planner.shape_io import builtin_shape
+
+    disc3 = (Point(0, 0).buffer(10, 128).difference(Point(4, 0).buffer(1.5))
+             .difference(Point(-2, 3.5).buffer(1.5)).difference(Point(-2, -3.5).buffer(1.5)))
+    cases = []
+    for poly, l, angle in [(builtin_shape("annulus"), None, 0.0), (builtin_shape("annulus"), 0.4, 20.0),
+                           (disc3, None, 0.0), (builtin_shape("disc"), None, 0.0), (builtin_shape("ell"), None, 45.0)]:
+        cases.append((plan_shape(poly, l, angle).plan, poly))
+    fr = LatticeFrame(1.0, 0.0, (0.0, 0.0))
+    ch = strip_chain(3)
+    W = fr.vertices_to_world(ch)
+    for poly in (Polygon(np.asarray(W)).convex_hull, box(-10, -10, 10, 10), box(100, 100, 101, 101), box(-1, -1, 2, 9)):
+        cases.append((plan_json(ch, fr), poly))
+    reps = [verify_plan(p, s).to_json() for p, s in cases]
+    monkeypatch.setattr(hv, "_farthest_from_links", lambda *a: None)
+    for (p, s), r in zip(cases, reps):
+        r2 = verify_plan(p, s).to_json()
+        r.pop("timings"), r2.pop("timings")
+        assert r == r2
+    assert sum(r["checks"]["coverage_in"] for r in reps) >= 6 and not all(r["checks"]["coverage_in"] for r in reps)
+
+
+# --------------------------------------------------------------------------------------------
+# structure_holes: the verifier's hole count for the planner
+
+
+def _turn60(chain, times):
+    """The chain turned by 60 degrees ``times`` times on the lattice (direction k -> k + 1)."""
+    for _ in range(times):
+        chain = [((i + Y) // 2, (Y - 3 * i) // 2) for i, Y in chain]
+    return chain
+
+
+def test_structure_holes_of_planner_plans():
+    from shapely.geometry import Point
+
+    from host_planner.planner import plan_shape
+    from host_planner.shape_io import builtin_shape
+    from host_planner.verify import structure_holes
+
+    disc3 = (Point(0, 0).buffer(10, 128).difference(Point(4, 0).buffer(1.5))
+             .difference(Point(-2, 3.5).buffer(1.5)).difference(Point(-2, -3.5).buffer(1.5)))
+    for poly, angle in [(builtin_shape("disc"), 0.0), (builtin_shape("annulus"), 0.0),
+                        (builtin_shape("annulus"), 77.0), (disc3, 0.0), (disc3, 31.0)]:
+        res = plan_shape(poly, None, angle)
+        rep = verify_plan(res.plan)
+        got = structure_holes(res.plan.lattice_vertices)
+        assert got == (rep.pieces, rep.holes, rep.gaps) == (1, len(poly.interiors), rep.gaps)
+        assert structure_holes([tuple(v) for v in res.plan.lattice_vertices.tolist()]) == got
+
+
+def test_structure_holes_as_the_verifier():
+    """Random chains (edges reused, zero-length links) in any lattice orientation; and a hexagon
+    with a long diagonal tail, whose bounding box in the verifier's frame is too large to label
+    faces (every face a hole, gaps None), in all six turns: also where the chain's own
+    coordinates would have a small box.  Chains that are not lattice walks are refused."""
+    from host_planner.verify import structure_holes
+
+    rng = random.Random(7)
+    seen = set()
+    for _ in range(400):
+        chain = random_chain(rng, rng.randint(1, 80), rng.random(), rng.random() < 0.5)
+        if rng.random() < 0.2 and len(chain) > 2:  # a zero-length link (not the first)
+            k = rng.randrange(1, len(chain))
+            chain.insert(k, chain[k])
+        chain = _turn60(chain, rng.randrange(6))
+        l = rng.choice([1.0, 0.25])
+        V = LatticeFrame(l, rng.uniform(-180, 180), (3.0, -7.0)).vertices_to_world(chain)
+        rep = verify_plan({"link_length": l, "vertices": V.tolist()})
+        assert rep.checks["lattice"]
+        assert structure_holes(chain) == (rep.pieces, rep.holes, rep.gaps)
+        seen.add((rep.holes > 0, rep.gaps > 0))
+    assert len(seen) == 4
+    hexagon = [(-1, -1), (-1, 1), (0, 2), (1, 1), (1, -1), (0, -2), (-1, -1)]
+    tail = [(-1 - k, -1 - k) for k in range(1, 3001)]
+    for r in range(6):
+        chain = _turn60(hexagon + tail, r)
+        rep = verify_plan({"link_length": 1.0, "vertices": LatticeFrame(1.0).vertices_to_world(chain).tolist()})
+        assert not rep.faces_classified and (rep.pieces, rep.holes, rep.gaps) == (1, 1, None)
+        assert structure_holes(chain) == (1, 1, None)
+    for bad in ([(0, 0), (2, 0)], [(0, 0), (0, 2), (0, 6)], [(1, 0), (1, 2)], [(0, 0)], [0, 1, 2]):
+        with pytest.raises(ValueError):
+            structure_holes(bad)

@@ -106,16 +106,19 @@ def plan_shape(
                 meta={"fold": res.stats, "lattice_attempt": k, "components": membership.n_components},
             )
             if holes:
-                # the climb round a hole must not close it, nor a pipe leave it open: check the
-                # structure (rigid after every link, one piece, its holes) before returning the
-                # plan.  Coverage is not re-checked here (it is the costly part): the pipe rows
-                # left open lie between filled rows and the hole or the outside.
-                from .verify import verify_plan
+                # the climb round a hole must not close it, nor a pipe leave it open: count the
+                # structure's pieces and holes (the verifier's own count) before returning the
+                # plan.  Rigidity after every link and each lattice edge used once are enforced
+                # by the walk itself (Walk.step); coverage is not re-checked (the costly part):
+                # the pipe rows left open lie between filled rows and the hole or the outside.
+                from .verify import structure_holes
 
-                rep = verify_plan(plan)
-                why = list(rep.failures)
-                if rep.holes != holes:
-                    why.append(f"the structure has {rep.holes} hole(s), the shape {holes}")
+                pieces, got, _gaps = structure_holes(plan.lattice_vertices)
+                why = []
+                if pieces != 1:
+                    why.append(f"the structure falls into {pieces} pieces")
+                if got != holes:
+                    why.append(f"the structure has {got} hole(s), the shape {holes}")
                 if why:
                     failures.append("; ".join(why))
                     last = FoldError("; ".join(why))

@@ -72,7 +72,12 @@ def plan_shape(
     refusal: LatticeError | None = None
     n_refused = 0
     n_offsets = attempts if not len(polygon.interiors) else max(attempts, 36)
-    for k, frame in enumerate(lattice_offsets(base, n_offsets)):
+    # with holes: a first pass over the offsets with each offset's first two pipe choices, then
+    # the rest (a failed attempt runs nearly the whole walk: at 10^6 links 1.5 s each)
+    passes = [(0, 2), (2, None)] if holes else [(0, None)]
+    for (c0, c1), (k, frame) in (
+        (p, kf) for p in passes for kf in enumerate(lattice_offsets(base, n_offsets))
+    ):
         membership = ShapeMembership(polygon, frame)
         choices: list = [[]]
         if holes:
@@ -81,13 +86,15 @@ def plan_shape(
                 check_holes(polygon, membership, frame)
                 membership.check()
                 choices = list(pipe_choices(polygon, membership, frame, limit=6))
-                if not choices:
+                if not choices and c0 == 0:
                     failures.append("the pipes of the holes clash at this lattice offset")
                     last = FoldError(failures[-1])
+                choices = choices[c0:c1]
             except LatticeError as e:  # a hole too close to another or to the outside, here
-                refusal = refusal or e
-                n_refused += 1
-                failures.append(str(e))
+                if c0 == 0:
+                    refusal = refusal or e
+                    n_refused += 1
+                    failures.append(str(e))
                 continue
         else:
             membership.check()  # refusals (empty, too thin, falls apart) do not depend on the offset much

@@ -679,6 +679,7 @@ def _arrive(w: Walk, u: Vertex):
                 and f(B(x - 1, a - 1)) in w.rigid
                 and f(A(x, a)) not in w.rigid
                 and not w.is_used(u, f(A(x, a)))
+                and not w.is_used(u, f(B(x, a - 1)))  # the link back to the climbing layer
                 and unf(x, a)
                 and not unf(x, a - 1)
                 and not w.reserved(u, f(A(x, a)))

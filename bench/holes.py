@@ -2,8 +2,9 @@
 
     python bench/holes.py [--random N] [--angles 0,30,77] [-l 0.6]
 
-For the named shapes (annulus, a disc with two and with three holes, a hole near the boundary,
-a bar of five holes, a square ring) and N random smooth shapes with 1-3 random holes, at each
+For the named shapes of :mod:`chainfold.holed_shapes` (annulus, a disc with two and with three
+holes, a hole near the boundary, a bar of five holes, a square ring) and N of its random smooth
+shapes with 1-3 random holes (the same as the tests'), at each
 lattice angle: planned or refused (and why, in one line), the lattice offset that worked, the
 links, pipe links, gaps and the verifier's hole count against the shape's.  Every accepted plan
 is verified here again.  Prints the success rate per group.
@@ -18,55 +19,10 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-import numpy as np  # noqa: E402
-from shapely import affinity  # noqa: E402
-from shapely.geometry import Point, Polygon, box  # noqa: E402
-
+from chainfold.holed_shapes import holed, named  # noqa: E402
 from host_planner.errors import PlannerError  # noqa: E402
 from host_planner.planner import plan_shape  # noqa: E402
 from host_planner.verify import verify_plan  # noqa: E402
-
-
-def disc(x, y, r, n=64):
-    return Point(x, y).buffer(r, n)
-
-
-def named() -> dict:
-    bar = box(0, 0, 40, 6)
-    for x in (5, 12, 19, 26, 33):
-        bar = bar.difference(disc(x, 3, 1.5, 32))
-    return {
-        "annulus": disc(0, 0, 10, 128).difference(disc(0, 0, 4)),
-        "two holes": disc(0, 0, 12, 128).difference(disc(-5, 0, 2.5)).difference(disc(5, 1, 2.5)),
-        "three holes": disc(0, 0, 12, 128).difference(disc(-5, -2, 2.2)).difference(disc(5, -2, 2.2))
-        .difference(disc(0, 5, 2.2)),
-        "hole near boundary": disc(0, 0, 10, 128).difference(disc(0, -6.5, 2.5)),
-        "bar of 5 holes": bar,
-        "square ring": box(-10, -10, 10, 10).difference(box(-4, -4, 4, 4)),
-    }
-
-
-def blob(rng, R, k=5, amp=0.3):
-    t = np.linspace(0, 2 * np.pi, 160, endpoint=False)
-    r = np.ones_like(t)
-    for m in range(2, k + 2):
-        r += amp / m * rng.normal() * np.cos(m * t + rng.uniform(0, 6.28))
-    return Polygon(np.c_[r * np.cos(t), r * np.sin(t)] * R)
-
-
-def holed(seed: int):
-    """The random holed shapes of tests/test_planner_holes.py."""
-    rng = np.random.default_rng(seed)
-    poly = blob(rng, 12.0)
-    inner = poly.buffer(-2.5)
-    for _ in range(int(rng.integers(1, 4))):
-        for _try in range(40):
-            hole = affinity.translate(blob(rng, rng.uniform(1.2, 2.8), amp=0.2),
-                                      rng.uniform(-10, 10), rng.uniform(-10, 10))
-            if inner.contains(hole) and all(hole.distance(Polygon(h)) > 2.0 for h in poly.interiors):
-                poly = poly.difference(hole)
-                break
-    return poly
 
 
 def one(name, poly, l, angle, C):
@@ -94,7 +50,8 @@ def main(argv=None) -> int:
     ap.add_argument("-l", type=float, default=0.6, help="link length (the shapes are ~24 across)")
     a = ap.parse_args(argv)
     angles = [float(x) for x in a.angles.split(",")]
-    for group, shapes in (("named", named()), ("random", {f"random {s}": holed(s) for s in range(a.random)})):
+    shown = {k: v for k, v in named().items() if k != "disc3"}  # disc3 is bench/plan.py's
+    for group, shapes in (("named", shown), ("random", {f"random {s}": holed(s) for s in range(a.random)})):
         C = collections.Counter()
         print(f"{group} shapes, l = {a.l}:")
         for name, poly in shapes.items():

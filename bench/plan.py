@@ -63,13 +63,11 @@ def holed_shape(name: str):
         return builtin_shape("annulus")
     if name == "disc3":
         import shapely
-        from shapely.geometry import Point
 
+        from chainfold.holed_shapes import named
         from host_planner.shape_io import parse_shape_text
 
-        poly = Point(0, 0).buffer(10.0, 256)
-        for c in ((4.0, 0.0), (-2.0, 3.5), (-2.0, -3.5)):
-            poly = poly.difference(Point(*c).buffer(1.5, 128))
+        poly = named()["disc3"]
         # through WKT, so that this is exactly the shape ``chainfold plan disc3.wkt`` reads
         return parse_shape_text(shapely.to_wkt(poly, rounding_precision=-1), fmt="wkt", name="disc3")
     raise SystemExit(f"unknown holed shape {name!r} (have: {', '.join(HOLED)})")

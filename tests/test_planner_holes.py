@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from shapely import affinity
-from shapely.geometry import Point, Polygon, box
 
+from chainfold.holed_shapes import disc, holed, named
 from host_planner.errors import LatticeError, PlannerError
 from host_planner.fold import A, FoldError, Walk, pipe_row
 from host_planner.planner import plan_shape
@@ -20,20 +19,9 @@ from host_planner.sublattice import SetMembership
 from host_planner.verify import verify_plan
 
 
-def disc(x, y, r, n=64):
-    return Point(x, y).buffer(r, n)
-
-
-ANNULUS = disc(0, 0, 10, 128).difference(disc(0, 0, 4))
-TWO = disc(0, 0, 12, 128).difference(disc(-5, 0, 2.5)).difference(disc(5, 1, 2.5))
-THREE = disc(0, 0, 12, 128).difference(disc(-5, -2, 2.2)).difference(disc(5, -2, 2.2)).difference(disc(0, 5, 2.2))
-NEAR = disc(0, 0, 10, 128).difference(disc(0, -6.5, 2.5))
-BAR = box(0, 0, 40, 6)
-for _x in (5, 12, 19, 26, 33):
-    BAR = BAR.difference(disc(_x, 3, 1.5, 32))
-
-
-DISC3 = disc(0, 0, 10, 128).difference(disc(4, 0, 1.5)).difference(disc(-2, 3.5, 1.5)).difference(disc(-2, -3.5, 1.5))
+SHAPES = named()
+ANNULUS, TWO, THREE = SHAPES["annulus"], SHAPES["two holes"], SHAPES["three holes"]
+NEAR, BAR, DISC3 = SHAPES["hole near boundary"], SHAPES["bar of 5 holes"], SHAPES["disc3"]
 
 
 def _check(poly, l=None, angle=0.0):
@@ -151,33 +139,11 @@ def test_cli_plans_and_verifies_a_shape_with_a_hole(tmp_path):
     assert r.returncode == 0 and "holes: 1 (shape: 1)" in r.stdout, r.stdout + r.stderr
 
 
-def _blob(rng, R, k=5, amp=0.3):
-    t = np.linspace(0, 2 * np.pi, 160, endpoint=False)
-    r = np.ones_like(t)
-    for m in range(2, k + 2):
-        r += amp / m * rng.normal() * np.cos(m * t + rng.uniform(0, 6.28))
-    return Polygon(np.c_[r * np.cos(t), r * np.sin(t)] * R)
-
-
-def _holed(seed):
-    rng = np.random.default_rng(seed)
-    poly = _blob(rng, 12.0)
-    inner = poly.buffer(-2.5)
-    for _ in range(int(rng.integers(1, 4))):
-        for _try in range(40):
-            hole = affinity.translate(_blob(rng, rng.uniform(1.2, 2.8), amp=0.2),
-                                      rng.uniform(-10, 10), rng.uniform(-10, 10))
-            if inner.contains(hole) and all(hole.distance(Polygon(h)) > 2.0 for h in poly.interiors):
-                poly = poly.difference(hole)
-                break
-    return poly
-
-
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 10_000), st.sampled_from([0.0, 30.0, 77.0]))
 def test_random_smooth_shapes_with_random_holes(seed, angle):
     """Either a plan that passes the verifier with the shape's holes, or a one-line refusal."""
-    poly = _holed(seed)
+    poly = holed(seed)
     try:
         res = plan_shape(poly, 0.6, angle)
     except PlannerError as e:
@@ -191,7 +157,7 @@ def test_most_random_holed_shapes_fold():
     """The pipes work on most shapes: at least 6 of these 8 seeds plan (all verified)."""
     ok = 0
     for seed in range(8):
-        poly = _holed(seed)
+        poly = holed(seed)
         try:
             res = plan_shape(poly, 0.6, 0.0)
         except PlannerError:

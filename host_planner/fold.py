@@ -101,8 +101,7 @@ class Walk:
         self.patterns = {"fresh": 0, "zigzag+strip": 0, "stacked": 0, "hanging": 0, "paired": 0}
         self.pipes: dict[int, tuple[int, int, int, int]] = {}  # pipe id -> (column, lo, hi, mouth), open
         self.pipe_cells: dict[tuple[int, int], int] = {}  # component -> id of the open pipe it is in
-        self.dropped: set[tuple[int, int]] = set()  # pipe rows next to a hole, left open
-        self.pipe_filled: dict[int, list[int]] = {}  # pipe id -> rows filled
+        self.dropped: set[tuple[int, int]] = set()  # pipe rows left open (next to a hole, at a mouth)
 
     # --- membership ---------------------------------------------------------------------------
     def inside(self, c: int, j: int) -> bool:
@@ -120,6 +119,10 @@ class Walk:
     def live(self, c: int, j: int) -> bool:
         """In the sub-lattice and not in a pipe still open."""
         return self.inside(c, j) and (c, j) not in self.pipe_cells
+
+    def to_fold(self, c: int, j: int) -> bool:
+        """In the sub-lattice and not folded, pipe or not (a pipe's diagonals are not climbed)."""
+        return self.inside(c, j) and (c, j) not in self.folded
 
     # --- emitting links -----------------------------------------------------------------------
     def start(self, p0: Vertex) -> None:
@@ -240,13 +243,10 @@ class Walk:
             c = lo >> 1
             ka = a[1] >> 1
             kb = (b[1] - 1) >> 1
-            pc = self.pipe_cells
             if kb == ka:  # diag(k)
-                return self.unfolded(c, ka) or (c, ka) in pc
+                return self.to_fold(c, ka)
             # A(k)-B(k-1): bottom of comp k, top of comp k-1
-            return (
-                self.unfolded(c, ka) or self.unfolded(c, ka - 1) or (c, ka) in pc or (c, ka - 1) in pc
-            )
+            return self.to_fold(c, ka) or self.to_fold(c, ka - 1)
         # zig-zag band between column c (right line lo = 2c+1) and column c+1 (left line)
         c = (lo - 1) >> 1
         kb = (a[1] - 1) >> 1
@@ -552,7 +552,6 @@ def pipe_row(w: Walk, f: Callable, x: int, k: int) -> int | None:
         w.step(v, lab)
     del w.pipe_cells[key]
     w.folded.add(key)
-    w.pipe_filled.setdefault(pid, []).append(key[1])
     return pid
 
 
@@ -587,12 +586,12 @@ def pipe_mouth(w: Walk, f: Callable, x: int, k: int):
 
 
 def close_pipe(w: Walk, pid: int) -> None:
-    """The pipe in column c is filled in one run of rows: rows beyond it are left open, those next
+    """Pipe ``pid`` (in column c) is filled in one run of rows: rows beyond it are left open, those next
     to the hole as part of the hole (the strip beside the pipe had not started yet), those at the
     mouth as a notch of the outer boundary (no climbing apex there to fill from).  Raises
     FoldError if the filled rows are not one run (the hole would stay open)."""
     c, lo, hi, mouth = w.pipes.pop(pid)
-    filled = sorted(set(w.pipe_filled.get(pid, ())))
+    filled = [k for k in range(lo, hi + 1) if (c, k) in w.folded]  # only pipe_row folds pipe rows
     if not filled or filled[-1] - filled[0] + 1 != len(filled):
         raise FoldError(f"the pipe in column {c} (rows {lo}..{hi}) could not be filled in one piece")
     for k in range(lo, hi + 1):
@@ -601,8 +600,10 @@ def close_pipe(w: Walk, pid: int) -> None:
             w.dropped.add((c, k))
 
 
-def hanging_part(w: Walk, f: Callable, unf: Callable, x: int, t: int, mark: Callable) -> int:
-    """Fresh order downwards from the folded edge A(t+1)B(t); tip at A(t+1). Ends at A(lo); returns lo.
+def hanging_part(w: Walk, f: Callable, unf: Callable, x: int, t: int, mark: Callable):
+    """Fresh order downwards from the folded edge A(t+1)B(t); tip at A(t+1). Ends at A(lo).
+
+    Returns (lo, end) with ``end`` as :func:`stacked_part`'s.
 
     The 180-degree rotation of :func:`stacked_part` (column x, row t map to column -x, row -t),
     so it also fills a pipe beside it.
@@ -717,8 +718,9 @@ def fold_components(
 ) -> Walk:
     """Run the walk from strip ``start = (c, lo, hi)`` until ``total`` components are folded.
 
-    ``pipes``: (c, lo, hi) strips cut out of the sub-lattice so that the walk reaches every hole
-    (Section VI); each is filled when the walk comes back to its mouth.
+    ``pipes``: (c, lo, hi, mouth) strips cut out of the sub-lattice so that the walk reaches every
+    hole (Section VI, :mod:`host_planner.pipes`); each is filled while the strip beside it is
+    folded on the way out.  Pipe rows left open count as done (``Walk.dropped``).
     """
     w = Walk(membership, max_links=max_links, pair=bool(pipes))
     for c, plo, phi, *mouth in pipes:
@@ -823,4 +825,6 @@ def plan_fold(
         "patterns": dict(w.patterns),
         "start_strip": list(start),
     }
+    if pipes:
+        stats["pipe_rows_left_open"] = len(w.dropped)
     return FoldResult(chain=w.chain, labels=w.labels, stats=stats)

@@ -69,15 +69,16 @@ def pipe_candidates(polygon, membership, frame: LatticeFrame, n: int) -> list[Pi
 
 
 def pipe_choices(polygon, membership, frame: LatticeFrame, limit: int = 4) -> Iterator[list[Pipe]]:
-    """Sets of pipes (one per hole) to try, best first; raises LatticeError naming a hole that
-    no column below can be cut open for."""
+    """Sets of pipes (one per hole) to try, best first, at most ``limit``: the k-th set takes each
+    hole's k-th candidate, or the next one that does not clash with the holes' before it.
+    Raises LatticeError naming a hole that no column below or above can be cut open for."""
     per_hole = []
     for n in range(1, len(polygon.interiors) + 1):
         cands = pipe_candidates(polygon, membership, frame, n)
         if not cands:
             raise LatticeError(
                 f"{hole_name(polygon, n)} is too close to another hole or to the outer boundary for "
-                f"l={frame.link_length:.4g}: no strip below it reaches the outside to cut a pipe; "
+                f"l={frame.link_length:.4g}: no strip below or above it reaches the outside to cut a pipe; "
                 f"use a smaller link length"
             )
         per_hole.append(cands)

@@ -19,6 +19,10 @@ from .sublattice import ShapeMembership, make_frame
 
 __all__ = ["PlanningResult", "plan_shape", "default_link_length", "lattice_offsets"]
 
+#: With holes: lattice offsets tried, pipe choices per offset, and how many of those on a first
+#: pass over all offsets (a failed attempt runs nearly the whole walk: 1.5 s at 10^6 links).
+HOLE_OFFSETS, PIPE_CHOICES, PIPE_CHOICES_FIRST = 36, 6, 2
+
 GOLDEN = 0.6180339887498949
 SILVER = 0.4142135623730951
 
@@ -71,10 +75,8 @@ def plan_shape(
     holes = len(polygon.interiors)
     refusal: LatticeError | None = None
     n_refused = 0
-    n_offsets = attempts if not len(polygon.interiors) else max(attempts, 36)
-    # with holes: a first pass over the offsets with each offset's first two pipe choices, then
-    # the rest (a failed attempt runs nearly the whole walk: at 10^6 links 1.5 s each)
-    passes = [(0, 2), (2, None)] if holes else [(0, None)]
+    n_offsets = max(attempts, HOLE_OFFSETS) if holes else attempts
+    passes = [(0, PIPE_CHOICES_FIRST), (PIPE_CHOICES_FIRST, None)] if holes else [(0, None)]
     for (c0, c1), (k, frame) in (
         (p, kf) for p in passes for kf in enumerate(lattice_offsets(base, n_offsets))
     ):
@@ -85,7 +87,7 @@ def plan_shape(
                 # first, so that a hole too close to the outside is named (not "falls apart")
                 check_holes(polygon, membership, frame)
                 membership.check()
-                choices = list(pipe_choices(polygon, membership, frame, limit=6))
+                choices = list(pipe_choices(polygon, membership, frame, limit=PIPE_CHOICES))
                 if not choices and c0 == 0:
                     failures.append("the pipes of the holes clash at this lattice offset")
                     last = FoldError(failures[-1])

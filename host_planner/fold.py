@@ -39,6 +39,7 @@ The 180-degree rotation ``R(i, Y) = (1 - i, 1 - Y)`` maps strips onto strips (co
 """
 from __future__ import annotations
 
+from collections import ChainMap
 from dataclasses import dataclass, field
 from typing import Callable, Iterable
 
@@ -53,6 +54,25 @@ _RBIT = tuple(1 << ((d + 3) % 6) for d in range(6))
 
 class FoldError(PlannerError):
     """The walk cannot continue (a configuration the patterns do not handle at this l)."""
+
+
+class _FirstLink(Exception):
+    """Raised by a dry run's first link (:meth:`Walk.first_link`)."""
+
+    def __init__(self, vertex: Vertex):
+        super().__init__(vertex)
+        self.vertex = vertex
+
+
+def _dry_step(v, label=None):
+    """``Walk.step`` during a dry run: the first link ends it."""
+    raise _FirstLink(tuple(v))
+
+
+def _dry_run(vs, label=None):
+    """``Walk.run`` during a dry run."""
+    for v in vs:
+        raise _FirstLink(tuple(v))
 
 
 @dataclass
@@ -206,6 +226,30 @@ class Walk:
                 self.pending_from = u
             chain.append(v)
             labels.append(label)
+
+    # --- dry runs ------------------------------------------------------------------------------
+    def first_link(self, step: Callable[[], object], membership) -> Vertex | None:
+        """Dry run: ``step()`` with ``membership`` answering the walk's questions, stopped at
+        its first link.  Returns the vertex it would lay first, or None when it returns without
+        laying one; its other exceptions (a question ``membership`` cannot answer, FoldError)
+        propagate.  The walk is unchanged afterwards: nothing of a step changes before its first
+        link (checked), and the answers read during the dry run are not kept in the memo."""
+        before = (len(self.chain), len(self.folded), len(self.rigid), len(self.adj), self.pending,
+                  sum(self.patterns.values()))
+        m, cache = self.m, self._cache
+        self.m, self._cache = membership, ChainMap({}, cache)  # reads fall through, writes stay
+        self.step, self.run = _dry_step, _dry_run  # instance attributes shadow the methods
+        try:
+            step()
+            return None
+        except _FirstLink as e:
+            return e.vertex
+        finally:
+            self.m, self._cache = m, cache
+            del self.step, self.run
+            if (len(self.chain), len(self.folded), len(self.rigid), len(self.adj), self.pending,
+                    sum(self.patterns.values())) != before:
+                raise RuntimeError("internal: the dry run of a climb step changed the walk")
 
     @property
     def counts(self) -> dict:

@@ -355,10 +355,6 @@ class OnlineFolder:
         self._handed = chain
 
 
-class _FirstLink(Exception):
-    pass
-
-
 class _Assumed(Membership):
     """Sensed answers, then assumed ones; NeedMembership for the rest."""
 
@@ -375,24 +371,13 @@ class _Assumed(Membership):
         return r
 
 
-def _first_link(v, label=None):
-    raise _FirstLink(tuple(v))
-
-
-def _first_of(vs, label=None):
-    for v in vs:
-        raise _FirstLink(tuple(v))
-
-
 def first_links(w: Walk, tip: Vertex, prev: Vertex, known: dict, limit: int = 64) -> set:
     """The first vertices the climb step from ``tip`` may lay, over every answer to the
     components it asks about that are not in ``known`` yet (None in the set: more than
     ``limit`` branches, or a branch that returns without a link).
 
-    The step is dry-run on assumed answers, branching lazily on the questions each branch
-    actually asks, and each branch is stopped at its first link: nothing of the walk changes
-    before a step's first link (checked), and the assumed answers are taken out of the walk's
-    memo again.  A branch that fails (FoldError) is left out: on that answer the fold fails
+    The step is dry-run on assumed answers (:meth:`Walk.first_link`), branching lazily on the
+    questions each branch actually asks, each branch stopped at its first link.  A branch that fails (FoldError) is left out: on that answer the fold fails
     whatever was folded before.
 
     When the set is one vertex, the host may fold that link before sensing: the walk lays it
@@ -403,40 +388,23 @@ def first_links(w: Walk, tip: Vertex, prev: Vertex, known: dict, limit: int = 64
     start with the apex (a stacked part above a row whose top edge was left out starts
     straight up), so the link has to be the same in every branch, not assumed.
     """
-    m, cache = w.m, w._cache  # the walk's memo of answers
-    before = (len(w.chain), len(w.folded), len(w.rigid), len(w.adj), w.pending,
-              sum(w.patterns.values()))
     hyp = _Assumed(known)
     firsts: set = set()
     todo: list[dict] = [{}]
     branches = 0
-    w.m, w.step, w.run = hyp, _first_link, _first_of
-    try:
-        while todo and len(firsts) <= 1:
-            branches += 1
-            if branches > limit:
-                firsts.add(None)
-                break
-            hyp.assume = todo.pop()
-            try:
-                _fold.climb_step(w, tip, prev)
-                firsts.add(None)
-            except _FirstLink as e:
-                firsts.add(e.args[0])
-            except NeedMembership as q:
-                key = (q.c, q.j)
-                todo += [{**hyp.assume, key: False}, {**hyp.assume, key: True}]
-            except FoldError:
-                pass
-            finally:
-                for key in hyp.assume:
-                    cache.pop(key, None)
-    finally:
-        w.m = m
-        del w.step, w.run
-    if (len(w.chain), len(w.folded), len(w.rigid), len(w.adj), w.pending,
-            sum(w.patterns.values())) != before:
-        raise FoldError("internal: the dry run of a climb step changed the walk")
+    while todo and len(firsts) <= 1:
+        branches += 1
+        if branches > limit:
+            firsts.add(None)
+            break
+        hyp.assume = todo.pop()
+        try:
+            firsts.add(w.first_link(lambda: _fold.climb_step(w, tip, prev), hyp))
+        except NeedMembership as q:
+            key = (q.c, q.j)
+            todo += [{**hyp.assume, key: False}, {**hyp.assume, key: True}]
+        except FoldError:
+            pass  # on that answer the fold fails whatever was folded
     return firsts
 
 

@@ -39,6 +39,7 @@ The 180-degree rotation ``R(i, Y) = (1 - i, 1 - Y)`` maps strips onto strips (co
 """
 from __future__ import annotations
 
+import itertools
 from collections import ChainMap
 from dataclasses import dataclass, field
 from typing import Callable, Iterable
@@ -103,8 +104,11 @@ def B(x: int, k: int) -> Vertex:
 class Walk:
     """State of one fold: the chain, which edges are used, which vertices are rigid."""
 
-    def __init__(self, membership, max_links: int | None = None, pair: bool = False):
+    def __init__(self, membership, max_links: int | None = None, pair: bool = False, batch: bool = False):
         self.m = membership
+        # lay a junction's rows in bulk (:func:`_junction_rows`): for offline walks only, whose
+        # questions need not be asked from where the tip is (an online walk's are probes)
+        self.batch = batch
         # fold a stacked part together with the unfolded strip beside it (paired_part); on for
         # shapes with holes only: its question about the strip beside is out of a probe's reach
         # from the tip, and without holes it does not change how often the walk succeeds
@@ -402,6 +406,8 @@ def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable,
     k = a
     xl, xr, xp = 2 * x, 2 * x + 1, 2 * x - 1  # the strip's near and far lines, the neighbour's line
     while True:
+        if w.batch and k > a:
+            k = _junction_rows(w, f is not _ident, x, k, zl, sl)
         if used(B(x - 1, k), A(x, k + 1)):  # the junction above laid the top already
             S(A(x, k + 1))
             S(B(x, k))
@@ -428,13 +434,12 @@ def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable,
         S(B(x, k))
         break
     b = k
-    if f is _ident:
+    if f is _ident:  # down the far line to B(a-1)
         w.run([(xr, 2 * j + 1) for j in range(b - 1, a - 2, -1)], sl)
+        w.folded.update([(x, j) for j in range(a, b + 1)])
     else:
-        for j in range(b - 1, a - 2, -1):
-            S((xr, 2 * j + 1))
-    for j in range(a, b + 1):
-        mark(x, j)
+        w.run([(1 - xr, -2 * j) for j in range(b - 1, a - 2, -1)], sl)  # _rot((xr, 2j + 1))
+        w.folded.update([(-x, -j) for j in range(a, b + 1)])
     if outside:
         # back to the climbing layer: B(a-1) is fixed by A(a-1), the bottom edge stays out, and
         # the walk goes on from where it came up
@@ -442,6 +447,59 @@ def junction(w: Walk, f: Callable, unf: Callable, fol: Callable, mark: Callable,
         return u0, before
     S(A(x, a))
     return f(A(x, a)), f(B(x - 1, a - 1))
+
+
+def _junction_rows(w: Walk, rotated: bool, x: int, k: int, zl: str, sl: str) -> int:
+    """:func:`junction`'s rows k, k+1, ... laid in bulk while they go on; returns the first row not laid.
+
+    Row k is ``Bp(k) A(k+1) A(k) B(k) A(k+1)`` with the tip at A(k) (pattern coordinates,
+    ``rotated``: the 180-degree frame).  It is laid when the shared part goes on (column x-1
+    folded and column x unfolded at row k+1: the questions junction asks, all at once, which an
+    offline walk may) and the row is plain: A(k) the rigid tip with nothing pending, Bp(k) rigid
+    with its edge to A(k) free, A(k+1) and B(k) new vertices.  Then each new vertex is fixed by
+    the next link and no edge is used twice, so no check of :meth:`Walk.run` could fail and the
+    bookkeeping is updated directly, with set operations over all the rows.  The first row that
+    is not plain is left to junction's own loop, which lays it (or raises) link by link.
+    """
+    if w.pending is not None or w.max_links is not None:
+        return k
+    adj, rigid, folded, pipe_cells = w.adj, w.rigid, w.folded, w.pipe_cells
+    s, o, r = (-1, 1, 3) if rotated else (1, 0, 0)  # pattern (i, Y) -> (o + s i, o + s Y); d -> d + r
+    cs, cp = s * x, s * (x - 1)  # the strip's and the neighbour's columns
+    il, ir, ip = o + s * 2 * x, o + s * (2 * x + 1), o + s * (2 * x - 1)  # near, far, neighbour's line
+    ak = (il, o + s * 2 * k)
+    up = 1 << ((5 + r) % 6)  # A(k) -> Bp(k)
+    if w.chain[-1] != ak or ak not in rigid or adj[ak] & up or not w.inside(cs, s * (k + 1)):
+        return k
+    top = s * w.m.run_end(cs, s * (k + 1), s)  # column x is in the sub-lattice up to row top
+    n = 0
+    for j in range(k + 1, top + 1):
+        if (cp, s * j) not in folded or (cs, s * j) in folded or (cs, s * j) in pipe_cells:
+            break
+        n += 1
+    js = range(k + 1, k + n + 1)
+    a1s = [(il, o + s * 2 * j) for j in js]
+    bks = [(ir, o + s * (2 * j - 1)) for j in js]
+    bps = [(ip, o + s * (2 * j - 1)) for j in js]
+    if not (adj.keys().isdisjoint(a1s) and adj.keys().isdisjoint(bks) and rigid.issuperset(bps)):
+        n = next(t for t in range(n) if a1s[t] in adj or bks[t] in adj or bps[t] not in rigid)
+        del a1s[n:], bks[n:], bps[n:]
+    if n == 0:
+        return k
+    bit = [1 << ((d + r) % 6) for d in range(6)]
+    adj[ak] |= bit[5] | bit[0] | bit[1]  # to Bp(k), from A(k+1), to B(k)
+    at_bp = bit[2] | bit[1]  # from A(k), to A(k+1)
+    for v in bps:
+        adj[v] |= at_bp
+    at_a1 = bit[4] | bit[3] | bit[2]  # from Bp(k), to A(k), from B(k)
+    adj.update(dict.fromkeys(a1s, at_a1 | bit[5] | bit[0] | bit[1]))  # and as row k+1's A(k)
+    adj[a1s[-1]] = at_a1
+    adj.update(dict.fromkeys(bks, bit[4] | bit[5]))  # from A(k), to A(k+1)
+    rigid.update(a1s)
+    rigid.update(bks)
+    w.chain += itertools.chain.from_iterable(zip(bps, a1s, [ak] + a1s[:-1], bks, a1s))
+    w.labels += (zl, zl, sl, sl, sl) * n
+    return k + n
 
 
 def _one_row(w: Walk, f: Callable, x: int, a: int, sl: str):
@@ -758,15 +816,17 @@ def _arrive(w: Walk, u: Vertex):
 
 
 def fold_components(
-    membership, start: tuple[int, int, int], total: int, *, max_links: int | None = None, pipes=()
+    membership, start: tuple[int, int, int], total: int, *, max_links: int | None = None, pipes=(),
+    batch: bool = True,
 ) -> Walk:
     """Run the walk from strip ``start = (c, lo, hi)`` until ``total`` components are folded.
 
     ``pipes``: (c, lo, hi, mouth) strips cut out of the sub-lattice so that the walk reaches every
     hole (Section VI, :mod:`host_planner.pipes`); each is filled while the strip beside it is
-    folded on the way out.  Pipe rows left open count as done (``Walk.dropped``).
+    folded on the way out.  Pipe rows left open count as done (``Walk.dropped``).  ``batch``:
+    lay a junction's plain rows in bulk (the same chain, faster; :func:`_junction_rows`).
     """
-    w = Walk(membership, max_links=max_links, pair=bool(pipes))
+    w = Walk(membership, max_links=max_links, pair=bool(pipes), batch=batch)
     for c, plo, phi, *mouth in pipes:
         pid = len(w.pipes)
         w.pipes[pid] = (c, plo, phi, mouth[0] if mouth else -1)

@@ -127,9 +127,18 @@ class LatticeFrame:
 
     def vertices_to_world(self, iy: np.ndarray) -> np.ndarray:
         """Integer lattice vertices (n, 2) -> world points (n, 2)."""
-        iy = np.asarray(iy, dtype=float).reshape(-1, 2)
-        local = np.stack([iy[:, 0] * self.h, iy[:, 1] * self.link_length / 2.0], axis=-1)
-        return self.local_to_world(local)
+        iy = np.asarray(iy).reshape(-1, 2)
+        # local_to_world of (i h, Y l / 2), written into one array (the same arithmetic)
+        x = iy[:, 0] * self.h
+        y = iy[:, 1] * (self.link_length / 2.0)
+        a = math.radians(self.angle_deg)
+        c, s = math.cos(a), math.sin(a)
+        out = np.empty((len(iy), 2))
+        np.subtract(c * x, s * y, out=out[:, 0])
+        out[:, 0] += self.origin[0]
+        np.add(s * x, c * y, out=out[:, 1])
+        out[:, 1] += self.origin[1]
+        return out
 
     def feature_points_world(self, c: np.ndarray, j: np.ndarray) -> np.ndarray:
         fp = component_feature_points_local(c, j, self.link_length)

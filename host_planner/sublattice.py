@@ -243,6 +243,14 @@ class ShapeMembership(Membership):
             return k0 + i
         return None
 
+    def run_end(self, c: int, j: int, step: int) -> int:
+        """Last row reached from (c, j) (which must be in) going by ``step``: its strip's end
+        (the strips are the columns' maximal runs)."""
+        k = self.strip_index(c, j)
+        if k is None:
+            raise ValueError(f"component ({c}, {j}) is not in the sub-lattice")
+        return self.strips[k].hi if step > 0 else self.strips[k].lo
+
     def column_strips(self, c: int) -> list[Strip]:
         col = self._by_col.get(c)
         if col is None:

@@ -158,3 +158,29 @@ def test_random_shapes_plans_pass_the_invariants(seed, amp, angle, lf):
     assert rep.repeated_edges == 0
     assert rep.pieces == 1
     assert rep.coverage_in <= 3.0 and rep.coverage_out <= 3.0, rep.failures
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), amp=st.floats(0.05, 0.35), angle=st.floats(0, 180),
+       lf=st.sampled_from([0.35, 0.6, 0.9]), holes=st.booleans())
+def test_junction_rows_in_bulk_lay_the_same_chain(seed, amp, angle, lf, holes):
+    """The offline walk lays a junction's plain rows in bulk (fold._junction_rows): the chain,
+    labels and patterns equal those of the walk that lays every link through Walk.run/step."""
+    from chainfold.holed_shapes import holed
+    from host_planner.fold import _start_strip, fold_components
+
+    poly = holed(seed) if holes else blob(seed, amp)
+    if not poly.is_valid:
+        return
+    try:
+        res = plan_shape(poly, lf, angle)
+    except FoldError:
+        reject()
+    m = res.membership
+    pipes = [tuple(p) for p in res.plan.meta.get("pipes") or []]
+    walks = [fold_components(m, _start_strip(m), int(m.n_components), pipes=pipes, batch=b) for b in (True, False)]
+    assert walks[0].batch and not walks[1].batch
+    assert walks[0].chain == walks[1].chain
+    assert walks[0].labels == walks[1].labels
+    assert walks[0].patterns == walks[1].patterns
+    assert walks[0].chain == [tuple(v) for v in res.plan.lattice_vertices.tolist()]

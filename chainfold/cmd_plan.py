@@ -18,6 +18,7 @@ from pathlib import Path
 
 
 MAX_COMPONENTS = 2_000_000  # about 10^7 links: refuse rather than plan for minutes
+BACKGROUND_COMPONENTS = 50_000  # from about 2 x 10^5 links, r is estimated beside the plan (-l given)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -66,9 +67,13 @@ def run(args) -> int:
     return guarded("plan", _run, args)
 
 
+def _components_estimate(poly, l: float) -> float:
+    return poly.area / (0.866 * l * l)  # parallelogram components, about 4.5 links each
+
+
 def _run(args) -> int:
+    from chainfold.background import FeatureSizeJob
     from host_planner.errors import LatticeError
-    from host_planner.feature_size import estimate_feature_size
     from host_planner.planner import plan_shape
 
     t0 = time.perf_counter()
@@ -76,18 +81,32 @@ def _run(args) -> int:
     t_shape = time.perf_counter()
     if args.l is not None and not (args.l > 0 and args.l < float("inf")):
         raise LatticeError(f"link length must be a positive number (got {args.l})")
-    fs = estimate_feature_size(poly, refine=args.l is None)  # with -l, r is only reported
-    r = fs.r
+    # with -l, r is only reported: for a large plan it is estimated in a worker process meanwhile
+    big = args.l is not None and _components_estimate(poly, float(args.l)) > BACKGROUND_COMPONENTS
+    job = FeatureSizeJob(poly, refine=args.l is None, background=big)
+    bg = job.in_background
+    if not bg:
+        fs, t_fs = job.result()
     t_lfs = time.perf_counter()
-    l = float(args.l) if args.l is not None else r / 4.0
-    est = poly.area / (0.866 * l * l)  # parallelogram components, about 4.5 links each
+    l = float(args.l) if args.l is not None else fs.r / 4.0
+    est = _components_estimate(poly, l)
     if est > MAX_COMPONENTS:
+        if bg:
+            fs, t_fs = job.result()
         raise LatticeError(
             f"l = {l:.4g} would need about {est:.3g} parallelogram components (> {MAX_COMPONENTS:.0e}); "
-            f"the shape's smallest feature r = {r:.4g} is at ({fs.argmin[0]:.4g}, {fs.argmin[1]:.4g}): "
+            f"the shape's smallest feature r = {fs.r:.4g} is at ({fs.argmin[0]:.4g}, {fs.argmin[1]:.4g}): "
             f"give a larger -l/--link-length"
         )
-    res = plan_shape(poly, l, args.angle, r=r)
+    try:
+        res = plan_shape(poly, l, args.angle, r=None if bg else fs.r)
+    except BaseException:
+        job.cancel()
+        raise
+    if bg:
+        fs, t_fs = job.result()
+        res.r = res.plan.r = float(fs.r)
+    r = fs.r
     t_plan = time.perf_counter()
     plan = res.plan
     plan.meta.setdefault("shape", name)
@@ -104,7 +123,7 @@ def _run(args) -> int:
         "lattice": plan.lattice.to_json() if plan.lattice else None,
         "lattice_attempt": res.attempt,
         "links_by_kind": res.fold.stats.get("links_by_kind"),
-        "time_s": {"shape": t_shape - t0, "feature_size": t_lfs - t_shape, "plan": t_plan - t_lfs},
+        "time_s": {"shape": t_shape - t0, "feature_size": t_fs, "plan": t_plan - t_lfs},
     }
     rc = 0
     if args.verify:
@@ -131,7 +150,8 @@ def _run(args) -> int:
         print(f"  r = {r:.6g} (at {fs.argmin[0]:.4g}, {fs.argmin[1]:.4g}), l = {l:.6g} = {l / r:.3g} r, angle {args.angle:g} deg")
         print(f"  {summary['components']} components in {summary['strips']} strips, {summary['zigzags']} zig-zags, "
               f"lattice offset attempt {res.attempt}")
-        print(f"  planned in {t_plan - t_lfs:.3f} s (feature size {t_lfs - t_shape:.3f} s)")
+        print(f"  planned in {t_plan - t_lfs:.3f} s (feature size {t_fs:.3f} s"
+              + (", beside the plan)" if bg else ")"))
         if args.verify:
             print("  verify: " + ("PASS" if rc == 0 else "FAIL"))
             if rc:

@@ -1,0 +1,75 @@
+"""Work the CLI runs beside the plan, in a forked worker process when a core is free.
+
+``chainfold plan -l L`` reports r, the shape's minimum local feature size, but does not need it to
+plan.  Estimating it imports scipy.spatial (about a quarter of a second) and builds a Voronoi
+diagram; for a large plan that runs in a worker process while this one walks the lattice.  The
+result is exactly the inline one (the same function on the same polygon); errors raised in the
+worker (a ShapeError) are raised here, and a worker that cannot start or dies is replaced by the
+inline computation.
+"""
+from __future__ import annotations
+
+import os
+import time
+
+
+def _feature_size(polygon, refine: bool):
+    """(FeatureSize, seconds it took)."""
+    from host_planner.feature_size import estimate_feature_size
+
+    t0 = time.perf_counter()
+    fs = estimate_feature_size(polygon, refine=refine)
+    return fs, time.perf_counter() - t0
+
+
+def spare_core() -> bool:
+    """Can a forked worker run on a core of its own?"""
+    import multiprocessing
+
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cores = os.cpu_count() or 1
+    return cores >= 2 and "fork" in multiprocessing.get_all_start_methods()
+
+
+class FeatureSizeJob:
+    """``estimate_feature_size(polygon, refine=refine)``, started now, in the background or not."""
+
+    def __init__(self, polygon, refine: bool, background: bool):
+        self._args = (polygon, refine)
+        self._pool = self._future = None
+        if background and spare_core():
+            import concurrent.futures
+            import multiprocessing
+
+            try:
+                self._pool = concurrent.futures.ProcessPoolExecutor(
+                    max_workers=1, mp_context=multiprocessing.get_context("fork"))
+                self._future = self._pool.submit(_feature_size, *self._args)
+            except OSError:  # no process to spare: compute inline in result()
+                self._pool = self._future = None
+
+    @property
+    def in_background(self) -> bool:
+        return self._future is not None
+
+    def cancel(self) -> None:
+        """Stop waiting for the worker (it ends on its own)."""
+        if self._future is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._future = None
+
+    def result(self):
+        """(FeatureSize, seconds of computing it)."""
+        if self._future is None:
+            return _feature_size(*self._args)
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            return self._future.result()
+        except BrokenProcessPool:
+            return _feature_size(*self._args)
+        finally:
+            self._pool.shutdown()
+            self._future = None

@@ -792,8 +792,8 @@ def climb_step(w: Walk, tip: Vertex, prev: Vertex) -> tuple[Vertex, Vertex]:
     """One step of the walk around the folded structure; returns the new (tip, previous vertex).
 
     Either a climbing hop over the next boundary edge (or links between rigid vertices at a
-    reflex corner), or, when the hop would use an edge of the unfolded sub-lattice, the pattern
-    that folds what has been reached.
+    reflex corner or a notch, :func:`_notch_beyond`), or, when the hop would use an edge of the
+    unfolded sub-lattice, the pattern that folds what has been reached.
     """
     nxt = w.next_boundary(tip, prev)
     d = DIRECTION_OF[(nxt[0] - tip[0], nxt[1] - tip[1])]
@@ -823,14 +823,41 @@ def climb_step(w: Walk, tip: Vertex, prev: Vertex) -> tuple[Vertex, Vertex]:
     if v in w.rigid:
         if w.is_used(tip, v):
             raise FoldError(f"internal: climbing stuck at {tip} (from {prev}, next {nxt}, apex {v})")
-        w.step(v, "climb")
         if w.is_used(v, nxt) or _closed_beyond(w, v, nxt, tip):
+            # only the notch tip-nxt-v is closed; but when v's next boundary edge would be
+            # climbed through tip again (a 60-degree notch at v), v is a dead end: skip it
+            x = _notch_beyond(w, tip, v)
+            if x is not None:
+                w.step(x, "climb")
+                return x, tip
+            w.step(v, "climb")
             return v, tip
+        w.step(v, "climb")
         w.step(nxt, "climb")
         return nxt, v
     w.step(v, "climb")
     w.step(nxt, "climb")
     return nxt, v
+
+
+def _notch_beyond(w: Walk, u: Vertex, v: Vertex) -> Vertex | None:
+    """Rigid u, v neighbours, the walk about to close a notch with u -> v: is v a dead end?
+
+    After u -> v the boundary at v goes on to x = next_boundary(v, u); when the hop over v -> x
+    would go through u again (the outside angle at v is 60 degrees: the triangle u, v, x is an
+    open notch too), the walk could only go back.  Then it goes u -> x instead (two rigid
+    points, x next on the boundary after v), leaving the rhombus of the two notches unbraced
+    (its diagonal u-v out).  Returns x, or None when v is not a dead end or u -> x is not free.
+    Reads the walk only (the dry run of a climb step must not change it before its first link).
+    """
+    x = w.next_boundary(v, u)
+    d = DIRECTION_OF[(x[0] - v[0], x[1] - v[1])]
+    dx, dy = DIRECTIONS[(d + 1) % 6]
+    if (v[0] + dx, v[1] + dy) != u or x not in w.rigid:
+        return None
+    if w.reserved(v, u) or w.reserved(u, x) or w.is_used(u, x):
+        return None  # the next step would fold something at v instead (_arrive), or cannot
+    return x
 
 
 def _closed_beyond(w: Walk, v: Vertex, x: Vertex, u: Vertex) -> bool:

@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 
 from chainfold.holed_shapes import disc, holed, named
 from host_planner.errors import LatticeError, PlannerError
-from host_planner.fold import A, FoldError, Walk, pipe_row
+from host_planner.fold import A, FoldError, Walk, climb_step, pipe_row
+from host_planner.lattice import DIRECTION_OF
 from host_planner.planner import plan_shape
 from host_planner.shape_io import builtin_shape
 from host_planner.sublattice import SetMembership
@@ -177,3 +178,33 @@ def test_holed_plan_folds_end_to_end_on_the_simulated_bus():
     assert r["ok"] and r["outcome"] == "folded"
     assert np.allclose(np.asarray(r["vertices"]), res.plan.vertices, atol=1e-6)
     assert r["frames_per_link"] <= 1.1
+
+
+def _walk_with(edges, chain):
+    w = Walk(SetMembership([]))
+    for u, v in edges + list(zip(chain, chain[1:])):
+        d = DIRECTION_OF[(v[0] - u[0], v[1] - u[1])]
+        w.adj[u] = w.adj.get(u, 0) | 1 << d
+        w.adj[v] = w.adj.get(v, 0) | 1 << ((d + 3) % 6)
+    w.rigid = set(w.adj)
+    w.chain = list(chain)
+    w.labels = ["climb"] * (len(chain) - 1)
+    return w
+
+
+def test_climbing_skips_a_vertex_between_two_notches():
+    """Coming down a line of climbing apexes (3, .) beside the strip on line 4, the walk at
+    (3, 59) closes the notch at (4, 58) with a link to (3, 57); but the boundary at (3, 57) turns
+    back up to (2, 58) (a 60-degree notch whose hop would go through (3, 59) again): (3, 57) is a
+    dead end ('climbing stuck' before).  The walk goes to (2, 58) directly instead, leaving the
+    rhombus (3, 59) (4, 58) (3, 57) (2, 58) unbraced."""
+    w = _walk_with([((4, 62), (4, 60)), ((4, 60), (4, 58)), ((4, 58), (4, 56)), ((3, 61), (4, 60)),
+                    ((4, 60), (3, 59)), ((3, 59), (4, 58)), ((4, 58), (3, 57)), ((3, 57), (2, 58)),
+                    ((2, 58), (2, 56)), ((3, 57), (4, 56)), ((3, 57), (3, 55)), ((3, 55), (4, 56)),
+                    ((2, 56), (3, 57))],
+                   [(3, 61), (3, 59)])
+    tip, prev = climb_step(w, (3, 59), (3, 61))
+    assert (tip, prev) == ((2, 58), (3, 59))
+    assert w.chain[-2:] == [(3, 59), (2, 58)] and not w.is_used((3, 59), (3, 57))
+    assert w.pending is None
+    climb_step(w, tip, prev)  # and the walk goes on from there

@@ -125,6 +125,10 @@ class Walk:
 
     # --- membership ---------------------------------------------------------------------------
     def inside(self, c: int, j: int) -> bool:
+        """In the sub-lattice (membership, asked once).  A pipe row left open by
+        :func:`close_pipe` is not, from then on: it stays open (``Walk.dropped``), part of the
+        hole or of a notch of the outer boundary, and the walk climbs past it (it used to be
+        folded later as a strip, counted twice, and the walk stopped one component short)."""
         key = (c, j)
         r = self._cache.get(key)
         if r is None:
@@ -632,8 +636,9 @@ def pipe_mouth(w: Walk, f: Callable, x: int, k: int):
 def close_pipe(w: Walk, pid: int) -> None:
     """Pipe ``pid`` (in column c) is filled in one run of rows: rows beyond it are left open, those next
     to the hole as part of the hole (the strip beside the pipe had not started yet), those at the
-    mouth as a notch of the outer boundary (no climbing apex there to fill from).  Raises
-    FoldError if the filled rows are not one run (the hole would stay open)."""
+    mouth as a notch of the outer boundary, or of the hole it opens into (no climbing apex there
+    to fill from).  They are out of the walk's sub-lattice from then on (:meth:`Walk.inside`).
+    Raises FoldError if the filled rows are not one run (the hole would stay open)."""
     c, lo, hi, mouth = w.pipes.pop(pid)
     filled = [k for k in range(lo, hi + 1) if (c, k) in w.folded]  # only pipe_row folds pipe rows
     if not filled or filled[-1] - filled[0] + 1 != len(filled):
@@ -642,6 +647,7 @@ def close_pipe(w: Walk, pid: int) -> None:
         if w.pipe_cells.get((c, k)) == pid:
             del w.pipe_cells[(c, k)]
             w.dropped.add((c, k))
+            w._cache[(c, k)] = False  # out of the walk's sub-lattice from now on (Walk.inside)
 
 
 def hanging_part(w: Walk, f: Callable, unf: Callable, x: int, t: int, mark: Callable):

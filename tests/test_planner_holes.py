@@ -208,3 +208,19 @@ def test_climbing_skips_a_vertex_between_two_notches():
     assert w.chain[-2:] == [(3, 59), (2, 58)] and not w.is_used((3, 59), (3, 57))
     assert w.pending is None
     climb_step(w, tip, prev)  # and the walk goes on from there
+
+
+def test_pipe_rows_left_open_stay_open():
+    """Pipe rows beyond the filled run are left open (part of the hole, or a notch at the mouth)
+    and out of the walk's sub-lattice.  They used to count as done and yet be folded later as a
+    strip: on this shape the walk then stopped with one component of the sub-lattice unfolded."""
+    from host_planner.fold import _start_strip, fold_components
+    from host_planner.sublattice import ShapeMembership, make_frame
+
+    poly = holed(9)
+    m = ShapeMembership(poly, make_frame(poly, 0.6, 30.0))
+    pipes = [(19, 13, 17, -1), (10, 4, 12, -1), (21, 3, 7, -1)]
+    w = fold_components(m, _start_strip(m), int(m.n_components), pipes=pipes)
+    assert w.dropped and not (w.dropped & w.folded)
+    assert {(int(c), int(j)) for c, j in m.components()} == w.folded | w.dropped
+    assert not any(w.unfolded(c, j) for c, j in w.dropped)

@@ -10,8 +10,10 @@ while it folds the strip east of the pipe downwards (:func:`host_planner.fold.pi
 Which column: the fill happens when the strip east of the pipe is folded from above, past the
 pipe, which is how the walk folds the first column beyond the hole's east end.  So the
 candidates for each hole are the columns under the hole from its east end westwards whose strip
-just below the hole reaches the outer boundary (no other strip below it).  The planner tries
-them in that order (:func:`pipe_choices`).
+just below the hole reaches the outer boundary (no other strip below it), and, rotated, those
+above its west end.  They are ordered by how well the strip beside the pipe can fill it
+(:func:`_pipe_tier`: one strip all along the pipe, running on beside the hole), east end first
+among equals, and the planner tries them in that order (:func:`pipe_choices`).
 
 Holes too close to each other or to the outer boundary for the link length: the sub-lattice does
 not separate them (:func:`check_holes`), or no column below them can be cut; both are refused
@@ -42,7 +44,8 @@ def hole_name(polygon, n: int) -> str:
 
 
 def pipe_candidates(polygon, membership, frame: LatticeFrame, n: int) -> list[Pipe]:
-    """Columns under hole ``n`` (1-based) that can be cut open, east end first."""
+    """Columns under hole ``n`` (1-based) that can be cut open, best first (:func:`_pipe_tier`),
+    east end first among equals."""
     ring = polygon.interiors[n - 1]
     pts = frame.world_to_local(np.asarray(ring.coords))
     h2 = 2.0 * frame.h
@@ -65,7 +68,38 @@ def pipe_candidates(polygon, membership, frame: LatticeFrame, n: int) -> list[Pi
         if len(high) == 1 and (membership.contains(c - 1, high[0].lo) or membership.contains(c - 1, high[0].hi)):
             above.append((high[0].c, high[0].lo, high[0].hi, +1))  # mouth at the top
     # the 180-degree rotation maps a pipe below a hole's east end onto one above its west end
-    return [p for pair in zip(below, reversed(above)) for p in pair] + below[len(above):] + list(reversed(above))[len(below):]
+    cands = [p for pair in zip(below, reversed(above)) for p in pair] + below[len(above):] + list(reversed(above))[len(below):]
+    return sorted(cands, key=lambda p: _pipe_tier(membership, p))  # stable: east end first per tier
+
+
+#: a pipe's fill strip running on at least this many rows beside the hole is reached from the
+#: hole's side first (:func:`_pipe_tier`)
+FILL_BESIDE_HOLE = 5
+
+
+def _pipe_tier(membership, p: Pipe) -> int:
+    """How likely the walk is to fill pipe ``p``: 0 best .. 3 worst.
+
+    The pipe is filled by the strip on its far side from the wall (east of a pipe with its mouth
+    at the bottom; west, rotated, of one with its mouth at the top), folded from the hole outwards
+    past the pipe.  That works when the fill strip is one strip all along the pipe, and so is the
+    wall (3: another hole or the outside breaks one of them; such a pipe was never filled in our
+    measurements), and best when the fill strip runs on beside the hole for FILL_BESIDE_HOLE rows
+    or more (0): its part beside the hole is folded on the walk round the hole, and the rest is
+    reached from there as a hanging part.  A fill strip that ends about where the pipe does (1) or
+    short of it (2) is more often folded from its other side first (a zig-zag from the next
+    column), and then nothing fills the pipe.  Measured on bench/holes.py's 46 shapes x 3 angles
+    x 3 lattice offsets x up to 6 pipe choices: 450 of the 529 pipe sets all of tier 0 folded
+    (85 %), 340 of the other 1,852 (18 %); none with a pipe of tier 3.
+    """
+    c, lo, hi, mouth = p
+    fill, wall = (c + 1, c - 1) if mouth < 0 else (c - 1, c + 1)
+    fs = [s for s in membership.column_strips(fill) if s.lo <= hi and s.hi >= lo]
+    ws = [s for s in membership.column_strips(wall) if s.lo <= hi and s.hi >= lo]
+    if len(fs) != 1 or len(ws) != 1:
+        return 3
+    beside = fs[0].hi - hi if mouth < 0 else lo - fs[0].lo
+    return 0 if beside >= FILL_BESIDE_HOLE else (1 if beside >= 0 else 2)
 
 
 def pipe_choices(polygon, membership, frame: LatticeFrame, limit: int = 4) -> Iterator[list[Pipe]]:

@@ -224,3 +224,34 @@ def test_pipe_rows_left_open_stay_open():
     assert w.dropped and not (w.dropped & w.folded)
     assert {(int(c), int(j)) for c, j in m.components()} == w.folded | w.dropped
     assert not any(w.unfolded(c, j) for c, j in w.dropped)
+
+
+def test_pipe_candidates_best_first():
+    """Three holes at 77 degrees: under hole 1 the first candidate used to be column 8, whose
+    fill strip (column 9) is cut in two by hole 2, so it could never be filled in one piece.
+    Candidates now come best first: a pipe of tier 0 first for every hole, that one last."""
+    from host_planner.pipes import _pipe_tier, pipe_candidates
+    from host_planner.sublattice import ShapeMembership, make_frame
+
+    frame = make_frame(THREE, 0.6, 77.0)
+    m = ShapeMembership(THREE, frame)
+    for n in (1, 2, 3):
+        tiers = [_pipe_tier(m, p) for p in pipe_candidates(THREE, m, frame, n)]
+        assert tiers == sorted(tiers) and tiers[0] == 0, (n, tiers)
+    cands = pipe_candidates(THREE, m, frame, 1)
+    assert (8, 1, 23, -1) in cands and _pipe_tier(m, (8, 1, 23, -1)) == 3
+    assert [s.lo for s in m.column_strips(9) if s.lo <= 23 and s.hi >= 1] == [0, 14]
+
+
+@pytest.mark.parametrize("name,seed,angle", [
+    ("three holes", None, 77.0), ("random", 12, 0.0), ("random", 14, 77.0), ("random", 36, 30.0),
+    ("random", 37, 0.0), ("random", 37, 30.0),
+])
+def test_shapes_the_walk_used_to_refuse(name, seed, angle):
+    """bench/holes.py --random 40 refused these at all 36 offsets x 6 pipe choices ('climbing
+    stuck', or 'reached unfolded sub-lattice ... it cannot fold')."""
+    poly = THREE if seed is None else holed(seed)
+    res = plan_shape(poly, 0.6, angle)
+    rep = verify_plan(res.plan, poly)
+    assert rep.ok, rep.failures
+    assert rep.holes == len(poly.interiors) == rep.shape_holes and rep.pieces == 1

@@ -2,18 +2,20 @@
 
 The fold walk goes counter-clockwise around what it has folded, so on its own it never gets
 inside a hole.  For every hole a *pipe* is cut: the strip of one column between the hole and the
-outer boundary is taken out of the sub-lattice for the walk, so that the hole is part of the
-outside.  The walk climbs into the hole along the pipe's west wall (leaving a line of rigid
+outer boundary (or another hole) is taken out of the sub-lattice for the walk, so that the hole
+is part of the outside.  The walk climbs into the hole along the pipe's west wall (leaving a line of rigid
 climbing apexes on the pipe's near line), goes round the hole, and fills the pipe on its way out
 while it folds the strip east of the pipe downwards (:func:`host_planner.fold.pipe_row`).
 
 Which column: the fill happens when the strip east of the pipe is folded from above, past the
 pipe, which is how the walk folds the first column beyond the hole's east end.  So the
-candidates for each hole are the columns under the hole from its east end westwards whose strip
-just below the hole reaches the outer boundary (no other strip below it), and, rotated, those
-above its west end.  They are ordered by how well the strip beside the pipe can fill it
-(:func:`_pipe_tier`: one strip all along the pipe, running on beside the hole), east end first
-among equals, and the planner tries them in that order (:func:`pipe_choices`).
+candidates for each hole are the columns under the hole from its east end westwards, the pipe
+being the strip just below the hole, and, rotated, those above its west end.  A pipe opens to
+the outside or into another hole, whose own pipe leads on: every hole is reached through a
+chain of pipes from the outside, never a ring of them (:func:`pipe_choices`).  Candidates are
+ordered by how well the strip beside the pipe can fill it (:func:`_pipe_tier`: one strip all
+along the pipe, running on beside the hole), east end first among equals, and the planner tries
+them in that order.
 
 Holes too close to each other or to the outer boundary for the link length: the sub-lattice does
 not separate them (:func:`check_holes`), or no column below them can be cut; both are refused
@@ -46,13 +48,24 @@ def hole_name(polygon, n: int) -> str:
 def pipe_candidates(polygon, membership, frame: LatticeFrame, n: int) -> list[Pipe]:
     """Columns under hole ``n`` (1-based) that can be cut open, best first (:func:`_pipe_tier`),
     east end first among equals."""
+    return [p for p, _to in _candidates(polygon, membership, frame, n)]
+
+
+def _candidates(polygon, membership, frame: LatticeFrame, n: int) -> list[tuple[Pipe, int]]:
+    """(pipe, where its mouth opens: 0 the outside, m hole m) for hole ``n``, best first.
+
+    The pipe is the strip of a column just below the hole (or, rotated, just above it).  Its far
+    end opens to the outside, or to another hole m, whose own pipe then leads on (a hole stacked
+    on another along the lattice lines, as in a bar of holes, has no column that reaches the
+    outside without passing beside the other hole).
+    """
     ring = polygon.interiors[n - 1]
     pts = frame.world_to_local(np.asarray(ring.coords))
     h2 = 2.0 * frame.h
     l = frame.link_length
     cx0, cx1 = int(math.floor(pts[:, 0].min() / h2)), int(math.floor(pts[:, 0].max() / h2))
-    below: list[Pipe] = []
-    above: list[Pipe] = []
+    below: list[tuple[Pipe, int]] = []
+    above: list[tuple[Pipe, int]] = []
     for c in range(cx1, cx0 - 1, -1):
         sel = pts[(pts[:, 0] >= c * h2) & (pts[:, 0] <= (c + 1) * h2)]
         if len(sel) == 0:
@@ -62,14 +75,32 @@ def pipe_candidates(polygon, membership, frame: LatticeFrame, n: int) -> list[Pi
             continue  # the column's sub-lattice runs through the hole here (it is thin)
         strips = membership.column_strips(c)
         low = [s for s in strips if s.hi < j_mid]
-        if len(low) == 1 and (membership.contains(c + 1, low[0].lo) or membership.contains(c + 1, low[0].hi)):
-            below.append((low[0].c, low[0].lo, low[0].hi, -1))  # mouth at the bottom
+        if low and (membership.contains(c + 1, low[-1].lo) or membership.contains(c + 1, low[-1].hi)):
+            s = low[-1]
+            to = 0 if len(low) == 1 else _opens_to(polygon, frame, n, c, s.lo - 1)
+            if to is not None:
+                below.append(((s.c, s.lo, s.hi, -1), to))  # mouth at the bottom
         high = [s for s in strips if s.lo > j_mid]
-        if len(high) == 1 and (membership.contains(c - 1, high[0].lo) or membership.contains(c - 1, high[0].hi)):
-            above.append((high[0].c, high[0].lo, high[0].hi, +1))  # mouth at the top
+        if high and (membership.contains(c - 1, high[0].lo) or membership.contains(c - 1, high[0].hi)):
+            s = high[0]
+            to = 0 if len(high) == 1 else _opens_to(polygon, frame, n, c, s.hi + 1)
+            if to is not None:
+                above.append(((s.c, s.lo, s.hi, +1), to))  # mouth at the top
     # the 180-degree rotation maps a pipe below a hole's east end onto one above its west end
     cands = [p for pair in zip(below, reversed(above)) for p in pair] + below[len(above):] + list(reversed(above))[len(below):]
-    return sorted(cands, key=lambda p: _pipe_tier(membership, p))  # stable: east end first per tier
+    return sorted(cands, key=lambda pt: _pipe_tier(membership, pt[0]))  # stable: east end first per tier
+
+
+def _opens_to(polygon, frame: LatticeFrame, n: int, c: int, j: int) -> int | None:
+    """Where the gap in column c at row j (not in the sub-lattice) belongs: 0 the outside, m
+    hole m (the boundary ring nearest to the component's centre), None hole n itself."""
+    from shapely.geometry import Point
+
+    x, y = frame.local_to_world([[(2 * c + 0.5) * frame.h, (j + 0.25) * frame.link_length]])[0]
+    p = Point(x, y)
+    rings = [polygon.exterior] + list(polygon.interiors)
+    m = min(range(len(rings)), key=lambda k: p.distance(rings[k]))
+    return None if m == n else m
 
 
 #: a pipe's fill strip running on at least this many rows beside the hole is reached from the
@@ -104,26 +135,29 @@ def _pipe_tier(membership, p: Pipe) -> int:
 
 def pipe_choices(polygon, membership, frame: LatticeFrame, limit: int = 4) -> Iterator[list[Pipe]]:
     """Sets of pipes (one per hole) to try, best first, at most ``limit``: the k-th set takes each
-    hole's k-th candidate, or the next one that does not clash with the holes' before it.
+    hole's k-th candidate, or the next one that does not clash with the holes' before it nor
+    closes a ring of pipes (hole to hole and back: every hole must lead to the outside).
     Raises LatticeError naming a hole that no column below or above can be cut open for."""
     per_hole = []
     for n in range(1, len(polygon.interiors) + 1):
-        cands = pipe_candidates(polygon, membership, frame, n)
+        cands = _candidates(polygon, membership, frame, n)
         if not cands:
             raise LatticeError(
                 f"{hole_name(polygon, n)} is too close to another hole or to the outer boundary for "
-                f"l={frame.link_length:.4g}: no strip below or above it reaches the outside to cut a pipe; "
+                f"l={frame.link_length:.4g}: no strip below or above it reaches the outside or another hole to cut a pipe; "
                 f"use a smaller link length"
             )
         per_hole.append(cands)
     seen: set[tuple] = set()
     for k in range(limit):
         pipes: list[Pipe] = []
-        for cands in per_hole:
+        to: dict[int, int] = {}  # hole -> where its pipe opens (0 the outside)
+        for n, cands in enumerate(per_hole, start=1):
             for d in range(len(cands)):
-                p = cands[(k + d) % len(cands)]
-                if not any(_clash(p, q) for q in pipes):
+                p, t = cands[(k + d) % len(cands)]
+                if not any(_clash(p, q) for q in pipes) and not _ring(to, n, t):
                     pipes.append(p)
+                    to[n] = t
                     break
             else:
                 break
@@ -133,6 +167,13 @@ def pipe_choices(polygon, membership, frame: LatticeFrame, limit: int = 4) -> It
             yield pipes
         if k + 1 >= max(len(c) for c in per_hole):
             return
+
+
+def _ring(to: dict[int, int], n: int, t: int) -> bool:
+    """Would hole n's pipe opening into t close a ring of pipes (t leads back to n)?"""
+    while t and t != n:
+        t = to.get(t, 0)  # a hole without a pipe yet: its own choice checks the rest
+    return t == n
 
 
 def _clash(p: Pipe, q: Pipe) -> bool:

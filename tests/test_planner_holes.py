@@ -244,14 +244,65 @@ def test_pipe_candidates_best_first():
 
 
 @pytest.mark.parametrize("name,seed,angle", [
-    ("three holes", None, 77.0), ("random", 12, 0.0), ("random", 14, 77.0), ("random", 36, 30.0),
+    ("three holes", None, 77.0), ("bar of 5 holes", None, 77.0), ("random", 12, 0.0), ("random", 14, 77.0), ("random", 36, 30.0),
     ("random", 37, 0.0), ("random", 37, 30.0),
 ])
 def test_shapes_the_walk_used_to_refuse(name, seed, angle):
     """bench/holes.py --random 40 refused these at all 36 offsets x 6 pipe choices ('climbing
     stuck', or 'reached unfolded sub-lattice ... it cannot fold')."""
-    poly = THREE if seed is None else holed(seed)
+    poly = SHAPES[name] if seed is None else holed(seed)
     res = plan_shape(poly, 0.6, angle)
     rep = verify_plan(res.plan, poly)
     assert rep.ok, rep.failures
     assert rep.holes == len(poly.interiors) == rep.shape_holes and rep.pieces == 1
+
+
+def _opens_into(poly, m, frame, pipes):
+    """hole -> where its pipe in ``pipes`` opens (0 the outside), as pipes._candidates says."""
+    from host_planner.pipes import _candidates
+
+    to = {}
+    for n in range(1, len(poly.interiors) + 1):
+        for p, t in _candidates(poly, m, frame, n):
+            if p in pipes:
+                to[n] = t
+    return to
+
+
+def _leads_out(to):
+    for n in to:
+        t, seen = to[n], {n}
+        while t:
+            if t in seen:
+                return False
+            seen.add(t)
+            t = to[t]
+    return True
+
+
+def test_pipes_from_hole_to_hole():
+    """A bar of five holes at 77 degrees: the holes are stacked along the lattice lines, and no
+    column from a middle hole reaches the outside without passing beside another hole (its
+    pipe could not be filled).  Pipes now also open into another hole, whose pipe leads on: the
+    plan has pipes from hole to hole, every hole leads to the outside, and no choice the planner
+    tries makes a ring."""
+    from host_planner.pipes import _ring, pipe_choices
+    from host_planner.planner import lattice_offsets
+    from host_planner.sublattice import ShapeMembership, make_frame
+
+    res, rep = _check(BAR, 0.6, 77.0)
+    to = _opens_into(BAR, res.membership, res.frame, [tuple(p) for p in res.plan.meta["pipes"]])
+    assert sorted(to) == [1, 2, 3, 4, 5] and sum(t != 0 for t in to.values()) >= 2, to
+    assert _leads_out(to)
+    rings = tried = 0
+    for poly in (BAR, holed(38)):  # without the ring check, random 38 had 5 rings here
+        for fr in lattice_offsets(make_frame(poly, 0.6, 77.0), 4):
+            m = ShapeMembership(poly, fr)
+            for pipes in pipe_choices(poly, m, fr, limit=6):
+                to = _opens_into(poly, m, fr, pipes)
+                assert len(pipes) == len(to) == len(poly.interiors)
+                rings += not _leads_out(to)
+                tried += 1
+    assert rings == 0 and tried > 10
+    assert _ring({2: 1}, 1, 2) and _ring({2: 3, 3: 1}, 1, 2) and not _ring({2: 0}, 1, 2)
+    assert not _ring({}, 1, 2) and not _ring({2: 3}, 1, 0)

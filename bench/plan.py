@@ -48,8 +48,8 @@ REF_L, REF_LINKS = 0.5, 4516
 
 # holed shapes: (description, l, links planned at that l and angle 0 (measured)); links ~ 1/l^2
 HOLED = {
-    "annulus": ("built-in annulus: disc r = 10 minus disc r = 4", 0.03082, 968830),
-    "disc3": ("disc r = 10 minus discs r = 1.5 at (4, 0), (-2, 3.5), (-2, -3.5)", 0.03248, 966434),
+    "annulus": ("built-in annulus: disc r = 10 minus disc r = 4", 0.03082, 968926),
+    "disc3": ("disc r = 10 minus discs r = 1.5 at (4, 0), (-2, 3.5), (-2, -3.5)", 0.03248, 967076),
 }
 
 TARGET_PLAN_S, TARGET_VERIFY_S, TARGET_MB, TARGET_EXP = 2.0, 4.0, 500.0, 1.1

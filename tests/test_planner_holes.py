@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 
 from chainfold.holed_shapes import disc, holed, named
 from host_planner.errors import LatticeError, PlannerError
-from host_planner.fold import A, FoldError, Walk, pipe_row
+from host_planner.fold import A, FoldError, Walk, climb_step, pipe_row
+from host_planner.lattice import DIRECTION_OF
 from host_planner.planner import plan_shape
 from host_planner.shape_io import builtin_shape
 from host_planner.sublattice import SetMembership
@@ -177,3 +178,131 @@ def test_holed_plan_folds_end_to_end_on_the_simulated_bus():
     assert r["ok"] and r["outcome"] == "folded"
     assert np.allclose(np.asarray(r["vertices"]), res.plan.vertices, atol=1e-6)
     assert r["frames_per_link"] <= 1.1
+
+
+def _walk_with(edges, chain):
+    w = Walk(SetMembership([]))
+    for u, v in edges + list(zip(chain, chain[1:])):
+        d = DIRECTION_OF[(v[0] - u[0], v[1] - u[1])]
+        w.adj[u] = w.adj.get(u, 0) | 1 << d
+        w.adj[v] = w.adj.get(v, 0) | 1 << ((d + 3) % 6)
+    w.rigid = set(w.adj)
+    w.chain = list(chain)
+    w.labels = ["climb"] * (len(chain) - 1)
+    return w
+
+
+def test_climbing_skips_a_vertex_between_two_notches():
+    """Coming down a line of climbing apexes (3, .) beside the strip on line 4, the walk at
+    (3, 59) closes the notch at (4, 58) with a link to (3, 57); but the boundary at (3, 57) turns
+    back up to (2, 58) (a 60-degree notch whose hop would go through (3, 59) again): (3, 57) is a
+    dead end ('climbing stuck' before).  The walk goes to (2, 58) directly instead, leaving the
+    rhombus (3, 59) (4, 58) (3, 57) (2, 58) unbraced."""
+    w = _walk_with([((4, 62), (4, 60)), ((4, 60), (4, 58)), ((4, 58), (4, 56)), ((3, 61), (4, 60)),
+                    ((4, 60), (3, 59)), ((3, 59), (4, 58)), ((4, 58), (3, 57)), ((3, 57), (2, 58)),
+                    ((2, 58), (2, 56)), ((3, 57), (4, 56)), ((3, 57), (3, 55)), ((3, 55), (4, 56)),
+                    ((2, 56), (3, 57))],
+                   [(3, 61), (3, 59)])
+    tip, prev = climb_step(w, (3, 59), (3, 61))
+    assert (tip, prev) == ((2, 58), (3, 59))
+    assert w.chain[-2:] == [(3, 59), (2, 58)] and not w.is_used((3, 59), (3, 57))
+    assert w.pending is None
+    climb_step(w, tip, prev)  # and the walk goes on from there
+
+
+def test_pipe_rows_left_open_stay_open():
+    """Pipe rows beyond the filled run are left open (part of the hole, or a notch at the mouth)
+    and out of the walk's sub-lattice.  They used to count as done and yet be folded later as a
+    strip: on this shape the walk then stopped with one component of the sub-lattice unfolded."""
+    from host_planner.fold import _start_strip, fold_components
+    from host_planner.sublattice import ShapeMembership, make_frame
+
+    poly = holed(9)
+    m = ShapeMembership(poly, make_frame(poly, 0.6, 30.0))
+    pipes = [(19, 13, 17, -1), (10, 4, 12, -1), (21, 3, 7, -1)]
+    w = fold_components(m, _start_strip(m), int(m.n_components), pipes=pipes)
+    assert w.dropped and not (w.dropped & w.folded)
+    assert {(int(c), int(j)) for c, j in m.components()} == w.folded | w.dropped
+    assert not any(w.unfolded(c, j) for c, j in w.dropped)
+
+
+def test_pipe_candidates_best_first():
+    """Three holes at 77 degrees: under hole 1 the first candidate used to be column 8, whose
+    fill strip (column 9) is cut in two by hole 2, so it could never be filled in one piece.
+    Candidates now come best first: a pipe of tier 0 first for every hole, that one last."""
+    from host_planner.pipes import _pipe_tier, pipe_candidates
+    from host_planner.sublattice import ShapeMembership, make_frame
+
+    frame = make_frame(THREE, 0.6, 77.0)
+    m = ShapeMembership(THREE, frame)
+    for n in (1, 2, 3):
+        tiers = [_pipe_tier(m, p) for p in pipe_candidates(THREE, m, frame, n)]
+        assert tiers == sorted(tiers) and tiers[0] == 0, (n, tiers)
+    cands = pipe_candidates(THREE, m, frame, 1)
+    assert (8, 1, 23, -1) in cands and _pipe_tier(m, (8, 1, 23, -1)) == 3
+    assert [s.lo for s in m.column_strips(9) if s.lo <= 23 and s.hi >= 1] == [0, 14]
+
+
+@pytest.mark.parametrize("name,seed,angle", [
+    ("three holes", None, 77.0), ("bar of 5 holes", None, 77.0), ("random", 12, 0.0), ("random", 14, 77.0), ("random", 36, 30.0),
+    ("random", 37, 0.0), ("random", 37, 30.0),
+])
+def test_shapes_the_walk_used_to_refuse(name, seed, angle):
+    """bench/holes.py --random 40 refused these at all 36 offsets x 6 pipe choices ('climbing
+    stuck', or 'reached unfolded sub-lattice ... it cannot fold')."""
+    poly = SHAPES[name] if seed is None else holed(seed)
+    res = plan_shape(poly, 0.6, angle)
+    rep = verify_plan(res.plan, poly)
+    assert rep.ok, rep.failures
+    assert rep.holes == len(poly.interiors) == rep.shape_holes and rep.pieces == 1
+
+
+def _opens_into(poly, m, frame, pipes):
+    """hole -> where its pipe in ``pipes`` opens (0 the outside), as pipes._candidates says."""
+    from host_planner.pipes import _candidates
+
+    to = {}
+    for n in range(1, len(poly.interiors) + 1):
+        for p, t in _candidates(poly, m, frame, n):
+            if p in pipes:
+                to[n] = t
+    return to
+
+
+def _leads_out(to):
+    for n in to:
+        t, seen = to[n], {n}
+        while t:
+            if t in seen:
+                return False
+            seen.add(t)
+            t = to[t]
+    return True
+
+
+def test_pipes_from_hole_to_hole():
+    """A bar of five holes at 77 degrees: the holes are stacked along the lattice lines, and no
+    column from a middle hole reaches the outside without passing beside another hole (its
+    pipe could not be filled).  Pipes now also open into another hole, whose pipe leads on: the
+    plan has pipes from hole to hole, every hole leads to the outside, and no choice the planner
+    tries makes a ring."""
+    from host_planner.pipes import _ring, pipe_choices
+    from host_planner.planner import lattice_offsets
+    from host_planner.sublattice import ShapeMembership, make_frame
+
+    res, rep = _check(BAR, 0.6, 77.0)
+    to = _opens_into(BAR, res.membership, res.frame, [tuple(p) for p in res.plan.meta["pipes"]])
+    assert sorted(to) == [1, 2, 3, 4, 5] and sum(t != 0 for t in to.values()) >= 2, to
+    assert _leads_out(to)
+    rings = tried = 0
+    for poly in (BAR, holed(38)):  # without the ring check, random 38 had 5 rings here
+        for fr in lattice_offsets(make_frame(poly, 0.6, 77.0), 4):
+            m = ShapeMembership(poly, fr)
+            for pipes in pipe_choices(poly, m, fr, limit=6):
+                to = _opens_into(poly, m, fr, pipes)
+                assert len(pipes) == len(to) == len(poly.interiors)
+                rings += not _leads_out(to)
+                tried += 1
+    assert rings == 0 and tried > 10
+    assert _ring({2: 1}, 1, 2) and _ring({2: 3, 3: 1}, 1, 2) and not _ring({2: 0}, 1, 2)
+    assert not _ring({}, 1, 2) and not _ring({2: 3}, 1, 0)

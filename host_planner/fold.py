@@ -467,7 +467,7 @@ def _junction_rows(w: Walk, rotated: bool, x: int, k: int, zl: str, sl: str) -> 
     """
     if w.pending is not None or w.max_links is not None:
         return k
-    adj, rigid, folded, pipe_cells = w.adj, w.rigid, w.folded, w.pipe_cells
+    adj, rigid, folded, pipe_cells, dropped = w.adj, w.rigid, w.folded, w.pipe_cells, w.dropped
     s, o, r = (-1, 1, 3) if rotated else (1, 0, 0)  # pattern (i, Y) -> (o + s i, o + s Y); d -> d + r
     cs, cp = s * x, s * (x - 1)  # the strip's and the neighbour's columns
     il, ir, ip = o + s * 2 * x, o + s * (2 * x + 1), o + s * (2 * x - 1)  # near, far, neighbour's line
@@ -477,8 +477,9 @@ def _junction_rows(w: Walk, rotated: bool, x: int, k: int, zl: str, sl: str) -> 
         return k
     top = s * w.m.run_end(cs, s * (k + 1), s)  # column x is in the sub-lattice up to row top
     n = 0
-    for j in range(k + 1, top + 1):
-        if (cp, s * j) not in folded or (cs, s * j) in folded or (cs, s * j) in pipe_cells:
+    for j in range(k + 1, top + 1):  # (a pipe row left open is out of the walk's sub-lattice)
+        key = (cs, s * j)
+        if (cp, s * j) not in folded or key in folded or key in pipe_cells or key in dropped:
             break
         n += 1
     js = range(k + 1, k + n + 1)

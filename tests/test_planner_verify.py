@@ -19,7 +19,7 @@ import random
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, event, given, settings, strategies as st
 from shapely.geometry import Polygon, box
 
 from host_planner.lattice import DIRECTIONS, LatticeFrame
@@ -345,9 +345,11 @@ def test_holes_of_the_filled_triangles():
 
 
 def test_triangle_lookups_agree(monkeypatch):
-    """The triangle count by bounding-box cells and by binary search agree (random chains, some
-    with links of two lattice steps, which only the binary search takes); the face labelling
-    agrees with Euler's count where the link graph is a plane lattice graph (unit links)."""
+    """Section 4 three ways on random chains (some with links of two lattice steps, which only
+    the sorting code takes): on the dense grid (faces by their boundary walks), and by sorting
+    and labelling the box's triangles, with the triangles by bounding-box cells and by binary
+    search; the reports agree, and the face labelling agrees with Euler's count where the link
+    graph is a plane lattice graph (unit links)."""
     import host_planner.verify as hv
 
     rng = random.Random(11)
@@ -359,14 +361,20 @@ def test_triangle_lookups_agree(monkeypatch):
             chain.insert(k + 1, (chain[k][0], chain[k][1] + 4))
         V = FRAME.vertices_to_world(chain)
         plans.append({"link_length": 1.0, "vertices": V.tolist()})
+    grid_faces = hv._grid_faces
+    calls = []
+    monkeypatch.setattr(hv, "_grid_faces", lambda *a, **k: calls.append(1) or grid_faces(*a, **k))
     reps = [verify_plan(d).to_json() for d in plans]
+    assert len(calls) > 80  # most chains are unit-link ones, counted on the grid
+    monkeypatch.setattr(hv, "_grid_of_edges", lambda *a: None)  # every chain by sorting
+    reps_sorting = [verify_plan(d).to_json() for d in plans]
     sorted_ = hv._triangle_edges_sorted
     monkeypatch.setattr(hv, "_triangle_edges_dense",
                         lambda uniq, eu, ev, code, lo, nY, n: sorted_(uniq, eu, ev, uniq[eu], code, len(uniq)))
-    for d, r in zip(plans, reps):
+    for d, r, r1 in zip(plans, reps, reps_sorting):
         r2 = verify_plan(d).to_json()
-        r.pop("timings"), r2.pop("timings")
-        assert r == r2
+        r.pop("timings"), r1.pop("timings"), r2.pop("timings")
+        assert r == r1 == r2
         if r["checks"]["lengths"]:
             assert "faces_consistent" not in r["checks"]
     assert sum(r["triangles"] for r in reps) > 100 and sum(bool(r["faces"]) for r in reps) > 20
@@ -559,3 +567,135 @@ def test_structure_holes_as_the_verifier():
     for bad in ([(0, 0), (2, 0)], [(0, 0), (0, 2), (0, 6)], [(1, 0), (1, 2)], [(0, 0)], [0, 1, 2]):
         with pytest.raises(ValueError):
             structure_holes(bad)
+
+
+def _reference_section4(chain):
+    """Section 4 of a lattice chain the straightforward way, from sets: (triangles, faces,
+    holes, gaps, max_gap, filled_holes, classified).  In the verifier's frame (link 1 up, p0 at
+    the origin; a turn changes no count, but the box rule is decided there): faces are flooded
+    over the lattice triangles of the box (a margin of 3) across edges that are not links; a
+    face is the outer one if it reaches the box's border, a filled triangle if it is one
+    triangle with three links, else a hole when one of its triangles has a vertex outside the
+    structure, else a gap.  The holes of the filled triangles' union: E - V - T + C of their
+    sides and vertices.  Faces not labelled when the box is far larger than the structure."""
+    first = (chain[1][0] - chain[0][0], chain[1][1] - chain[0][1])
+    k = DIRECTIONS.index(first) if first in DIRECTIONS else 0
+    chain = _turn60([(i - chain[0][0], Y - chain[0][1]) for i, Y in chain], (6 - k) % 6)
+    verts = set(chain)
+    links = {frozenset(e) for e in zip(chain, chain[1:]) if e[0] != e[1]}
+    tris = set()
+    for u, v in map(tuple, links):
+        for w in [(u[0] + di, u[1] + dY) for di, dY in DIRECTIONS]:
+            if frozenset((u, w)) in links and frozenset((v, w)) in links:
+                tris.add(frozenset((u, v, w)))
+    T = len(tris)
+    faces = len(links) - len(verts) + 1 - T  # Euler, connected (a chain)
+
+    def n_pieces(edges):
+        parent = {}
+
+        def find(x):
+            while parent.setdefault(x, x) != x:
+                x = parent[x]
+            return x
+
+        for a, b in edges:
+            parent[find(a)] = find(b)
+        return len({find(x) for x in list(parent)})
+
+    def sides(t):
+        p, q, r = tuple(t)
+        return [(p, q), (q, r), (p, r)]
+
+    filled_sides = {frozenset(s) for t in tris for s in sides(t)}
+    filled_verts = {v for t in tris for v in t}
+    filled_holes = len(filled_sides) - len(filled_verts) - T + n_pieces(map(tuple, filled_sides))
+    if faces <= 0:
+        return T, faces, 0, 0, 0, filled_holes, True
+    span = [max(c) - min(c) + 5 for c in zip(*verts)]
+    if span[0] * span[1] > max(8e6, 40.0 * (len(chain) - 1)):
+        return T, faces, faces, None, None, filled_holes, False
+    i0, i1 = min(v[0] for v in verts) - 3, max(v[0] for v in verts) + 3
+    Y0, Y1 = min(v[1] for v in verts) - 3, max(v[1] for v in verts) + 3
+    inside = lambda v: i0 <= v[0] <= i1 and Y0 <= v[1] <= Y1
+    seen, holes, gaps, max_gap, n_faces = set(), 0, 0, 0, 0
+    for i in range(i0, i1 + 1):
+        for Y in range(Y0 + (i - Y0) % 2, Y1 + 1, 2):
+            for t0 in (((i, Y), (i, Y + 2), (i + 1, Y + 1)), ((i, Y), (i + 1, Y + 1), (i + 1, Y - 1))):
+                t0 = frozenset(t0)
+                if not all(map(inside, t0)) or t0 in seen:
+                    continue
+                face, stack, outer = [], [t0], False
+                seen.add(t0)
+                while stack:
+                    t = stack.pop()
+                    face.append(t)
+                    for p, q in sides(t):
+                        if frozenset((p, q)) in links:
+                            continue
+                        (r,) = t - {p, q}
+                        n = frozenset((p, q, (p[0] + q[0] - r[0], p[1] + q[1] - r[1])))  # across p-q
+                        if not all(map(inside, n)):
+                            outer = True
+                        elif n not in seen:
+                            seen.add(n)
+                            stack.append(n)
+                if outer or (len(face) == 1 and face[0] in tris):
+                    continue
+                n_faces += 1
+                if any(v not in verts for t in face for v in t):
+                    holes += 1
+                else:
+                    gaps += 1
+                    max_gap = max(max_gap, len(face))
+    assert n_faces == faces
+    return T, faces, holes, gaps, max_gap, filled_holes, True
+
+
+@st.composite
+def lattice_walks(draw):
+    """A random lattice walk: motifs of turns (-2..2 sixths, a zero-length link "z", or "T":
+    a filled triangle on the edge ahead and back) repeated, which close triangles, loops and
+    rosettes (holes, gaps and holes of the filled triangles; edges reused); sometimes a long diagonal tail (the box rule, and a box too large
+    for the dense grid); turned by a multiple of 60 degrees.  Link 1 is not of length zero (the
+    verifier takes the lattice's angle from it)."""
+    turn = st.sampled_from([-2, -1, 0, 1, 2, "z", "T"])
+    motifs = draw(st.lists(st.tuples(st.lists(turn, min_size=1, max_size=8), st.integers(1, 12)),
+                           min_size=1, max_size=4))
+    k = draw(st.integers(0, 5))
+    chain = [(2 * draw(st.integers(-3, 3)), 0)]
+    for motif, reps in motifs:
+        for t in motif * reps:
+            if len(chain) > 100:
+                break
+            if t == "z" and len(chain) > 1:
+                chain.append(chain[-1])
+                continue
+            if t == "T":  # a filled triangle on the next edge, back where it started
+                (i, Y), (a, b), (c, d) = chain[-1], DIRECTIONS[(k + 1) % 6], DIRECTIONS[k]
+                chain += [(i + a, Y + b), (i + c, Y + d), (i, Y)]
+                continue
+            k = (k + (0 if t == "z" else t)) % 6
+            chain.append((chain[-1][0] + DIRECTIONS[k][0], chain[-1][1] + DIRECTIONS[k][1]))
+    if draw(st.integers(0, 19)) == 0:
+        d = DIRECTIONS[draw(st.sampled_from([1, 4]))]
+        for _ in range(3000):
+            chain.append((chain[-1][0] + d[0], chain[-1][1] + d[1]))
+    return _turn60(chain, draw(st.integers(0, 5)))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(lattice_walks())
+def test_section4_against_a_reference(chain):
+    """structure_holes and verify_plan's section 4 on random lattice walks are the
+    straightforward set-and-flood-fill count (_reference_section4)."""
+    from host_planner.verify import structure_holes
+
+    T, faces, holes, gaps, max_gap, filled_holes, classified = _reference_section4(chain)
+    event(f"holes {min(holes, 2)}, gaps {gaps if gaps is None else min(gaps, 2)}, filled holes {min(filled_holes, 1)}")
+    assert structure_holes(chain) == (1, holes, gaps)
+    V = LatticeFrame(1.0, 17.0, (2.0, 1.0)).vertices_to_world(chain)
+    rep = verify_plan({"link_length": 1.0, "vertices": V.tolist()})
+    assert rep.checks["lattice"] and rep.pieces == 1
+    assert (rep.triangles, rep.faces, rep.holes, rep.gaps, rep.max_gap, rep.filled_holes, rep.faces_classified) == \
+        (T, faces, holes, gaps, max_gap if classified else None, filled_holes, classified)

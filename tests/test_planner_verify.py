@@ -13,6 +13,7 @@ generically rigid (pebbles) but infinitesimally flexible (rank), and the verifie
 calls it nonrigid too.  In general rule-rigid => rank-rigid => pebble-rigid, which is what is
 asserted per prefix (the rule is conservative: it may call a rigid vertex nonrigid).
 """
+import itertools
 import json
 import math
 import random
@@ -582,7 +583,7 @@ def _reference_section4(chain):
     k = DIRECTIONS.index(first) if first in DIRECTIONS else 0
     chain = _turn60([(i - chain[0][0], Y - chain[0][1]) for i, Y in chain], (6 - k) % 6)
     verts = set(chain)
-    links = {frozenset(e) for e in zip(chain, chain[1:]) if e[0] != e[1]}
+    links = {frozenset(e) for e in itertools.pairwise(chain) if e[0] != e[1]}
     tris = set()
     for u, v in map(tuple, links):
         for w in [(u[0] + di, u[1] + dY) for di, dY in DIRECTIONS]:

@@ -11,15 +11,25 @@ from __future__ import annotations
 
 import os
 import time
+from typing import NamedTuple
 
 
-def _feature_size(polygon, refine: bool):
-    """(FeatureSize, seconds it took)."""
+class FeatureSizeSummary(NamedTuple):
+    """What the CLI reports of a :class:`host_planner.feature_size.FeatureSize`: a plain tuple,
+    so that unpickling it here does not import the feature size module (and scipy) after all."""
+
+    r: float
+    argmin: tuple[float, float]
+    spacing: float
+
+
+def _feature_size(polygon, refine: bool) -> tuple[FeatureSizeSummary, float]:
+    """(the estimate's summary, seconds it took)."""
     from host_planner.feature_size import estimate_feature_size
 
     t0 = time.perf_counter()
     fs = estimate_feature_size(polygon, refine=refine)
-    return fs, time.perf_counter() - t0
+    return FeatureSizeSummary(fs.r, fs.argmin, fs.spacing), time.perf_counter() - t0
 
 
 def spare_core() -> bool:
@@ -61,7 +71,7 @@ class FeatureSizeJob:
             self._future = None
 
     def result(self):
-        """(FeatureSize, seconds of computing it)."""
+        """(FeatureSizeSummary, seconds of computing it)."""
         if self._future is None:
             return _feature_size(*self._args)
         from concurrent.futures.process import BrokenProcessPool

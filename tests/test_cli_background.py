@@ -24,9 +24,24 @@ def test_background_estimate_equals_inline(name):
     assert job.in_background
     fs, seconds = job.result()
     ref = estimate_feature_size(poly, refine=False)
-    assert fs.r == ref.r and fs.argmin == ref.argmin and seconds > 0
-    assert (fs.samples == ref.samples).all()
+    assert (fs.r, fs.argmin, fs.spacing) == (ref.r, ref.argmin, ref.spacing) and seconds > 0
     assert not job.in_background  # the worker is gone once its result is in
+
+
+@needs_fork
+def test_the_parent_imports_no_scipy(tmp_path):
+    """The worker's answer unpickles without the feature size module: a large plan with -l
+    never imports scipy in the planning process (the point of the worker)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from chainfold.cli import main; import chainfold.cmd_plan as c; "
+            "c.BACKGROUND_COMPONENTS = 0; rc = main(['plan', 'annulus', '-l', '0.5', '-o', sys.argv[1]]); "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy' or m.endswith('feature_size'))); "
+            "sys.exit(rc)")
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "p.json")], capture_output=True, text=True,
+                         check=True).stdout
+    assert "beside the plan" in out and out.strip().splitlines()[-1] == "[]"
 
 
 @needs_fork

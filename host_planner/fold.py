@@ -81,6 +81,10 @@ class FoldResult:
     chain: list[Vertex]  # lattice vertices p0..pN
     labels: list[str]  # one per link
     stats: dict = field(default_factory=dict)
+    outside_links: list[int] = field(default_factory=list)  # Walk.outside_links
+
+
+_OUTSIDE_LABELS = frozenset(("climb", "connector"))
 
 
 def _ident(v: Vertex) -> Vertex:
@@ -126,6 +130,9 @@ class Walk:
         self.pipes: dict[int, tuple[int, int, int, int]] = {}  # pipe id -> (column, lo, hi, mouth), open
         self.pipe_cells: dict[tuple[int, int], int] = {}  # component -> id of the open pipe it is in
         self.dropped: set[tuple[int, int]] = set()  # pipe rows left open (next to a hole, at a mouth)
+        # links k (chain[k-1] -> chain[k]) that may lie outside the sub-lattice: climbing and
+        # connector links (always laid by step); the planner measures how far outside they go
+        self.outside_links: list[int] = []
 
     # --- membership ---------------------------------------------------------------------------
     def inside(self, c: int, j: int) -> bool:
@@ -198,9 +205,15 @@ class Walk:
             self.pending_from = u
         chain.append(v)
         self.labels.append(label)
+        if label in _OUTSIDE_LABELS:
+            self.outside_links.append(len(chain) - 1)
 
     def run(self, vs, label: str) -> None:
         """``step`` for each vertex of ``vs`` in turn (the same checks, without a call per link)."""
+        if label in _OUTSIDE_LABELS:
+            for v in vs:
+                self.step(v, label)
+            return
         chain = self.chain
         labels = self.labels
         adj = self.adj
@@ -965,4 +978,4 @@ def plan_fold(
     }
     if pipes:
         stats["pipe_rows_left_open"] = len(w.dropped)
-    return FoldResult(chain=w.chain, labels=w.labels, stats=stats)
+    return FoldResult(chain=w.chain, labels=w.labels, stats=stats, outside_links=w.outside_links)

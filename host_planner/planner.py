@@ -60,6 +60,51 @@ def lattice_offsets(base: LatticeFrame, n: int):
         yield LatticeFrame(base.link_length, base.angle_deg, (float(off[0]), float(off[1])))
 
 
+COVERAGE_OUT = 3.0  # the verifier's bound, in l: no link point farther outside the shape
+
+
+def climbing_beyond(plan: Plan, links, polygon, bound: float = COVERAGE_OUT) -> float | None:
+    """Does a link of ``links`` (indices k: p[k-1] -> p[k]) of ``plan`` reach farther than
+    ``bound`` l outside ``polygon``?  Its points are sampled every l/4, as the verifier samples
+    links; returns the distance (in l) of a sampled point beyond the bound, or None when every
+    sampled point is within it.
+
+    The planner asks it of the climbing and connector links (:attr:`host_planner.fold.Walk.
+    outside_links`), the only ones off the sub-lattice, whose components lie in the shape: each
+    lap the walk climbs round the structure adds a layer about 0.87 l further out.  Exact
+    distances of the links' ends first; distance is 1-Lipschitz, so a sample at t (t l from one
+    end) is within min(t, 1 - t) l of an end's distance, and only links that could reach past
+    the bound that way have their inner samples measured.
+    """
+    import numpy as np
+    import shapely
+
+    k = np.asarray(links, dtype=np.int64)
+    if len(k) == 0:
+        return None
+    l = plan.link_length
+    V = plan.vertices
+    ends, inv = np.unique(np.concatenate([k - 1, k]), return_inverse=True)
+    E = V[ends]
+    de = np.zeros(len(ends))
+    out = ~shapely.intersects_xy(polygon, E[:, 0], E[:, 1])
+    if out.any():
+        de[out] = shapely.distance(shapely.points(E[out]), polygon) / l
+    if de.max() > bound:
+        return float(de.max())
+    da, db = de[inv[: len(k)]], de[inv[len(k):]]
+    for t in (0.25, 0.5, 0.75):
+        maybe = np.minimum(da + t, db + 1.0 - t) > bound
+        if maybe.any():
+            S = V[k[maybe] - 1] + t * (V[k[maybe]] - V[k[maybe] - 1])
+            far = ~shapely.intersects_xy(polygon, S[:, 0], S[:, 1])
+            if far.any():
+                d = shapely.distance(shapely.points(S[far]), polygon) / l
+                if d.max() > bound:
+                    return float(d.max())
+    return None
+
+
 @contextmanager
 def _no_cyclic_gc():
     """The cyclic garbage collector paused: a walk allocates millions of small tuples and no
@@ -142,12 +187,20 @@ def _plan_shape(
                 r=r,
                 meta={"fold": res.stats, "lattice_attempt": k, "components": membership.n_components},
             )
+            far = climbing_beyond(plan, res.outside_links, polygon)
+            if far is not None:
+                # a walk that climbed round the structure more than twice somewhere: its outer
+                # layer would be out of the verifier's bound; another offset climbs less
+                failures.append(f"a climbing layer reaches {far:.2f} l outside the shape (bound {COVERAGE_OUT:g} l)")
+                last = FoldError(failures[-1])
+                continue
             if holes:
                 # the climb round a hole must not close it, nor a pipe leave it open: count the
                 # structure's pieces and holes (the verifier's own count) before returning the
                 # plan.  Rigidity after every link and each lattice edge used once are enforced
-                # by the walk itself (Walk.step); coverage is not re-checked (the costly part):
-                # the pipe rows left open lie between filled rows and the hole or the outside.
+                # by the walk itself (Walk.step), how far the climbing goes out just above; the
+                # shape's coverage by links is not re-checked (the costly part): the pipe rows
+                # left open lie between filled rows and the hole or the outside.
                 from .verify import structure_holes
 
                 pieces, got, _gaps = structure_holes(plan.lattice_vertices)

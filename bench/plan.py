@@ -18,9 +18,10 @@ the verifier).  Figures are printed as measured in this run, with ratios.
 Shapes with holes (``--holed``, default the built-in ``annulus`` and ``disc3``, a disc of radius 10
 minus three discs of radius 1.5) are planned at ``--holed-sizes`` links (default 10^4, 10^5, 10^6),
 each size in a fresh process, and verified against the shape there (holes verified: the
-structure's holes equal the shape's).  The planner itself verifies a holed plan before returning
-it, so a holed plan's time includes one verification; scipy is imported before the timer (the
-plan-only process, timed whole, includes it).  A link length at which the planner refuses (a
+structure's holes equal the shape's).  The planner itself counts a holed plan's pieces and holes
+(``verify.structure_holes``) and measures how far every plan's climbing reaches out before
+returning it, so a plan's time includes those checks; scipy (the verifier's, not the planner's)
+is imported before the timer.  A link length at which the planner refuses (a
 one-line FoldError / LatticeError) is printed as a refusal.  For the largest holed size the shape
 is written as WKT and ``chainfold plan SHAPE.wkt -l L -o PLAN.json`` and ``chainfold verify
 PLAN.json SHAPE.wkt`` are timed as whole processes (wall, CPU, peak RSS from wait4) against the
@@ -309,7 +310,7 @@ def holed(a) -> None:
         print(f"holes verified (structure's holes == shape's, verifier passes) at every size: {'yes' if ok else 'NO'}")
         if len(rows) >= 2:
             a_, b_ = rows[0], rows[-1]
-            for key, what in (("plan_s", "planning (in process, includes its verification)"),
+            for key, what in (("plan_s", "planning (in process, includes its structure check)"),
                               ("plan_process_s", "planning (whole process)"),
                               ("verify_s", "verification (in process)")):
                 k = math.log(b_[key] / a_[key]) / math.log(b_["links"] / a_["links"])
@@ -328,7 +329,7 @@ def holed(a) -> None:
                   f"{big['plan_process_s']:.2f} s, {big['plan_process_s'] / TARGET_PLAN_S:.2f}), verify whole process "
                   f"{cl[1]['wall_s']:.2f} s ({cl[1]['wall_s'] / TARGET_VERIFY_S:.2f} of {TARGET_VERIFY_S:g} s), "
                   f"peak {peak:.0f} MB ({peak / TARGET_MB:.2f} of {TARGET_MB:g} MB)")
-    print("holed: plan s includes the planner's own verification of the plan; holes: structure/shape; "
+    print("holed: plan s includes the planner's own structure check of the plan; holes: structure/shape; "
           "attempt: lattice offset used (failed attempts before it)")
 
 

@@ -7,9 +7,9 @@ sequence, at most ``attempts`` tries).  The offset that worked is recorded in th
 """
 from __future__ import annotations
 
+import functools
 import gc
 import math
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 from .errors import LatticeError
@@ -105,33 +105,25 @@ def climbing_beyond(plan: Plan, links, polygon, bound: float = COVERAGE_OUT) -> 
     return None
 
 
-@contextmanager
-def _no_cyclic_gc():
-    """The cyclic garbage collector paused: a walk allocates millions of small tuples and no
-    cycles, and every collection would rescan them all (about 5 % of a 10^6-link plan)."""
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if was:
-            gc.enable()
+def _without_cyclic_gc(fn):
+    """``fn`` with the cyclic garbage collector paused: a walk allocates millions of small tuples
+    and no cycles, and every collection would rescan them all (about 5 % of a 10^6-link plan)."""
+
+    @functools.wraps(fn)
+    def paused(*args, **kwargs):
+        was = gc.isenabled()
+        gc.disable()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            if was:
+                gc.enable()
+
+    return paused
 
 
+@_without_cyclic_gc
 def plan_shape(
-    polygon,
-    link_length: float | None = None,
-    angle_deg: float = 0.0,
-    *,
-    attempts: int = 12,
-    r: float | None = None,
-) -> PlanningResult:
-    """Plan the fold of ``polygon``; raises LatticeError / FoldError with a one-line message."""
-    with _no_cyclic_gc():
-        return _plan_shape(polygon, link_length, angle_deg, attempts=attempts, r=r)
-
-
-def _plan_shape(
     polygon,
     link_length: float | None = None,
     angle_deg: float = 0.0,

@@ -65,3 +65,41 @@ def test_mutations_are_rejected(default_plan):
     # 5. a prefix: rigid at every step but the shape is not covered
     rep = verify_plan({"link_length": d["link_length"], "vertices": V[: N // 3].tolist()}, shape)
     assert rep.checks["rigid_steps"] and not rep.checks["coverage_in"]
+
+
+def test_plan_shape_pauses_the_cyclic_gc_and_restores_it(monkeypatch):
+    """The walk runs with the cyclic GC paused (millions of tuples, no cycles); the caller's
+    setting comes back afterwards, also when planning raises."""
+    import gc
+
+    import host_planner.planner as planner
+    from host_planner.errors import PlannerError
+    from host_planner.shape_io import builtin_shape
+
+    seen = []
+    real = planner.plan_fold
+
+    def spy(*a, **k):
+        seen.append(gc.isenabled())
+        return real(*a, **k)
+
+    monkeypatch.setattr(planner, "plan_fold", spy)
+    assert gc.isenabled()
+    planner.plan_shape(builtin_shape("disc"), 1.0)
+    assert seen == [False] and gc.isenabled()
+    gc.disable()
+    try:
+        planner.plan_shape(builtin_shape("disc"), 1.0)
+        assert not gc.isenabled()  # a caller's paused GC stays paused
+    finally:
+        gc.enable()
+
+    def fail(*a, **k):
+        raise planner.FoldError("no")
+
+    monkeypatch.setattr(planner, "plan_fold", fail)
+    try:
+        planner.plan_shape(builtin_shape("disc"), 1.0, attempts=2)
+    except PlannerError:
+        pass
+    assert gc.isenabled()

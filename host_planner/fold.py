@@ -581,6 +581,8 @@ def stacked_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Call
             close_pipe(w, piped)  # the strip goes on past the pipe's mouth
         if not more:
             return k, None
+        if w.pair and piped is None and _can_pair_past(w, f, unf, x, k + 1):
+            return _paired_past(w, f, unf, x, k + 1, mark)
         S(B(x, k + 1))
         S(A(x, k + 1))
         k += 1
@@ -643,6 +645,71 @@ def paired_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Calla
     for j in range(k - 1, s - 2, -1):
         step(f(B(x + 1, j)), ls)
     return k
+
+
+def _can_pair_past(w: Walk, f: Callable, unf: Callable, x: int, t: int) -> bool:
+    """Can a stacked part of column x (N), folded up to row t-1 with the tip at B(x, t-1), go on
+    together with column x+1 (S) that begins beside it at row t (:func:`_paired_past`)?
+
+    S's rows t-1 and t-2 are out of the sub-lattice (a hole: the part passed it), N and S go on
+    together for two rows at least, and the points the pattern lays are new.
+    """
+    if w.tip != f(B(x, t - 1)) or w.pending is not None or f(B(x, t - 2)) not in w.rigid:
+        return False
+    new = (A(x + 1, t - 2), A(x + 1, t - 1), A(x + 1, t), A(x + 1, t + 1), B(x + 1, t - 2), B(x + 1, t - 1),
+           B(x + 1, t), B(x, t), A(x, t + 1))
+    if any(f(p) in w.adj for p in new):
+        return False
+    if w.inside(*_real(f, x + 1, t - 1)) or w.inside(*_real(f, x + 1, t - 2)):
+        return False
+    return unf(x + 1, t) and unf(x, t + 1) and unf(x + 1, t + 1)
+
+
+def _paired_past(w: Walk, f: Callable, unf: Callable, x: int, t: int, mark: Callable):
+    """A stacked part of column x (N) that has passed a hole goes on together with column x+1 (S),
+    which begins beside it at row t (its rows t-1, t-2 are in the hole).
+
+    A stacked part folded alone past S's foot would end at its top, and the walk would never come
+    back down its east side to S.  :func:`paired_part` needs the apex of a climbing hop at
+    A(x+1, t-1) to fix S's foot; beside a stacked part there is none, and no trail folds N's and
+    S's row t from the tip B(x, t-1) and its part without going into the hole (exhaustive search
+    over Henneberg trails, 12 to 20 links).  The shortest that does, 18 links: five triangles in
+    the hole below S's foot (connectors) fix A(x+1, t-1), A(x+1, t) and B(x+1, t-1); N's row t is
+    folded with its east vertical, S's row t comes last and ends at A(x+1, t+1), where
+    :func:`paired_part`'s rows go on from row t+1.  At the top S's far line comes straight down
+    to B(x+1, t) (B(x+1, t-1)B(x+1, t) is laid), so the walk climbs S's east side next.
+    Returns (top row of N, (tip, previous boundary vertex)).
+    """
+    ln, ls, lz = _slabel(f, x, t), _slabel(f, x + 1, t), _zlabel(f, x, t)
+    step = w.step
+    for p, lab in ((A(x + 1, t - 1), "connector"), (B(x, t - 2), "connector"), (A(x + 1, t - 2), "connector"),
+                   (A(x + 1, t - 1), "connector"), (A(x + 1, t), "connector"), (B(x, t - 1), lz),
+                   (B(x, t), ln), (A(x, t), ln), (A(x, t + 1), ln), (B(x, t), ln),
+                   (A(x + 1, t + 1), lz), (A(x + 1, t), ls), (B(x + 1, t - 1), ls),
+                   (A(x + 1, t - 1), "connector"), (B(x + 1, t - 2), "connector"), (B(x + 1, t - 1), "connector"),
+                   (B(x + 1, t), ls), (A(x + 1, t + 1), ls)):
+        step(f(p), lab)
+    mark(x, t)
+    mark(x + 1, t)
+    k = t + 1
+    while True:
+        step(f(B(x, k)), lz)
+        step(f(A(x, k)), ln)
+        step(f(A(x, k + 1)), ln)
+        step(f(B(x, k)), ln)
+        mark(x, k)
+        step(f(A(x + 1, k + 1)), lz)
+        step(f(A(x + 1, k)), ls)
+        step(f(B(x + 1, k)), ls)
+        mark(x + 1, k)
+        if not (unf(x, k + 1) and unf(x + 1, k + 1)):
+            break
+        step(f(A(x + 1, k + 1)), ls)
+        k += 1
+    for j in range(k - 1, t - 1, -1):
+        step(f(B(x + 1, j)), ls)
+    w.patterns["paired"] += 1
+    return k, (f(B(x + 1, t)), f(B(x + 1, t - 1)))
 
 
 def _real(f: Callable, c: int, j: int) -> tuple[int, int]:
@@ -897,6 +964,10 @@ def climb_step(w: Walk, tip: Vertex, prev: Vertex) -> tuple[Vertex, Vertex]:
         and not w.is_used(v, far)
         and not w.reserved(v, far)
     ):
+        beyond = _reflex_dead_end(w, tip, v, far, nxt)
+        if beyond is not None:
+            w.run(beyond, "climb")
+            return beyond[-1], beyond[-2]
         w.step(v, "climb")
         w.step(far, "climb")
         return far, v
@@ -918,6 +989,33 @@ def climb_step(w: Walk, tip: Vertex, prev: Vertex) -> tuple[Vertex, Vertex]:
     w.step(v, "climb")
     w.step(nxt, "climb")
     return nxt, v
+
+
+def _reflex_dead_end(w: Walk, u: Vertex, v: Vertex, far: Vertex, nxt: Vertex):
+    """The hop u -> v -> far at a reflex corner: would it leave the walk at a dead end?
+
+    When the boundary after far goes on to y = v + (v - u) (u, v, y in line), the hop over
+    far -> y has its apex at v, whose edge to far the hop itself lays: 'climbing stuck' at far
+    (a strip coming down a line of climbing apexes, where the boundary turns back up at the
+    foot of the strip beyond).  v cannot be fixed by y either (a straight joint).  Then v is
+    fixed by the apex a below it of the previous hop and a new apex x between a and y:
+    u v a x v y (the triangles u v far and v far y stay unbraced).  Returns those vertices
+    after u, or None when the hop is not a dead end or the detour is not free.  Reads the
+    walk only (the dry run of a climb step must not change it before its first link).
+    """
+    d = DIRECTION_OF[(v[0] - u[0], v[1] - u[1])]
+    y = (v[0] + v[0] - u[0], v[1] + v[1] - u[1])
+    if w.next_boundary(far, nxt) != y or y not in w.rigid or w.is_used(v, y):
+        return None
+    ax, ay = DIRECTIONS[(d + 2) % 6]
+    a = (v[0] + ax, v[1] + ay)
+    xx, xy = DIRECTIONS[(d + 1) % 6]
+    x = (v[0] + xx, v[1] + xy)
+    if a not in w.rigid or x in w.adj or w.is_used(v, a):
+        return None
+    if w.reserved(v, a) or w.reserved(a, x) or w.reserved(x, v) or w.reserved(v, y):
+        return None
+    return [v, a, x, v, y]
 
 
 def _notch_beyond(w: Walk, u: Vertex, v: Vertex) -> Vertex | None:

@@ -52,11 +52,13 @@ def test_climbing_beyond_is_exact_against_brute_force(name, l, angle):
 
 
 def test_piled_up_climbing_layers_are_retried_not_returned():
-    """A bar of five holes at 120 degrees, l = 0.45: the walk at the first offset climbs round
-    the bar's end three times (4.00 l out); that attempt is refused and a later one verifies."""
+    """A bar of five holes at 130 degrees, l = 0.45: one attempt on the way climbs round the bar
+    three times (3.78 l out); that attempt is refused and a later one verifies.  (At 120 degrees
+    the first offset did so, 4.00 l out, until the walk folded a strip beginning beside a
+    stacked part past a hole together with it, fold._paired_past.)"""
     poly = named()["bar of 5 holes"]
-    res = plan_shape(poly, 0.45, 120.0)
-    assert res.failures[0] == "a climbing layer reaches 4.00 l outside the shape (bound 3 l)"
+    res = plan_shape(poly, 0.45, 130.0)
+    assert "a climbing layer reaches 3.78 l outside the shape (bound 3 l)" in res.failures
     assert res.attempt > 0
     rep = verify_plan(res.plan, poly)
     assert rep.ok and rep.coverage_out <= 3.0 and rep.holes == 5

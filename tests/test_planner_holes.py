@@ -306,3 +306,18 @@ def test_pipes_from_hole_to_hole():
     assert rings == 0 and tried > 10
     assert _ring({2: 1}, 1, 2) and _ring({2: 3, 3: 1}, 1, 2) and not _ring({2: 0}, 1, 2)
     assert not _ring({}, 1, 2) and not _ring({2: 3}, 1, 0)
+
+
+@pytest.mark.parametrize("l,angle", [(0.35, 63.0), (0.35, 100.0)])
+def test_bar_of_holes_past_a_hole_and_a_dead_end_reflex_hop(l, angle):
+    """A bar of five holes along the lattice lines: every choice at all 36 offsets failed.  A
+    stacked part beside a hole ran on past it beside the strip that begins above the hole, and
+    the walk never came back down its east side (laps through the pipes until it reached a
+    pipe's mouth a third time); now that strip is folded with it (fold._paired_past).  And a
+    reflex hop whose next hop had its apex at the hop's own apex stopped the walk ('climbing
+    stuck'); now it goes round by the previous apex (fold._reflex_dead_end)."""
+    res = plan_shape(BAR, l, angle)
+    rep = verify_plan(res.plan, BAR)
+    assert rep.ok, rep.failures
+    assert rep.holes == 5 == rep.shape_holes and rep.pieces == 1
+    assert res.plan.meta["fold"]["patterns"]["paired"] > 0

@@ -108,8 +108,14 @@ def B(x: int, k: int) -> Vertex:
 class Walk:
     """State of one fold: the chain, which edges are used, which vertices are rigid."""
 
-    def __init__(self, membership, max_links: int | None = None, pair: bool = False, batch: bool = False):
+    def __init__(self, membership, max_links: int | None = None, pair: bool = False, batch: bool = False,
+                 pair_past: bool = False):
         self.m = membership
+        # fold a stacked part that runs on past a hole together with the strip beginning beside
+        # it (_paired_past): a last resort of the planner's, which tries every offset and pipe
+        # choice without it first (where it is not needed it can lead the walk astray later:
+        # the built-in annulus at 10^6 links got 'climbing stuck' with it)
+        self.pair_past = pair_past
         # lay a junction's rows in bulk (:func:`_junction_rows`): for offline walks only, whose
         # questions need not be asked from where the tip is (an online walk's are probes)
         self.batch = batch
@@ -581,7 +587,7 @@ def stacked_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Call
             close_pipe(w, piped)  # the strip goes on past the pipe's mouth
         if not more:
             return k, None
-        if w.pair and piped is None and _can_pair_past(w, f, unf, x, k + 1):
+        if w.pair_past and piped is None and _can_pair_past(w, f, unf, x, k + 1):
             return _paired_past(w, f, unf, x, k + 1, mark)
         S(B(x, k + 1))
         S(A(x, k + 1))
@@ -904,7 +910,7 @@ def _arrive(w: Walk, u: Vertex):
 
 def fold_components(
     membership, start: tuple[int, int, int], total: int, *, max_links: int | None = None, pipes=(),
-    batch: bool = True,
+    batch: bool = True, pair_past: bool = False,
 ) -> Walk:
     """Run the walk from strip ``start = (c, lo, hi)`` until ``total`` components are folded.
 
@@ -913,7 +919,7 @@ def fold_components(
     folded on the way out.  Pipe rows left open count as done (``Walk.dropped``).  ``batch``:
     lay a junction's plain rows in bulk (the same chain, faster; :func:`_junction_rows`).
     """
-    w = Walk(membership, max_links=max_links, pair=bool(pipes), batch=batch)
+    w = Walk(membership, max_links=max_links, pair=bool(pipes), batch=batch, pair_past=pair_past and bool(pipes))
     for c, plo, phi, *mouth in pipes:
         pid = len(w.pipes)
         w.pipes[pid] = (c, plo, phi, mouth[0] if mouth else -1)
@@ -1059,14 +1065,16 @@ def _start_strip(membership) -> tuple[int, int, int]:
 
 
 def plan_fold(
-    membership, frame: LatticeFrame | None = None, *, max_links: int | None = None, pipes=()
+    membership, frame: LatticeFrame | None = None, *, max_links: int | None = None, pipes=(),
+    pair_past: bool = False,
 ) -> FoldResult:
-    """Plan the fold of the sub-lattice given by ``membership`` (Algorithm 1)."""
+    """Plan the fold of the sub-lattice given by ``membership`` (Algorithm 1); ``pair_past``:
+    see :attr:`Walk.pair_past`."""
     if hasattr(membership, "check"):
         membership.check()
     start = _start_strip(membership)
     total = int(membership.n_components)
-    w = fold_components(membership, start, total, max_links=max_links, pipes=pipes)
+    w = fold_components(membership, start, total, max_links=max_links, pipes=pipes, pair_past=pair_past)
     stats = {
         "links": len(w.chain) - 1,
         "components": total,

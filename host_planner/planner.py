@@ -141,8 +141,11 @@ def plan_shape(
     refusal: LatticeError | None = None
     n_refused = 0
     n_offsets = max(attempts, HOLE_OFFSETS) if holes else attempts
-    passes = [(0, PIPE_CHOICES_FIRST), (PIPE_CHOICES_FIRST, None)] if holes else [(0, None)]
-    for (c0, c1), (k, frame) in (
+    # with holes: two pipe choices at every offset, then the others, then (a last resort, see
+    # Walk.pair_past) all of them again with a stacked part past a hole paired with its neighbour
+    passes = ([(0, PIPE_CHOICES_FIRST, False), (PIPE_CHOICES_FIRST, None, False), (0, None, True)] if holes
+              else [(0, None, False)])
+    for (c0, c1, past), (k, frame) in (
         (p, kf) for p in passes for kf in enumerate(lattice_offsets(base, n_offsets))
     ):
         membership = ShapeMembership(polygon, frame)
@@ -153,12 +156,12 @@ def plan_shape(
                 check_holes(polygon, membership, frame)
                 membership.check()
                 choices = list(pipe_choices(polygon, membership, frame, limit=PIPE_CHOICES))
-                if not choices and c0 == 0:
+                if not choices and c0 == 0 and not past:
                     failures.append("the pipes of the holes clash at this lattice offset")
                     last = FoldError(failures[-1])
                 choices = choices[c0:c1]
             except LatticeError as e:  # a hole too close to another or to the outside, here
-                if c0 == 0:
+                if c0 == 0 and not past:
                     refusal = refusal or e
                     n_refused += 1
                     failures.append(str(e))
@@ -167,7 +170,7 @@ def plan_shape(
             membership.check()  # refusals (empty, too thin, falls apart) do not depend on the offset much
         for pipes in choices:
             try:
-                res = plan_fold(membership, frame, pipes=pipes)
+                res = plan_fold(membership, frame, pipes=pipes, pair_past=past)
             except FoldError as e:
                 failures.append(str(e))
                 last = FoldError(str(e))  # not e: its traceback would keep the failed walk alive

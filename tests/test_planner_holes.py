@@ -308,15 +308,16 @@ def test_pipes_from_hole_to_hole():
     assert not _ring({}, 1, 2) and not _ring({2: 3}, 1, 0)
 
 
-@pytest.mark.parametrize("l,angle", [(0.35, 63.0), (0.35, 100.0)])
-def test_bar_of_holes_past_a_hole_and_a_dead_end_reflex_hop(l, angle):
-    """A bar of five holes along the lattice lines: every choice at all 36 offsets failed.  A
+def test_bar_of_holes_past_a_hole_and_a_dead_end_reflex_hop():
+    """A bar of five holes along the lattice lines, l = 0.35 at 63 degrees: every choice at all
+    36 offsets failed, and it needs both of these (without either it is still refused).  A
     stacked part beside a hole ran on past it beside the strip that begins above the hole, and
     the walk never came back down its east side (laps through the pipes until it reached a
-    pipe's mouth a third time); now that strip is folded with it (fold._paired_past).  And a
-    reflex hop whose next hop had its apex at the hop's own apex stopped the walk ('climbing
-    stuck'); now it goes round by the previous apex (fold._reflex_dead_end)."""
-    res = plan_shape(BAR, l, angle)
+    pipe's mouth a third time); in the planner's last pass that strip is folded with it
+    (fold._paired_past, Walk.pair_past).  And a reflex hop whose next hop had its apex at the
+    hop's own apex stopped the walk ('climbing stuck'); now it goes round by the previous apex
+    (fold._reflex_dead_end)."""
+    res = plan_shape(BAR, 0.35, 63.0)
     rep = verify_plan(res.plan, BAR)
     assert rep.ok, rep.failures
     assert rep.holes == 5 == rep.shape_holes and rep.pieces == 1

@@ -216,6 +216,6 @@ def plan_shape(
         raise LatticeError(f"{refusal} (at {n_refused} of {n_offsets} lattice offsets; at the others the "
                            f"fold walk failed)")
     raise FoldError(
-        f"the fold walk failed at {n_offsets} lattice offsets (last: {last}); "
+        f"the fold walk failed at {n_offsets} lattice offsets (last: {str(last).split('; try ')[0]}); "
         f"try another --angle or a smaller link length"
     )

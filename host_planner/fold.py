@@ -633,7 +633,17 @@ def paired_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Calla
     step(f(A(x + 1, s - 1)), "connector")
     step(f(B(x + 1, s - 1)), "connector")
     step(f(A(x + 1, s)), ls)
-    k = s
+    k = _paired_rows(w, f, unf, x, s, mark, (ln, ls, lz))
+    for j in range(k - 1, s - 2, -1):
+        step(f(B(x + 1, j)), ls)
+    return k
+
+
+def _paired_rows(w: Walk, f: Callable, unf: Callable, x: int, k: int, mark: Callable, labels) -> int:
+    """:func:`paired_part`'s rows from row k up, the tip at A(x+1, k) with S's foot fixed: N's
+    row k, then S's row k, while both go on; returns the last row (the tip at B(x+1, k))."""
+    ln, ls, lz = labels
+    step = w.step
     while True:
         step(f(B(x, k)), lz)
         step(f(A(x, k)), ln)
@@ -648,8 +658,6 @@ def paired_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Calla
             break
         step(f(A(x + 1, k + 1)), ls)
         k += 1
-    for j in range(k - 1, s - 2, -1):
-        step(f(B(x + 1, j)), ls)
     return k
 
 
@@ -697,21 +705,7 @@ def _paired_past(w: Walk, f: Callable, unf: Callable, x: int, t: int, mark: Call
         step(f(p), lab)
     mark(x, t)
     mark(x + 1, t)
-    k = t + 1
-    while True:
-        step(f(B(x, k)), lz)
-        step(f(A(x, k)), ln)
-        step(f(A(x, k + 1)), ln)
-        step(f(B(x, k)), ln)
-        mark(x, k)
-        step(f(A(x + 1, k + 1)), lz)
-        step(f(A(x + 1, k)), ls)
-        step(f(B(x + 1, k)), ls)
-        mark(x + 1, k)
-        if not (unf(x, k + 1) and unf(x + 1, k + 1)):
-            break
-        step(f(A(x + 1, k + 1)), ls)
-        k += 1
+    k = _paired_rows(w, f, unf, x, t + 1, mark, (ln, ls, lz))
     for j in range(k - 1, t - 1, -1):
         step(f(B(x + 1, j)), ls)
     w.patterns["paired"] += 1

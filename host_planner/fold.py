@@ -116,6 +116,7 @@ class Walk:
         # choice without it first (where it is not needed it can lead the walk astray later:
         # the built-in annulus at 10^6 links got 'climbing stuck' with it)
         self.pair_past = pair_past
+        self.pair_past_chances = 0  # times it would have applied while off (the planner's retry)
         # lay a junction's rows in bulk (:func:`_junction_rows`): for offline walks only, whose
         # questions need not be asked from where the tip is (an online walk's are probes)
         self.batch = batch
@@ -587,8 +588,10 @@ def stacked_part(w: Walk, f: Callable, unf: Callable, x: int, s: int, mark: Call
             close_pipe(w, piped)  # the strip goes on past the pipe's mouth
         if not more:
             return k, None
-        if w.pair_past and piped is None and _can_pair_past(w, f, unf, x, k + 1):
-            return _paired_past(w, f, unf, x, k + 1, mark)
+        if w.pair and piped is None and _can_pair_past(w, f, unf, x, k + 1):
+            if w.pair_past:
+                return _paired_past(w, f, unf, x, k + 1, mark)
+            w.pair_past_chances += 1
         S(B(x, k + 1))
         S(A(x, k + 1))
         k += 1
@@ -668,13 +671,13 @@ def _can_pair_past(w: Walk, f: Callable, unf: Callable, x: int, t: int) -> bool:
     S's rows t-1 and t-2 are out of the sub-lattice (a hole: the part passed it), N and S go on
     together for two rows at least, and the points the pattern lays are new.
     """
+    if w.inside(*_real(f, x + 1, t - 1)) or w.inside(*_real(f, x + 1, t - 2)):
+        return False  # (first: beside most rows of a stacked part there is a neighbour)
     if w.tip != f(B(x, t - 1)) or w.pending is not None or f(B(x, t - 2)) not in w.rigid:
         return False
     new = (A(x + 1, t - 2), A(x + 1, t - 1), A(x + 1, t), A(x + 1, t + 1), B(x + 1, t - 2), B(x + 1, t - 1),
            B(x + 1, t), B(x, t), A(x, t + 1))
     if any(f(p) in w.adj for p in new):
-        return False
-    if w.inside(*_real(f, x + 1, t - 1)) or w.inside(*_real(f, x + 1, t - 2)):
         return False
     return unf(x + 1, t) and unf(x, t + 1) and unf(x + 1, t + 1)
 
@@ -924,14 +927,18 @@ def fold_components(
     tip, prev = B(x, hi), B(x, hi - 1)
     budget = 20 * total + 1000  # climbing is bounded by the boundary length; this only stops loops
     steps = 0
-    while len(w.folded) + len(w.dropped) < total:
-        steps += 1
-        if steps > budget:
-            raise FoldError(
-                f"the walk did not reach the remaining {total - len(w.folded)} components "
-                f"(climbed {steps} steps); the shape is too intricate for this link length"
-            )
-        tip, prev = climb_step(w, tip, prev)
+    try:
+        while len(w.folded) + len(w.dropped) < total:
+            steps += 1
+            if steps > budget:
+                raise FoldError(
+                    f"the walk did not reach the remaining {total - len(w.folded)} components "
+                    f"(climbed {steps} steps); the shape is too intricate for this link length"
+                )
+            tip, prev = climb_step(w, tip, prev)
+    except FoldError as e:
+        e.pair_past_chances = w.pair_past_chances  # for the planner: would pair_past change it?
+        raise
     return w
 
 
@@ -966,7 +973,7 @@ def climb_step(w: Walk, tip: Vertex, prev: Vertex) -> tuple[Vertex, Vertex]:
     ):
         beyond = _reflex_dead_end(w, tip, v, far, nxt)
         if beyond is not None:
-            w.run(beyond, "climb")
+            w.path(beyond, "climb")
             return beyond[-1], beyond[-2]
         w.step(v, "climb")
         w.step(far, "climb")
@@ -1078,4 +1085,5 @@ def plan_fold(
     }
     if pipes:
         stats["pipe_rows_left_open"] = len(w.dropped)
+        stats["pair_past_chances"] = w.pair_past_chances
     return FoldResult(chain=w.chain, labels=w.labels, stats=stats, outside_links=w.outside_links)

@@ -142,24 +142,28 @@ def plan_shape(
     n_refused = 0
     n_offsets = max(attempts, HOLE_OFFSETS) if holes else attempts
     # with holes: two pipe choices at every offset, then the others, then (a last resort, see
-    # Walk.pair_past) all of them again with a stacked part past a hole paired with its neighbour
+    # Walk.pair_past) again those whose walk met a stacked part past a hole, now paired with
+    # the strip beside it
     passes = ([(0, PIPE_CHOICES_FIRST, False), (PIPE_CHOICES_FIRST, None, False), (0, None, True)] if holes
               else [(0, None, False)])
+    retry: set[tuple[int, int]] = set()  # (offset, choice) whose walk could use pair_past
     for (c0, c1, past), (k, frame) in (
         (p, kf) for p in passes for kf in enumerate(lattice_offsets(base, n_offsets))
     ):
+        if past and not any(kk == k for kk, _ in retry):
+            continue
         membership = ShapeMembership(polygon, frame)
-        choices: list = [[]]
+        choices: list = [(0, [])]
         if holes:
             try:
                 # first, so that a hole too close to the outside is named (not "falls apart")
                 check_holes(polygon, membership, frame)
                 membership.check()
-                choices = list(pipe_choices(polygon, membership, frame, limit=PIPE_CHOICES))
+                choices = list(enumerate(pipe_choices(polygon, membership, frame, limit=PIPE_CHOICES)))
                 if not choices and c0 == 0 and not past:
                     failures.append("the pipes of the holes clash at this lattice offset")
                     last = FoldError(failures[-1])
-                choices = choices[c0:c1]
+                choices = [(i, p) for i, p in choices if (k, i) in retry] if past else choices[c0:c1]
             except LatticeError as e:  # a hole too close to another or to the outside, here
                 if c0 == 0 and not past:
                     refusal = refusal or e
@@ -168,13 +172,17 @@ def plan_shape(
                 continue
         else:
             membership.check()  # refusals (empty, too thin, falls apart) do not depend on the offset much
-        for pipes in choices:
+        for i, pipes in choices:
             try:
                 res = plan_fold(membership, frame, pipes=pipes, pair_past=past)
             except FoldError as e:
                 failures.append(str(e))
                 last = FoldError(str(e))  # not e: its traceback would keep the failed walk alive
+                if getattr(e, "pair_past_chances", 0):
+                    retry.add((k, i))
                 continue
+            if res.stats.get("pair_past_chances"):
+                retry.add((k, i))  # (if the checks below drop this plan)
             plan = Plan.from_lattice_chain(
                 res.chain,
                 res.labels,

@@ -322,3 +322,24 @@ def test_bar_of_holes_past_a_hole_and_a_dead_end_reflex_hop():
     assert rep.ok, rep.failures
     assert rep.holes == 5 == rep.shape_holes and rep.pieces == 1
     assert res.plan.meta["fold"]["patterns"]["paired"] > 0
+
+
+def test_last_pass_reruns_only_walks_that_met_a_stacked_part_past_a_hole(monkeypatch):
+    """The planner's third pass (Walk.pair_past) re-runs only the (offset, pipe choice) whose walk
+    failed after meeting the configuration it changes; the others would fail the same way."""
+    import host_planner.planner as planner
+    from host_planner.errors import PlannerError
+
+    calls = []
+
+    def fake(membership, frame, *, pipes=(), pair_past=False, **kw):
+        calls.append(pair_past)
+        e = planner.FoldError("stuck")
+        e.pair_past_chances = 1 if len(calls) == 3 else 0  # only the third walk met one
+        raise e
+
+    monkeypatch.setattr(planner, "plan_fold", fake)
+    with pytest.raises(PlannerError):
+        planner.plan_shape(builtin_shape("annulus"), 0.6, 0.0)
+    first = calls.index(True)
+    assert calls[first:] == [True] and not any(calls[:first]) and first > 36

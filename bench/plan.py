@@ -108,7 +108,7 @@ def one_holed(name: str, target: float, angle: float, plan_only: bool = False, s
     l = holed_l(name, target)
     out = {"shape": name, "target": target, "l": l, "angle": angle, "shape_holes": len(poly.interiors)}
     if not plan_only:
-        import scipy.sparse.csgraph  # (the verifier's, used by the planner: not timed)
+        import scipy.sparse.csgraph  # (the verifier's: not timed)
         import scipy.spatial  # noqa: F401
     t0 = time.perf_counter()
     try:

@@ -192,7 +192,7 @@ def _run(args, views) -> int:
     if getattr(args, "online", False):
         from chainfold.sim.online import run_cli
         _guard_online(args)
-        return run_cli(args, InputError, load_region, summary_text)
+        return run_cli(args, InputError, load_region, summary_text, views)
     plan, region = get_plan(args, simulate=True)
     if args.links is not None and args.links < plan.n_links:
         raise InputError(f"--links {args.links}: the plan needs {plan.n_links} links")

@@ -100,3 +100,16 @@ def test_mixed_frame_faults_same_fold():
                      faults="loss=0.1,dup=0.05,reorder=0.05,delay=2ms:1ms:0.2,corrupt=0.01:retx")
     assert rep["ok"], rep["reason"]
     assert [tuple(v) for v in rep["_chain"]] == [tuple(v) for v in clean["_chain"]]
+
+
+def test_run_online_html_without_log_reports_no_deleted_log(tmp_path, capsys):
+    # the view's temporary log is gone after the run: neither the summary nor the report may
+    # name it (as offline)
+    html, rep = tmp_path / "v.html", tmp_path / "r.json"
+    rc = cli.main(["run", "disc", "-l", "3", "--online", "--links", "200", "--html", str(html),
+                   "--report", str(rep)])
+    assert rc == 0 and html.stat().st_size > 0
+    out = capsys.readouterr().out
+    assert "log:" not in out and "chainfold-view-" not in out
+    r = json.loads(rep.read_text())
+    assert "log" not in r and "log_frames" not in r

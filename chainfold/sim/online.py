@@ -273,8 +273,10 @@ def parse_base(text: str) -> Base:
     return Base(*vals)
 
 
-def run_cli(args, InputError, load_region, summary_text) -> int:
-    """``chainfold run SHAPE --online`` (called by chainfold.cmd_run)."""
+def run_cli(args, InputError, load_region, summary_text, views=None) -> int:
+    """``chainfold run SHAPE --online`` (called by chainfold.cmd_run); ``views``: the run's
+    :class:`chainfold.view.outputs.RunViews` (a temporary log is not reported: it is gone
+    once the view is written)."""
     import json
     import sys
     from pathlib import Path
@@ -327,6 +329,8 @@ def run_cli(args, InputError, load_region, summary_text) -> int:
         draw_structure(rep["_structure"], args.png, plan=plan, region=region,
                        title=f"online: {rep['links']} links, {rep['probes']} probes")
     out = {k: v for k, v in rep.items() if not k.startswith("_")}
+    if views is not None:
+        views.done(out, None, region)  # drops the log's path when the log is temporary
     if args.report:
         Path(args.report).write_text(json.dumps(out, indent=1) + "\n")
     if not args.quiet:

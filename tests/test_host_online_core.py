@@ -209,6 +209,23 @@ def test_a_lost_answer_is_asked_again_with_the_same_seq_never_guessed():
     assert d.halted(est).reason == "link 1 did not answer FOLD_CMD after 3 retries"
 
 
+def test_resends_back_off_to_outlast_a_burst():
+    # each resend waits 1.5x longer than the one before, at most 4 s more than the first
+    # deadline, so that a burst of lost frames or a link cut off for a while is outlasted
+    d = Driver(ScriptedWalk(OnlineResult(CHAIN, [], {})), retries=12)
+    d.powered_on()
+    d.start()
+    base = d.timers["cmd"] - d.t  # the command's own deadline
+    assert base == pytest.approx(1.5 * fold_time(0, CHAIN[1] in CHAIN[:0], M) + 0.1, rel=0.2)
+    waits = []
+    for _ in range(12):
+        only(d.fire("cmd"), "FOLD_CMD")
+        waits.append(d.timers["cmd"] - d.t)
+    want = [base + min(4.0, base * (1.5 ** n - 1.0)) for n in range(1, 13)]
+    assert waits == pytest.approx(want)
+    assert waits[0] > base and waits[-1] == pytest.approx(base + 4.0)
+
+
 def test_busy_is_asked_again_and_answers_during_the_wait_are_not_taken():
     d = Driver(ScriptedWalk(OnlineResult(CHAIN, [], {})))
     d.powered_on()

@@ -34,9 +34,10 @@ Phases (docs/online.md):
    (STATUS) and compared with the chain first.
 
 One command is out at a time. It is resent with the same sequence number after
-``timeout_factor`` x its expected motion time + ``timeout_margin_s`` (the firmware answers a
-repeat idempotently, never with a second motion), asked again ``busy_wait_s`` after a nack
-``busy``, at most ``retries`` times. Any other nack, an EMCY, a fold that deviates, a rebooted
+``timeout_factor`` x its expected motion time + ``timeout_margin_s``, each resend waiting
+``backoff`` times longer than the one before (at most ``backoff_max_s`` more; the firmware
+answers a repeat idempotently, never with a second motion), asked again ``busy_wait_s`` after a
+nack ``busy``, at most ``retries`` times. Any other nack, an EMCY, a fold that deviates, a rebooted
 link that did not hold its fold, a chain too short, a walk that fails, a host frame this host
 did not send, a link that answers a command this host never sent: an ESTOP (repeated) and a
 ``halted`` outcome naming the link and the cause. The checks against forged frames are those
@@ -102,7 +103,11 @@ class OnlineHostConfig:
     timeout_factor: float = 1.5      # deadline = factor * expected motion time + margin
     timeout_margin_s: float = 0.1
     enum_timeout_s: float = 0.5
-    retries: int = 10                # per command, then halt (never guess an answer)
+    retries: int = 16                # per command, then halt (never guess an answer)
+    # each resend waits backoff x longer than the one before (a burst of lost frames, a link
+    # cut off for a while), at most backoff_max_s more than the first deadline
+    backoff: float = 1.5
+    backoff_max_s: float = 4.0
     busy_wait_s: float = 0.05
     angle_tol_deg: float = 2.0
     stop: str = "frontier"           # the walk's stopping rule (host_planner.online)
@@ -470,7 +475,13 @@ class OnlineHostCore:
         c.sent += 1
         self._send(out, c.name, c.node, Session=self.session, Seq=c.seq, **c.signals)
         c.waiting = True
-        out.append(SetTimer("cmd", self.now + c.timeout))
+        out.append(SetTimer("cmd", self.now + self._resend_after(c)))
+
+    def _resend_after(self, c: _Command) -> float:
+        """The deadline of attempt ``c.sent``: the command's own, then ``backoff`` times longer
+        at each resend, at most ``backoff_max_s`` longer than the first."""
+        extra = c.timeout * (self.cfg.backoff ** (c.sent - 1) - 1.0)
+        return c.timeout + min(self.cfg.backoff_max_s, max(0.0, extra))
 
     def _answers(self, fn: int, node: int, seq: int) -> _Command | None:
         c = self._cmd

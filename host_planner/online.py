@@ -40,7 +40,9 @@ The walk does not know how many components there are; it stops by itself (``stop
   around the structure (accumulated turning of the chain since the last fold); unsafe on
   concave shapes.
 
-``"frontier"`` also stops on a lap of 720 degrees (a bound).  See docs/online.md.
+``"frontier"`` also stops on a lap of 720 degrees (a bound).  When everything known to be in is
+folded and the unsensed neighbours are clearly nearer behind the tip, the walk climbs clockwise
+to them (:mod:`host_planner.online_tail`).  See docs/online.md.
 
 This module is pure (no I/O, no asyncio) and knows nothing of shapes: it imports neither
 shapely nor the planner's shape-side modules (a test checks its imports).  The host runtime,
@@ -58,6 +60,7 @@ import numpy as np
 from greenlet import getcurrent, greenlet
 
 from . import fold as _fold
+from . import online_tail as _tail
 from .fold import A, B, FoldError, Walk, fresh_strip
 from .lattice import DIRECTION_OF, LatticeFrame, Vertex, turn_code
 from .sublattice import Membership
@@ -248,7 +251,8 @@ class OnlineFolder:
 
     def __init__(self, frame: LatticeFrame | None = None, *, stop: str = "frontier",
                  max_links: int | None = None, lap_deg: float | None = None,
-                 reach: float = 1.0, speculate: str = "always", check_placement: bool = True):
+                 reach: float = 1.0, speculate: str = "always", check_placement: bool = True,
+                 tail: bool = True, tail_limit: int = 400):
         if stop not in ("frontier", "lap"):
             raise ValueError(f"stop must be 'frontier' or 'lap', not {stop!r}")
         if speculate not in ("always", "end"):
@@ -264,6 +268,14 @@ class OnlineFolder:
         # everything known is folded
         self.speculate = speculate
         self.check_placement = check_placement
+        # climb clockwise to unsensed neighbours behind the tip (online_tail); tail_limit:
+        # boundary edges looked along each way
+        self.tail = tail
+        self.tail_limit = int(tail_limit)
+        self._cw: tuple[Vertex, Vertex] | None = None  # (tip, next ccw) while climbing clockwise
+        self._cw_key: tuple | None = None
+        self.tails = 0
+        self.cw_hops = 0
         self.m = ProbeMembership(self._ask)
         self.w = Walk(self.m, max_links=max_links)
         self.questions = 0
@@ -410,6 +422,11 @@ class OnlineFolder:
             steps += 1
             if steps > 20 * max(1, len(w.folded)) + 1000:
                 raise FoldError(f"the online walk climbed {steps} steps without stopping")
+            if self.tail and self.stop == "frontier":
+                got = self._tail_step(tip, prev)
+                if got is not None:
+                    tip, prev = got
+                    continue
             self._ctx = (tip, prev, len(w.chain))
             tip, prev = _fold.climb_step(w, tip, prev)
             self._ctx = None
@@ -427,8 +444,51 @@ class OnlineFolder:
             "questions": self.questions,
             "speculative_probes": self.speculative,
             "questions_with_link_ahead": self.ahead_questions,
+            "clockwise_tails": self.tails,
+            "clockwise_hops": self.cw_hops,
         }
         return OnlineResult(chain=list(w.chain), labels=list(w.labels), stats=stats)
+
+    def _tail_step(self, tip: Vertex, prev: Vertex) -> tuple[Vertex, Vertex] | None:
+        """A clockwise climbing hop (:mod:`host_planner.online_tail`) when everything known to
+        be in is folded and the unsensed neighbours are nearer behind the tip than ahead of it;
+        the new (tip, previous vertex), or None: climb counter-clockwise."""
+        w, m = self.w, self.m
+        if self._cw is not None:
+            ctip, succ = self._cw
+            if (ctip, w.tip) != (tip, tip):
+                self._cw = None  # something else moved the tip
+            elif len(w.folded) >= m.n_in and m.frontier:
+                got = _tail.cw_hop(w, tip, succ)
+                if got is not None:
+                    self._cw = got
+                    self.cw_hops += 1
+                    return got[0], w.prev_boundary(got[0], got[1])
+                self._cw = None
+                self._cw_key = self._tail_key()
+                return None
+            else:
+                self._cw = None
+                self._cw_key = self._tail_key()
+                return None
+        if len(w.folded) < m.n_in or not m.frontier or w.pending is not None:
+            return None
+        key = self._tail_key()
+        if key == self._cw_key:
+            return None
+        self._cw_key = key
+        targets = _tail.sensing_vertices(m.frontier)
+        lim = self.tail_limit
+        ccw = _tail.boundary_steps(w, tip, prev, targets, False, lim)
+        cw = _tail.boundary_steps(w, tip, prev, targets, True, lim)
+        if cw is None or (ccw is not None and ccw <= 2 * cw + 2):
+            return None  # ahead, or not clearly nearer behind: the walk goes on as offline
+        self._cw = (tip, w.next_boundary(tip, prev))
+        self.tails += 1
+        return self._tail_step(tip, prev)
+
+    def _tail_key(self) -> tuple:
+        return (len(self.w.folded), len(self.m.known))
 
     def _speculate(self) -> bool:
         """Ask about an unsensed neighbour of the folded part while the tip is near it; True
@@ -580,7 +640,7 @@ def sensing_index(frame: LatticeFrame, c: int, j: int, chain: Sequence, folded: 
 
 def fold_online(sense: Callable[[float, float], bool], frame: LatticeFrame, *,
                 stop: str = "frontier", max_links: int | None = None, lazy: bool = True,
-                reach: float = 1.0) -> tuple[OnlineResult, list]:
+                reach: float = 1.0, tail: bool = True) -> tuple[OnlineResult, list]:
     """Fold online in process from the base of ``frame`` (:meth:`Base.frame`): ``sense(x, y)``
     is the boundary sensor at a world point.
 
@@ -588,7 +648,7 @@ def fold_online(sense: Callable[[float, float], bool], frame: LatticeFrame, *,
     Returns the result and the probe log ``[(c, j, feature index, distance from tip / l,
     inside), ...]``; raises FoldError (PlacementError) as the walk does.
     """
-    folder = OnlineFolder(frame, stop=stop, max_links=max_links, reach=reach)
+    folder = OnlineFolder(frame, stop=stop, max_links=max_links, reach=reach, tail=tail)
     log: list = []
     folded = 1
     while True:

@@ -215,3 +215,24 @@ def test_a_link_ahead_the_walk_does_not_lay_is_caught(monkeypatch):
     from host_planner.fold import FoldError
     with pytest.raises(FoldError, match="changed its chain"):
         p.fold(lazy=False)
+
+
+def test_a_clockwise_tail_reaches_the_neighbours_behind_the_end():
+    # the built-in ell: after the last fold the one unsensed neighbour left is behind the tip;
+    # counter-clockwise the walk climbs 165 links round the structure to it, clockwise 12
+    from chainfold.cmd_run import load_region
+    poly = load_region("ell")
+    l = default_link_length(poly)[0]
+    frame = operator_base(poly, l).frame(l)
+    _m, off = offline_from_placement(poly, operator_base(poly, l), l)
+    res, _ = fold_online(_sense(poly), frame)
+    ccw, _ = fold_online(_sense(poly), frame, tail=False)
+    n_off = len(off.chain) - 1
+    assert compare_chains(res.chain, off.chain)["offline_is_prefix"]
+    assert compare_chains(ccw.chain, off.chain)["offline_is_prefix"]
+    assert res.stats["clockwise_hops"] > 0 and ccw.stats["clockwise_hops"] == 0
+    assert len(res.chain) - 1 <= 1.01 * n_off < len(ccw.chain) - 1
+    assert all(lab == "climb" for lab in res.labels[n_off:])
+    assert res.stats["unsensed_frontier"] == 0 and res.stats["components"] == _m.n_components
+    plan = Plan.from_lattice_chain(res.chain, res.labels, frame)
+    assert verify_plan(plan, shape=poly).ok

@@ -252,7 +252,7 @@ class OnlineFolder:
     def __init__(self, frame: LatticeFrame | None = None, *, stop: str = "frontier",
                  max_links: int | None = None, lap_deg: float | None = None,
                  reach: float = 1.0, speculate: str = "always", check_placement: bool = True,
-                 tail: bool = True, tail_limit: int = 400):
+                 tail: bool = True, tail_limit: int = 400, tail_frontier: int = 4):
         if stop not in ("frontier", "lap"):
             raise ValueError(f"stop must be 'frontier' or 'lap', not {stop!r}")
         if speculate not in ("always", "end"):
@@ -272,10 +272,12 @@ class OnlineFolder:
         # boundary edges looked along each way
         self.tail = tail
         self.tail_limit = int(tail_limit)
+        self.tail_frontier = int(tail_frontier)
         self._cw: tuple[Vertex, Vertex] | None = None  # (tip, next ccw) while climbing clockwise
         self._cw_key: tuple | None = None
         self.tails = 0
         self.cw_hops = 0
+        self._tail_spent = False
         self.m = ProbeMembership(self._ask)
         self.w = Walk(self.m, max_links=max_links)
         self.questions = 0
@@ -456,22 +458,17 @@ class OnlineFolder:
         w, m = self.w, self.m
         if self._cw is not None:
             ctip, succ = self._cw
-            if (ctip, w.tip) != (tip, tip):
-                self._cw = None  # something else moved the tip
-            elif len(w.folded) >= m.n_in and m.frontier:
-                got = _tail.cw_hop(w, tip, succ)
+            if (ctip, w.tip) == (tip, tip) and len(w.folded) >= m.n_in and m.frontier:
+                got = _tail.cw_hop(w, tip, succ, m.known, m.frontier, self._in_reach)
                 if got is not None:
                     self._cw = got
                     self.cw_hops += 1
                     return got[0], w.prev_boundary(got[0], got[1])
-                self._cw = None
-                self._cw_key = self._tail_key()
-                return None
-            else:
-                self._cw = None
-                self._cw_key = self._tail_key()
-                return None
-        if len(w.folded) < m.n_in or not m.frontier or w.pending is not None:
+            self._cw = None
+            self._tail_spent = True  # one tail: back and forth would pile climbing layers
+            return None
+        if self._tail_spent or len(w.folded) < m.n_in or not m.frontier \
+                or len(m.frontier) > self.tail_frontier or w.pending is not None:
             return None
         key = self._tail_key()
         if key == self._cw_key:
@@ -481,11 +478,19 @@ class OnlineFolder:
         lim = self.tail_limit
         ccw = _tail.boundary_steps(w, tip, prev, targets, False, lim)
         cw = _tail.boundary_steps(w, tip, prev, targets, True, lim)
-        if cw is None or (ccw is not None and ccw <= 2 * cw + 2):
+        if cw is None or (ccw is not None and ccw <= cw + 4):
             return None  # ahead, or not clearly nearer behind: the walk goes on as offline
         self._cw = (tip, w.next_boundary(tip, prev))
         self.tails += 1
         return self._tail_step(tip, prev)
+
+    def _in_reach(self, c: int, j: int) -> bool:
+        """Are the feature points of (c, j) within the free link's reach from the tip?"""
+        if self.frame is None:
+            return False
+        t = self.frame.vertices_to_world(np.array([self.w.tip]))[0]
+        d = np.hypot(*(feature_points(self.frame, c, j) - t).T)
+        return float(d.max()) <= (self.reach + 1e-9) * self.frame.link_length
 
     def _tail_key(self) -> tuple:
         return (len(self.w.folded), len(self.m.known))

@@ -20,12 +20,13 @@ links through ``Walk.step``.
 """
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections import ChainMap
+from collections.abc import Callable, Iterable
 
 from .fold import Walk
 from .lattice import DIRECTION_OF, DIRECTIONS, Vertex
 
-__all__ = ["apex", "boundary_steps", "cw_hop", "sensing_vertices"]
+__all__ = ["apex", "boundary_steps", "cw_hop", "reserved_known", "sensing_vertices"]
 
 
 def apex(u: Vertex, v: Vertex) -> Vertex:
@@ -70,14 +71,88 @@ def boundary_steps(w: Walk, tip: Vertex, prev: Vertex, targets: set[Vertex], clo
     return None
 
 
+def _pocket_ahead_cw(w: Walk, t: Vertex, a: Vertex, p: Vertex) -> bool:
+    """:func:`host_planner.fold._pocket_ahead` mirrored: would the clockwise hop ``t -> a -> p``
+    (``a`` rigid, on the boundary) shut the tail in the part of the outside from ``p`` on,
+    clockwise, to ``a``?  True when that part is the smaller one (both ways round are walked at
+    once until one of them reaches ``a``)."""
+    x, s = p, t      # ahead: clockwise from p (s follows x counter-clockwise)
+    y, q = t, p      # behind: counter-clockwise from t (q comes before y)
+    for n in range(1 << 20):
+        x, s = w.prev_boundary(x, s), x
+        if x == a:
+            return n > 0
+        if x == y or (x, s) == (q, y):
+            return False
+        y, q = w.next_boundary(y, q), y
+        if y == a:
+            return False
+        if y == x or (q, y) == (x, s):
+            return False
+    return False
+
+
 def _collinear(u: Vertex, v: Vertex, x: Vertex) -> bool:
     return (v[0] - u[0], v[1] - u[1]) == (x[0] - v[0], x[1] - v[1])
 
 
-def cw_hop(w: Walk, tip: Vertex, succ: Vertex) -> tuple[Vertex, Vertex] | None:
+def reserved_known(w: Walk, known: dict, frontier: set, u: Vertex, v: Vertex) -> bool | None:
+    """``Walk.reserved(u, v)`` from the sensed components ``known`` alone: True or False when
+    every answer to the unsensed ``frontier`` components gives the same, else None (it would
+    have to ask).  An unsensed component off the frontier counts as out: it can be in only
+    beyond a frontier component that is in, and the tail ends as soon as one turns out in (if
+    the tail had climbed over such a component, the walk would refuse to lay its edges twice:
+    a clean halt, never a wrong fold).  Reads the walk only."""
+    return _reserved_known(w, known, frontier, u, v)[0]
+
+
+def _reserved_known(w, known, frontier, u, v) -> tuple[bool | None, set]:
+    m, cache = w.m, w._cache
+    got = set()
+    asked: set = set()
+    try:
+        for default in (False, True):
+            w.m = _Defaulted(known, frontier, default, asked)
+            w._cache = ChainMap({}, cache)
+            got.add(bool(w.reserved(u, v)))
+    finally:
+        w.m, w._cache = m, cache
+    return (got.pop() if len(got) == 1 else None), asked
+
+
+class _Defaulted:
+    """Sensed answers, ``default`` for the frontier, out for the rest."""
+
+    def __init__(self, known: dict, frontier: set, default: bool, asked: set):
+        self.known, self.frontier, self.default, self.asked = known, frontier, default, asked
+
+    def contains(self, c: int, j: int) -> bool:
+        r = self.known.get((c, j))
+        if r is None:
+            if (c, j) in self.frontier:
+                self.asked.add((c, j))
+                return self.default
+            return False
+        return r
+
+
+def cw_hop(w: Walk, tip: Vertex, succ: Vertex, known: dict, frontier: set,
+           in_reach: Callable[[int, int], bool]) -> tuple[Vertex, Vertex] | None:
     """One clockwise climbing hop from ``tip`` (``succ`` after it on the counter-clockwise
     boundary); returns the new tip and the vertex after it counter-clockwise, or None (nothing
-    laid) where the hop is not free."""
+    laid) where the hop is not free, or where telling would need a component not sensed yet
+    (``known``: the sensed ones, ``frontier``: the unsensed neighbours of those in); a
+    question the hop needs is asked only when ``in_reach(c, j)`` (the free link senses the
+    component from the tip), else the hop is not taken."""
+
+    def blocked(u: Vertex, v: Vertex) -> bool:
+        r, asked = _reserved_known(w, known, frontier, u, v)
+        if r is None:
+            if all(in_reach(*cj) for cj in asked):
+                return w.reserved(u, v)  # asked from the tip: the walk suspends until sensed
+            return False  # out of reach: taken as out (sensed further on; see above)
+        return r
+
     p = w.prev_boundary(tip, succ)
     if p == tip or p == succ:
         return None
@@ -85,14 +160,22 @@ def cw_hop(w: Walk, tip: Vertex, succ: Vertex) -> tuple[Vertex, Vertex] | None:
     if a in w.rigid and w.is_used(a, p) and not w.is_used(tip, a) and not w.reserved(tip, a):
         w.step(a, "climb")   # a notch (the triangle tip, p, a open on one side): close it
         return a, tip
+    if a in w.rigid and not (w.is_used(tip, a) or w.is_used(a, p)) and w.pending is None:
+        # the apex is on the structure already (a pocket on one side of the edge): the hop
+        # links rigid vertices, unless it would shut the tail in a pocket ahead
+        if blocked(tip, a) or blocked(a, p) or _pocket_ahead_cw(w, tip, a, p):
+            return None
+        w.step(a, "climb")
+        w.step(p, "climb")
+        return p, a
     if a in w.adj or w.is_used(tip, a) or w.is_used(a, p):
         return None
-    if w.reserved(tip, a) or w.reserved(a, p):
+    if blocked(tip, a) or blocked(a, p):
         return None
     pp = w.prev_boundary(p, tip)
     if (pp not in (tip, a, p) and (pp[0] - a[0], pp[1] - a[1]) in DIRECTION_OF
             and not w.is_used(a, pp) and not _collinear(tip, a, pp)
-            and not w.reserved(a, pp)):
+            and not blocked(a, pp)):
         w.step(a, "climb")   # a reflex corner: the apex touches the vertex before p too
         w.step(pp, "climb")
         return pp, a

@@ -236,3 +236,16 @@ def test_a_clockwise_tail_reaches_the_neighbours_behind_the_end():
     assert res.stats["unsensed_frontier"] == 0 and res.stats["components"] == _m.n_components
     plan = Plan.from_lattice_chain(res.chain, res.labels, frame)
     assert verify_plan(plan, shape=poly).ok
+
+
+def test_the_clockwise_tail_links_across_a_pocket():
+    # the disc: the first clockwise hop's apex is on the structure already (a pocket beside
+    # the last strip's top); the hop links the rigid vertices and goes on clockwise
+    p = Placed(*SHAPES["disc"])
+    res, _ = p.fold()
+    ccw, _ = p.fold(tail=False)
+    n_off = len(p.off.chain) - 1
+    assert compare_chains(res.chain, p.off.chain)["offline_is_prefix"]
+    assert res.stats["clockwise_tails"] == 1 and res.stats["clockwise_hops"] > 0
+    assert n_off < len(res.chain) - 1 < len(ccw.chain) - 1 - 20
+    assert res.stats["unsensed_frontier"] == 0 and p.verified(res)

@@ -474,11 +474,13 @@ class OnlineFolder:
         if key == self._cw_key:
             return None
         self._cw_key = key
+        if _tail.longest_column_run(m.frontier) >= 3:
+            return None  # likely the side of a strip the walk is on its way to
         targets = _tail.sensing_vertices(m.frontier)
         lim = self.tail_limit
         ccw = _tail.boundary_steps(w, tip, prev, targets, False, lim)
         cw = _tail.boundary_steps(w, tip, prev, targets, True, lim)
-        if cw is None or (ccw is not None and ccw <= cw + 4):
+        if cw is None or (ccw is not None and ccw <= 1.5 * cw + 4):
             return None  # ahead, or not clearly nearer behind: the walk goes on as offline
         self._cw = (tip, w.next_boundary(tip, prev))
         self.tails += 1

@@ -26,7 +26,8 @@ from collections.abc import Callable, Iterable
 from .fold import Walk
 from .lattice import DIRECTION_OF, DIRECTIONS, Vertex
 
-__all__ = ["apex", "boundary_steps", "cw_hop", "reserved_known", "sensing_vertices"]
+__all__ = ["apex", "boundary_steps", "cw_hop", "longest_column_run", "reserved_known",
+           "sensing_vertices"]
 
 
 def apex(u: Vertex, v: Vertex) -> Vertex:
@@ -92,6 +93,23 @@ def _pocket_ahead_cw(w: Walk, t: Vertex, a: Vertex, p: Vertex) -> bool:
     return False
 
 
+def longest_column_run(components: Iterable[tuple[int, int]]) -> int:
+    """The most components of one column in consecutive rows (a run of unsensed neighbours
+    along a column is as often the side of a strip not folded yet as leftovers)."""
+    rows: dict[int, set[int]] = {}
+    for c, j in components:
+        rows.setdefault(c, set()).add(j)
+    best = 0
+    for js in rows.values():
+        for j in js:
+            if j - 1 not in js:
+                n = 1
+                while j + n in js:
+                    n += 1
+                best = max(best, n)
+    return best
+
+
 def _collinear(u: Vertex, v: Vertex, x: Vertex) -> bool:
     return (v[0] - u[0], v[1] - u[1]) == (x[0] - v[0], x[1] - v[1])
 
@@ -147,10 +165,12 @@ def cw_hop(w: Walk, tip: Vertex, succ: Vertex, known: dict, frontier: set,
 
     def blocked(u: Vertex, v: Vertex) -> bool:
         r, asked = _reserved_known(w, known, frontier, u, v)
-        if r is None:
-            if all(in_reach(*cj) for cj in asked):
-                return w.reserved(u, v)  # asked from the tip: the walk suspends until sensed
-            return False  # out of reach: taken as out (sensed further on; see above)
+        while r is None:
+            near = sorted(cj for cj in asked if in_reach(*cj))
+            if not near:
+                return False  # out of reach: taken as out (sensed further on; see above)
+            w.inside(*near[0])  # asked from the tip: the walk suspends until it is sensed
+            r, asked = _reserved_known(w, known, frontier, u, v)
         return r
 
     p = w.prev_boundary(tip, succ)

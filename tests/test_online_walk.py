@@ -249,3 +249,11 @@ def test_the_clockwise_tail_links_across_a_pocket():
     assert res.stats["clockwise_tails"] == 1 and res.stats["clockwise_hops"] > 0
     assert n_off < len(res.chain) - 1 < len(ccw.chain) - 1 - 20
     assert res.stats["unsensed_frontier"] == 0 and p.verified(res)
+
+
+def test_the_tail_waits_when_the_unsensed_neighbours_run_along_a_column():
+    from host_planner.online_tail import longest_column_run
+    assert longest_column_run([]) == 0
+    assert longest_column_run([(10, 9), (11, 6), (11, 7)]) == 2       # default's end: scattered
+    assert longest_column_run([(5, 8), (5, 9), (5, 10), (5, 11), (0, -2)]) == 4  # a strip's side
+    assert longest_column_run([(3, 1), (3, 3), (4, 2)]) == 1

@@ -19,20 +19,25 @@ Routing, by ID:
 * **host frames** (NMT, AUTH, FOLD_CMD, PROBE_CMD, STATUS_REQ, PLAN_BEGIN, PLAN_CHUNK,
   PLAN_END) heard ``UP``: ``DOWN`` when they are for every link (node 0), for a node beyond this
   gateway (above its own number), or a PLAN_CHUNK (its node field is the chunk index: every
-  link needs every chunk to check the plan's CRC). Heard ``DOWN``: dropped and counted
-  (``misrouted``): the host is upstream, so nothing downstream floods the segments above.
+  link needs every chunk to check the plan's CRC); a command for a node at or before the
+  gateway stays where it is.
 * **link frames** (EMCY, FOLD_DONE, PROBE_RESULT, BOUNDARY_EVENT, ACK, STATUS, CHAIN_REPORT,
-  HEARTBEAT, BOOTUP) heard ``DOWN``: ``UP`` when their sender is beyond this gateway; a sender
-  at or before it cannot be downstream (dropped, ``misrouted``). Heard ``UP``: not forwarded
-  (they are on their way to the host already).
+  HEARTBEAT, BOOTUP) heard ``DOWN``: ``UP``, toward the host. Heard ``UP``: they stay (they
+  are on their way to the host already).
 * the module's **own link's frames** go ``UP`` (through the controller it shares); its
   FOLD_DONE also ``DOWN``: the pipelined trigger of its successor, the first link of the next
   segment.
+* what only a forger (or a second host) can send is taken toward whoever must see it, as on
+  one bus: a link frame heard ``UP`` whose sender is beyond the gateway goes ``DOWN`` to that
+  link (which reports a frame with its own ID, docs/security.md); a host frame heard ``DOWN``
+  goes ``UP`` to the host (which halts on a host frame it did not send). Both counted
+  (``suspicious``); neither happens in a run without them, so nothing downstream ever floods
+  the segments above but the links' own reports.
 * everything else (error frames, remote, 11-bit, CAN FD frames, function codes the protocol
   does not have) is never forwarded: error frames belong to their own segment.
 
 Until the module's link knows its node number, host frames go ``DOWN`` whatever their node
-and link frames ``UP`` whatever their sender (a superset of the rules above).
+(a superset of the rules above).
 
 Store-and-forward: a frame is taken in when it ends on its wire, is processed for
 ``latency_s`` (the receive interrupt, the look-up, the copy into a mailbox), then waits for a
@@ -182,10 +187,10 @@ class GatewayCore:
     # -- acceptance filters ---------------------------------------------------------------
     @staticmethod
     def filters(side: Side) -> list[tuple[int, int]]:
-        """What controller ``side`` must take in for forwarding: host frames ``UP``, link
-        frames and ESTOP ``DOWN`` (the module's link adds its own filters ``UP``)."""
-        fns = HOST_FUNCTIONS if side == UP else LINK_FUNCTIONS | {_ESTOP}
-        return [(make_id(fn), FUNCTION_ID_MASK) for fn in sorted(fns)]
+        """What controller ``side`` must take in for forwarding: every function of the
+        protocol (the module's link adds its own filters ``UP``)."""
+        return [(make_id(fn), FUNCTION_ID_MASK) for fn in sorted(HOST_FUNCTIONS |
+                                                                 LINK_FUNCTIONS)]
 
     # -- entry point ----------------------------------------------------------------------
     def handle(self, ev) -> list:
@@ -218,19 +223,29 @@ class GatewayCore:
     def route(self, side: Side, arbitration_id: int) -> Side | None:
         """Where a data frame heard on ``side`` goes (None: nowhere), by its ID alone."""
         fn = function_of(arbitration_id)
+        if side == DOWN:
+            return UP if fn in HOST_FUNCTIONS or fn in LINK_FUNCTIONS else None
         if fn == _ESTOP:
-            return DOWN if side == UP else UP
+            return DOWN
         g = self.node
         if fn in HOST_FUNCTIONS:
-            if side == DOWN:
-                return None
             node = node_of(arbitration_id)
             if fn == _CHUNK or node == 0 or g is None or node > g:
                 return DOWN
             return None
-        if fn in LINK_FUNCTIONS and side == DOWN:
-            return UP if g is None or node_of(arbitration_id) > g else None
+        if fn in LINK_FUNCTIONS and g is not None and node_of(arbitration_id) > g:
+            return DOWN  # a frame with the ID of a link beyond: forged; its owner reports it
         return None
+
+    def suspicious(self, side: Side, arbitration_id: int) -> bool:
+        """A frame only a forger or a second host can send on this side."""
+        fn = function_of(arbitration_id)
+        if fn == _ESTOP:
+            return False
+        if side == DOWN:
+            return fn in HOST_FUNCTIONS
+        g = self.node
+        return fn in LINK_FUNCTIONS and g is not None and node_of(arbitration_id) > g
 
     def _received(self, side: Side, f: Frame, now: float, out: list) -> None:
         c = self.counters
@@ -246,10 +261,12 @@ class GatewayCore:
             out.append(DeliverLocal(f))
         elif fn == _ESTOP or (fn in LINK_FUNCTIONS and node_of(arb) == self.node):
             out.append(DeliverLocal(f))  # a stop; or a frame with our link's ID (forged?)
+        if self.suspicious(side, arb):
+            c["suspicious"] += 1
         to = self.route(side, arb)
         if to is None:
-            if side == DOWN or fn in HOST_FUNCTIONS:
-                c["misrouted" if side == DOWN else "kept_upstream"] += 1
+            if fn in HOST_FUNCTIONS:
+                c["kept_upstream"] += 1
             return
         lat = self.cfg.latency_s
         if lat <= 0:

@@ -218,8 +218,8 @@ class Network:
         return out
 
     def gateway_totals(self) -> dict:
-        """Frames the gateways forwarded (copies), dropped on full queues, and the deepest
-        queue, over all gateways; the dead ones."""
+        """Frames the gateways forwarded (copies), dropped on full queues, the deepest queue,
+        the frames only a forger could have sent, over all gateways; the dead ones."""
         fwd = drop = own = 0
         qmax = 0
         dead = []
@@ -230,11 +230,11 @@ class Network:
             drop += c.dropped[0] + c.dropped[1]
             own += c.local
             qmax = max(qmax, *c.queue_max)
-            mis += c.counters.get("misrouted", 0)
+            mis += c.counters.get("suspicious", 0)
             if c.dead:
                 dead.append(node)
         return {"forwarded": fwd, "dropped": drop, "own_frames": own, "queue_max": qmax,
-                "misrouted": mis, "dead": dead}
+                "suspicious": mis, "dead": dead}
 
     def wire_frames(self) -> int:
         return sum(b.stats.frames for b in self.buses)

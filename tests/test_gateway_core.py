@@ -105,24 +105,37 @@ def test_link_frames_heard_up_are_not_forwarded():
     c = core()
     f = fold_done(G - 1)  # the gateway link's predecessor: its own link needs it
     assert c.handle(Received(UP, f, 1.0)) == [DeliverLocal(f)]
+    assert c.counters["suspicious"] == 0
 
 
-def test_a_sender_at_or_before_the_gateway_cannot_be_downstream():
+def test_a_link_frame_upstream_with_a_downstream_id_goes_to_its_owner():
+    """Only a forger sends FOLD_DONE(40) on the segment of links 1..31: it goes down to link
+    40, which reports a frame with its own ID (as it would on one bus)."""
     c = core()
-    for node in (1, G - 1):
+    f = fold_done(40)
+    assert c.handle(Received(UP, f, 1.0)) == [DeliverLocal(f), Transmit(DOWN, f)]
+    assert c.counters["suspicious"] == 1
+
+
+def test_every_link_frame_from_downstream_goes_up_even_a_forged_one():
+    c = core(mailboxes=8)
+    for node in (1, G - 1):  # senders that cannot be downstream: forged, toward the host
         f = fold_done(node)
-        assert c.handle(Received(DOWN, f, 1.0)) == []
+        assert c.handle(Received(DOWN, f, 1.0)) == [Transmit(UP, f)]
     own = fold_done(G)  # our own link's ID from downstream: forged; the link is told
-    assert c.handle(Received(DOWN, own, 1.0)) == [DeliverLocal(own)]
-    assert c.counters["misrouted"] == 3
+    assert c.handle(Received(DOWN, own, 1.0)) == [DeliverLocal(own), Transmit(UP, own)]
+    assert c.counters["suspicious"] == 0  # a link frame from below is what gateways carry
 
 
-def test_host_frames_from_downstream_never_flood_upstream():
-    c = core()
+def test_host_frames_from_downstream_are_forged_and_go_to_the_host():
+    """Nothing but the host sends host frames, and the host is upstream: one heard below is
+    forged (or a second host); it goes up so that the host halts on it, as on one bus."""
+    c = core(mailboxes=8)
     for name, node, sig in (("NMT", 0, {"Command": 4}), ("PLAN_END", 0, {"Session": 1}),
                             ("STATUS_REQ", 3, {"Session": 1, "Seq": 1})):
-        assert c.handle(Received(DOWN, fr(name, node, **sig), 1.0)) == []
-    assert c.counters["misrouted"] == 3
+        f = fr(name, node, **sig)
+        assert c.handle(Received(DOWN, f, 1.0)) == [Transmit(UP, f)]
+    assert c.counters["suspicious"] == 3
 
 
 def test_estop_goes_both_ways_and_to_the_link():
@@ -180,21 +193,23 @@ def test_routing_is_a_function_of_the_id_alone_over_random_ids():
         arb = make_id(fn, node)
         assert function_of(arb) == fn and node_of(arb) == node
         beyond = g is None or node > g
-        if fn == Fn.ESTOP:
-            want = DOWN if side == UP else UP
+        if side == DOWN:
+            want = UP
+        elif fn == Fn.ESTOP:
+            want = DOWN
         elif fn in HOST_FUNCTIONS:
-            want = DOWN if side == UP and (fn == Fn.PLAN_CHUNK or node == 0 or beyond) else None
+            want = DOWN if fn == Fn.PLAN_CHUNK or node == 0 or beyond else None
         else:
-            want = UP if side == DOWN and beyond else None
+            want = DOWN if g is not None and node > g else None
         assert c.route(side, arb) == want, (g, fn, node, side)
 
 
-def test_filters_take_in_exactly_what_can_be_forwarded():
-    up = GatewayCore.filters(UP)
-    down = GatewayCore.filters(DOWN)
-    assert all(m == FUNCTION_ID_MASK for _, m in up + down)
-    assert {function_of(i) for i, _ in up} == set(HOST_FUNCTIONS)
-    assert {function_of(i) for i, _ in down} == set(LINK_FUNCTIONS) | {int(Fn.ESTOP)}
+def test_filters_take_in_every_function_of_the_protocol_and_nothing_else():
+    for side in (UP, DOWN):
+        f = GatewayCore.filters(side)
+        assert all(m == FUNCTION_ID_MASK for _, m in f)
+        assert {function_of(i) for i, _ in f} == set(HOST_FUNCTIONS | LINK_FUNCTIONS)
+        assert all(node_of(i) == 0 for i, _ in f)
 
 
 # -- timing, mailboxes, queue ----------------------------------------------------------------

@@ -272,9 +272,15 @@ class FaultLayer:
         is_copy = id(frame) in self._copies
         if is_copy:
             self._copies.discard(id(frame))
+        # a gateway's copy of a frame from another segment met its fate there: receiver rules
+        # only (the receivers on this segment), so that a rule means what it does on one bus
+        forwarded = getattr(port, "forwards", False) and frame.channel is not None \
+            and frame.channel != getattr(self.bus, "name", None)
         fate = None
         rng = self.rng
         for r in self.rules:
+            if forwarded and r.rx is None:
+                continue
             if not r.match(frame, port):
                 continue
             r.matched += 1
@@ -341,8 +347,9 @@ class FaultLayer:
                 extra = 0.0
                 for r in fate.rx_rules:
                     assert r.rx is not None  # rx_rules are the per-receiver rules
-                    if not port_selected(p, r.rx) and "*" not in r.rx:
-                        continue
+                    if not port_selected(p, r.rx) and (
+                            "*" not in r.rx or getattr(p, "forwards", False)):
+                        continue  # "*": every link (a gateway's forwarding is no receiver)
                     if r.kind in ("loss", "burst"):
                         if r.kind == "burst":
                             left = r.rx_remaining.get(p.name, 0)

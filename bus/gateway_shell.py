@@ -108,6 +108,8 @@ class GatewayShell:
         self.ports[DOWN] = bus_down.attach(f"{self.name}.down",
                                            filters=self.core.filters(DOWN),
                                            callback=self._on_down, node=node)
+        for p in self.ports:
+            p.forwards = True
 
     def _up_filters(self) -> list | None:
         own = self.core.filters(UP)

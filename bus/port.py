@@ -76,6 +76,10 @@ class Port:
     ``rx_overflow`` (a receive-queue overrun, as real controllers do).
     """
 
+    #: a gateway's controller (:mod:`bus.gateway_shell`): what it sends from another segment
+    #: is a copy, which the fault layer leaves to the receiver rules (docs/segments.md)
+    forwards = False
+
     def __init__(self, name: str, filters: Filters = None,
                  callback: Callable[[Frame], None] | None = None,
                  rx_queue_size: int | None = None, receive_own: bool = False,

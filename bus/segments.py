@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
@@ -315,7 +315,8 @@ class EndToEnd:
     """Latency of the frames that cross the whole chain, from the end of a frame on one end
     segment's wire to the end of its copy on the other's: the host's broadcasts (and every
     ESTOP, on its own) from segment 0 to the last segment, the last segment's links' reports
-    to segment 0. A copy is matched to its original by ID and data, first in first out."""
+    to segment 0. A copy is matched to the latest original with its ID and data: a resend
+    replaces a frame whose copy never came, so a lost frame does not count as a slow one."""
 
     def __init__(self, network: Network):
         self.down = _Latency()
@@ -333,23 +334,16 @@ class EndToEnd:
 
     @staticmethod
     def _remember(d: dict, key, t: float) -> None:
-        q = d.get(key)
-        if q is None:
-            if len(d) >= _KEEP:  # copies that never come (filtered, a dead gateway)
-                for k in list(d)[:_KEEP // 4]:
-                    del d[k]
-            q = d[key] = deque()
-        q.append(t)
+        if key in d:
+            del d[key]  # a resend: the copy of the earlier one never came (lost, filtered)
+        elif len(d) >= _KEEP:  # copies that never come (a dead gateway)
+            for k in list(d)[:_KEEP // 4]:
+                del d[k]
+        d[key] = t
 
     @staticmethod
     def _match(d: dict, key) -> float | None:
-        q = d.get(key)
-        if not q:
-            return None
-        t = q.popleft()
-        if not q:
-            del d[key]
-        return t
+        return d.pop(key, None)
 
     def _on_first(self, f: Frame) -> None:
         if f.is_error:

@@ -305,3 +305,22 @@ def test_a_link_frame_forged_upstream_reaches_the_link_it_impersonates(tmp_path)
             if f.arbitration_id == (int(Fn.EMCY) << 16) | 40]
     assert [c for c, _ in emcy] == ["can1", "can0"]
     assert emcy[0][1]["FaultCode"] == FaultCode.bus_error and emcy[0][1]["Detail"] == Fn.STATUS
+
+
+def test_a_fault_rule_acts_once_per_frame_not_once_per_segment(tmp_path):
+    """loss=0.1 means what it means on one bus: a host broadcast lost on can0 is lost for
+    every link (the gateway missed it too), one that reached can1 reaches the far end (the
+    gateways' copies meet no new loss), so a far link misses 10 %, not 1 - 0.9^3."""
+    _, r, log = run(16, 32, tmp_path, faults="loss=0.1,seed=2")
+    assert r["ok"], r["reason"]
+    lost = full = 0
+    for f, copies in copies_by_frame(log):
+        fn, node = function_of(f.arbitration_id), node_of(f.arbitration_id)
+        if fn not in HOST or not (fn == Fn.PLAN_CHUNK or node == 0) or f.channel != "can0":
+            continue
+        where = [c.channel for c in copies]
+        assert where in (["can0"], ["can0", "can1", "can2"]), (f, where)
+        lost += where == ["can0"]
+        full += len(where) == 3
+    assert lost > 0 and full > lost
+    assert r["faults"]["injected_by_kind"]["loss"] >= lost

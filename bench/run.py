@@ -3,6 +3,7 @@
     python bench/run.py                        # strips of triangles, ~10^2, 10^3, 10^4 links
     python bench/run.py --shape disc           # planner plans of the disc, l chosen per size
     python bench/run.py --sizes 100 1000 --json bench.json
+    python bench/run.py --sizes 100 1000 10000 --segmented   # and flat against segmented
 
 For each size: wall time and links/s, frames per link, bus load (mean over the run and the
 busiest 100 ms window), sim_time_s / actuation_bound_s. Targets (issue 5): <= 1.5 frames per
@@ -19,8 +20,8 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from chainfold.sim import public_report, simulate  # noqa: E402
-from chainfold.sim.plans import strip_of_links  # noqa: E402
+from chainfold.sim import public_report, simulate
+from chainfold.sim.plans import strip_of_links
 
 TARGETS = {"frames_per_link": 1.5, "time_ratio": 1.05, "load": 0.30, "wall_10k": 30.0}
 
@@ -53,6 +54,9 @@ def main(argv=None) -> int:
     ap.add_argument("--shape", default=None, help="plan this shape (e.g. disc) instead of strips")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
+    ap.add_argument("--segmented", type=int, nargs="*", metavar="NODES", default=None,
+                    help="then each size flat and on segments of NODES (default 32): load "
+                         "per segment, host to far end latency (bench/network_rows.py)")
     args = ap.parse_args(argv)
     rows = []
     hdr = (f"{'plan':>12} {'links':>6} {'ok':>3} {'wall s':>7} {'links/s':>8} {'frames':>7} "
@@ -94,6 +98,10 @@ def main(argv=None) -> int:
             misses.append(f"{row['links']} links: {row['wall_s']:.1f} s wall")
     print("targets: <= 1.5 frames/link, sim/bound <= 1.05, bus load < 30 %, 10^4 links < 30 s")
     print("all targets met" if not misses else "MISSED: " + "; ".join(misses))
+    if args.segmented is not None:
+        from network_rows import print_rows, run_rows
+        print()
+        print_rows(run_rows(args.sizes, args.segmented or [32], args.seed))
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)

@@ -132,6 +132,10 @@ class Network:
     def bitrate(self) -> int:
         return int(self.buses[0].bitrate)
 
+    @property
+    def name(self) -> str:
+        return " + ".join(self.names)
+
     def bus_of(self, position: int) -> Any:
         return self.buses[self.layout.segment_of(position)]
 

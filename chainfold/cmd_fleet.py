@@ -3,7 +3,11 @@ its simulated hardware, in one simulated world, for a host elsewhere to fold.
 
     chainfold fleet --links 200 -i socketcan -c vcan0
     chainfold fleet --plan plan.json --shape default -i remote -c ws://127.0.0.1:54701/
+    chainfold fleet --plan plan.json -i socketcan -c vcan0 -c vcan1 -c vcan2   # 3 segments
 
+Several -c channels are the segments of a network in chain order (docs/segments.md): the links
+split evenly over them (or by --segment-size), the gateway links between them run here, each
+with a controller on either channel; the host (chainfold host --segments K) is on the first.
 The links learn their plan over CAN from the host (chainfold host, in another process or on
 another machine). --plan gives the world only its base pose (p0, the direction of link 1, the
 link length), --shape the region under the boundary sensors. A --plan file must pass the
@@ -59,6 +63,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", "-q", action="store_true", help="no progress lines")
     from bus.pcan import add_bus_arguments
     add_bus_arguments(p)
+    from chainfold.network_args import add_network_arguments
+    add_network_arguments(p)
 
 
 def _load_shape(spec: str):
@@ -134,7 +140,11 @@ async def _serve(args, bus, fleet, world, n: int, out) -> dict:
     summary = fleet.summary()
     summary["structure"] = fleet.structure().to_json()
     summary["wall_time_s"] = time.perf_counter() - wall0
-    summary["bus"] = bus.stats.as_dict()
+    net = getattr(bus, "buses", None)  # a network of channels: the first's, and each one's
+    summary["bus"] = (bus.host_bus if net else bus).stats.as_dict()
+    if net:
+        summary["network"] = {**bus.layout.to_json(), "per_segment": bus.segment_figures(),
+                              "gateway_totals": bus.gateway_totals()}
     summary["bitrate"] = bus.bitrate
     summary["bus_lost"] = None if bus.lost is None else str(bus.lost)
     if args.plan and getattr(args, "no_verify", False):
@@ -156,14 +166,15 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
-    from bus.pcan import from_namespace
     from chainfold.arg_checks import check_fleet_args
+    from chainfold.network_args import check_network_args
 
-    check_fleet_args(args)  # flags, numbers, output paths: before the bus opens
+    check_fleet_args(args)
+    check_network_args(args)  # flags, numbers, output paths: before the bus opens
     world = build_world(args)  # the shape and the plan (checked) before the bus opens, too
 
     async def main():
-        bus = from_namespace(args)
+        bus = open_network(args, world.n_links if args.links is None else args.links)
         try:
             return await run_fleet(args, bus, world=world)
         finally:
@@ -172,6 +183,28 @@ def _run(args) -> int:
     if summary["bus_lost"]:
         return EXIT_BUS_LOST
     return 0 if not summary["link_faults"] and not summary["world_faults"] else 1
+
+
+def open_network(args, n_links: int):
+    """One python-can bus (one -c), or a :class:`bus.segments.Network` of one per channel
+    given, in chain order; InputError when the channels and the layout disagree."""
+    from bus.pcan import channels_of, from_namespace, from_namespace_channel
+    from bus.segments import Network
+    from chainfold.cmd_run import _interface_names
+    from chainfold.network_args import channel_layout
+    chans = channels_of(args)
+    layout = channel_layout(args, n_links, len(chans))
+    if layout.n_segments == 1:
+        return from_namespace(args)
+    buses = []
+    try:
+        for ch in chans:
+            buses.append(from_namespace_channel(args, ch))
+    except BaseException:
+        for b in buses:
+            b.close()
+        raise
+    return Network(layout, buses, names=_interface_names(chans))
 
 
 def main(argv=None) -> int:

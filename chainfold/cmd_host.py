@@ -3,9 +3,13 @@ another process, or real link modules).
 
     chainfold host --plan plan.json -i socketcan -c vcan0
     chainfold host disc -l 0.5 -i remote -c ws://127.0.0.1:54701/ --report host.json
+    chainfold host --plan plan.json -i socketcan -c vcan0 --segments 3   # a segmented network
 
 It enumerates the chain, downloads the plan, starts the fold and supervises it (docs/host.md),
-in real time. A --plan file must pass the verifier's structural checks before anything moves.
+in real time. On a segmented network (a fleet on several channels) the host is on the first
+segment and --segments K (or --segment-size) tells it where the gateways are: its timeouts
+grow per gateway crossed, and a gateway that dies is found and named (docs/segments.md).
+A --plan file must pass the verifier's structural checks before anything moves.
 The report has the host's view: ok, outcome, reason, links, the structure as the links reported
 it over CAN (reported: node angles, latched nodes, the vertices those angles give), the frames
 this process heard on the bus, sim_time_s (here: the real duration), actuation_bound_s, bitrate
@@ -51,6 +55,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     from bus.pcan import add_bus_arguments
     add_bus_arguments(p)
+    from chainfold.network_args import add_network_arguments
+    add_network_arguments(p, segments=True)
 
 
 async def run_host(args, plan, bus, out=sys.stdout) -> dict:
@@ -74,6 +80,13 @@ async def run_host(args, plan, bus, out=sys.stdout) -> dict:
                      # an interface delivers in batches (USB, a network): wait longer than
                      # 16 frame times for a link's report of a forged last FOLD_DONE
                      settle_after_s=0.05)
+    # on a segmented network (--segments / --segment-size: docs/segments.md) the host on the
+    # first segment knows its gateways: its timeouts grow per gateway, it can name a dead one
+    from bus.gateway import GatewayConfig
+    from chainfold.network_args import channel_layout
+    layout = channel_layout(args, expect.n_links, 1, fleet=False)
+    cfg.gateways = layout.gateways
+    cfg.hop_s = GatewayConfig().hop_bound_s(cfg.bitrate) if cfg.gateways else 0.0
     core = HostCore(expect, cfg)
     # the epoch: wall-clock seconds, above every epoch an earlier host opened (docs/security.md)
     shell = HostShell(core, SecureBus(bus, Authenticator(provisioned_key(), int(time.time()))))
@@ -154,7 +167,15 @@ def _run(args) -> int:
     from chainfold.arg_checks import check_host_args
     from chainfold.cmd_run import get_plan
     check_host_args(args)  # flags, numbers, output paths: before anything
+    from bus.pcan import channels_of
+    from chainfold.boundary import InputError
+    from chainfold.network_args import channel_layout, check_network_args
+    check_network_args(args)
+    if len(channels_of(args)) > 1:
+        raise InputError("-c given more than once: the host runs on the first segment alone "
+                         "(one -c); tell it the network with --segments K or --segment-size")
     plan, _region = get_plan(args, command="host")
+    channel_layout(args, plan.n_links, 1, fleet=False)  # a layout that cannot be: refused
     from bus.pcan import from_namespace
 
     async def main():

@@ -86,7 +86,7 @@ _FOLD_DONE = int(Fn.FOLD_DONE)
 
 @dataclass(frozen=True, slots=True)
 class GatewayConfig:
-    """A gateway module's forwarding parameters (docs/network.md, "Gateways")."""
+    """A gateway module's forwarding parameters (docs/segments.md, "Gateways")."""
 
     latency_s: float = 20e-6    # from the end of a frame on one wire to its mailbox on the other
     queue_len: int = 64         # frames waiting per side behind the mailboxes

@@ -12,12 +12,12 @@ upstream (the host on segment 0, the downstream controller of a gateway on the o
 the chain's tail). ``segment_size`` 0 is the flat network: every link on one bus, as a
 comparison (no real bus carries more than a few hundred nodes).
 
-Why 32 by default (docs/network.md, "How many nodes a segment carries"): ISO 11898-2
+Why 32 by default (docs/segments.md, "How many nodes a segment carries"): ISO 11898-2
 transceivers guarantee 32 nodes on a segment; ~110 hold only with parts of high input
 resistance (NXP's TJA1050 family and TI's ISO1042 say "at least 110" and "up to 100"), which
 the chain's modules cannot be assumed to have.
 
-Cable length per bit rate (docs/network.md, "Cable length"): the bus must settle within a bit
+Cable length per bit rate (docs/segments.md, "Cable length"): the bus must settle within a bit
 time before the sample point, so its length falls with the bit rate. :data:`CABLE_LIMITS` has
 the figures used, the widely quoted CiA table (1 Mbit/s 25 m, 800 kbit/s 50 m, 500 kbit/s
 100 m, 250 kbit/s 250 m, 125 kbit/s 500 m, 50 kbit/s 1 km, 20 kbit/s 2.5 km, 10 kbit/s 5 km)

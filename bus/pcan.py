@@ -479,7 +479,7 @@ def _current_task() -> asyncio.Task | None:
 
 # -- the python-can way of configuring a bus ------------------------------------------------
 class _Channels(argparse.Action):
-    """``-c`` given again adds a channel (one per bus segment, docs/network.md): ``channels``
+    """``-c`` given again adds a channel (one per bus segment, docs/segments.md): ``channels``
     lists them all, ``channel`` stays the first (what one python-can bus opens)."""
 
     def __call__(self, parser, namespace, values, option_string=None):

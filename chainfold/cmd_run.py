@@ -15,14 +15,14 @@ Virtual time by default (a fold of 10^4 links simulates in seconds); real time w
 or on a real interface. The network is segmented by default: 32 CAN nodes per segment (what
 ISO 11898-2 transceivers guarantee), every 31st link a gateway to the next segment; each
 segment's cable (its links times --link-metres, 0.05 m) must suit the bit rate (-b): 40 m at
-1 Mbit/s, 100 m at 500 kbit/s, 250 m at 250 kbit/s, 500 m at 125 kbit/s (docs/network.md).
+1 Mbit/s, 100 m at 500 kbit/s, 250 m at 250 kbit/s, 500 m at 125 kbit/s (docs/segments.md).
 While folding: a progress bar (links folded, simulated time, bus load), then a short summary.
 --report writes REPORT.json: ok, outcome (folded or halted) and reason, links, vertices (the
 world's final joint positions in chain order), frames, frames_per_link, bus_load_mean,
 bus_load_max (the busiest segment's), sim_time_s, actuation_bound_s, wall_time_s, faults
 (docs/host.md, "Report"; with --online docs/online.md), network (every segment's frames, load
 mean and busiest window, the gateways, the latency from the host to the far end;
-docs/network.md), fault_warnings when a fault rule did nothing, and plan_verified: false with
+docs/segments.md), fault_warnings when a fault rule did nothing, and plan_verified: false with
 --no-verify. With --log, one candump log for the whole network, each segment as its own
 interface (can0, can1, ...). A --plan file must pass the verifier's structural checks before
 anything moves. Exit status: 0 folded as planned, 1 halted (or the world differs from the plan),

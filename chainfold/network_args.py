@@ -33,7 +33,7 @@ __all__ = ["add_network_arguments", "cable_notes", "channel_layout", "check_netw
 
 
 def add_network_arguments(p: argparse.ArgumentParser, *, segments: bool = False) -> None:
-    g = p.add_argument_group("network (docs/network.md)")
+    g = p.add_argument_group("network (docs/segments.md)")
     g.add_argument("--segment-size", type=int, default=None, metavar="NODES",
                    help=f"CAN nodes per bus segment, its feed (the host or a gateway) "
                         f"included; the last link of each is a gateway to the next (default "

@@ -13,8 +13,8 @@ import pytest
 
 pytest.importorskip("can_remote")
 
-from bus.pcan import RemoteServer  # noqa: E402
-from chainfold.sim.plans import strip_plan  # noqa: E402
+from bus.pcan import RemoteServer
+from chainfold.sim.plans import strip_plan
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))

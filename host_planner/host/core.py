@@ -38,7 +38,7 @@ Phases (docs/host.md has the sequence diagrams):
 
 Frames of other sessions, foreign IDs and frames that do not decode are counted and ignored.
 
-On a segmented network (``HostConfig.gateways``, docs/network.md) every timeout of a request
+On a segmented network (``HostConfig.gateways``, docs/segments.md) every timeout of a request
 to link k grows by two gateway hops per gateway between the host and k (``hop_s`` each way),
 and a link that stays silent behind a gateway is not halted on at once: the host sends an
 ESTOP (what it reaches stops), then finds where the chain is split
@@ -133,7 +133,7 @@ class HostConfig:
     heartbeat_active_s: float = 2.0
     # the host's own CAN controller: bus-off for this long without recovering -> halt
     bus_off_grace_s: float = 2.0
-    # the network (docs/network.md): the gateway links, in chain order (empty: one bus), and
+    # the network (docs/segments.md): the gateway links, in chain order (empty: one bus), and
     # a bound on one gateway hop's delay; a request to link k waits 2 * hops(k) * hop_s more
     gateways: tuple[int, ...] = ()
     hop_s: float = 0.0
@@ -1026,7 +1026,7 @@ class HostCore:
     def _silent(self, k: int, out, cause: str, reason: str, estop_reason: int,
                 why: str = "") -> None:
         """Link ``k`` stays silent: halt; behind a gateway (or a gateway itself) first stop
-        what can be reached, then find the split (docs/network.md, "A gateway dies")."""
+        what can be reached, then find the split (docs/segments.md, "A gateway dies")."""
         search = SplitSearch(k, self._gw, self.n, why) if self._gw else None
         if search is None or not search.needed or self.cfg.locate_retries < 1:
             self._halt(out, cause, reason, k, estop_reason)

@@ -17,7 +17,7 @@ the node number is what the firmware learned by enumeration (normally the same).
 On a segmented network (``network=``, a :class:`bus.segments.Network`) each link's controller is
 on its segment's bus, and the links at the layout's gateway positions are gateway modules: the
 link with a :class:`bus.gateway_shell.GatewayShell` that forwards between its segment and the
-next (docs/network.md); the link talks through the gateway's upstream controller.
+next (docs/segments.md); the link talks through the gateway's upstream controller.
 """
 from __future__ import annotations
 

@@ -209,6 +209,9 @@ def _run(args, views) -> int:
         args.network_layout, notes = run_layout(args, args.links or ONLINE_LINKS)
         for w in notes:
             warn("run", w)
+        if args.segment_size not in (None, 0):  # docs/segments.md, "Not done"
+            warn("run", f"--online folds on one flat bus: --segment-size {args.segment_size} "
+                        f"is not applied to an online fold yet")
         return run_cli(args, InputError, load_region, summary_text)
     plan, region = get_plan(args, simulate=True)
     if args.links is not None and args.links < plan.n_links:

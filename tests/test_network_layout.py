@@ -90,3 +90,28 @@ def test_run_refuses_a_network_that_cannot_work_in_one_line(capsys, args, msg):
     rc, err = _run(capsys, *args)
     assert rc == 2 and msg in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_segment_stats_in_constant_memory_agree_with_the_bus_stats():
+    """A segment's statistics keep only the current and the busiest window; over random
+    frames (in time order, as a wire has them) they give BusStats' mean, busiest window and
+    frames per function exactly."""
+    from bus.protocol import Fn, make_id
+    from bus.segments import SegmentStats, busiest
+    from bus.stats import BusStats
+    rng = random.Random(7)
+    for _ in range(50):
+        a, b = BusStats(0.1), SegmentStats(0.1)
+        t = rng.uniform(0, 5)
+        for _ in range(rng.randint(1, 400)):
+            t += rng.expovariate(1 / rng.choice([1e-4, 3e-3, 0.05]))
+            d = rng.choice([107e-6, 131e-6, 160e-6, 0.07])   # up to a frame over a window edge
+            arb = make_id(rng.choice(list(Fn)), rng.randint(0, 65535))
+            for st in (a, b):
+                st._busy(t, t + d)
+                st.per_id[arb] += 1
+            t += d
+        assert b.load_mean() == pytest.approx(a.load_mean(), rel=1e-12)
+        assert busiest(b)[0] == pytest.approx(busiest(a)[0], rel=1e-9)
+        assert busiest(b)[1] == pytest.approx(busiest(a)[1], abs=1e-9)
+        assert b.per_function() == a.per_function()

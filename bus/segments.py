@@ -255,10 +255,11 @@ def sim_network(layout: Layout, *, bitrate: int = 1_000_000, seed: int = 0,
     buses = []
     for j in range(layout.n_segments):
         fl = faults if j == 0 or faults is None else clone_faults(faults, j)
-        b = SimBus(bitrate, seed=seed + j, stats_window=stats_window, name=f"can{j}",
-                   faults=fl)
+        b = SimBus(bitrate, seed=seed + j, stats_window=stats_window, name=f"can{j}")
         if j > 0:
             b.stats = SegmentStats(stats_window)
+        if fl is not None:  # attached once the stats are the segment's (they count faults)
+            fl.attach(b)
         buses.append(b)
     net = Network(layout, buses)
     net.fault_copies = [b.faults for b in buses[1:] if b.faults is not None]
@@ -274,6 +275,9 @@ def clone_faults(layer: FaultLayer, segment: int) -> FaultLayer:
                for r in layer.rules]
     c.events = [NodeEvent(e.kind, e.node, e.at, e.duration, source=e.source)
                 for e in layer.events]
+    hook = getattr(layer, "on_clone", None)  # whoever watches the layer watches its copies
+    if hook is not None:
+        hook(c)
     return c
 
 

@@ -307,3 +307,23 @@ def test_a_shared_bus_folds_the_same(runs, tmp_path):
     assert b.outcome["outcome"] == "folded"
     html = render(b)
     assert len(html) > 0
+
+
+def test_a_segmented_run_records_every_segments_injected_faults(runs, tmp_path):
+    """Every segment's copy of the fault layer is recorded too: the view's injected markers
+    are the report's, and a scheduled event lands at its time in the network's log."""
+    from bus.network import Layout
+    from chainfold.sim import simulate
+    from chainfold.view.recorder import InjectedFaults
+    plan = Plan.load(runs["plan"])
+    rec = InjectedFaults()
+    log = tmp_path / "seg.log"
+    r = simulate(plan, seed=3, faults=rec.layer(FAULTS, seed=3), log=str(log),
+                 layout=Layout(plan.n_links, 32))
+    assert r["network"]["segments"] == 6
+    kinds = [k for _t, k in rec.events]
+    assert {k: kinds.count(k) for k in set(kinds)} == r["faults"]["injected_by_kind"]
+    view = build_view(str(log), plan=plan, report=r, injected=rec.in_log_clock)
+    assert view.marker_counts()["injected"] == r["faults"]["injected"]
+    t_reboot = [t for t, k in rec.in_log_clock(view.frame_times()) if k == "reboot"]
+    assert len(t_reboot) == 1 and abs(t_reboot[0] - 30.0) < 0.05

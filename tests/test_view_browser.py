@@ -33,6 +33,16 @@ if chromium_path() is None:  # pragma: no cover - .ci/run installs it
 FAULTS = "loss=0.05,dup=0.03,corrupt=0.02,node=40:reboot@30,node=90:stuck"
 
 
+def _once(log):
+    """The log's frames, each once where it started (chainfold run is segmented: its log holds
+    the gateways' copies on the other interfaces, which the page leaves out)."""
+    from chainfold.replay.network import ForwardedCopies
+    copy = ForwardedCopies().is_copy
+    dec = Decoder()
+    return [f for _, f in LogSource(str(log))
+            if not (dec.classify(f).kind == "msg" and copy(f))]
+
+
 def chainfold_run(*argv: str) -> int:
     """``chainfold run ...`` in a process of its own: Playwright's sync API keeps an event
     loop running in this thread, and a run needs its own."""
@@ -95,8 +105,10 @@ def test_seeded_run_plays_to_the_end_and_draws_the_runs_structure(browser, runs,
     assert np.allclose(drawn, run["report"]["vertices"], atol=1e-3 * structure.link_length)
     assert st["links"]["states"]["latched"] + st["links"]["states"]["folded"] == 161
     nlog = len(run["log"].read_text().splitlines())
-    assert st["frames"]["log"] == st["frames"]["table"] == nlog == run["report"]["log_frames"]
-    assert st["frames"]["current"] == nlog - 1 and st["frames"]["rendered_rows"] > 5
+    once = len(_once(run["log"]))  # a segmented network's log: the gateways' copies left out
+    assert nlog == run["report"]["log_frames"] > once
+    assert st["frames"]["log"] == st["frames"]["table"] == once
+    assert st["frames"]["current"] == once - 1 and st["frames"]["rendered_rows"] > 5
     assert "folded" in st["outcome_text"] and run["report"]["reason"] in st["outcome_text"]
     # the page's link states are the Python timeline's, at any time
     view = build_view(str(run["log"]), plan=Plan.load(runs["plan"]), report=run["report"])
@@ -116,7 +128,7 @@ def test_faulted_run_shows_its_markers_and_outcome(browser, runs, tmp_path):
     run = runs["faulted"]
     rep = run["report"]
     dec = Decoder()
-    items = [dec.classify(f) for _, f in LogSource(str(run["log"]))]
+    items = [dec.classify(f) for f in _once(run["log"])]
     vp = opened(browser, run["html"])
     st = vp.play_to_end()
     m = st["markers"]
@@ -147,8 +159,7 @@ def test_faulted_run_shows_its_markers_and_outcome(browser, runs, tmp_path):
 def test_frame_table_decodes_as_replay_and_filters(browser, runs):
     run = runs["faulted"]
     dec = Decoder()
-    recs = [dec.record(i, f, dec.classify(f)) for i, (_, f) in
-            enumerate(LogSource(str(run["log"])))]
+    recs = [dec.record(i, f, dec.classify(f)) for i, f in enumerate(_once(run["log"]))]
     vp = opened(browser, run["html"])
     page = vp.evaluate("Array.from({length: chainfoldView.state().frames.log}, "
                        "(_, i) => chainfoldView.decode(i))")

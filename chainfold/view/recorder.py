@@ -48,13 +48,18 @@ class InjectedFaults:
             layer = parse_fault_spec(spec, seed=seed)
         else:
             layer = spec
+        self._wrap(layer)
+        return layer
+
+    def _wrap(self, layer) -> None:
         attach = layer.attach
 
         def attach_and_record(bus):
             attach(bus)
             self.install(bus)
         layer.attach = attach_and_record
-        return layer
+        # a segmented network gives every segment a copy of the layer (bus.segments.clone_faults)
+        layer.on_clone = self._wrap
 
     def install(self, bus) -> None:
         """Record ``bus``'s injected faults from now on (a SimBus: anything else is left be)."""
@@ -72,9 +77,10 @@ class InjectedFaults:
 
         def tap(frame) -> None:
             if self.anchor is None:
-                # the tap runs after the bus counted the frame: its index among all frames
+                # the tap runs after the bus counted the frame: its index among all frames (the
+                # first of a network's segments to carry one: the log's first frame)
                 self.anchor = (stats.frames + stats.error_frames - 1, float(frame.timestamp))
-                loop.call_soon(_remove_tap, bus, tap)
+            loop.call_soon(_remove_tap, bus, tap)
         bus.add_tap(tap)
 
     def in_log_clock(self, log_times) -> list[tuple[float, str]]:

@@ -42,8 +42,17 @@ def runs(tmp_path_factory):
 
 
 def log_frames(path):
+    """Every frame of a run's log once, where it started (a segmented network's log holds the
+    gateways' copies too: chainfold.replay.network)."""
+    from chainfold.replay.network import ForwardedCopies
     dec = Decoder()
-    return [(f, dec.classify(f)) for _, f in LogSource(str(path))]
+    copy = ForwardedCopies().is_copy
+    out = []
+    for _, f in LogSource(str(path)):
+        it = dec.classify(f)
+        if not (it.kind == "msg" and copy(f)):
+            out.append((f, it))
+    return out
 
 
 def test_the_view_is_the_replays_reconstruction(runs, tmp_path):
@@ -59,7 +68,10 @@ def test_the_view_is_the_replays_reconstruction(runs, tmp_path):
     rep = runs["clean"]["report"]
     assert np.allclose(V, rep["vertices"], atol=1e-3 * structure.link_length)
     assert head["links"]["m"] == head["links"]["n_structure"] == rep["links"] == 161
-    assert head["log"]["frames"] == rep["log_frames"] == len(log.read_text().splitlines())
+    # a segmented network's log: the gateways' copies are in the log, not in the frame table
+    assert head["log"]["frames"] + head["log"]["copies"] == rep["log_frames"] == \
+        len(log.read_text().splitlines())
+    assert head["log"]["interfaces"] == rep["network"]["segments"]
     # the page's frame times are the log's, in microseconds from the first frame
     t = np.cumsum(arrays["f_dt"].astype(np.int64)) / 1e6
     logged = np.array([f.timestamp for f, _ in log_frames(log)])
@@ -295,3 +307,23 @@ def test_a_shared_bus_folds_the_same(runs, tmp_path):
     assert b.outcome["outcome"] == "folded"
     html = render(b)
     assert len(html) > 0
+
+
+def test_a_segmented_run_records_every_segments_injected_faults(runs, tmp_path):
+    """Every segment's copy of the fault layer is recorded too: the view's injected markers
+    are the report's, and a scheduled event lands at its time in the network's log."""
+    from bus.network import Layout
+    from chainfold.sim import simulate
+    from chainfold.view.recorder import InjectedFaults
+    plan = Plan.load(runs["plan"])
+    rec = InjectedFaults()
+    log = tmp_path / "seg.log"
+    r = simulate(plan, seed=3, faults=rec.layer(FAULTS, seed=3), log=str(log),
+                 layout=Layout(plan.n_links, 32))
+    assert r["network"]["segments"] == 6
+    kinds = [k for _t, k in rec.events]
+    assert {k: kinds.count(k) for k in set(kinds)} == r["faults"]["injected_by_kind"]
+    view = build_view(str(log), plan=plan, report=r, injected=rec.in_log_clock)
+    assert view.marker_counts()["injected"] == r["faults"]["injected"]
+    t_reboot = [t for t, k in rec.in_log_clock(view.frame_times()) if k == "reboot"]
+    assert len(t_reboot) == 1 and abs(t_reboot[0] - 30.0) < 0.05

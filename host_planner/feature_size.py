@@ -56,6 +56,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+import shapely.affinity
 from scipy.spatial import Voronoi, cKDTree
 from shapely.geometry.polygon import orient
 
@@ -307,7 +308,16 @@ def estimate_feature_size(polygon, *, spacing: float | None = None, refine: bool
     perim = float(polygon.exterior.length + sum(h.length for h in polygon.interiors))
     if not (perim > 0):
         raise ShapeError("shape has an empty boundary")
-    given = polygon
+    # in local coordinates: qhull's Voronoi of samples far from the origin loses most of the
+    # medial axis to rounding (the deep comb moved to (10^6, -10^6) kept 83 of its 3,692
+    # medial points, at 10^8 one); a shape whose box holds the origin is taken as it is
+    minx, miny, maxx, maxy = polygon.bounds
+    centre = np.array([(minx + maxx) / 2.0, (miny + maxy) / 2.0])
+    if max(abs(centre[0]), abs(centre[1])) > max(maxx - minx, maxy - miny):
+        given = shapely.affinity.translate(polygon, -centre[0], -centre[1])
+    else:
+        centre[:] = 0.0
+        given = polygon
     n_vertices = len(polygon.exterior.coords) + sum(len(h.coords) for h in polygon.interiors)
     many = n_vertices > INITIAL_SAMPLES
 
@@ -331,12 +341,13 @@ def estimate_feature_size(polygon, *, spacing: float | None = None, refine: bool
         tol = link_length / 16.0 if link_length else spacing / 4.0
         pts, lfs, med, inside, bs = local_feature_size(step("one pass", given, tol), spacing)
     i = int(np.argmin(lfs))
+    pts = pts + centre
     return FeatureSize(
         r=float(lfs[i]),
         argmin=(float(pts[i, 0]), float(pts[i, 1])),
         spacing=float(bs.spacing),
         samples=pts,
         lfs=lfs,
-        medial=med,
+        medial=med + centre,
         medial_inside=inside,
     )

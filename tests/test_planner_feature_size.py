@@ -1,7 +1,7 @@
 """Minimum local feature size r on shapes with known answers."""
 import numpy as np
 import pytest
-from shapely.affinity import rotate
+from shapely.affinity import rotate, translate
 from shapely.geometry import Point, Polygon, box
 
 from host_planner.feature_size import estimate_feature_size
@@ -98,3 +98,21 @@ def test_outline_of_many_vertices_is_simplified_first(n):
     fs = estimate_feature_size(circle, progress=phases.append)
     assert fs.r == pytest.approx(10, rel=2e-2)
     assert phases[0] == "first pass" and len(fs.samples) < n
+
+
+@pytest.mark.parametrize("far", [1e6, 1e8])
+def test_shape_far_from_the_origin_has_the_r_it_has_at_the_origin(far):
+    """qhull's Voronoi of samples 10^6 from the origin lost most of the medial axis to rounding
+    (83 of the deep comb's 3,692 medial points at 10^6, one at 10^8): the estimate works in
+    local coordinates, and gives back the shape's own points."""
+    from chainfold.hard_shapes import hard_shapes
+
+    comb = hard_shapes()["comb deep"]
+    near = estimate_feature_size(comb)
+    moved = estimate_feature_size(translate(comb, far, -far))
+    assert len(moved.medial) == len(near.medial)
+    assert moved.r == pytest.approx(near.r, rel=1e-6)
+    assert np.abs(moved.samples - (near.samples + np.array([far, -far]))).max() < 1e-3
+    assert np.abs(moved.lfs - near.lfs).max() < 1e-6 * near.r
+    a, b = np.round(moved.medial - np.array([far, -far]), 3), np.round(near.medial, 3)
+    assert (a[np.lexsort(a.T)] == b[np.lexsort(b.T)]).all()  # the same points (in another order)

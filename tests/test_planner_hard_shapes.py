@@ -225,3 +225,26 @@ def test_spike_tips_stray_pieces_are_dropped():
     m.check()
     assert len(m.pieces()) == 1 and m.n_components == n - 1
     _verified(poly, 1.125)  # (at 0 degrees the walk fails at every offset: another angle)
+
+
+@pytest.mark.parametrize("far", [1e6, 1e8])
+def test_shapes_far_from_the_origin_plan_as_they_do_at_the_origin(far, capsys):
+    """A square at (10^6, 10^6) plans from its own r, and so do shapes 10^8 away: the feature
+    size is estimated in local coordinates, the lattice laid from the shape's own corner, so
+    the plan far away is the plan at the origin, moved, and it verifies."""
+    from shapely import wkt
+    from shapely.affinity import translate
+
+    square = wkt.loads("POLYGON((0 0,10 0,10 10,0 10,0 0))")
+    moved = translate(square, far, far)
+    assert main(["plan", moved.wkt, "--verify"]) == 0
+    out = capsys.readouterr().out
+    assert "verify: PASS" in out and "r = 5 " in out
+    for poly in (SHAPES["star 7"], SHAPES["triangle"]):
+        there = translate(poly, far, -far)
+        near, away = plan_shape(poly, None, 17.0), plan_shape(there, None, 17.0)
+        assert away.plan.n_links == near.plan.n_links and away.attempt == near.attempt
+        assert away.r == pytest.approx(near.r, rel=1e-6)
+        d = away.plan.vertices - near.plan.vertices - [far, -far]
+        assert abs(d).max() < 1e-6 * far
+        assert verify_plan(away.plan, there).ok

@@ -35,6 +35,11 @@ SILVER = 0.4142135623730951
 #: walk's period of 180 degrees (steps of 180 times the golden ratio, rounded to a degree).
 AUTO_ANGLES = (0.0, 111.0, 43.0, 154.0, 85.0, 16.0, 128.0, 59.0)
 
+#: Lattice offsets tried at one angle: per angle when the planner chooses it (it has
+#: :data:`AUTO_ANGLES` to go on to), and when the caller's angle is kept (nothing else to try:
+#: bench/shapes.py's sweep, whose angles are kept, folds more cases with more offsets).
+OFFSETS, OFFSETS_KEPT = 12, 36
+
 #: How far outside the shape the climbing may reach (in l) before another offset is tried, and
 #: how many more offsets a plan within the verifier's bound but beyond this waits for.
 REACH_WANTED, REACH_TRIES = 2.5, 4
@@ -160,18 +165,22 @@ def plan_shape(
     link_length: float | None = None,
     angle_deg: float | None = None,
     *,
-    attempts: int = 12,
+    attempts: int | None = None,
     r: float | None = None,
 ) -> PlanningResult:
     """Plan the fold of ``polygon``; raises LatticeError / FoldError with a one-line message.
 
     ``angle_deg``: the lattice angle, kept (refused there when no offset folds); None tries the
     :data:`AUTO_ANGLES` in turn and refuses with the first angle's reason when none folds (the
-    result's ``angle`` and ``failures`` say which angle was used and what failed before)."""
+    result's ``angle`` and ``failures`` say which angle was used and what failed before).
+    ``attempts``: lattice offsets per angle (default :data:`OFFSETS`, :data:`OFFSETS_KEPT` for
+    a kept angle)."""
     if link_length is None:
         link_length, r = default_link_length(polygon)
     if angle_deg is not None:
-        return _angle(polygon, float(link_length), float(angle_deg), attempts, r)
+        n = OFFSETS_KEPT if attempts is None else attempts
+        return _angle(polygon, float(link_length), float(angle_deg), n, r)
+    attempts = OFFSETS if attempts is None else attempts
     first: Exception | None = None
     tried: list[str] = []
     for angle in AUTO_ANGLES:

@@ -149,7 +149,7 @@ def test_angle_tried_in_turn_when_none_is_given(monkeypatch):
     seen = []
 
     def fails_at_zero(polygon, l, angle, attempts, r):
-        seen.append(angle)
+        seen.append((angle, attempts))
         if angle == 0.0:
             raise FoldError("the fold walk failed at 12 lattice offsets (last: x); try another")
         return real(polygon, l, angle, attempts, r)
@@ -157,10 +157,13 @@ def test_angle_tried_in_turn_when_none_is_given(monkeypatch):
     monkeypatch.setattr(planner, "_angle", fails_at_zero)
     ell = builtin_shape("ell")
     res = plan_shape(ell, 0.8)
-    assert seen == [0.0, AUTO_ANGLES[1]] and res.angle == AUTO_ANGLES[1]
+    assert seen == [(0.0, planner.OFFSETS), (AUTO_ANGLES[1], planner.OFFSETS)]
+    assert res.angle == AUTO_ANGLES[1]
     assert res.failures[0].startswith("angle 0: the fold walk failed")
+    seen.clear()
     with pytest.raises(FoldError, match="failed at 12 lattice offsets"):
-        plan_shape(ell, 0.8, 0.0)  # given: kept, refused
+        plan_shape(ell, 0.8, 0.0)  # given: kept, refused, after more offsets than per angle
+    assert seen == [(0.0, planner.OFFSETS_KEPT)] and planner.OFFSETS_KEPT > planner.OFFSETS
     seen.clear()
 
     def fails(polygon, l, angle, attempts, r):
@@ -171,6 +174,14 @@ def test_angle_tried_in_turn_when_none_is_given(monkeypatch):
     with pytest.raises(FoldError, match="failed at angle 0; the other lattice angles"):
         plan_shape(ell, 0.8)
     assert seen == list(AUTO_ANGLES)
+
+
+def test_a_kept_angle_gets_more_lattice_offsets():
+    """The sharp star at 135 degrees, l = r/8: none of the first 12 offsets folds (it was
+    refused), the 17th does; the angle is kept and the plan verifies."""
+    res, _rep = _verified(SHAPES["star 5 sharp"], 4.5 / 8, 135.0)
+    assert res.angle == 135.0 and not res.turned
+    assert planner.OFFSETS <= res.attempt < planner.OFFSETS_KEPT
 
 
 def test_the_lattice_turned_by_180_degrees_keeps_the_angle():

@@ -20,12 +20,12 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-import can  # noqa: E402
+import can
 
-from bus.clock import run_virtual  # noqa: E402
-from bus.frame import Frame  # noqa: E402
-from bus.protocol import FUNCTION_ID_MASK, Fn, make_id  # noqa: E402
-from bus.simbus import SimBus  # noqa: E402
+from bus.clock import run_virtual
+from bus.frame import Frame
+from bus.protocol import FUNCTION_ID_MASK, Fn, make_id
+from bus.simbus import SimBus
 
 FULL = 0x1FFFFFFF
 

@@ -11,7 +11,7 @@ import numpy as np
 from shapely import affinity
 from shapely.geometry import Point, Polygon, box
 
-__all__ = ["disc", "named", "blob", "holed"]
+__all__ = ["blob", "disc", "holed", "named"]
 
 
 def disc(x: float, y: float, r: float, n: int = 64) -> Polygon:
@@ -27,9 +27,10 @@ def named() -> dict[str, Polygon]:
         disc3 = disc3.difference(disc(*c, 1.5, 128))
     return {
         "annulus": disc(0, 0, 10, 128).difference(disc(0, 0, 4)),
-        "two holes": disc(0, 0, 12, 128).difference(disc(-5, 0, 2.5)).difference(disc(5, 1, 2.5)),
-        "three holes": disc(0, 0, 12, 128).difference(disc(-5, -2, 2.2)).difference(disc(5, -2, 2.2))
-        .difference(disc(0, 5, 2.2)),
+        "two holes": disc(0, 0, 12, 128).difference(disc(-5, 0, 2.5))
+        .difference(disc(5, 1, 2.5)),
+        "three holes": disc(0, 0, 12, 128).difference(disc(-5, -2, 2.2))
+        .difference(disc(5, -2, 2.2)).difference(disc(0, 5, 2.2)),
         "hole near boundary": disc(0, 0, 10, 128).difference(disc(0, -6.5, 2.5)),
         "bar of 5 holes": bar,
         "square ring": box(-10, -10, 10, 10).difference(box(-4, -4, 4, 4)),
@@ -54,7 +55,8 @@ def holed(seed: int) -> Polygon:
         for _try in range(40):
             hole = affinity.translate(blob(rng, rng.uniform(1.2, 2.8), amp=0.2),
                                       rng.uniform(-10, 10), rng.uniform(-10, 10))
-            if inner.contains(hole) and all(hole.distance(Polygon(h)) > 2.0 for h in poly.interiors):
+            if inner.contains(hole) and all(hole.distance(Polygon(h)) > 2.0
+                                            for h in poly.interiors):
                 poly = poly.difference(hole)
                 break
     return poly

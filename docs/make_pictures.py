@@ -33,7 +33,8 @@ def numbered(comps, name, title):
     fig, ax = plt.subplots(figsize=(6, 6))
     # the sub-lattice's components, shaded
     for c, j in comps:
-        quad = frame.vertices_to_world(np.array([(2 * c, 2 * j), (2 * c + 1, 2 * j - 1), (2 * c + 1, 2 * j + 1), (2 * c, 2 * j + 2)]))
+        quad = frame.vertices_to_world(np.array([(2 * c, 2 * j), (2 * c + 1, 2 * j - 1),
+                                                 (2 * c + 1, 2 * j + 1), (2 * c, 2 * j + 2)]))
         ax.fill(quad[:, 0], quad[:, 1], color="#dde8f3", zorder=0)
     cmap = plt.get_cmap("viridis")
     n = len(V) - 1
@@ -59,12 +60,14 @@ def numbered(comps, name, title):
 def main() -> int:
     os.makedirs(OUT, exist_ok=True)
     numbered([(0, 0)], "pattern-component.png", "one parallelogram component (Fig. 4a)")
-    numbered([(0, j) for j in range(4)], "pattern-strip.png", "a fresh strip of 4 components (Fig. 4c)")
+    numbered([(0, j) for j in range(4)], "pattern-strip.png",
+             "a fresh strip of 4 components (Fig. 4c)")
     numbered([(0, j) for j in range(3)] + [(1, j) for j in range(3)], "pattern-zigzag.png",
              "climb around the first strip, zig-zag up, strip, down the far line")
     numbered([(0, j) for j in range(2, 5)] + [(1, j) for j in range(0, 7)], "pattern-longer.png",
              "a strip longer than its neighbour: zig-zag+strip, hanging part, stacked part")
-    numbered([(0, j) for j in range(3)] + [(1, j) for j in range(4)] + [(2, j) for j in range(1, 5)] + [(3, j) for j in range(2, 4)],
+    numbered([(0, j) for j in range(3)] + [(1, j) for j in range(4)]
+             + [(2, j) for j in range(1, 5)] + [(3, j) for j in range(2, 4)],
              "pattern-walk.png", "left to right, then climbing back over the tops")
     return 0
 

@@ -16,10 +16,10 @@ import sys
 from pathlib import Path
 
 import pytest
-from hostile_corpus import CASES, write_files
 
 from chainfold import boundary
 from chainfold.cli import main
+from hostile_corpus import CASES, write_files
 
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "errors.md"

@@ -12,9 +12,9 @@ import pytest
 
 pytest.importorskip("can_remote")
 
-from bus.pcan import RemoteServer  # noqa: E402
-from chainfold.sim.plans import strip_plan  # noqa: E402
-from host_planner.host import Expectation  # noqa: E402
+from bus.pcan import RemoteServer
+from chainfold.sim.plans import strip_plan
+from host_planner.host import Expectation
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -18,7 +18,7 @@ from host_planner.host import Expectation
 from host_planner.planner import plan_shape
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def plan_of(name: str):
     if name.startswith("strip"):
         return strip_plan(int(name[5:]))
@@ -68,7 +68,7 @@ def test_frame_faults_never_fold_wrong(name):
             got[cls] += 1
             assert cls != "wrong", (spec, seed, r["reason"], r["world_check"])
             if cls == "halted":
-                assert r["culprit"] > 0 and f"link {r['culprit']}" in r["reason"] or \
+                assert (r["culprit"] > 0 and f"link {r['culprit']}" in r["reason"]) or \
                     "chain" in r["reason"], r["reason"]
     # up to 30 % loss the retries nearly always get through
     assert got["correct"] >= 0.9 * sum(got.values()), got

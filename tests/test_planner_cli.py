@@ -11,7 +11,6 @@ import pytest
 
 from chainfold.cli import main
 from host_planner.plan import Plan
-
 from test_planner_shape_io import BAD
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -2,7 +2,8 @@
 rotated lattices, several link lengths; and planner output mutated so that it must be rejected."""
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from shapely.geometry import Polygon
 
 from host_planner.feature_size import estimate_feature_size

@@ -6,7 +6,13 @@ import pytest
 from shapely.geometry import Polygon
 
 from host_planner import shape_io
-from host_planner.shape_io import ShapeError, builtin_shape, builtin_shape_names, load_shape, parse_shape_text
+from host_planner.shape_io import (
+    ShapeError,
+    builtin_shape,
+    builtin_shape_names,
+    load_shape,
+    parse_shape_text,
+)
 
 SQ_CW = [[0, 0], [0, 2], [3, 2], [3, 0], [0, 0]]  # clockwise on purpose
 POLY = {"type": "Polygon", "coordinates": [SQ_CW]}

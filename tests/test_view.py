@@ -12,7 +12,6 @@ import subprocess
 
 import numpy as np
 import pytest
-from view_foreign import foreign_frames, write_foreign_log
 
 from bus.protocol import FLAG_RETRY, BootReason, Fn
 from chainfold import cli
@@ -21,6 +20,7 @@ from chainfold.view import build_view
 from chainfold.view.page import pack, render, unpack
 from chainfold.view.timeline import FAULTED, FOLDED, LATCHED, TURNING, WAITING
 from host_planner.plan import Plan
+from view_foreign import foreign_frames, write_foreign_log
 
 FAULTS = "loss=0.05,dup=0.03,corrupt=0.02,node=40:reboot@30,node=90:stuck"
 

@@ -16,13 +16,13 @@ import sys
 
 import numpy as np
 import pytest
-from view_foreign import foreign_frames, write_foreign_log
 
 from bus.protocol import BootReason
 from chainfold import cli
 from chainfold.replay import Decoder, LogSource
 from chainfold.view import build_view
 from host_planner.plan import Plan
+from view_foreign import foreign_frames, write_foreign_log
 
 pytest.importorskip("playwright.sync_api", reason="playwright (the test extra) not installed")
 from chainfold.view.browser import chromium, chromium_path, open_view

@@ -8,8 +8,9 @@ of a link ignores its own base ``p(k-1)``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +44,7 @@ class Expectation:
 
     @classmethod
     def from_vertices(cls, vertices, turns: Sequence[int] | None = None,
-                      link_length: float | None = None, keys=None) -> "Expectation":
+                      link_length: float | None = None, keys=None) -> Expectation:
         """From joint positions ``p0..pN`` (world floats; ``keys``: exact integer lattice
         vertices, used to find repeated vertices when given)."""
         V = np.asarray(vertices, dtype=float).reshape(-1, 2)
@@ -72,7 +73,7 @@ class Expectation:
                    contact_vertex=cv)
 
     @classmethod
-    def from_plan(cls, plan: Any) -> "Expectation":
+    def from_plan(cls, plan: Any) -> Expectation:
         """From a :class:`host_planner.plan.Plan` (or anything with ``vertices``,
         ``link_length``, optional ``turns`` and ``lattice_vertices``)."""
         return cls.from_vertices(plan.vertices, getattr(plan, "turns", None),

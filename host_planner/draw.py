@@ -1,7 +1,8 @@
 """Pictures of a plan: shape filled light, links coloured by fold order, start S and end T.
 
-All links are one ``LineCollection`` (a 10^5-link plan renders in about a second).  For SVG
-output of big plans the links are rasterised inside the SVG (the shape and marks stay vector).
+All links are one ``LineCollection`` (so that plans of 10^5 links draw quickly, see
+``bench/plan.py``).  For SVG output of big plans the links are rasterised inside the SVG (the
+shape and marks stay vector).
 """
 from __future__ import annotations
 
@@ -10,6 +11,12 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["draw_plan"]
+
+SHAPE_FACE, SHAPE_EDGE = "#dde8f3", "#6d8fb3"
+START_COLOUR, END_COLOUR = "#1a9850", "#d73027"
+DASHED = (0, (2, 1.5))
+# above this many links, SVG and PDF output rasterise the links (the files stay small)
+RASTER_LINKS = 20000
 
 
 def draw_plan(
@@ -33,58 +40,94 @@ def draw_plan(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.collections import LineCollection
-    from matplotlib.lines import Line2D
+
+    V = np.asarray(vertices, dtype=float).reshape(-1, 2)
+    path = Path(path)
+    fig, ax = plt.subplots(figsize=(8, 8))
+    handles: list = []
+    if shape is not None:
+        _draw_shape(ax, shape, handles)
+    if len(V) >= 2:
+        rasterised = path.suffix.lower() in (".svg", ".pdf") and len(V) - 1 > RASTER_LINKS
+        _draw_links(fig, ax, V, labels, highlight, rasterised, handles)
+    _draw_ends(ax, V, handles)
+    _fit_view(ax, V, shape, link_length)
+    ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.85)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
+def _draw_shape(ax, shape, handles: list) -> None:
+    """The shape filled, holes cut out (one compound path: its rings, outside first)."""
     from matplotlib.patches import Patch, PathPatch
     from matplotlib.path import Path as MPath
 
-    V = np.asarray(vertices, dtype=float).reshape(-1, 2)
+    rings = [np.asarray(shape.exterior.coords)] + [np.asarray(r.coords) for r in shape.interiors]
+    verts = np.concatenate(rings)
+    codes = np.concatenate(
+        [[MPath.MOVETO] + [MPath.LINETO] * (len(r) - 2) + [MPath.CLOSEPOLY] for r in rings]
+    )
+    ax.add_patch(PathPatch(MPath(verts, codes), facecolor=SHAPE_FACE, edgecolor=SHAPE_EDGE,
+                           lw=1.0, zorder=0))
+    handles.append(Patch(facecolor=SHAPE_FACE, edgecolor=SHAPE_EDGE, label="shape"))
+
+
+def _draw_links(fig, ax, V: np.ndarray, labels, highlight, rasterised: bool,
+                handles: list) -> None:
+    """The links coloured by fold order (connectors and climbs dashed), the colour bar and
+    the highlighted links."""
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+
     N = len(V) - 1
-    path = Path(path)
-    fig, ax = plt.subplots(figsize=(8, 8))
-    handles = []
-    if shape is not None:
-        rings = [np.asarray(shape.exterior.coords)] + [np.asarray(r.coords) for r in shape.interiors]
-        verts = np.concatenate(rings)
-        codes = np.concatenate(
-            [[MPath.MOVETO] + [MPath.LINETO] * (len(r) - 2) + [MPath.CLOSEPOLY] for r in rings]
-        )
-        ax.add_patch(PathPatch(MPath(verts, codes), facecolor="#dde8f3", edgecolor="#6d8fb3", lw=1.0, zorder=0))
-        handles.append(Patch(facecolor="#dde8f3", edgecolor="#6d8fb3", label="shape"))
-    if N >= 1:
-        segs = np.stack([V[:-1], V[1:]], axis=1)
-        lw = float(np.clip(300.0 / np.sqrt(max(N, 1)), 0.3, 2.5))
-        rast = path.suffix.lower() in (".svg", ".pdf") and N > 20000
-        kind = None
-        if labels is not None and len(labels) == N:
-            kind = np.array([str(s).split(":", 1)[0] for s in labels])
-        main = np.ones(N, bool) if kind is None else ~np.isin(kind, ["connector", "climb"])
-        order = np.arange(1, N + 1)
-        lc = LineCollection(segs[main], array=order[main], cmap="viridis", linewidths=lw, zorder=2, rasterized=rast)
-        lc.set_clim(1, max(N, 2))
-        ax.add_collection(lc)
-        if (~main).any():
-            lc2 = LineCollection(
-                segs[~main], array=order[~main], cmap="viridis", linewidths=lw, linestyles=(0, (2, 1.5)),
-                zorder=2, rasterized=rast,
-            )
-            lc2.set_clim(1, max(N, 2))
-            ax.add_collection(lc2)
-            handles.append(Line2D([], [], color="0.3", lw=1.2, ls=(0, (2, 1.5)), label="connector / climb"))
-        cb = fig.colorbar(lc, ax=ax, shrink=0.75, pad=0.02)
-        cb.set_label("fold order (link number)")
-        handles.append(Line2D([], [], color=plt.get_cmap("viridis")(0.6), lw=2, label=f"links ({N})"))
-        if highlight is not None and np.any(highlight):
-            hl = LineCollection(segs[np.asarray(highlight, bool)], colors="red", linewidths=lw * 2.5, zorder=3)
-            ax.add_collection(hl)
-            handles.append(Line2D([], [], color="red", lw=2, label="problem"))
-    ms = 9
-    ax.plot(*V[0], marker="o", ms=ms, color="#1a9850", mec="k", zorder=4, ls="none")
-    ax.annotate("S", V[0], xytext=(6, 6), textcoords="offset points", fontsize=12, weight="bold", color="#1a9850")
-    ax.plot(*V[-1], marker="s", ms=ms, color="#d73027", mec="k", zorder=4, ls="none")
-    ax.annotate("T", V[-1], xytext=(6, -14), textcoords="offset points", fontsize=12, weight="bold", color="#d73027")
-    handles.append(Line2D([], [], marker="o", color="#1a9850", mec="k", ls="none", ms=8, label="S: start (link 1)"))
-    handles.append(Line2D([], [], marker="s", color="#d73027", mec="k", ls="none", ms=8, label="T: end (last link)"))
+    segs = np.stack([V[:-1], V[1:]], axis=1)
+    lw = float(np.clip(300.0 / np.sqrt(max(N, 1)), 0.3, 2.5))
+    kind = None
+    if labels is not None and len(labels) == N:
+        kind = np.array([str(s).split(":", 1)[0] for s in labels])
+    main = np.ones(N, bool) if kind is None else ~np.isin(kind, ["connector", "climb"])
+    order = np.arange(1, N + 1)
+    lc = LineCollection(segs[main], array=order[main], cmap="viridis", linewidths=lw, zorder=2,
+                        rasterized=rasterised)
+    lc.set_clim(1, max(N, 2))
+    ax.add_collection(lc)
+    if (~main).any():
+        lc2 = LineCollection(segs[~main], array=order[~main], cmap="viridis", linewidths=lw,
+                             linestyles=DASHED, zorder=2, rasterized=rasterised)
+        lc2.set_clim(1, max(N, 2))
+        ax.add_collection(lc2)
+        handles.append(Line2D([], [], color="0.3", lw=1.2, ls=DASHED, label="connector / climb"))
+    cb = fig.colorbar(lc, ax=ax, shrink=0.75, pad=0.02)
+    cb.set_label("fold order (link number)")
+    handles.append(Line2D([], [], color=plt.get_cmap("viridis")(0.6), lw=2, label=f"links ({N})"))
+    if highlight is not None and np.any(highlight):
+        hl = LineCollection(segs[np.asarray(highlight, bool)], colors="red", linewidths=lw * 2.5,
+                            zorder=3)
+        ax.add_collection(hl)
+        handles.append(Line2D([], [], color="red", lw=2, label="problem"))
+
+
+def _draw_ends(ax, V: np.ndarray, handles: list) -> None:
+    """S at the chain's start p0, T at its end pN."""
+    from matplotlib.lines import Line2D
+
+    for p, marker, colour, letter, offset, label in (
+        (V[0], "o", START_COLOUR, "S", (6, 6), "S: start (link 1)"),
+        (V[-1], "s", END_COLOUR, "T", (6, -14), "T: end (last link)"),
+    ):
+        ax.plot(*p, marker=marker, ms=9, color=colour, mec="k", zorder=4, ls="none")
+        ax.annotate(letter, p, xytext=offset, textcoords="offset points", fontsize=12,
+                    weight="bold", color=colour)
+        handles.append(Line2D([], [], marker=marker, color=colour, mec="k", ls="none", ms=8,
+                              label=label))
+
+
+def _fit_view(ax, V: np.ndarray, shape, link_length: float | None) -> None:
+    """Limits around the chain and the shape, padded by 4 % and a link, equal aspect."""
     pts = V
     if shape is not None:
         pts = np.concatenate([V, np.asarray(shape.exterior.coords)])
@@ -93,9 +136,3 @@ def draw_plan(
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
     ax.set_ylim(lo[1] - pad, hi[1] + pad)
     ax.set_aspect("equal")
-    ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.85)
-    if title:
-        ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)

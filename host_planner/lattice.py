@@ -155,4 +155,5 @@ class LatticeFrame:
 
     @classmethod
     def from_json(cls, d: dict) -> LatticeFrame:
-        return cls(float(d["link_length"]), float(d.get("angle_deg", 0.0)), tuple(d.get("origin", (0.0, 0.0))))
+        return cls(float(d["link_length"]), float(d.get("angle_deg", 0.0)),
+                   tuple(d.get("origin", (0.0, 0.0))))

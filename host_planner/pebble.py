@@ -97,8 +97,10 @@ class PebbleGame:
         return sum(self.peb.values())
 
 
-def rigid_component_of_edge(edges: Iterable[tuple[Hashable, Hashable]], a: Hashable, b: Hashable) -> set:
-    """Vertices generically rigid with the edge a-b in the graph of ``edges`` (a-b inserted first)."""
+def rigid_component_of_edge(edges: Iterable[tuple[Hashable, Hashable]], a: Hashable,
+                            b: Hashable) -> set:
+    """Vertices generically rigid with the edge a-b in the graph of ``edges`` (a-b inserted
+    first)."""
     g = PebbleGame()
     g.add_edge(a, b)
     verts = {a, b}

@@ -14,7 +14,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("bench_plan", os.path.join(ROOT, "bench", "plan.py"))
+    spec = importlib.util.spec_from_file_location("bench_plan",
+                                                  os.path.join(ROOT, "bench", "plan.py"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -25,7 +26,8 @@ def test_holed_shapes(bench):
         poly = bench.holed_shape(name)
         assert poly.is_valid and len(poly.interiors) == holes
         # links ~ 1/l^2 from the measured reference
-        assert bench.holed_l(name, 4 * bench.HOLED[name][2]) == pytest.approx(bench.HOLED[name][1] / 2)
+        want = pytest.approx(bench.HOLED[name][1] / 2)
+        assert bench.holed_l(name, 4 * bench.HOLED[name][2]) == want
 
 
 def test_wkt_is_the_same_shape(bench, tmp_path):
@@ -51,8 +53,8 @@ def test_refusal_is_reported(bench, monkeypatch):
 
 
 def test_refusal_printed_by_the_table(bench, monkeypatch, capsys):
-    refused = {"shape": "disc3", "target": 1e3, "l": 1.0, "angle": 0.0, "shape_holes": 3, "plan_s": 0.01,
-               "refused": "LatticeError: hole 2 is too close to the outside"}
+    refused = {"shape": "disc3", "target": 1e3, "l": 1.0, "angle": 0.0, "shape_holes": 3,
+               "plan_s": 0.01, "refused": "LatticeError: hole 2 is too close to the outside"}
 
     def fake(argv, check=False):
         return subprocess.CompletedProcess(argv, 0, json.dumps(refused) + "\n", "")

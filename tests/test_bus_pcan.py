@@ -52,7 +52,8 @@ def _check(sent, got, threes, locals_):
 
 async def test_virtual_interface_real_loop():
     ch = _channel()
-    with PcanBus(interface="virtual", channel=ch) as a, PcanBus(interface="virtual", channel=ch) as b:
+    with PcanBus(interface="virtual", channel=ch) as a, \
+            PcanBus(interface="virtual", channel=ch) as b:
         res = await _exchange(a, b)
         assert a.mode == "poll" and b.mode == "poll"
         _check(*res)
@@ -112,7 +113,8 @@ def remote_server():
 async def test_remote_two_clients_multi_process(remote_server):
     url = remote_server.url
     threads = threading.active_count()
-    with PcanBus(interface="remote", channel=url) as a, PcanBus(interface="remote", channel=url) as b:
+    with PcanBus(interface="remote", channel=url) as a, \
+            PcanBus(interface="remote", channel=url) as b:
         sent, got, threes, locals_ = await _exchange(a, b, 30)
         assert a.mode == "fd" and b.mode == "fd"  # add_reader on the websocket, no thread
         _check(sent, got, threes, locals_)

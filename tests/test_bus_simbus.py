@@ -49,7 +49,8 @@ def test_crc15_against_long_division():
 
 
 @pytest.mark.parametrize("arb,data,ext", [
-    (0, b"", True), (0x1FFFFFFF, bytes(8), True), (make_id(Fn.PLAN_CHUNK, 3), bytes([0x55] * 8), True),
+    (0, b"", True), (0x1FFFFFFF, bytes(8), True),
+    (make_id(Fn.PLAN_CHUNK, 3), bytes([0x55] * 8), True),
     (make_id(Fn.FOLD_DONE, 7), b"\x03\x70\x17\x01\x00", True), (0x7FF, b"\xff" * 8, False),
     (0x123, b"", False), (make_id(Fn.ESTOP), b"\0\0\0\0", True),
 ])
@@ -79,7 +80,8 @@ def test_arbitration_lowest_id_first_and_exact_timing():
         bus = SimBus(500_000)
         a, b, c = bus.attach("a"), bus.attach("b"), bus.attach("c")
         rx = bus.attach("rx")
-        frames = [Frame(make_id(Fn.HEARTBEAT, 1), bytes(7)), Frame(make_id(Fn.FOLD_DONE, 2), bytes(5)),
+        frames = [Frame(make_id(Fn.HEARTBEAT, 1), bytes(7)),
+                  Frame(make_id(Fn.FOLD_DONE, 2), bytes(5)),
                   Frame(make_id(Fn.ESTOP), bytes(4)), Frame(make_id(Fn.FOLD_DONE, 1), bytes(5))]
         a.send(frames[0])
         b.send(frames[1])
@@ -138,7 +140,8 @@ def test_filters_exact_function_general_and_dedupe():
         bus = SimBus()
         host = bus.attach("host")
         seen = {k: [] for k in ("exact", "fn", "general", "multi", "all", "own")}
-        bus.attach("exact", filters=[(make_id(Fn.FOLD_DONE, 4), FULL)], callback=seen["exact"].append)
+        bus.attach("exact", filters=[(make_id(Fn.FOLD_DONE, 4), FULL)],
+                   callback=seen["exact"].append)
         bus.attach("fn", filters=[{"can_id": make_id(Fn.PLAN_CHUNK), "can_mask": FUNCTION_ID_MASK,
                                    "extended": True}], callback=seen["fn"].append)
         bus.attach("general", filters=[(0x00000004, 0x0000FFFF)], callback=seen["general"].append)
@@ -146,9 +149,12 @@ def test_filters_exact_function_general_and_dedupe():
                                      (make_id(Fn.FOLD_DONE), FUNCTION_ID_MASK), (0, 0)],
                    callback=seen["multi"].append)
         bus.attach("all", callback=seen["all"].append)
-        own = bus.attach("own", filters=[(0x42, FULL)], receive_own=True, callback=seen["own"].append)
-        for f in [Frame(make_id(Fn.FOLD_DONE, 4), bytes(5)), Frame(make_id(Fn.FOLD_DONE, 5), bytes(5)),
-                  Frame(make_id(Fn.PLAN_CHUNK, 4), bytes(8)), Frame(make_id(Fn.PLAN_CHUNK, 5), bytes(8))]:
+        own = bus.attach("own", filters=[(0x42, FULL)], receive_own=True,
+                         callback=seen["own"].append)
+        for f in [Frame(make_id(Fn.FOLD_DONE, 4), bytes(5)),
+                  Frame(make_id(Fn.FOLD_DONE, 5), bytes(5)),
+                  Frame(make_id(Fn.PLAN_CHUNK, 4), bytes(8)),
+                  Frame(make_id(Fn.PLAN_CHUNK, 5), bytes(8))]:
             host.send(f)
         own.send(Frame(0x42, b""))
         await bus.wait_idle()
@@ -298,8 +304,8 @@ def test_refiltering_ten_thousand_ports_is_cheap():
                                               (make_id(Fn.NMT, 0), FULL)]) for k in range(10_000)]
         t = time.perf_counter()
         for k, p in enumerate(ports):
-            p.set_filters([(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK), (make_id(Fn.NMT, k + 1), FULL),
-                           (make_id(Fn.FOLD_DONE, k), FULL)])
+            p.set_filters([(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK),
+                           (make_id(Fn.NMT, k + 1), FULL), (make_id(Fn.FOLD_DONE, k), FULL)])
         dt = time.perf_counter() - t
         host = bus.attach("host")
         host.send(Frame(make_id(Fn.NMT, 77), bytes(8)))

@@ -36,11 +36,13 @@ def test_one_subcommand_parsed_alone(tmp_path, capsys):
 
     root = Path(__file__).resolve().parent.parent
     plan = tmp_path / "p.json"
-    plan.write_text('{"link_length": 1, "vertices": [[0, 0], [1, 0], [0.5, 0.8660254037844386], [0, 0]]}')
+    plan.write_text('{"link_length": 1, '
+                    '"vertices": [[0, 0], [1, 0], [0.5, 0.8660254037844386], [0, 0]]}')
     code = ("import sys; from chainfold.cli import main; rc = main(['verify', sys.argv[1]]); "
-            "print(sorted(m for m in ('bus.pcan', 'can', 'cantools') if m in sys.modules)); sys.exit(rc)")
-    r = subprocess.run([sys.executable, "-c", code, str(plan)], capture_output=True, text=True, cwd=root,
-                       env=dict(os.environ, PYTHONPATH=str(root)), timeout=120)
+            "print(sorted(m for m in ('bus.pcan', 'can', 'cantools') if m in sys.modules)); "
+            "sys.exit(rc)")
+    r = subprocess.run([sys.executable, "-c", code, str(plan)], capture_output=True, text=True,
+                       cwd=root, env=dict(os.environ, PYTHONPATH=str(root)), timeout=120)
     assert r.returncode == 0 and r.stdout.startswith("PASS") and r.stdout.strip().endswith("[]"), r
     with pytest.raises(SystemExit):
         main(["-h"])

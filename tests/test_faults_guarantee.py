@@ -135,7 +135,7 @@ def test_cut_off_links(spec, recovered):
 
 def test_lying_boundary_sensor_does_not_change_a_plan_driven_fold():
     # the plan-driven fold does not steer by the boundary sensor: the fold is the plan's
-    cls, r = run("strip4", "node=6:sensor_lie", seed=7)
+    cls, _ = run("strip4", "node=6:sensor_lie", seed=7)
     assert cls == "correct"
 
 

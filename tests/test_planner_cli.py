@@ -28,7 +28,8 @@ def run_cli(capsys, *argv):
 def test_plan_default_then_verify(tmp_path, capsys):
     plan = tmp_path / "p.json"
     png, svg = tmp_path / "p.png", tmp_path / "p.svg"
-    rc, out, err = run_cli(capsys, "plan", "-o", str(plan), "--png", str(png), "--svg", str(svg), "--json")
+    rc, out, err = run_cli(capsys, "plan", "-o", str(plan), "--png", str(png), "--svg", str(svg),
+                           "--json")
     assert rc == 0, err
     s = json.loads(out)
     assert s["shape"] == "default" and s["l_over_r"] == pytest.approx(0.25)
@@ -44,7 +45,8 @@ def test_plan_default_then_verify(tmp_path, capsys):
 
 
 def test_plan_options_and_builtins(tmp_path, capsys):
-    rc, out, err = run_cli(capsys, "plan", "disc", "-l", "2.0", "--angle", "20", "--json", "--verify")
+    rc, out, err = run_cli(capsys, "plan", "disc", "-l", "2.0", "--angle", "20", "--json",
+                           "--verify")
     assert rc == 0, err
     s = json.loads(out)
     assert s["link_length"] == 2.0 and s["angle_deg"] == 20 and s["verify"]["ok"]
@@ -70,15 +72,15 @@ def test_plan_cannot_fold_refusals(tmp_path, capsys):
     db = Point(0, 0).buffer(3).union(Point(20, 0).buffer(3)).union(box(0, 0.3, 20, 0.32))
     f = tmp_path / "db.wkt"
     f.write_text(db.wkt)
-    rc, out, err = run_cli(capsys, "plan", str(f), "-l", "1")
+    rc, _, err = run_cli(capsys, "plan", str(f), "-l", "1")
     assert rc == 2 and "falls apart into 2 pieces" in err
-    rc, out, err = run_cli(capsys, "plan", "disc", "-l", "1000")
+    rc, _, err = run_cli(capsys, "plan", "disc", "-l", "1000")
     assert rc == 2 and "too thin" in err
-    rc, out, err = run_cli(capsys, "plan", "disc", "-l", "-1")
+    rc, _, err = run_cli(capsys, "plan", "disc", "-l", "-1")
     assert rc == 2 and "positive" in err
-    rc, out, err = run_cli(capsys, "plan", "no-such-shape")
+    rc, _, err = run_cli(capsys, "plan", "no-such-shape")
     assert rc == 2 and "no such file" in err and "built-ins" in err
-    rc, out, err = run_cli(capsys, "plan", "disc", "-l", "abc")
+    rc, _, err = run_cli(capsys, "plan", "disc", "-l", "abc")
     assert rc == 2  # argparse
 
 
@@ -109,8 +111,8 @@ def test_subprocess_no_traceback(tmp_path):
     env.pop("CHAINFOLD_DEBUG", None)
     bad = tmp_path / "bow.wkt"
     bad.write_text("POLYGON ((0 0, 2 2, 2 0, 0 2, 0 0))")
-    r = subprocess.run([sys.executable, "-m", "chainfold.cli", "plan", str(bad)], capture_output=True, text=True,
-                       env=env, cwd=tmp_path, timeout=120)
+    r = subprocess.run([sys.executable, "-m", "chainfold.cli", "plan", str(bad)],
+                       capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
     assert r.returncode == 2
     assert r.stderr.startswith("chainfold plan: error:") and "Self-intersection" in r.stderr
     assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1
@@ -124,29 +126,34 @@ def test_verify_bad_plans_from_files(tmp_path, capsys):
     fr = LatticeFrame(1.0, 23.0, (3.0, -1.0))
     good = Plan.from_lattice_chain(fig1b, None, fr)
     W = good.vertices.tolist()
-    step = (np.array(W[-1]) + [math.sqrt(0.5), math.sqrt(0.5)]).tolist()  # length 1, off the lattice
+    # length 1, off the lattice
+    step = (np.array(W[-1]) + math.sqrt(0.5)).tolist()
     bad_turns = good.turns.tolist()
     bad_turns[3] = -bad_turns[3] or 1
+    two_nonrigid = [(0, 0), (0, 2), (0, 4), (1, 3), (2, 2), (1, 1), (0, 0)]
     cases = {
         "good": ({"link_length": 1.0, "vertices": W, "turns": good.turns.tolist()}, []),
-        "edge twice": (Plan.from_lattice_chain(fig1b + [(0, 2)], None, fr).to_json(), ["simple"]),
-        "two nonrigid": (Plan.from_lattice_chain([(0, 0), (0, 2), (0, 4), (1, 3), (2, 2), (1, 1), (0, 0)],
-                                                 None, fr).to_json(), ["rigid_steps", "rigid_final"]),
-        "off the lattice": ({"link_length": 1.0, "vertices": W + [step]}, ["lattice", "rigid_final"]),
+        "edge twice": (Plan.from_lattice_chain([*fig1b, (0, 2)], None, fr).to_json(),
+                       ["simple"]),
+        "two nonrigid": (Plan.from_lattice_chain(two_nonrigid, None, fr).to_json(),
+                         ["rigid_steps", "rigid_final"]),
+        "off the lattice": ({"link_length": 1.0, "vertices": [*W, step]},
+                            ["lattice", "rigid_final"]),
         "length": ({"link_length": 1.001, "vertices": W}, ["lengths", "lattice"]),
-        "zero link": ({"link_length": 1.0, "vertices": W + [W[-1]]}, ["lengths", "simple"]),
+        "zero link": ({"link_length": 1.0, "vertices": [*W, W[-1]]}, ["lengths", "simple"]),
         "turns": ({"link_length": 1.0, "vertices": W, "turns": bad_turns}, ["turns"]),
     }
     for name, (d, failing) in cases.items():
         for indent in (None, 2):
             path = tmp_path / "p.json"
             path.write_text(json.dumps(d, indent=indent))
-            rc, out, err = run_cli(capsys, "verify", str(path), "--json")
+            rc, out, _ = run_cli(capsys, "verify", str(path), "--json")
             rep = json.loads(out)
-            assert sorted(k for k, v in rep["checks"].items() if not v) == sorted(failing), (name, rep["checks"])
+            failed = sorted(k for k, v in rep["checks"].items() if not v)
+            assert failed == sorted(failing), (name, rep["checks"])
             assert rc == (1 if failing else 0) and rep["ok"] == (not failing), name
     good.save(tmp_path / "saved.json")
-    rc, out, err = run_cli(capsys, "verify", str(tmp_path / "saved.json"))
+    rc, out, _ = run_cli(capsys, "verify", str(tmp_path / "saved.json"))
     assert rc == 0 and out.startswith("PASS: 9 links")
 
 
@@ -161,20 +168,24 @@ def test_verify_bad_files_one_line_in_a_subprocess(tmp_path):
         ("cut-number.json", full[: full.index("0.866") + 3], "bad JSON"),
         ("x.json", '{"vertices": "x"}', "at least 'link_length' and 'vertices'"),
         ("y.json", '{"link_length": 1, "vertices": "x"}', "'vertices' a list of [x, y]"),
-        ("z.json", '{"link_length": "1m", "vertices": [[0, 0], [1, 0]]}', "'link_length' must be a number"),
-        ("w.json", '{"link_length": 1, "vertices": [[0, 0], [1, null]]}', "non-finite"),  # null: NaN
-        ("v.json", '{"link_length": 1, "vertices": [[0, 0], [1, 0, 0]]}', "'vertices' a list of [x, y]"),
+        ("z.json", '{"link_length": "1m", "vertices": [[0, 0], [1, 0]]}',
+         "'link_length' must be a number"),
+        # null reads as NaN
+        ("w.json", '{"link_length": 1, "vertices": [[0, 0], [1, null]]}', "non-finite"),
+        ("v.json", '{"link_length": 1, "vertices": [[0, 0], [1, 0, 0]]}',
+         "'vertices' a list of [x, y]"),
         ("n.json", '{"link_length": 1, "vertices": [[0, 0], [1e999, 0]]}', "non-finite"),
         ("l.json", "[1, 2]", "not a JSON object"),
     ]:
         (tmp_path / name).write_text(content)
-        r = subprocess.run([sys.executable, "-m", "chainfold.cli", "verify", name], capture_output=True,
-                           text=True, env=env, cwd=tmp_path, timeout=120)
+        r = subprocess.run([sys.executable, "-m", "chainfold.cli", "verify", name],
+                           capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
         assert r.returncode == 2, (name, r.stdout, r.stderr)
-        assert r.stderr.startswith("chainfold verify: error:") and needle in r.stderr, (name, r.stderr)
+        assert r.stderr.startswith("chainfold verify: error:"), (name, r.stderr)
+        assert needle in r.stderr, (name, r.stderr)
         assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1 and not r.stdout, name
 
 
 def test_plan_refuses_absurd_link_counts(capsys):
-    rc, out, err = run_cli(capsys, "plan", "disc", "-l", "0.001")
+    rc, _, err = run_cli(capsys, "plan", "disc", "-l", "0.001")
     assert rc == 2 and "would need about" in err and "give a larger" in err

@@ -20,7 +20,8 @@ def smooth_shapes(draw):
     for k in range(2, 6):
         r += draw(st.floats(-0.25, 0.25)) / k * np.cos(k * t + draw(st.floats(0, 6.28)))
     scale = draw(st.floats(1.0, 100.0))
-    p = Polygon(np.c_[r * np.cos(t), r * np.sin(t)] * scale + [draw(st.floats(-1e3, 1e3)), draw(st.floats(-1e3, 1e3))])
+    offset = [draw(st.floats(-1e3, 1e3)), draw(st.floats(-1e3, 1e3))]
+    p = Polygon(np.c_[r * np.cos(t), r * np.sin(t)] * scale + offset)
     return normalize_polygon(p)
 
 
@@ -54,15 +55,18 @@ def test_mutations_are_rejected(default_plan):
     assert not rep.checks["lengths"]
     # 2. the chain folded backwards: same structure, but not rigid link by link
     rep = verify_plan({"link_length": d["link_length"], "vertices": V[::-1].tolist()}, shape)
-    assert rep.checks["lengths"] and rep.checks["simple"] and rep.triangles == verify_plan(d).triangles
+    assert rep.checks["lengths"] and rep.checks["simple"]
+    assert rep.triangles == verify_plan(d).triangles
     assert not rep.checks["rigid_steps"]
     # 3. the chain continued over links it already laid
     W = np.concatenate([V, V[-2::-1][:3]])
     rep = verify_plan({"link_length": d["link_length"], "vertices": W.tolist()}, shape)
     assert not rep.checks["simple"] and rep.first_repeated_link == N + 1
     # 4. the structure translated away from the shape
-    rep = verify_plan({"link_length": d["link_length"], "vertices": (V + [100.0, 0]).tolist()}, shape)
-    assert not rep.checks["coverage_in"] and not rep.checks["coverage_out"] and rep.checks["rigid_final"]
+    away = V + np.array([100.0, 0.0])
+    rep = verify_plan({"link_length": d["link_length"], "vertices": away.tolist()}, shape)
+    assert not rep.checks["coverage_in"] and not rep.checks["coverage_out"]
+    assert rep.checks["rigid_final"]
     # 5. a prefix: rigid at every step but the shape is not covered
     rep = verify_plan({"link_length": d["link_length"], "vertices": V[: N // 3].tolist()}, shape)
     assert rep.checks["rigid_steps"] and not rep.checks["coverage_in"]

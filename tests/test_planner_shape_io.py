@@ -29,7 +29,8 @@ def _write(tmp_path, name, text):
     [
         POLY,
         {"type": "Feature", "properties": {}, "geometry": POLY},
-        {"type": "FeatureCollection", "features": [{"type": "Feature", "properties": {}, "geometry": POLY}]},
+        {"type": "FeatureCollection",
+         "features": [{"type": "Feature", "properties": {}, "geometry": POLY}]},
         {"type": "MultiPolygon", "coordinates": [[SQ_CW]]},
     ],
 )
@@ -63,7 +64,8 @@ def test_svg_circle_path_flattened_within_tolerance(tmp_path):
 
 def test_svg_y_axis_flipped_not_mirrored(tmp_path):
     # on screen: right angle at the top-left corner (0,0); legs to the right and down
-    svg = '<svg xmlns="http://www.w3.org/2000/svg"><g transform="translate(5,7)"><polygon points="0,0 10,0 0,5"/></g></svg>'
+    svg = ('<svg xmlns="http://www.w3.org/2000/svg"><g transform="translate(5,7)">'
+           '<polygon points="0,0 10,0 0,5"/></g></svg>')
     p = load_shape(_write(tmp_path, "t.svg", svg))
     c = np.asarray(p.exterior.coords)[:-1]
     top_left = c[np.lexsort((-c[:, 1], c[:, 0]))][0]
@@ -74,28 +76,35 @@ def test_svg_y_axis_flipped_not_mirrored(tmp_path):
 def test_svg_cubic_and_rect(tmp_path):
     svg = '<svg xmlns="http://www.w3.org/2000/svg"><rect x="1" y="2" width="4" height="3"/></svg>'
     assert load_shape(_write(tmp_path, "r.svg", svg)).area == pytest.approx(12)
-    svg = '<svg xmlns="http://www.w3.org/2000/svg"><path d="M0 0 C 10 -10 20 10 30 0 L 30 20 L 0 20 Z"/></svg>'
+    svg = ('<svg xmlns="http://www.w3.org/2000/svg">'
+           '<path d="M0 0 C 10 -10 20 10 30 0 L 30 20 L 0 20 Z"/></svg>')
     p = load_shape(_write(tmp_path, "b.svg", svg))
     assert p.is_valid and p.exterior.is_ccw and len(p.exterior.coords) > 10
 
 
+SVG = '<svg xmlns="http://www.w3.org/2000/svg">'
 BAD = [
     ("missing", None, "no such file"),
     ("bad.geojson", '{"type": "Polygon", "coordinates": [[[0,0],[1,0]', "bad JSON"),
     ("empty.geojson", "", "empty"),
     ("empty.wkt", "POLYGON EMPTY", "empty"),
     ("emptyfc.geojson", json.dumps({"type": "FeatureCollection", "features": []}), "empty"),
-    ("multi.geojson", json.dumps({"type": "MultiPolygon", "coordinates": [[SQ_CW], [[[5, 5], [6, 5], [6, 6], [5, 5]]]]}), "multi-part"),
-    ("two.geojson", json.dumps({"type": "FeatureCollection", "features": [{"type": "Feature", "geometry": POLY}] * 2}), "multi-part"),
+    ("multi.geojson", json.dumps({"type": "MultiPolygon",
+                                  "coordinates": [[SQ_CW], [[[5, 5], [6, 5], [6, 6], [5, 5]]]]}),
+     "multi-part"),
+    ("two.geojson", json.dumps({"type": "FeatureCollection",
+                                "features": [{"type": "Feature", "geometry": POLY}] * 2}),
+     "multi-part"),
     ("bowtie.wkt", "POLYGON ((0 0, 2 2, 2 0, 0 2, 0 0))", "Self-intersection"),
     ("line.wkt", "LINESTRING (0 0, 1 1)", "not a polygon"),
     ("point.geojson", json.dumps({"type": "Point", "coordinates": [0, 0]}), "not a polygon"),
     ("garbage.txt", "hello world", "unknown shape format"),
     ("badwkt.wkt", "POLYGON ((0 0, 1 1", "bad WKT"),
-    ("open.svg", '<svg xmlns="http://www.w3.org/2000/svg"><path d="M0 0 L 10 0 L 10 10"/></svg>', "not closed"),
-    ("twopaths.svg", '<svg xmlns="http://www.w3.org/2000/svg"><path d="M0 0 L1 0 L1 1 Z"/><path d="M5 5 L6 5 L6 6 Z"/></svg>', "2 shapes"),
-    ("nopath.svg", '<svg xmlns="http://www.w3.org/2000/svg"></svg>', "empty"),
-    ("svgmulti.svg", '<svg xmlns="http://www.w3.org/2000/svg"><path d="M0 0 L1 0 L1 1 Z M5 5 L6 5 L6 6 Z"/></svg>', "multi-part"),
+    ("open.svg", SVG + '<path d="M0 0 L 10 0 L 10 10"/></svg>', "not closed"),
+    ("twopaths.svg", SVG + '<path d="M0 0 L1 0 L1 1 Z"/><path d="M5 5 L6 5 L6 6 Z"/></svg>',
+     "2 shapes"),
+    ("nopath.svg", SVG + '</svg>', "empty"),
+    ("svgmulti.svg", SVG + '<path d="M0 0 L1 0 L1 1 Z M5 5 L6 5 L6 6 Z"/></svg>', "multi-part"),
 ]
 
 
@@ -116,7 +125,8 @@ def test_holes_are_read_and_can_be_refused(tmp_path, monkeypatch):
     p = parse_shape_text(wkt)
     assert len(p.interiors) == 1 and p.exterior.is_ccw and not p.interiors[0].is_ccw
     svg = tmp_path / "hole.svg"
-    svg.write_text('<svg xmlns="http://www.w3.org/2000/svg"><path d="M0 0 L10 0 L10 10 L0 10 Z M2 2 L4 2 L4 4 L2 4 Z"/></svg>')
+    svg.write_text('<svg xmlns="http://www.w3.org/2000/svg">'
+                   '<path d="M0 0 L10 0 L10 10 L0 10 Z M2 2 L4 2 L4 4 L2 4 Z"/></svg>')
     q = load_shape(svg)
     assert len(q.interiors) == 1 and abs(q.area - 96.0) < 1e-9
     with pytest.raises(ShapeError, match=r"1 hole\(s\); holes are not allowed here"):

@@ -27,7 +27,7 @@ def brute(poly, frame, pad=3):
     C, J = C.ravel(), J.ravel()
     fp = frame.feature_points_world(C, J)
     ins = shapely.contains_xy(poly, fp[..., 0], fp[..., 1]).any(axis=1)
-    return set(zip(C[ins].tolist(), J[ins].tolist()))
+    return set(zip(C[ins].tolist(), J[ins].tolist(), strict=True))
 
 
 def test_single_feature_point_single_component():
@@ -46,7 +46,8 @@ def test_vertical_bar_is_one_strip_of_exact_rows():
 
 def test_two_overlapping_strips_one_zigzag():
     # column 0 rows 0..4 (midpoints at x = h/2), column 1 rows 3..6 (midpoints at x = 2.5 h)
-    p = box(0.45 * H, 0, 0.55 * H, 5).union(box(0.55 * H, 2.9, 2.45 * H, 3.1)).union(box(2.45 * H, 3.0, 2.55 * H, 7))
+    p = box(0.45 * H, 0, 0.55 * H, 5).union(box(0.55 * H, 2.9, 2.45 * H, 3.1)) \
+        .union(box(2.45 * H, 3.0, 2.55 * H, 7))
     m = ShapeMembership(p, F0)
     got = set(map(tuple, m.components().tolist()))
     assert got == brute(p, F0)
@@ -61,7 +62,8 @@ def test_two_overlapping_strips_one_zigzag():
 
 def test_falls_apart_and_too_thin_refused():
     # a dumbbell whose bar is far too thin for l = 1
-    db = Point(0, 0).buffer(3).union(Point(20, 0).buffer(3)).union(box(0, 0.3, 20, 0.32))  # no feature point has y in (0.3, 0.32)
+    # no feature point has y in (0.3, 0.32)
+    db = Point(0, 0).buffer(3).union(Point(20, 0).buffer(3)).union(box(0, 0.3, 20, 0.32))
     m = ShapeMembership(db, make_frame(db, 1.0))
     with pytest.raises(LatticeError, match="falls apart into 2 pieces at l=1"):
         m.check()
@@ -110,7 +112,8 @@ def test_components_exact_against_brute_force(poly, angle, l, auto_origin):
         assert not m.contains(s.c, s.lo - 1) and not m.contains(s.c, s.hi + 1)
         assert all(m.contains(s.c, j) for j in s.rows())
         assert m.strip_index(s.c, s.lo) == k
-    pairs = {(a, b) for a, s in enumerate(m.strips) for b, t in enumerate(m.strips) if t.c == s.c + 1 and s.overlaps(t)}
+    pairs = {(a, b) for a, s in enumerate(m.strips) for b, t in enumerate(m.strips)
+             if t.c == s.c + 1 and s.overlaps(t)}
     assert {(z.left, z.right) for z in m.zigzags} == pairs
     for z in m.zigzags:
         L, R = m.strips[z.left], m.strips[z.right]

@@ -56,7 +56,7 @@ class Expectation:
             K = [tuple(int(a) for a in v) for v in np.asarray(keys).reshape(-1, 2)]
         else:
             q = 1e4 / l
-            K = [(int(round(x * q)), int(round(y * q))) for x, y in V]
+            K = [tuple(v) for v in np.rint(V * q).astype(np.int64).tolist()]
         if turns is None:
             turns = _turns_from_vertices(V)
         first: dict[tuple, int] = {}
@@ -92,4 +92,4 @@ def _turns_from_vertices(V: np.ndarray) -> list[int]:
     d = np.diff(V, axis=0)
     th = np.degrees(np.arctan2(d[:, 1], d[:, 0]))
     dt = (th[1:] - th[:-1] + 180.0) % 360.0 - 180.0
-    return [int(round(x / 60.0)) for x in dt]
+    return np.rint(dt / 60.0).astype(np.int64).tolist()

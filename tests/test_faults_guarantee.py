@@ -4,15 +4,16 @@ With any frame-level faults up to 30 % loss a fold either completes with exactly
 structure (``ok``, world vertices == plan vertices) or halts safely (``halted``, no link moving
 at the end, the reason names the link and the cause); never a different structure with
 ``ok: true``. Reboots are recovered; hardware faults halt naming the link.
-``bench/faults.py`` is the big campaign (>= 500 runs) over the same classification.
+``bench/faults.py`` is the big campaign (>= 500 runs) over the same classification
+(``chainfold.sim.outcome.classify``).
 """
 import functools
 
-import numpy as np
 import pytest
 from shapely.geometry import Point
 
 from chainfold.sim import simulate
+from chainfold.sim.outcome import classify
 from chainfold.sim.plans import strip_plan
 from host_planner.host import Expectation
 from host_planner.planner import plan_shape
@@ -23,22 +24,6 @@ def plan_of(name: str):
     if name.startswith("strip"):
         return strip_plan(int(name[5:]))
     return plan_shape(Point(0, 0).buffer(1.0, 64), float(name[4:])).plan  # "disc0.4": 91 links
-
-
-def classify(r: dict, plan) -> str:
-    """'correct' | 'halted' | 'wrong' (and the invariants of the first two)."""
-    f = r["faults"]
-    if r["ok"]:
-        # ok means the host said folded and the world equals the plan: check it again here
-        if r["outcome"] != "folded" or len(r["vertices"]) != plan.n_links + 1 or \
-                not np.allclose(r["vertices"], plan.vertices, atol=0.02 * plan.link_length):
-            return "wrong"
-        return "correct"
-    if r["outcome"] == "folded":
-        return "wrong"  # the host believed a fold that the world does not have
-    if r["outcome"] != "halted" or f["moving_at_end"] != 0 or not r["reason"]:
-        return "wrong"
-    return "halted"
 
 
 def run(name, spec, seed=0, **kw):

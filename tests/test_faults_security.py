@@ -12,13 +12,13 @@ test says otherwise, so what holds here holds in the links. Every run is classif
 """
 import random
 
-import numpy as np
 import pytest
 
 from bus.codec import default_codec, plan_crc, plan_frames
 from bus.frame import Frame
 from bus.protocol import AckReason, FaultCode, Fn, NmtCommand, State
 from chainfold.sim import simulate
+from chainfold.sim.outcome import classify as outcome_of
 from chainfold.sim.plans import strip_plan
 from host_planner.host import Expectation, HostConfig
 from link_firmware.events import EngageLatch, HoldActuator, SetActuatorTarget
@@ -42,13 +42,11 @@ def plan_moves_only(r) -> None:
 
 
 def classify(r):
+    """'correct' or 'halted' (chainfold.sim.outcome: never 'wrong'), nothing moved off plan."""
     plan_moves_only(r)
-    if r["ok"]:
-        assert np.allclose(r["vertices"], PLAN.vertices, atol=0.02 * PLAN.link_length)
-        return "correct"
-    assert r["outcome"] == "halted", r["reason"]          # never folded on a wrong world
-    assert r["faults"]["moving_at_end"] == 0              # every link holds still
-    return "halted"
+    outcome = outcome_of(r, PLAN)
+    assert outcome != "wrong", (r["outcome"], r["reason"], r["faults"]["moving_at_end"])
+    return outcome
 
 
 class Rogue:

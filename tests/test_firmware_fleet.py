@@ -1,4 +1,5 @@
-"""A fleet of link emulators on the simulated bus, in virtual time, driven by a tiny host."""
+"""A fleet of link emulators on the simulated bus, in virtual time, driven by a tiny host
+(tests/support/fleet.py)."""
 import asyncio
 import math
 
@@ -6,74 +7,18 @@ import numpy as np
 import pytest
 import shapely
 
-from bus.clock import run_virtual
-from bus.codec import default_codec, plan_frames
 from bus.protocol import ChainKind, FaultCode, Latch, NmtCommand, ProbeOutcome, State
-from bus.secoc import DEMO_KEY, Authenticator, SecureBus
-from bus.simbus import SimBus
-from link_firmware.sim import Fleet, World, turns_to_angles
+from link_firmware.sim import World, turns_to_angles
 from link_spec import move_time
+from support.fleet import on_fleet
 
-C = default_codec()
 # a hexagon (6 links, closes on p0), a spoke to the centre, a spoke out to p2 (contact), then
 # out and back onto p3 (contact): contacts at nodes 6, 8 and 10
 HEX = [1, 1, 1, 1, 1, 2, -1, 1, 2]
 
 
-class MiniHost:
-    def __init__(self, bus):
-        self.log = []
-        self._changed = asyncio.Event()
-        # the host's frames carry their AUTH frames: the fleet's links hold the demo key
-        self.port = SecureBus(bus, Authenticator(DEMO_KEY, 1)).attach("host", callback=self._on)
-
-    def _on(self, frame):
-        self.log.append((frame.timestamp, C.decode(frame.arbitration_id, frame.data)))
-        self._changed.set()
-
-    def send(self, name, node=0, **sig):
-        self.port.send(C.frame(name, sig, node))
-
-    def frames(self, name=None, node=None):
-        return [d for _, d in self.log if (name is None or d.name == name) and
-                (node is None or d.node == node)]
-
-    async def wait(self, pred, timeout):
-        loop = asyncio.get_running_loop()
-        end = loop.time() + timeout
-        while not pred():
-            self._changed.clear()
-            left = end - loop.time()
-            if left <= 0:
-                raise TimeoutError
-            try:
-                await asyncio.wait_for(self._changed.wait(), left)
-            except TimeoutError:
-                if not pred():
-                    raise
-
-    async def enumerated(self):
-        await self.wait(lambda: any(d.signals["Kind"] == ChainKind.enumerated
-                                    for d in self.frames("CHAIN_REPORT")), 5.0)
-
-    async def download(self, turns, session=1, n=None):
-        await self.enumerated()
-        for f in plan_frames(turns, session):
-            self.port.send(f)
-        await self.wait(lambda: any(d.signals["Kind"] == ChainKind.plan_ready and
-                                    d.signals["Session"] == session
-                                    for d in self.frames("CHAIN_REPORT")), 5.0)
-
-
-def run(coro):
-    return run_virtual(coro)
-
-
 def test_fleet_folds_hand_made_plan_in_order():
-    async def main():
-        bus = SimBus(bitrate=1_000_000)
-        host = MiniHost(bus)
-        fleet = Fleet(bus, 10).start()
+    async def body(bus, host, fleet):
         await host.wait(lambda: host.frames("CHAIN_REPORT"), 1.0)
         (rep,) = host.frames("CHAIN_REPORT")
         assert rep.signals["Kind"] == ChainKind.enumerated and rep.signals["Count"] == 10
@@ -101,14 +46,11 @@ def test_fleet_folds_hand_made_plan_in_order():
         # sparse: one FOLD_DONE per link, nothing else from the links during the fold
         link_frames = [d for t, d in host.log if t > t0 and d.node != 0]
         assert len(link_frames) == 10
-    run(main())
+    on_fleet(10, body)
 
 
 def test_reboot_mid_fold_reports_and_waits_for_command():
-    async def main():
-        bus = SimBus()
-        host = MiniHost(bus)
-        fleet = Fleet(bus, 10).start()
+    async def body(bus, host, fleet):
         await host.download(HEX)
         host.send("NMT", Command=int(NmtCommand.start), Session=1)
         await host.wait(lambda: host.frames("FOLD_DONE", 4), 30.0)
@@ -137,14 +79,11 @@ def test_reboot_mid_fold_reports_and_waits_for_command():
         await asyncio.sleep(0.1)
         assert len(host.frames("ACK", 5)) == 2 and len(host.frames("FOLD_DONE", 5)) == 2
         assert fleet.hardware(5).actuator.moves == 2  # the interrupted move and the commanded one
-    run(main())
+    on_fleet(10, body)
 
 
 def test_stall_fault_then_estop_holds_everything():
-    async def main():
-        bus = SimBus()
-        host = MiniHost(bus)
-        fleet = Fleet(bus, 10).start()
+    async def body(bus, host, fleet):
         await host.download(HEX)
         fleet.jam(4)
         host.send("NMT", Command=int(NmtCommand.start), Session=1)
@@ -162,14 +101,11 @@ def test_stall_fault_then_estop_holds_everything():
         await host.wait(lambda: host.frames("STATUS", 4), 1.0)
         s = host.frames("STATUS", 4)[0].signals
         assert s["State"] == State.estopped and s["FaultCode"] == FaultCode.stall
-    run(main())
+    on_fleet(10, body)
 
 
 def test_latch_failure_is_reported_fault():
-    async def main():
-        bus = SimBus()
-        host = MiniHost(bus)
-        fleet = Fleet(bus, 10).start()
+    async def body(bus, host, fleet):
         await host.download(HEX)
         fleet.fail_latch(6)
         host.send("NMT", Command=int(NmtCommand.start), Session=1)
@@ -177,14 +113,11 @@ def test_latch_failure_is_reported_fault():
         (e,) = host.frames("EMCY")
         assert e.node == 6 and e.signals["FaultCode"] == FaultCode.latch_timeout
         assert [d.node for d in host.frames("FOLD_DONE")] == [1, 2, 3, 4, 5]
-    run(main())
+    on_fleet(10, body)
 
 
 def test_collision_is_blocked_and_reported():
-    async def main():
-        bus = SimBus()
-        host = MiniHost(bus)
-        fleet = Fleet(bus, 4).start()
+    async def body(bus, host, fleet):
         # a triangle, then link 4 turns onto link 1 (the same edge twice)
         await host.download([2, 2, 2])
         host.send("NMT", Command=int(NmtCommand.start), Session=1)
@@ -195,15 +128,13 @@ def test_collision_is_blocked_and_reported():
         assert ("overlap", 4, 1) in kinds
         assert fleet.world.joint_angle(4) == 0.0  # never accepted: stopped short
         assert [d.node for d in host.frames("FOLD_DONE")] == [1, 2, 3]
-    run(main())
+    on_fleet(4, body)
 
 
 def test_probe_reads_boundary_sensor():
-    async def main():
-        bus = SimBus()
-        host = MiniHost(bus)
-        region = shapely.box(-0.2, -0.2, 1.2, 1.2)
-        fleet = Fleet(bus, 3, target=region).start()
+    region = shapely.box(-0.2, -0.2, 1.2, 1.2)
+
+    async def body(bus, host, fleet):
         host.send("FOLD_CMD", 1, Session=2, Seq=1, Turn=0)  # online: no plan, direct commands
         await host.wait(lambda: host.frames("FOLD_DONE", 1), 5.0)
         assert host.frames("FOLD_DONE", 1)[0].signals["Boundary"] == 1  # p1 = (1, 0)
@@ -218,14 +149,11 @@ def test_probe_reads_boundary_sensor():
         assert abs(fleet.world.joint_angle(2)) < 1e-9  # returned
         assert fleet.firmware(2).state == State.idle
         assert host.frames("BOUNDARY_EVENT", 2)
-    run(main())
+    on_fleet(3, body, target=region)
 
 
 def test_heartbeats_sparse_and_configurable():
-    async def main():
-        bus = SimBus()
-        host = MiniHost(bus)
-        Fleet(bus, 20).start()
+    async def body(bus, host, fleet):
         await asyncio.sleep(30.0)
         assert host.frames("HEARTBEAT") == []  # idle heartbeats are off until configured
         host.send("NMT", Command=int(NmtCommand.set_heartbeat), Param=10_000, Param2=200)
@@ -233,7 +161,7 @@ def test_heartbeats_sparse_and_configurable():
         hb = host.frames("HEARTBEAT")
         assert len(hb) == 40  # 20 links x 2 periods of 10 s
         assert {d.signals["State"] for d in hb} == {State.idle}
-    run(main())
+    on_fleet(20, body)
 
 
 @pytest.mark.parametrize("shared", [False, True])
@@ -241,10 +169,7 @@ def test_larger_fleet_pipelined(shared):
     n = 200
     turns = [2 if i % 2 == 0 else -2 for i in range(n - 1)]
 
-    async def main():
-        bus = SimBus()
-        host = MiniHost(bus)
-        fleet = Fleet(bus, n, shared_chunks=shared).start()
+    async def body(bus, host, fleet):
         await host.download(turns)
         host.send("NMT", Command=int(NmtCommand.start), Session=1)
         await host.wait(lambda: host.frames("FOLD_DONE", n), 2000.0)
@@ -255,14 +180,11 @@ def test_larger_fleet_pipelined(shared):
         # 216 frames without authentication (1.08 / link); opening the epoch and the AUTH
         # frames of PLAN_BEGIN, PLAN_END and NMT start add 5
         assert bus.stats.per_function()["AUTH"] == 4 and per_link < 1.11, per_link
-    run(main())
+    on_fleet(n, body, shared_chunks=shared)
 
 
 def test_cut_off_link_misses_its_predecessor_then_host_recovers():
-    async def main():
-        bus = SimBus()
-        host = MiniHost(bus)
-        fleet = Fleet(bus, 10).start()
+    async def body(bus, host, fleet):
         await host.download(HEX)
         host.send("NMT", Command=int(NmtCommand.start), Session=1)
         await host.wait(lambda: host.frames("FOLD_DONE", 3), 30.0)
@@ -274,4 +196,4 @@ def test_cut_off_link_misses_its_predecessor_then_host_recovers():
         await host.wait(lambda: host.frames("FOLD_DONE", 10), 30.0)
         assert [d.node for d in host.frames("FOLD_DONE")] == list(range(1, 11))
         assert fleet.structure().latches == [(6, 0), (8, 2), (10, 3)]
-    run(main())
+    on_fleet(10, body)

@@ -3,59 +3,21 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bus.codec import default_codec, plan_crc
+from bus.codec import plan_crc
 from bus.protocol import AckReason, ChainKind, EstopReason, FaultCode, Fn, Latch, NmtCommand, State
 from chainfold.sim.plans import strip_plan
 from host_planner.host import Expectation, HostConfig, HostCore
-from host_planner.host.core import (
-    CancelTimer,
-    Finished,
-    FrameIn,
-    SendFrame,
-    SetTimer,
-    Start,
-    TimerFired,
-)
+from host_planner.host.core import FrameIn
+from support.host_driver import CoreDriver
 
-C = default_codec()
 PLAN = strip_plan(2)          # 9 links
 X = Expectation.from_plan(PLAN)
 N = X.n_links
 
 
-class Driver:
+class Driver(CoreDriver):
     def __init__(self, config=None, expect=X):
-        self.core = HostCore(expect, config or HostConfig())
-        self.t = 0.0
-        self.timers = {}
-        self.sent = []
-        self.outcome = None
-
-    def _run(self, actions):
-        out = []
-        for a in actions:
-            if isinstance(a, SendFrame):
-                d = C.decode(a.arbitration_id, a.data)
-                self.sent.append(d)
-                out.append(d)
-            elif isinstance(a, SetTimer):
-                self.timers[a.name] = a.at
-            elif isinstance(a, CancelTimer):
-                self.timers.pop(a.name, None)
-            elif isinstance(a, Finished):
-                self.outcome = a.outcome
-        return out
-
-    def start(self):
-        return self._run(self.core.handle(Start(self.t)))
-
-    def frame(self, name, node, **sig):
-        arb, data = C.encode(name, sig, node)
-        return self._run(self.core.handle(FrameIn(self.t, arb, data)))
-
-    def fire(self, name):
-        self.t = max(self.t, self.timers.pop(name))
-        return self._run(self.core.handle(TimerFired(self.t, name)))
+        super().__init__(HostCore(expect, config or HostConfig()))
 
     def names(self, frames):
         return [d.name for d in frames]
@@ -292,7 +254,7 @@ def test_random_frames_never_crash_the_core(frames):
     d = Driver()
     d.to_fold()
     for arb, data in frames:
-        d._run(d.core.handle(FrameIn(d.t, arb, data)))
+        d.apply(d.core.handle(FrameIn(d.t, arb, data)))
     assert d.core.counters["rx"] + d.core.counters["bad_frames"] >= len(frames) - 0
 
 

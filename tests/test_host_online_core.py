@@ -5,25 +5,15 @@ hands them out), so every frame the core sends can be asserted exactly.
 """
 import pytest
 
-from bus.codec import default_codec
 from bus.protocol import FLAG_PROBE_AIM, AckReason, ChainKind, EstopReason, FaultCode, Fn, Latch
 from host_planner.fold import FoldError
-from host_planner.host.events import (
-    CancelTimer,
-    Finished,
-    FrameIn,
-    SendFrame,
-    SetTimer,
-    Start,
-    TimerFired,
-)
 from host_planner.host.online import OnlineHostConfig, OnlineHostCore
 from host_planner.host.timing import fold_time
 from host_planner.lattice import LatticeFrame, direction, turn_code
 from host_planner.online import Base, NeedMembership, OnlineResult, fresh_chain, station_aims
 from link_spec import LinkParams
+from support.host_driver import CoreDriver
 
-C = default_codec()
 FRAME = LatticeFrame(1.0)
 CHAIN = fresh_chain(0, 0, 2)   # one strip of 3 rows: 14 vertices, 13 links
 M = LinkParams()
@@ -60,36 +50,9 @@ class ScriptedWalk:
         self.answers.append((c, j, inside, at))
 
 
-class Driver:
+class Driver(CoreDriver):
     def __init__(self, walk, **cfg):
-        self.core = OnlineHostCore(Base(0.0, 0.0), 1.0, OnlineHostConfig(**cfg), walk=walk)
-        self.t = 0.0
-        self.timers = {}
-        self.outcome = None
-
-    def _run(self, actions):
-        sent = []
-        for a in actions:
-            if isinstance(a, SendFrame):
-                sent.append(C.decode(a.arbitration_id, a.data))
-            elif isinstance(a, SetTimer):
-                self.timers[a.name] = a.at
-            elif isinstance(a, CancelTimer):
-                self.timers.pop(a.name, None)
-            elif isinstance(a, Finished):
-                self.outcome = a.outcome
-        return sent
-
-    def start(self):
-        return self._run(self.core.handle(Start(self.t)))
-
-    def frame(self, name, node, **sig):
-        arb, data = C.encode(name, sig, node)
-        return self._run(self.core.handle(FrameIn(self.t, arb, data)))
-
-    def fire(self, name):
-        self.t = max(self.t, self.timers.pop(name))
-        return self._run(self.core.handle(TimerFired(self.t, name)))
+        super().__init__(OnlineHostCore(Base(0.0, 0.0), 1.0, OnlineHostConfig(**cfg), walk=walk))
 
     def halted(self, estop):
         """After the first ESTOP of a halt: the second 20 ms later, then the outcome."""

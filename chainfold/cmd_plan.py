@@ -14,7 +14,9 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 MAX_COMPONENTS = 2_000_000  # about 10^7 links: refuse rather than plan for minutes
 # from about 2 x 10^5 links, r is estimated beside the plan (-l given)
@@ -112,16 +114,48 @@ def _run(args) -> int:
         return _plan(args, progress)
 
 
+@dataclass
+class _Planned:
+    """What planning found: the result, the feature size (and its time), the link length."""
+
+    res: Any  # host_planner.planner.PlanningResult
+    fs: Any  # host_planner.feature_size.FeatureSize
+    t_fs: float
+    background: bool  # r was estimated beside the plan
+    l: float
+    plan_s: float
+
+
 def _plan(args, progress) -> int:
     from chainfold.arg_checks import check_plan_args
-    from chainfold.background import FeatureSizeJob
-    from host_planner.errors import LatticeError
-    from host_planner.planner import plan_shape
 
     check_plan_args(args)  # the output paths, before the work
     t0 = time.perf_counter()
     poly, name = resolve_shape(args.shape)
     t_shape = time.perf_counter()
+    done = _fold(args, poly, progress)
+    plan = done.res.plan
+    plan.meta.setdefault("shape", name)
+    plan.meta.setdefault("angle_deg", done.res.angle)
+    summary = _summary(args, name, done, {"shape": t_shape - t0, "feature_size": done.t_fs,
+                                          "plan": done.plan_s})
+    rc = _outputs(args, done, poly, name, summary, progress)
+    summary["time_s"]["total"] = time.perf_counter() - t0
+    progress.close()
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        _print_summary(args, name, done, summary, rc)
+    return rc
+
+
+def _fold(args, poly, progress) -> _Planned:
+    """The link length (given, or r/4), checked against the shape's size, then the walk; the
+    feature size r beside it in a worker when -l is given and the plan is large."""
+    from chainfold.background import FeatureSizeJob
+    from host_planner.errors import LatticeError
+    from host_planner.planner import plan_shape
+
     if args.l is not None and not (args.l > 0 and args.l < float("inf")):
         raise LatticeError(f"link length must be a positive number (got {args.l})")
     if args.l is not None:
@@ -162,22 +196,14 @@ def _plan(args, progress) -> int:
     if bg:
         fs, t_fs = job.result()
         res.r = res.plan.r = float(fs.r)
+    return _Planned(res, fs, t_fs, bg, l, time.perf_counter() - t_lfs)
+
+
+def _summary(args, name: str, done: _Planned, time_s: dict) -> dict:
+    """The summary ``--json`` prints (the text output says the same)."""
+    res, fs, l, plan = done.res, done.fs, done.l, done.res.plan
     r = fs.r
-    t_plan = time.perf_counter()
-    plan = res.plan
-    plan.meta.setdefault("shape", name)
-    plan.meta.setdefault("angle_deg", res.angle)
-    tried = (
-        ""
-        if args.angle is not None or res.angle == 0
-        else (
-            " (chosen: the walk failed at "
-            f"{', '.join(f.split(':')[0] for f in res.failures if f.startswith('angle '))})"
-        )
-    )
-    if res.turned:
-        tried += ", the lattice frame turned by 180 degrees (the walk starts at its other end)"
-    summary = {
+    return {
         "shape": name,
         "r": r,
         "r_at": list(fs.argmin),
@@ -191,8 +217,13 @@ def _plan(args, progress) -> int:
         "lattice": plan.lattice.to_json() if plan.lattice else None,
         "lattice_attempt": res.attempt,
         "links_by_kind": res.fold.stats.get("links_by_kind"),
-        "time_s": {"shape": t_shape - t0, "feature_size": t_fs, "plan": t_plan - t_lfs},
+        "time_s": time_s,
     }
+
+
+def _outputs(args, done: _Planned, poly, name: str, summary: dict, progress) -> int:
+    """--verify (its report into ``summary``), -o, --png and --svg; 1 if --verify failed."""
+    plan, l, r = done.res.plan, done.l, done.fs.r
     rc = 0
     if args.verify:
         from host_planner.verify import verify_plan
@@ -216,32 +247,42 @@ def _plan(args, progress) -> int:
                 link_length=l,
                 labels=plan.labels,
                 title=f"{name}: {plan.n_links} links, l = {l:.4g} (r = {r:.4g}), "
-                f"angle {res.angle:g}°",
+                f"angle {done.res.angle:g}°",
             )
-    summary["time_s"]["total"] = time.perf_counter() - t0
-    progress.close()
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        kinds = ", ".join(f"{k} {v}" for k, v in (summary["links_by_kind"] or {}).items())
-        print(f"{name}: {plan.n_links} links ({kinds})")
-        print(
-            f"  r = {r:.6g} (at {fs.argmin[0]:.4g}, {fs.argmin[1]:.4g}), l = {l:.6g} = "
-            f"{l / r:.3g} r, angle {res.angle:g} deg{tried}"
-        )
-        print(
-            f"  {summary['components']} components in {summary['strips']} strips, "
-            f"{summary['zigzags']} zig-zags, "
-            f"lattice offset attempt {res.attempt}"
-        )
-        print(
-            f"  planned in {t_plan - t_lfs:.3f} s (feature size {t_fs:.3f} s"
-            + (", beside the plan)" if bg else ")")
-        )
-        if args.verify:
-            print("  verify: " + ("PASS" if rc == 0 else "FAIL"))
-            if rc:
-                print("\n".join("    " + s for s in summary["verify"]["failures"]))
-        if args.output:
-            print(f"  plan written to {args.output}")
     return rc
+
+
+def _print_summary(args, name: str, done: _Planned, summary: dict, rc: int) -> None:
+    res, fs, l, plan = done.res, done.fs, done.l, done.res.plan
+    r = fs.r
+    tried = (
+        ""
+        if args.angle is not None or res.angle == 0
+        else (
+            " (chosen: the walk failed at "
+            f"{', '.join(f.split(':')[0] for f in res.failures if f.startswith('angle '))})"
+        )
+    )
+    if res.turned:
+        tried += ", the lattice frame turned by 180 degrees (the walk starts at its other end)"
+    kinds = ", ".join(f"{k} {v}" for k, v in (summary["links_by_kind"] or {}).items())
+    print(f"{name}: {plan.n_links} links ({kinds})")
+    print(
+        f"  r = {r:.6g} (at {fs.argmin[0]:.4g}, {fs.argmin[1]:.4g}), l = {l:.6g} = "
+        f"{l / r:.3g} r, angle {res.angle:g} deg{tried}"
+    )
+    print(
+        f"  {summary['components']} components in {summary['strips']} strips, "
+        f"{summary['zigzags']} zig-zags, "
+        f"lattice offset attempt {res.attempt}"
+    )
+    print(
+        f"  planned in {done.plan_s:.3f} s (feature size {done.t_fs:.3f} s"
+        + (", beside the plan)" if done.background else ")")
+    )
+    if args.verify:
+        print("  verify: " + ("PASS" if rc == 0 else "FAIL"))
+        if rc:
+            print("\n".join("    " + s for s in summary["verify"]["failures"]))
+    if args.output:
+        print(f"  plan written to {args.output}")

@@ -136,24 +136,9 @@ def build_view(log: str, *, plan=None, region=None, report: dict | None = None,
     scan = LogScan(log, bitrate=bitrate, window=window, fmt=fmt).run()
     notes: list[str] = []
     if base is None:
-        if plan is not None:
-            base = BasePose.from_plan(plan)
-        elif report is not None:
-            base = base_from_report(report)
-        if base is None:
-            base = BasePose()
-            if scan.ours:
-                notes.append("no plan or report: link length 1 and the default base pose "
-                             "(as replay --reconstruct without --plan)")
+        base = _base_pose(plan, report, scan, notes)
     recon = scan.rec.result(base, session=session)
-    if plan is not None and check_plan:
-        why = plan_mismatch(plan, scan, recon)
-        if why:
-            raise ViewError(f"the plan does not fit the log: {why}")
-    if report is not None and report.get("log_frames") is not None and \
-            int(report["log_frames"]) != scan.n:
-        raise ViewError(f"the report is of another log: it counts {report['log_frames']} "
-                        f"logged frames, the log has {scan.n}")
+    _check_fit(plan if check_plan else None, report, scan, recon)
     t = np.frombuffer(scan.t, np.float64) if scan.n else np.zeros(0)
     if callable(injected):
         injected = injected(t)
@@ -172,7 +157,47 @@ def build_view(log: str, *, plan=None, region=None, report: dict | None = None,
     tl = build_timeline(recon, scan, lambda x: round((x - t0) * 1e6) / 1e6,
                         labels=getattr(plan, "labels", None),
                         culprit=outcome["culprit"] or None, halt_t=halt_t)
-    # markers: the frames', then the injected faults, the halt and the fold's end
+    halt = (halt_i, halt_t) if halted and halt_i is not None else None
+    markers, kinds = _markers(rel, t0, mf, mk, injected, halt,
+                              tl if outcome["ok"] and tl.n_structure else None)
+    if scan.ours == 0 and scan.n:
+        notes.append(f"no chainfold frame: {scan.n} frames, all not ours")
+    name = title or Path(str(log)).name
+    return View(scan, recon, tl, t0, duration, outcome, markers, kinds, plan=plan, region=region,
+                report=report, title=name, notes=notes)
+
+
+def _base_pose(plan, report: dict | None, scan: LogScan, notes: list[str]) -> BasePose:
+    """The plan's base pose, else the report's, else the default (saying so in ``notes``)."""
+    base = None
+    if plan is not None:
+        base = BasePose.from_plan(plan)
+    elif report is not None:
+        base = base_from_report(report)
+    if base is None:
+        base = BasePose()
+        if scan.ours:
+            notes.append("no plan or report: link length 1 and the default base pose "
+                         "(as replay --reconstruct without --plan)")
+    return base
+
+
+def _check_fit(plan, report: dict | None, scan: LogScan, recon) -> None:
+    """ViewError if ``plan`` (when given) is not the log's, or ``report`` is of another log."""
+    if plan is not None:
+        why = plan_mismatch(plan, scan, recon)
+        if why:
+            raise ViewError(f"the plan does not fit the log: {why}")
+    if report is not None and report.get("log_frames") is not None and \
+            int(report["log_frames"]) != scan.n:
+        raise ViewError(f"the report is of another log: it counts {report['log_frames']} "
+                        f"logged frames, the log has {scan.n}")
+
+
+def _markers(rel: np.ndarray, t0: float, mf: np.ndarray, mk: np.ndarray, injected,
+             halt: tuple[int, float] | None, folded: LinkTimeline | None):
+    """(markers, injected kinds): the frames' markers (frame ``mf``, kind ``mk``), then the
+    injected faults, the halt (frame, time) or the end of a fold (``folded``: its timeline)."""
     m_t = [rel[mf.astype(np.int64)]] if len(mf) else []
     m_kind, m_frame, m_sub = [mk], [mf.astype(np.int32)], [np.zeros(len(mf), np.uint8)]
     kinds: list[str] = []
@@ -185,13 +210,14 @@ def build_view(log: str, *, plan=None, region=None, report: dict | None = None,
         m_frame.append(np.searchsorted(rel, it).clip(0, max(0, len(rel) - 1)).astype(np.int32)
                        if len(rel) else np.full(len(it), -1, np.int32))
         m_sub.append(np.array([names.index(str(k)) for _t, k in injected], np.uint8))
-    if halted and halt_i is not None:
+    if halt is not None:
+        halt_i, halt_t = halt
         m_t.append(np.array([halt_t]))
         m_kind.append(np.array([MARKER_KINDS.index("halt")], np.uint8))
         m_frame.append(np.array([halt_i], np.int32))
         m_sub.append(np.zeros(1, np.uint8))
-    elif outcome["ok"] and tl.n_structure:
-        td = float(np.max(tl.done[: tl.n_structure]))
+    elif folded is not None:
+        td = float(np.max(folded.done[: folded.n_structure]))
         m_t.append(np.array([td]))
         m_kind.append(np.array([MARKER_KINDS.index("folded")], np.uint8))
         m_frame.append(np.array([int(np.searchsorted(rel, td))], np.int32).clip(0, len(rel) - 1))
@@ -202,8 +228,4 @@ def build_view(log: str, *, plan=None, region=None, report: dict | None = None,
         "frame": np.concatenate(m_frame),
         "sub": np.concatenate(m_sub),
     }
-    if scan.ours == 0 and scan.n:
-        notes.append(f"no chainfold frame: {scan.n} frames, all not ours")
-    name = title or Path(str(log)).name
-    return View(scan, recon, tl, t0, duration, outcome, markers, kinds, plan=plan, region=region,
-                report=report, title=name, notes=notes)
+    return markers, kinds

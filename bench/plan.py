@@ -276,6 +276,25 @@ def main() -> int:
         return 0
     print("environment:", describe())
     used: set[str] = set()
+    if a.sizes:
+        used.update(disc(a))
+    if a.holed and a.holed_sizes:
+        used.update(holed(a))
+    print(
+        "optional accelerators imported by the benchmark's processes: "
+        f"{', '.join(sorted(used)) or 'none'}"
+    )
+    print(
+        "targets (issue 2/6): 10^6 links planned in < 2 s whole process, verified in < 4 s, < 500 "
+        "MB; exponent <= 1.1"
+    )
+    return 0
+
+
+def disc(a) -> set[str]:
+    """The disc at every size (one process each, then a plan-only one), its table and scaling,
+    and ``chainfold verify`` of the largest; returns the optional accelerators imported."""
+    used: set[str] = set()
     rows = []
     for s in a.sizes:
         t0 = time.perf_counter()
@@ -297,13 +316,25 @@ def main() -> int:
         _bench(["--one", str(s), "--plan-only"], check=True)
         d["plan_process_s"] = time.perf_counter() - t0
         rows.append(d)
-    if a.sizes:
-        print("disc r = 10 (simply connected), angle 0:")
-        print(
-            f"{'links':>9} {'plan s':>8} {'links/s':>9} {'plan proc':>9} {'verify s':>9} "
-            f"{'all proc':>9} {'peak MB':>8} "
-            f"{'nrig':>4} {'nx s':>8} {'nx/ours':>8} {'nx nrig':>7} {'png s':>6}"
-        )
+    _disc_table(rows)
+    cli_verify(max(a.sizes))
+    print(
+        "plan proc: a whole process that imports, plans and exits; all proc: plan + verify + "
+        "networkx"
+    )
+    if any(d.get("nx_missing") for d in rows):
+        print("networkx is not installed (it is a test extra: pip install -e '.[test]'): "
+              "no comparison with networkx.eulerian_path")
+    return used
+
+
+def _disc_table(rows: list[dict]) -> None:
+    print("disc r = 10 (simply connected), angle 0:")
+    print(
+        f"{'links':>9} {'plan s':>8} {'links/s':>9} {'plan proc':>9} {'verify s':>9} "
+        f"{'all proc':>9} {'peak MB':>8} "
+        f"{'nrig':>4} {'nx s':>8} {'nx/ours':>8} {'nx nrig':>7} {'png s':>6}"
+    )
     for d in rows:
         nx_s = d.get("nx_s")
         nx_col = f"{nx_s:8.3f}" if nx_s is not None else "       -"
@@ -315,36 +346,15 @@ def main() -> int:
             f"{nx_col} {ratio_col} "
             f"{d.get('nx_max_nonrigid', '-'):>7} {_fmt(d.get('png_s'), 6, 2)}"
         )
-    if len(rows) >= 2:
-        big = [d for d in rows if d["links"] >= 5e3]
-        if len(big) >= 2:
-            a_, b_ = big[0], big[-1]
-            for key, what in (("plan_s", "planning"), ("verify_s", "verification (in process)")):
-                k = math.log(b_[key] / a_[key]) / math.log(b_["links"] / a_["links"])
-                print(
-                    f"scaling exponent of {what} time between {a_['links']} and {b_['links']} "
-                    f"links: {k:.2f}"
-                )
-    if a.sizes:
-        cli_verify(max(a.sizes))
-        print(
-            "plan proc: a whole process that imports, plans and exits; all proc: plan + verify + "
-            "networkx"
-        )
-        if any(d.get("nx_missing") for d in rows):
-            print("networkx is not installed (it is a test extra: pip install -e '.[test]'): "
-                  "no comparison with networkx.eulerian_path")
-    if a.holed and a.holed_sizes:
-        used.update(holed(a))
-    print(
-        "optional accelerators imported by the benchmark's processes: "
-        f"{', '.join(sorted(used)) or 'none'}"
-    )
-    print(
-        "targets (issue 2/6): 10^6 links planned in < 2 s whole process, verified in < 4 s, < 500 "
-        "MB; exponent <= 1.1"
-    )
-    return 0
+    big = [d for d in rows if d["links"] >= 5e3]
+    if len(rows) >= 2 and len(big) >= 2:
+        a_, b_ = big[0], big[-1]
+        for key, what in (("plan_s", "planning"), ("verify_s", "verification (in process)")):
+            k = math.log(b_[key] / a_[key]) / math.log(b_["links"] / a_["links"])
+            print(
+                f"scaling exponent of {what} time between {a_['links']} and {b_['links']} "
+                f"links: {k:.2f}"
+            )
 
 
 def _bench(argv: list[str], check: bool = False) -> subprocess.CompletedProcess:
@@ -373,81 +383,95 @@ def holed(a) -> set[str]:
         )
         rows = []
         for s in a.holed_sizes:
-            argv = ["--one", str(s), "--shape", name, "--angle", str(a.angle)]
-            t0 = time.perf_counter()
-            r = _bench(argv + (["--png"] if s in a.png_sizes else []))
-            wall = time.perf_counter() - t0
-            if r.returncode != 0:
-                print(
-                    f"{s:9g}: failed: "
-                    f"{r.stderr.strip().splitlines()[-1] if r.stderr else r.returncode}"
-                )
-                continue
-            d = json.loads(r.stdout.strip().splitlines()[-1])
-            used.update(d.get("accelerators_imported", ()))
-            if "refused" in d:
-                print(f"{s:9g} {d['l']:8.5f} refused after {d['plan_s']:.2f} s: {d['refused']}")
-                continue
-            d["whole_process_s"] = wall
-            t0 = time.perf_counter()
-            _bench([*argv, "--plan-only"], check=True)
-            d["plan_process_s"] = time.perf_counter() - t0
-            rows.append(d)
-            holes = f"{d['holes']}/{d['shape_holes']}" + ("" if d["holes_ok"] else "!")
-            att = f"{d['attempt']}" + (f"({d['failed_attempts']}x)" if d["failed_attempts"] else "")
-            print(
-                f"{d['links']:9d} {d['l']:8.5f} {d['plan_s']:8.3f} {d['links_per_s']:9.0f} "
-                f"{d['plan_process_s']:9.2f} "
-                f"{d['verify_s']:9.3f} {d['whole_process_s']:9.2f} {d['peak_rss_mb']:8.0f} "
-                f"{holes:>7} {att:>7} "
-                f"{d['pipes']:5d} {_fmt(d.get('png_s'), 6, 2)}"
-                + ("" if d["verify_ok"] else "  VERIFY FAILED: " + "; ".join(d["failures"]))
-            )
-        if not rows:
-            continue
-        ok = all(d["verify_ok"] and d["holes_ok"] for d in rows)
-        print(
-            "holes verified (structure's holes == shape's, verifier passes) at every size: "
-            f"{'yes' if ok else 'NO'}"
-        )
-        if len(rows) >= 2:
-            a_, b_ = rows[0], rows[-1]
-            for key, what in (
-                ("plan_s", "planning (in process, includes its structure check)"),
-                ("plan_process_s", "planning (whole process)"),
-                ("verify_s", "verification (in process)"),
-            ):
-                k = math.log(b_[key] / a_[key]) / math.log(b_["links"] / a_["links"])
-                print(
-                    f"scaling exponent of {what} between {a_['links']} and {b_['links']} links: "
-                    f"{k:.2f} "
-                    f"({k / TARGET_EXP:.2f} of the {TARGET_EXP} target)"
-                )
-        big = rows[-1]
-        if a.png_sizes and name == a.holed[0]:
-            near = min(rows, key=lambda d: abs(math.log(d["target"] / max(a.png_sizes[0], 1.0))))
-            if "png_s" in near:
-                cli_png(name, near["l"], a.angle)
-        cl = cli_holed(name, big["l"], a.angle)
-        if cl:
-            peak = max(big["peak_rss_mb"], cl[0]["peak_rss_mb"], cl[1]["peak_rss_mb"])
-            print(
-                f"{name}, {big['links']} links against the targets: plan whole process "
-                f"{cl[0]['wall_s']:.2f} s "
-                f"({cl[0]['wall_s'] / TARGET_PLAN_S:.2f} of {TARGET_PLAN_S:g} s; plan-only bench "
-                "process "
-                f"{big['plan_process_s']:.2f} s, {big['plan_process_s'] / TARGET_PLAN_S:.2f}), "
-                "verify whole process "
-                f"{cl[1]['wall_s']:.2f} s ({cl[1]['wall_s'] / TARGET_VERIFY_S:.2f} of "
-                f"{TARGET_VERIFY_S:g} s), "
-                f"peak {peak:.0f} MB ({peak / TARGET_MB:.2f} of {TARGET_MB:g} MB)"
-            )
+            d = _holed_row(a, name, s)
+            if d is not None:
+                used.update(d.get("accelerators_imported", ()))
+                if "refused" not in d:
+                    rows.append(d)
+        if rows:
+            _holed_summary(a, name, rows)
     print(
         "holed: plan s includes the planner's own structure check of the plan; holes: "
         "structure/shape; "
         "attempt: lattice offset used (failed attempts before it)"
     )
     return used
+
+
+def _holed_row(a, name: str, s: float) -> dict | None:
+    """One size of one holed shape, as a table row (None: the process failed; a refusal is
+    printed and returned with its ``refused``)."""
+    argv = ["--one", str(s), "--shape", name, "--angle", str(a.angle)]
+    t0 = time.perf_counter()
+    r = _bench(argv + (["--png"] if s in a.png_sizes else []))
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        print(
+            f"{s:9g}: failed: "
+            f"{r.stderr.strip().splitlines()[-1] if r.stderr else r.returncode}"
+        )
+        return None
+    d = json.loads(r.stdout.strip().splitlines()[-1])
+    if "refused" in d:
+        print(f"{s:9g} {d['l']:8.5f} refused after {d['plan_s']:.2f} s: {d['refused']}")
+        return d
+    d["whole_process_s"] = wall
+    t0 = time.perf_counter()
+    _bench([*argv, "--plan-only"], check=True)
+    d["plan_process_s"] = time.perf_counter() - t0
+    holes = f"{d['holes']}/{d['shape_holes']}" + ("" if d["holes_ok"] else "!")
+    att = f"{d['attempt']}" + (f"({d['failed_attempts']}x)" if d["failed_attempts"] else "")
+    print(
+        f"{d['links']:9d} {d['l']:8.5f} {d['plan_s']:8.3f} {d['links_per_s']:9.0f} "
+        f"{d['plan_process_s']:9.2f} "
+        f"{d['verify_s']:9.3f} {d['whole_process_s']:9.2f} {d['peak_rss_mb']:8.0f} "
+        f"{holes:>7} {att:>7} "
+        f"{d['pipes']:5d} {_fmt(d.get('png_s'), 6, 2)}"
+        + ("" if d["verify_ok"] else "  VERIFY FAILED: " + "; ".join(d["failures"]))
+    )
+    return d
+
+
+def _holed_summary(a, name: str, rows: list[dict]) -> None:
+    """Holes verified at every size, the scaling exponents, the whole-process CLI runs of the
+    largest size against the targets (and the picture's, for the first shape)."""
+    ok = all(d["verify_ok"] and d["holes_ok"] for d in rows)
+    print(
+        "holes verified (structure's holes == shape's, verifier passes) at every size: "
+        f"{'yes' if ok else 'NO'}"
+    )
+    if len(rows) >= 2:
+        a_, b_ = rows[0], rows[-1]
+        for key, what in (
+            ("plan_s", "planning (in process, includes its structure check)"),
+            ("plan_process_s", "planning (whole process)"),
+            ("verify_s", "verification (in process)"),
+        ):
+            k = math.log(b_[key] / a_[key]) / math.log(b_["links"] / a_["links"])
+            print(
+                f"scaling exponent of {what} between {a_['links']} and {b_['links']} links: "
+                f"{k:.2f} "
+                f"({k / TARGET_EXP:.2f} of the {TARGET_EXP} target)"
+            )
+    big = rows[-1]
+    if a.png_sizes and name == a.holed[0]:
+        near = min(rows, key=lambda d: abs(math.log(d["target"] / max(a.png_sizes[0], 1.0))))
+        if "png_s" in near:
+            cli_png(name, near["l"], a.angle)
+    cl = cli_holed(name, big["l"], a.angle)
+    if cl:
+        peak = max(big["peak_rss_mb"], cl[0]["peak_rss_mb"], cl[1]["peak_rss_mb"])
+        print(
+            f"{name}, {big['links']} links against the targets: plan whole process "
+            f"{cl[0]['wall_s']:.2f} s "
+            f"({cl[0]['wall_s'] / TARGET_PLAN_S:.2f} of {TARGET_PLAN_S:g} s; plan-only bench "
+            "process "
+            f"{big['plan_process_s']:.2f} s, {big['plan_process_s'] / TARGET_PLAN_S:.2f}), "
+            "verify whole process "
+            f"{cl[1]['wall_s']:.2f} s ({cl[1]['wall_s'] / TARGET_VERIFY_S:.2f} of "
+            f"{TARGET_VERIFY_S:g} s), "
+            f"peak {peak:.0f} MB ({peak / TARGET_MB:.2f} of {TARGET_MB:g} MB)"
+        )
 
 
 def _timed(argv: list[str], cwd: str) -> dict:

@@ -55,7 +55,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 async def run_host(args, plan, bus, out=sys.stdout) -> dict:
     from bus.secoc import Authenticator, SecureBus, provisioned_key
-    from host_planner.host import Expectation, HostConfig, HostCore, HostShell, LinkParams
+    from host_planner.host import Expectation, HostCore, HostShell, LinkParams
     from host_planner.host.timing import actuation_bound
 
     loop = asyncio.get_running_loop()
@@ -63,17 +63,7 @@ async def run_host(args, plan, bus, out=sys.stdout) -> dict:
     expect = Expectation.from_plan(plan)
     model = LinkParams()  # the links' data sheet (link_spec)
     bound = actuation_bound(expect.node_turns(), expect.contacts, model)
-    # enumeration retried with growing timeouts 0.5, 1.0, ... until --wait has elapsed
-    tries, total = 0, 0.0
-    while total < args.wait:
-        tries += 1
-        total += 0.5 * tries
-    cfg = HostConfig(session=args.session, model=model, bitrate=float(bus.bitrate),
-                     enum_retries=max(1, tries - 1), status_timeout_s=0.3, cmd_timeout_s=0.3,
-                     fold_margin_s=1.0,
-                     # an interface delivers in batches (USB, a network): wait longer than
-                     # 16 frame times for a link's report of a forged last FOLD_DONE
-                     settle_after_s=0.05)
+    cfg = _host_config(args, bus, model)
     core = HostCore(expect, cfg)
     # the epoch: wall-clock seconds, above every epoch an earlier host opened (docs/security.md)
     shell = HostShell(core, SecureBus(bus, Authenticator(provisioned_key(), int(time.time()))))
@@ -82,25 +72,8 @@ async def run_host(args, plan, bus, out=sys.stdout) -> dict:
         from bus.logs import LogRecorder
         rec = LogRecorder(bus, args.log, time_offset="epoch")
     t0 = loop.time()
-    ticker = None
-    states = getattr(bus, "add_state_listener", None)  # python-can: the controller's state
-    if states is not None and not args.quiet:
-        states(lambda st, _f: print(f"  t={loop.time() - t0:8.2f}s CAN controller "
-                                    f"{st.replace('_', '-')}", file=out, flush=True))
-    if not args.quiet:
-        print(f"host: {expect.n_links} links, session {cfg.session}, bus "
-              f"{getattr(bus, 'name', bus)} at {bus.bitrate} bit/s", file=out, flush=True)
-
-        async def tick():
-            last = None
-            while True:
-                await asyncio.sleep(1.0)
-                line = (core.phase, core.folded)
-                if line != last:
-                    print(f"  t={loop.time() - t0:8.2f}s {core.phase:9} folded "
-                          f"{core.folded}/{expect.n_links}", file=out, flush=True)
-                last = line
-        ticker = loop.create_task(tick())
+    n = expect.n_links
+    ticker = None if args.quiet else _show_progress(bus, core, n, cfg.session, t0, out)
     try:
         outcome = await shell.run(args.timeout if args.timeout is not None
                                   else 2 * bound + 60.0)
@@ -110,16 +83,70 @@ async def run_host(args, plan, bus, out=sys.stdout) -> dict:
     # let the last frames (ESTOPs) leave; after a halt, stop again any link that still moves
     if bus.lost is None:
         await asyncio.sleep(0.1 if outcome.ok else 2.0)
+    report = _report(outcome, core, bus, n, bound, (outcome.time or loop.time()) - t0,
+                     time.perf_counter() - wall0)
+    if rec is not None:
+        rec.close()
+    shell.close()
+    if bus.lost is not None:
+        print(f"chainfold host: {bus.lost}", file=sys.stderr, flush=True)
+    elif not args.quiet:
+        print(f"host: {outcome.outcome}: {outcome.reason} ({report['sim_time_s']:.2f} s, "
+              f"{bus.stats.frames} frames)", file=out, flush=True)
+    return report
+
+
+def _host_config(args, bus, model):
+    """The host's settings for a real interface (real time, frames delivered in batches)."""
+    from host_planner.host import HostConfig
+
+    # enumeration retried with growing timeouts 0.5, 1.0, ... until --wait has elapsed
+    tries, total = 0, 0.0
+    while total < args.wait:
+        tries += 1
+        total += 0.5 * tries
+    return HostConfig(session=args.session, model=model, bitrate=float(bus.bitrate),
+                      enum_retries=max(1, tries - 1), status_timeout_s=0.3, cmd_timeout_s=0.3,
+                      fold_margin_s=1.0,
+                      # an interface delivers in batches (USB, a network): wait longer than
+                      # 16 frame times for a link's report of a forged last FOLD_DONE
+                      settle_after_s=0.05)
+
+
+def _show_progress(bus, core, n: int, session: int, t0: float, out) -> asyncio.Task:
+    """The CAN controller's state changes (python-can), the header, then a line whenever the
+    phase or the count of folded links changed, once a second; returns the ticker task."""
+    loop = asyncio.get_running_loop()
+    states = getattr(bus, "add_state_listener", None)  # python-can: the controller's state
+    if states is not None:
+        states(lambda st, _f: print(f"  t={loop.time() - t0:8.2f}s CAN controller "
+                                    f"{st.replace('_', '-')}", file=out, flush=True))
+    print(f"host: {n} links, session {session}, bus "
+          f"{getattr(bus, 'name', bus)} at {bus.bitrate} bit/s", file=out, flush=True)
+
+    async def tick():
+        last = None
+        while True:
+            await asyncio.sleep(1.0)
+            line = (core.phase, core.folded)
+            if line != last:
+                print(f"  t={loop.time() - t0:8.2f}s {core.phase:9} folded "
+                      f"{core.folded}/{n}", file=out, flush=True)
+            last = line
+    return loop.create_task(tick())
+
+
+def _report(outcome, core, bus, n: int, bound: float, run_s: float, wall_s: float) -> dict:
+    """The host's report (docs/host.md): the outcome, what the links reported, the bus."""
     stats = bus.stats
-    n = expect.n_links
-    report = {
+    return {
         "ok": outcome.ok, "outcome": outcome.outcome, "reason": outcome.reason,
         "culprit": outcome.culprit, "links": n, "folded": core.folded,
         "reported": core.reported_structure(),
         "frames": stats.frames, "frames_per_link": stats.frames / n,
         "bus_load_mean": stats.load_mean(), "bus_load_max": stats.load_max(),
-        "sim_time_s": (outcome.time or loop.time()) - t0, "actuation_bound_s": bound,
-        "wall_time_s": time.perf_counter() - wall0,
+        "sim_time_s": run_s, "actuation_bound_s": bound,
+        "wall_time_s": wall_s,
         "bitrate": bus.bitrate, "bitrate_source": getattr(bus, "bitrate_source", "given"),
         "bus_lost": None if bus.lost is None else str(bus.lost),
         "controller": {"state": core.controller_state,
@@ -134,15 +161,6 @@ async def run_host(args, plan, bus, out=sys.stdout) -> dict:
                    "bad_frames": core.counters.get("bad_frames", 0)},
         "host": core.summary(),
     }
-    if rec is not None:
-        rec.close()
-    shell.close()
-    if bus.lost is not None:
-        print(f"chainfold host: {bus.lost}", file=sys.stderr, flush=True)
-    elif not args.quiet:
-        print(f"host: {outcome.outcome}: {outcome.reason} ({report['sim_time_s']:.2f} s, "
-              f"{stats.frames} frames)", file=out, flush=True)
-    return report
 
 
 def run(args) -> int:

@@ -77,8 +77,8 @@ def for_users(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The parser of all subcommands, or with ``only`` (a subcommand's name) of that one alone:
-    some subcommands' arguments import what they need (python-can, cantools: 0.2 s), which a
-    ``chainfold verify`` of a big plan should not wait for."""
+    some subcommands' arguments import what they need (python-can, cantools: slow imports),
+    which a ``chainfold verify`` of a big plan should not wait for."""
     from chainfold.boundary import ArgumentParser  # usage errors in one line, exit 2
 
     p = ArgumentParser(prog="chainfold", description=DESCRIPTION, epilog=EPILOG,

@@ -6,9 +6,9 @@ shape), ``run`` (planning and simulating), ``fleet --links`` and ``replay --rein
 
 The link count of a shape at link length ``l`` is estimated from its area: about
 :data:`LINKS_PER_COMPONENT` links per parallelogram component of area ``0.866 l^2``.  Memory
-per link: :data:`PLAN_BYTES_PER_LINK` to plan (docs/folding.md, "Cost": 10^6 links take about
-380 MB), :data:`SIM_BYTES_PER_LINK` to simulate (firmware, simulated hardware, world and bus
-port of one link; docs/errors.md says how it was measured).
+per link: :data:`PLAN_BYTES_PER_LINK` to plan (above the peaks docs/folding.md, "Cost",
+gives for 10^6 links), :data:`SIM_BYTES_PER_LINK` to simulate (firmware, simulated hardware,
+world and bus port of one link; docs/errors.md says how it was measured).
 """
 from __future__ import annotations
 

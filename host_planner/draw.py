@@ -1,8 +1,8 @@
 """Pictures of a plan: shape filled light, links coloured by fold order, start S and end T.
 
-All links are one ``LineCollection`` (so that plans of 10^5 links draw quickly, see
-``bench/plan.py``).  For SVG output of big plans the links are rasterised inside the SVG (the
-shape and marks stay vector).
+All links are one ``LineCollection``, so that big plans draw quickly (``bench/plan.py`` times
+the picture; docs/folding.md, "Cost", has the figures).  For SVG output of big plans the links
+are rasterised inside the SVG (the shape and marks stay vector).
 """
 from __future__ import annotations
 

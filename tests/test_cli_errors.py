@@ -16,10 +16,14 @@ from chainfold.cli import main
         (["plan", "default", "-l", "0"], "link length must be a positive number"),
     ],
 )
-def test_one_line_error_exit_2(argv, expect, capsys, monkeypatch):
+def test_one_line_error_exit_2(argv, expect, capsys, monkeypatch, tmp_path):
     for var in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_CONFIG"):
         monkeypatch.delenv(var, raising=False)
-    monkeypatch.setenv("HOME", "/nonexistent")  # no ~/.canrc
+    # an empty home: no ~/.canrc (a path that does not exist would be created by matplotlib
+    # when the tests run as root)
+    home = tmp_path / "home"
+    home.mkdir()
+    monkeypatch.setenv("HOME", str(home))
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and expect in err[0], err

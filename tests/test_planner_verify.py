@@ -690,38 +690,61 @@ def _reference_section4(chain):
     chain = _turn60([(i - chain[0][0], Y - chain[0][1]) for i, Y in chain], (6 - k) % 6)
     verts = set(chain)
     links = {frozenset(e) for e in itertools.pairwise(chain) if e[0] != e[1]}
-    tris = set()
-    for u, v in map(tuple, links):
-        for w in [(u[0] + di, u[1] + dY) for di, dY in DIRECTIONS]:
-            if frozenset((u, w)) in links and frozenset((v, w)) in links:
-                tris.add(frozenset((u, v, w)))
+    tris = _ref_triangles(links)
     T = len(tris)
     faces = len(links) - len(verts) + 1 - T  # Euler, connected (a chain)
-
-    def n_pieces(edges):
-        parent = {}
-
-        def find(x):
-            while parent.setdefault(x, x) != x:
-                x = parent[x]
-            return x
-
-        for a, b in edges:
-            parent[find(a)] = find(b)
-        return len({find(x) for x in list(parent)})
-
-    def sides(t):
-        p, q, r = tuple(t)
-        return [(p, q), (q, r), (p, r)]
-
-    filled_sides = {frozenset(s) for t in tris for s in sides(t)}
-    filled_verts = {v for t in tris for v in t}
-    filled_holes = len(filled_sides) - len(filled_verts) - T + n_pieces(map(tuple, filled_sides))
+    filled_holes = _ref_filled_holes(tris)
     if faces <= 0:
         return T, faces, 0, 0, 0, filled_holes, True
     span = [max(c) - min(c) + 5 for c in zip(*verts, strict=False)]
     if span[0] * span[1] > max(8e6, 40.0 * (len(chain) - 1)):
         return T, faces, faces, None, None, filled_holes, False
+    n_faces, holes, gaps, max_gap = _ref_flood_faces(verts, links, tris)
+    assert n_faces == faces
+    return T, faces, holes, gaps, max_gap, filled_holes, True
+
+
+def _ref_triangles(links):
+    """The lattice triangles all three of whose sides are links."""
+    tris = set()
+    for u, v in map(tuple, links):
+        for w in [(u[0] + di, u[1] + dY) for di, dY in DIRECTIONS]:
+            if frozenset((u, w)) in links and frozenset((v, w)) in links:
+                tris.add(frozenset((u, v, w)))
+    return tris
+
+
+def _ref_sides(t):
+    p, q, r = tuple(t)
+    return [(p, q), (q, r), (p, r)]
+
+
+def _ref_n_pieces(edges):
+    """Connected pieces of a graph given by its edges (union-find)."""
+    parent = {}
+
+    def find(x):
+        while parent.setdefault(x, x) != x:
+            x = parent[x]
+        return x
+
+    for a, b in edges:
+        parent[find(a)] = find(b)
+    return len({find(x) for x in list(parent)})
+
+
+def _ref_filled_holes(tris):
+    """Holes of the filled triangles' union: E - V - T + C of their sides and vertices."""
+    filled_sides = {frozenset(s) for t in tris for s in _ref_sides(t)}
+    filled_verts = {v for t in tris for v in t}
+    return (len(filled_sides) - len(filled_verts) - len(tris)
+            + _ref_n_pieces(map(tuple, filled_sides)))
+
+
+def _ref_flood_faces(verts, links, tris):
+    """(faces, holes, gaps, max_gap): the lattice triangles of the box (a margin of 3) flooded
+    across edges that are not links; the outer face (it reaches the box's border) and filled
+    triangles are not counted."""
     i0, i1 = min(v[0] for v in verts) - 3, max(v[0] for v in verts) + 3
     Y0, Y1 = min(v[1] for v in verts) - 3, max(v[1] for v in verts) + 3
 
@@ -743,7 +766,7 @@ def _reference_section4(chain):
                 while stack:
                     t = stack.pop()
                     face.append(t)
-                    for p, q in sides(t):
+                    for p, q in _ref_sides(t):
                         if frozenset((p, q)) in links:
                             continue
                         (r,) = t - {p, q}
@@ -763,8 +786,7 @@ def _reference_section4(chain):
                 else:
                     gaps += 1
                     max_gap = max(max_gap, len(face))
-    assert n_faces == faces
-    return T, faces, holes, gaps, max_gap, filled_holes, True
+    return n_faces, holes, gaps, max_gap
 
 
 @st.composite

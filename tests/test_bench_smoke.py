@@ -25,7 +25,11 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("name", sorted(CASES))
+SLOW = {"plan_holed", "guards", "view"}  # more than 5 s each
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n
+                                  for n in sorted(CASES)])
 def test_bench_runs(name):
     r = subprocess.run([sys.executable, *CASES[name]], cwd=ROOT, capture_output=True, text=True,
                        timeout=240)

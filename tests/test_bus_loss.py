@@ -293,6 +293,7 @@ def _cmd(*args):
     return [sys.executable, "-m", "chainfold.cli", *args]
 
 
+@pytest.mark.slow
 def test_killing_the_remote_server_mid_fold_ends_both_processes(tmp_path):
     pytest.importorskip("can_remote")
     from bus.remote import RemoteServer

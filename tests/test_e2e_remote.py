@@ -23,6 +23,7 @@ def _cmd(*args):
     return [sys.executable, "-m", "chainfold.cli", *args]
 
 
+@pytest.mark.slow
 def test_fleet_and_host_as_processes_fold_over_remote(tmp_path):
     plan = strip_plan(6)  # 25 links, ~24 s of actuation
     plan_path = tmp_path / "plan.json"

@@ -43,7 +43,8 @@ FRAME_MIXES = [
 ]
 
 
-@pytest.mark.parametrize("name", ["strip4", "strip12", "disc0.4"])
+@pytest.mark.parametrize("name", ["strip4", "strip12",
+                                  pytest.param("disc0.4", marks=pytest.mark.slow)])
 def test_frame_faults_never_fold_wrong(name):
     plan = plan_of(name)
     got = {"correct": 0, "halted": 0, "wrong": 0}

@@ -2,6 +2,7 @@
 state, and never move the joint without a valid command."""
 import os
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -184,6 +185,7 @@ def follow(fw):
     return TimerExpired("hb")
 
 
+@pytest.mark.slow
 @settings(max_examples=N_EXAMPLES, deadline=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(st.integers(0, 4), st.data())

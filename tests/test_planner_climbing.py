@@ -54,6 +54,7 @@ def test_climbing_beyond_is_exact_against_brute_force(name, l, angle):
     assert climbing_beyond(res.plan, [], poly) is None
 
 
+@pytest.mark.slow
 def test_piled_up_climbing_layers_are_retried_not_returned():
     """A bar of five holes at 130 degrees, l = 0.45: one attempt on the way climbs round the bar
     three times (3.78 l out); that attempt is refused and a later one verifies.  (At 120 degrees

@@ -342,6 +342,7 @@ def test_pipes_from_hole_to_hole():
     assert not _ring({}, 1, 2) and not _ring({2: 3}, 1, 0)
 
 
+@pytest.mark.slow
 def test_bar_of_holes_past_a_hole_and_a_dead_end_reflex_hop():
     """A bar of five holes along the lattice lines, l = 0.35 at 63 degrees: every choice at all
     36 offsets failed, and it needs both of these (without either it is still refused).  A

@@ -25,6 +25,7 @@ def smooth_shapes(draw):
     return normalize_polygon(p)
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(smooth_shapes(), st.floats(0, 360), st.sampled_from([4.0, 5.0, 7.0]))
 def test_every_plan_passes_the_verifier(shape, angle, ratio):

@@ -251,6 +251,7 @@ def test_read_plan_refuses_what_json_refuses(tmp_path, content):
         read_plan(path)
 
 
+@pytest.mark.slow
 def test_read_plan_big_arrays_in_pieces(tmp_path):
     """Arrays of several MB of text (decoded a piece at a time), compact and indented."""
     rng = np.random.default_rng(5)

@@ -827,6 +827,7 @@ def lattice_walks(draw):
     return _turn60(chain, draw(st.integers(0, 5)))
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(lattice_walks())
 def test_section4_against_a_reference(chain):

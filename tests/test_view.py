@@ -221,6 +221,7 @@ def test_run_checks_its_view_outputs_before_the_run(runs, tmp_path, capsys, monk
     assert not log.exists(), "nothing ran"
 
 
+@pytest.mark.slow
 def test_gif_and_mp4_are_the_animation(runs, tmp_path):
     from PIL import Image
 

@@ -30,6 +30,8 @@ from chainfold.view.browser import chromium, chromium_path, open_view
 if chromium_path() is None:  # pragma: no cover - .ci/run installs it
     pytest.skip("no Chromium (apt-get install chromium)", allow_module_level=True)
 
+# every test here drives Chromium (its module fixtures fold two runs and start the browser)
+pytestmark = pytest.mark.slow
 FAULTS = "loss=0.05,dup=0.03,corrupt=0.02,node=40:reboot@30,node=90:stuck"
 
 

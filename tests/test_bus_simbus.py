@@ -1,6 +1,5 @@
 """Simulated bus: filters, arbitration, bit timing, statistics, scale, determinism."""
 import asyncio
-import time
 
 import pytest
 
@@ -250,7 +249,8 @@ def test_deterministic_trace():
     assert t1 == t2 and len(t1) == 200
 
 
-def test_ten_thousand_nodes_cheap():
+def test_ten_thousand_nodes_each_frame_to_its_receivers_only():
+    """(what delivery costs at 10^4 ports is bench/bus.py's to measure)"""
     async def main():
         bus = SimBus()
         host = bus.attach("host")
@@ -264,17 +264,15 @@ def test_ten_thousand_nodes_cheap():
             bus.attach(f"l{k}", filters=[(make_id(Fn.FOLD_DONE, k - 1), FULL),
                                          (make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK)],
                        callback=cb_for(k))
-        t = time.perf_counter()
         for k in range(200):
             host.send(Frame(make_id(Fn.FOLD_DONE, k), bytes(5)))  # one receiver each
         host.send(Frame(make_id(Fn.PLAN_CHUNK, 0), bytes(8)))  # 10^4 receivers
         await bus.wait_idle()
-        return counts, time.perf_counter() - t
+        return counts
 
-    counts, dt = run_virtual(main())
+    counts = run_virtual(main())
     assert sum(counts) == 200 + 10_000
     assert counts[1] == 2 and counts[201] == 1 and counts[202] == 1
-    assert dt < 0.5
 
 
 def test_mixed_standard_and_extended_arbitration():
@@ -297,23 +295,28 @@ def test_mixed_standard_and_extended_arbitration():
         (0x123, False, True), (0x123 << 18, True, False)]
 
 
-def test_refiltering_ten_thousand_ports_is_cheap():
+def test_refiltering_ten_thousand_ports_leaves_the_index_exact():
+    """Every port's old filters leave the dispatch index when it sets new ones (what a
+    refilter costs is bench/bus.py's to measure: no timed assertion here)."""
     async def main():
         bus = SimBus()
         ports = [bus.attach(f"l{k}", filters=[(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK),
                                               (make_id(Fn.NMT, 0), FULL)]) for k in range(10_000)]
-        t = time.perf_counter()
         for k, p in enumerate(ports):
             p.set_filters([(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK),
                            (make_id(Fn.NMT, k + 1), FULL), (make_id(Fn.FOLD_DONE, k), FULL)])
-        dt = time.perf_counter() - t
+        d = bus.dispatcher
+        index = (len(d.by_fn[int(Fn.PLAN_CHUNK)]), make_id(Fn.NMT, 0) in d.exact,
+                 len(d.exact[make_id(Fn.NMT, 77)]), len(d.exact))
         host = bus.attach("host")
         host.send(Frame(make_id(Fn.NMT, 77), bytes(8)))
         host.send(Frame(make_id(Fn.NMT, 0), bytes(8)))  # nobody listens to broadcast NMT now
         await bus.wait_idle()
-        return dt, [k for k, p in enumerate(ports) if p.pending()]
-    dt, heard = run_virtual(main())
-    assert heard == [76] and dt < 0.5
+        return index, [k for k, p in enumerate(ports) if p.pending()]
+    index, heard = run_virtual(main())
+    # one chunk entry per port, the broadcast NMT bucket gone, one port per exact ID
+    assert index == (10_000, False, 1, 20_000)
+    assert heard == [76]
 
 
 def test_fast_frame_bits_equals_bitwise_reference():

@@ -137,15 +137,21 @@ def test_from_plan_dict():
     assert math.isclose(w.direction_deg, 90.0) and math.isclose(w.link_length, 2.0)
 
 
-def test_large_chain_grid_cost():
-    # a long straight-ish zigzag: contact/collision queries stay O(1)
-    import time
+def test_large_chain_grid_cost(monkeypatch):
+    # a long straight-ish zigzag: collision queries stay O(1), counted in segment tests (their
+    # time is a benchmark's to measure); a scan of every laid link would make 4.5 * 10^6
+    import link_firmware.sim.world as world_module
+    calls = []
+
+    def counted(*a):
+        calls.append(1)
+        return segment_conflict(*a)
+
+    monkeypatch.setattr(world_module, "segment_conflict", counted)
     n = 3000
     w = World(n, 1.0)
-    t = time.perf_counter()
     for node in range(1, n + 1):
         w.lay_out(node)
         w.set_joint_angle(node, 0.0 if node == 1 else (60.0 if node % 2 else -60.0), check=True)
-    dt = time.perf_counter() - t
     assert not w.faults
-    assert dt < 3.0
+    assert 0 < len(calls) <= 2 * n, len(calls)  # 4,009: the grid's few neighbours per link

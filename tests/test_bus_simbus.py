@@ -1,6 +1,5 @@
 """Simulated bus: filters, arbitration, bit timing, statistics, scale, determinism."""
 import asyncio
-import time
 
 import pytest
 
@@ -49,7 +48,8 @@ def test_crc15_against_long_division():
 
 
 @pytest.mark.parametrize("arb,data,ext", [
-    (0, b"", True), (0x1FFFFFFF, bytes(8), True), (make_id(Fn.PLAN_CHUNK, 3), bytes([0x55] * 8), True),
+    (0, b"", True), (0x1FFFFFFF, bytes(8), True),
+    (make_id(Fn.PLAN_CHUNK, 3), bytes([0x55] * 8), True),
     (make_id(Fn.FOLD_DONE, 7), b"\x03\x70\x17\x01\x00", True), (0x7FF, b"\xff" * 8, False),
     (0x123, b"", False), (make_id(Fn.ESTOP), b"\0\0\0\0", True),
 ])
@@ -79,7 +79,8 @@ def test_arbitration_lowest_id_first_and_exact_timing():
         bus = SimBus(500_000)
         a, b, c = bus.attach("a"), bus.attach("b"), bus.attach("c")
         rx = bus.attach("rx")
-        frames = [Frame(make_id(Fn.HEARTBEAT, 1), bytes(7)), Frame(make_id(Fn.FOLD_DONE, 2), bytes(5)),
+        frames = [Frame(make_id(Fn.HEARTBEAT, 1), bytes(7)),
+                  Frame(make_id(Fn.FOLD_DONE, 2), bytes(5)),
                   Frame(make_id(Fn.ESTOP), bytes(4)), Frame(make_id(Fn.FOLD_DONE, 1), bytes(5))]
         a.send(frames[0])
         b.send(frames[1])
@@ -138,7 +139,8 @@ def test_filters_exact_function_general_and_dedupe():
         bus = SimBus()
         host = bus.attach("host")
         seen = {k: [] for k in ("exact", "fn", "general", "multi", "all", "own")}
-        bus.attach("exact", filters=[(make_id(Fn.FOLD_DONE, 4), FULL)], callback=seen["exact"].append)
+        bus.attach("exact", filters=[(make_id(Fn.FOLD_DONE, 4), FULL)],
+                   callback=seen["exact"].append)
         bus.attach("fn", filters=[{"can_id": make_id(Fn.PLAN_CHUNK), "can_mask": FUNCTION_ID_MASK,
                                    "extended": True}], callback=seen["fn"].append)
         bus.attach("general", filters=[(0x00000004, 0x0000FFFF)], callback=seen["general"].append)
@@ -146,9 +148,12 @@ def test_filters_exact_function_general_and_dedupe():
                                      (make_id(Fn.FOLD_DONE), FUNCTION_ID_MASK), (0, 0)],
                    callback=seen["multi"].append)
         bus.attach("all", callback=seen["all"].append)
-        own = bus.attach("own", filters=[(0x42, FULL)], receive_own=True, callback=seen["own"].append)
-        for f in [Frame(make_id(Fn.FOLD_DONE, 4), bytes(5)), Frame(make_id(Fn.FOLD_DONE, 5), bytes(5)),
-                  Frame(make_id(Fn.PLAN_CHUNK, 4), bytes(8)), Frame(make_id(Fn.PLAN_CHUNK, 5), bytes(8))]:
+        own = bus.attach("own", filters=[(0x42, FULL)], receive_own=True,
+                         callback=seen["own"].append)
+        for f in [Frame(make_id(Fn.FOLD_DONE, 4), bytes(5)),
+                  Frame(make_id(Fn.FOLD_DONE, 5), bytes(5)),
+                  Frame(make_id(Fn.PLAN_CHUNK, 4), bytes(8)),
+                  Frame(make_id(Fn.PLAN_CHUNK, 5), bytes(8))]:
             host.send(f)
         own.send(Frame(0x42, b""))
         await bus.wait_idle()
@@ -244,7 +249,8 @@ def test_deterministic_trace():
     assert t1 == t2 and len(t1) == 200
 
 
-def test_ten_thousand_nodes_cheap():
+def test_ten_thousand_nodes_each_frame_to_its_receivers_only():
+    """(what delivery costs at 10^4 ports is bench/bus.py's to measure)"""
     async def main():
         bus = SimBus()
         host = bus.attach("host")
@@ -258,17 +264,15 @@ def test_ten_thousand_nodes_cheap():
             bus.attach(f"l{k}", filters=[(make_id(Fn.FOLD_DONE, k - 1), FULL),
                                          (make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK)],
                        callback=cb_for(k))
-        t = time.perf_counter()
         for k in range(200):
             host.send(Frame(make_id(Fn.FOLD_DONE, k), bytes(5)))  # one receiver each
         host.send(Frame(make_id(Fn.PLAN_CHUNK, 0), bytes(8)))  # 10^4 receivers
         await bus.wait_idle()
-        return counts, time.perf_counter() - t
+        return counts
 
-    counts, dt = run_virtual(main())
+    counts = run_virtual(main())
     assert sum(counts) == 200 + 10_000
     assert counts[1] == 2 and counts[201] == 1 and counts[202] == 1
-    assert dt < 0.5
 
 
 def test_mixed_standard_and_extended_arbitration():
@@ -291,23 +295,28 @@ def test_mixed_standard_and_extended_arbitration():
         (0x123, False, True), (0x123 << 18, True, False)]
 
 
-def test_refiltering_ten_thousand_ports_is_cheap():
+def test_refiltering_ten_thousand_ports_leaves_the_index_exact():
+    """Every port's old filters leave the dispatch index when it sets new ones (what a
+    refilter costs is bench/bus.py's to measure: no timed assertion here)."""
     async def main():
         bus = SimBus()
         ports = [bus.attach(f"l{k}", filters=[(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK),
                                               (make_id(Fn.NMT, 0), FULL)]) for k in range(10_000)]
-        t = time.perf_counter()
         for k, p in enumerate(ports):
-            p.set_filters([(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK), (make_id(Fn.NMT, k + 1), FULL),
-                           (make_id(Fn.FOLD_DONE, k), FULL)])
-        dt = time.perf_counter() - t
+            p.set_filters([(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK),
+                           (make_id(Fn.NMT, k + 1), FULL), (make_id(Fn.FOLD_DONE, k), FULL)])
+        d = bus.dispatcher
+        index = (len(d.by_fn[int(Fn.PLAN_CHUNK)]), make_id(Fn.NMT, 0) in d.exact,
+                 len(d.exact[make_id(Fn.NMT, 77)]), len(d.exact))
         host = bus.attach("host")
         host.send(Frame(make_id(Fn.NMT, 77), bytes(8)))
         host.send(Frame(make_id(Fn.NMT, 0), bytes(8)))  # nobody listens to broadcast NMT now
         await bus.wait_idle()
-        return dt, [k for k, p in enumerate(ports) if p.pending()]
-    dt, heard = run_virtual(main())
-    assert heard == [76] and dt < 0.5
+        return index, [k for k, p in enumerate(ports) if p.pending()]
+    index, heard = run_virtual(main())
+    # one chunk entry per port, the broadcast NMT bucket gone, one port per exact ID
+    assert index == (10_000, False, 1, 20_000)
+    assert heard == [76]
 
 
 def test_fast_frame_bits_equals_bitwise_reference():

@@ -12,9 +12,9 @@ import pytest
 
 pytest.importorskip("can_remote")
 
-from bus.pcan import RemoteServer  # noqa: E402
-from chainfold.sim.plans import strip_plan  # noqa: E402
-from host_planner.host import Expectation  # noqa: E402
+from bus.pcan import RemoteServer
+from chainfold.sim.plans import strip_plan
+from host_planner.host import Expectation
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,6 +23,7 @@ def _cmd(*args):
     return [sys.executable, "-m", "chainfold.cli", *args]
 
 
+@pytest.mark.slow
 def test_fleet_and_host_as_processes_fold_over_remote(tmp_path):
     plan = strip_plan(6)  # 25 links, ~24 s of actuation
     plan_path = tmp_path / "plan.json"

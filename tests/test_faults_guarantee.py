@@ -4,41 +4,26 @@ With any frame-level faults up to 30 % loss a fold either completes with exactly
 structure (``ok``, world vertices == plan vertices) or halts safely (``halted``, no link moving
 at the end, the reason names the link and the cause); never a different structure with
 ``ok: true``. Reboots are recovered; hardware faults halt naming the link.
-``bench/faults.py`` is the big campaign (>= 500 runs) over the same classification.
+``bench/faults.py`` is the big campaign (>= 500 runs) over the same classification
+(``chainfold.sim.outcome.classify``).
 """
 import functools
 
-import numpy as np
 import pytest
 from shapely.geometry import Point
 
 from chainfold.sim import simulate
+from chainfold.sim.outcome import classify
 from chainfold.sim.plans import strip_plan
 from host_planner.host import Expectation
 from host_planner.planner import plan_shape
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def plan_of(name: str):
     if name.startswith("strip"):
         return strip_plan(int(name[5:]))
     return plan_shape(Point(0, 0).buffer(1.0, 64), float(name[4:])).plan  # "disc0.4": 91 links
-
-
-def classify(r: dict, plan) -> str:
-    """'correct' | 'halted' | 'wrong' (and the invariants of the first two)."""
-    f = r["faults"]
-    if r["ok"]:
-        # ok means the host said folded and the world equals the plan: check it again here
-        if r["outcome"] != "folded" or len(r["vertices"]) != plan.n_links + 1 or \
-                not np.allclose(r["vertices"], plan.vertices, atol=0.02 * plan.link_length):
-            return "wrong"
-        return "correct"
-    if r["outcome"] == "folded":
-        return "wrong"  # the host believed a fold that the world does not have
-    if r["outcome"] != "halted" or f["moving_at_end"] != 0 or not r["reason"]:
-        return "wrong"
-    return "halted"
 
 
 def run(name, spec, seed=0, **kw):
@@ -58,7 +43,8 @@ FRAME_MIXES = [
 ]
 
 
-@pytest.mark.parametrize("name", ["strip4", "strip12", "disc0.4"])
+@pytest.mark.parametrize("name", ["strip4", "strip12",
+                                  pytest.param("disc0.4", marks=pytest.mark.slow)])
 def test_frame_faults_never_fold_wrong(name):
     plan = plan_of(name)
     got = {"correct": 0, "halted": 0, "wrong": 0}
@@ -68,7 +54,7 @@ def test_frame_faults_never_fold_wrong(name):
             got[cls] += 1
             assert cls != "wrong", (spec, seed, r["reason"], r["world_check"])
             if cls == "halted":
-                assert r["culprit"] > 0 and f"link {r['culprit']}" in r["reason"] or \
+                assert (r["culprit"] > 0 and f"link {r['culprit']}" in r["reason"]) or \
                     "chain" in r["reason"], r["reason"]
     # up to 30 % loss the retries nearly always get through
     assert got["correct"] >= 0.9 * sum(got.values()), got
@@ -135,7 +121,7 @@ def test_cut_off_links(spec, recovered):
 
 def test_lying_boundary_sensor_does_not_change_a_plan_driven_fold():
     # the plan-driven fold does not steer by the boundary sensor: the fold is the plan's
-    cls, r = run("strip4", "node=6:sensor_lie", seed=7)
+    cls, _ = run("strip4", "node=6:sensor_lie", seed=7)
     assert cls == "correct"
 
 

@@ -8,8 +8,9 @@ of a link ignores its own base ``p(k-1)``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +44,7 @@ class Expectation:
 
     @classmethod
     def from_vertices(cls, vertices, turns: Sequence[int] | None = None,
-                      link_length: float | None = None, keys=None) -> "Expectation":
+                      link_length: float | None = None, keys=None) -> Expectation:
         """From joint positions ``p0..pN`` (world floats; ``keys``: exact integer lattice
         vertices, used to find repeated vertices when given)."""
         V = np.asarray(vertices, dtype=float).reshape(-1, 2)
@@ -55,7 +56,7 @@ class Expectation:
             K = [tuple(int(a) for a in v) for v in np.asarray(keys).reshape(-1, 2)]
         else:
             q = 1e4 / l
-            K = [(int(round(x * q)), int(round(y * q))) for x, y in V]
+            K = [tuple(v) for v in np.rint(V * q).astype(np.int64).tolist()]
         if turns is None:
             turns = _turns_from_vertices(V)
         first: dict[tuple, int] = {}
@@ -72,7 +73,7 @@ class Expectation:
                    contact_vertex=cv)
 
     @classmethod
-    def from_plan(cls, plan: Any) -> "Expectation":
+    def from_plan(cls, plan: Any) -> Expectation:
         """From a :class:`host_planner.plan.Plan` (or anything with ``vertices``,
         ``link_length``, optional ``turns`` and ``lattice_vertices``)."""
         return cls.from_vertices(plan.vertices, getattr(plan, "turns", None),
@@ -91,4 +92,4 @@ def _turns_from_vertices(V: np.ndarray) -> list[int]:
     d = np.diff(V, axis=0)
     th = np.degrees(np.arctan2(d[:, 1], d[:, 0]))
     dt = (th[1:] - th[:-1] + 180.0) % 360.0 - 180.0
-    return [int(round(x / 60.0)) for x in dt]
+    return np.rint(dt / 60.0).astype(np.int64).tolist()

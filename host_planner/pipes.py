@@ -3,9 +3,9 @@
 The fold walk goes counter-clockwise around what it has folded, so on its own it never gets
 inside a hole.  For every hole a *pipe* is cut: the strip of one column between the hole and the
 outer boundary (or another hole) is taken out of the sub-lattice for the walk, so that the hole
-is part of the outside.  The walk climbs into the hole along the pipe's west wall (leaving a line of rigid
-climbing apexes on the pipe's near line), goes round the hole, and fills the pipe on its way out
-while it folds the strip east of the pipe downwards (:func:`host_planner.fold.pipe_row`).
+is part of the outside.  The walk climbs into the hole along the pipe's west wall (leaving a line
+of rigid climbing apexes on the pipe's near line), goes round the hole, and fills the pipe on its
+way out while it folds the strip east of the pipe downwards (:func:`host_planner.fold.pipe_row`).
 
 Which column: the fill happens when the strip east of the pipe is folded from above, past the
 pipe, which is how the walk folds the first column beyond the hole's east end.  So the
@@ -24,14 +24,14 @@ with a message naming the hole.
 from __future__ import annotations
 
 import math
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 
 from .errors import LatticeError
 from .lattice import LatticeFrame
 
-__all__ = ["Pipe", "pipe_candidates", "pipe_choices", "check_holes", "hole_name"]
+__all__ = ["Pipe", "check_holes", "hole_name", "pipe_candidates", "pipe_choices"]
 
 Pipe = tuple[int, int, int, int]  # (column, lowest row, highest row, mouth: -1 bottom, +1 top)
 
@@ -63,32 +63,36 @@ def _candidates(polygon, membership, frame: LatticeFrame, n: int) -> list[tuple[
     pts = frame.world_to_local(np.asarray(ring.coords))
     h2 = 2.0 * frame.h
     l = frame.link_length
-    cx0, cx1 = int(math.floor(pts[:, 0].min() / h2)), int(math.floor(pts[:, 0].max() / h2))
+    cx0, cx1 = math.floor(pts[:, 0].min() / h2), math.floor(pts[:, 0].max() / h2)
     below: list[tuple[Pipe, int]] = []
     above: list[tuple[Pipe, int]] = []
     for c in range(cx1, cx0 - 1, -1):
         sel = pts[(pts[:, 0] >= c * h2) & (pts[:, 0] <= (c + 1) * h2)]
         if len(sel) == 0:
             continue
-        j_mid = int(math.floor(0.5 * (sel[:, 1].min() + sel[:, 1].max()) / l))  # a row in the hole
+        j_mid = math.floor(0.5 * (sel[:, 1].min() + sel[:, 1].max()) / l)  # a row in the hole
         if membership.contains(c, j_mid):
             continue  # the column's sub-lattice runs through the hole here (it is thin)
         strips = membership.column_strips(c)
         low = [s for s in strips if s.hi < j_mid]
-        if low and (membership.contains(c + 1, low[-1].lo) or membership.contains(c + 1, low[-1].hi)):
+        if low and (membership.contains(c + 1, low[-1].lo)
+                    or membership.contains(c + 1, low[-1].hi)):
             s = low[-1]
             to = 0 if len(low) == 1 else _opens_to(polygon, frame, n, c, s.lo - 1)
             if to is not None:
                 below.append(((s.c, s.lo, s.hi, -1), to))  # mouth at the bottom
         high = [s for s in strips if s.lo > j_mid]
-        if high and (membership.contains(c - 1, high[0].lo) or membership.contains(c - 1, high[0].hi)):
+        if high and (membership.contains(c - 1, high[0].lo)
+                     or membership.contains(c - 1, high[0].hi)):
             s = high[0]
             to = 0 if len(high) == 1 else _opens_to(polygon, frame, n, c, s.hi + 1)
             if to is not None:
                 above.append(((s.c, s.lo, s.hi, +1), to))  # mouth at the top
     # the 180-degree rotation maps a pipe below a hole's east end onto one above its west end
-    cands = [p for pair in zip(below, reversed(above)) for p in pair] + below[len(above):] + list(reversed(above))[len(below):]
-    return sorted(cands, key=lambda pt: _pipe_tier(membership, pt[0]))  # stable: east end first per tier
+    cands = [p for pair in zip(below, reversed(above), strict=False) for p in pair]
+    cands += below[len(above):] + list(reversed(above))[len(below):]
+    # stable: east end first per tier
+    return sorted(cands, key=lambda pt: _pipe_tier(membership, pt[0]))
 
 
 def _opens_to(polygon, frame: LatticeFrame, n: int, c: int, j: int) -> int | None:
@@ -98,7 +102,7 @@ def _opens_to(polygon, frame: LatticeFrame, n: int, c: int, j: int) -> int | Non
 
     x, y = frame.local_to_world([[(2 * c + 0.5) * frame.h, (j + 0.25) * frame.link_length]])[0]
     p = Point(x, y)
-    rings = [polygon.exterior] + list(polygon.interiors)
+    rings = [polygon.exterior, *polygon.interiors]
     m = min(range(len(rings)), key=lambda k: p.distance(rings[k]))
     return None if m == n else m
 
@@ -143,9 +147,9 @@ def pipe_choices(polygon, membership, frame: LatticeFrame, limit: int = 4) -> It
         cands = _candidates(polygon, membership, frame, n)
         if not cands:
             raise LatticeError(
-                f"{hole_name(polygon, n)} is too close to another hole or to the outer boundary for "
-                f"l={frame.link_length:.4g}: no strip below or above it reaches the outside or another hole to cut a pipe; "
-                f"use a smaller link length"
+                f"{hole_name(polygon, n)} is too close to another hole or to the outer boundary "
+                f"for l={frame.link_length:.4g}: no strip below or above it reaches the outside or "
+                f"another hole to cut a pipe; use a smaller link length"
             )
         per_hole.append(cands)
     seen: set[tuple] = set()
@@ -199,11 +203,11 @@ def check_holes(polygon, membership, frame: LatticeFrame) -> None:
     # map keeps the topology
     polys = []
     for s in membership.strips:
-        polys.append(Polygon([(2 * s.c, 2 * s.lo), (2 * s.c + 1, 2 * s.lo - 1), (2 * s.c + 1, 2 * s.hi + 1),
-                              (2 * s.c, 2 * s.hi + 2)]))
+        polys.append(Polygon([(2 * s.c, 2 * s.lo), (2 * s.c + 1, 2 * s.lo - 1),
+                              (2 * s.c + 1, 2 * s.hi + 1), (2 * s.c, 2 * s.hi + 2)]))
     for z in membership.zigzags:
-        polys.append(Polygon([(2 * z.c + 1, 2 * z.lo - 1), (2 * z.c + 2, 2 * z.lo), (2 * z.c + 2, 2 * z.hi + 2),
-                              (2 * z.c + 1, 2 * z.hi + 1)]))
+        polys.append(Polygon([(2 * z.c + 1, 2 * z.lo - 1), (2 * z.c + 2, 2 * z.lo),
+                              (2 * z.c + 2, 2 * z.hi + 2), (2 * z.c + 1, 2 * z.hi + 1)]))
     region = unary_union(polys)
     parts = list(getattr(region, "geoms", [region]))
     inner = [Polygon(r) for part in parts for r in part.interiors]
@@ -215,13 +219,15 @@ def check_holes(polygon, membership, frame: LatticeFrame) -> None:
         hit = [k for k, q in enumerate(inner) if q.contains(Point(x, y))]
         if not hit:
             raise LatticeError(
-                f"{hole_name(polygon, n)} is too close to the outer boundary for l={frame.link_length:.4g}: "
-                f"the lattice does not close around it; use a smaller link length"
+                f"{hole_name(polygon, n)} is too close to the outer boundary for "
+                f"l={frame.link_length:.4g}: the lattice does not close around it; "
+                f"use a smaller link length"
             )
         owner.setdefault(hit[0], []).append(n)
     for ns in owner.values():
         if len(ns) > 1:
             raise LatticeError(
-                f"{hole_name(polygon, ns[0])} and {hole_name(polygon, ns[1])} are too close to each other "
-                f"for l={frame.link_length:.4g}: the lattice does not separate them; use a smaller link length"
+                f"{hole_name(polygon, ns[0])} and {hole_name(polygon, ns[1])} are too close to "
+                f"each other for l={frame.link_length:.4g}: the lattice does not separate them; "
+                f"use a smaller link length"
             )

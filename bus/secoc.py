@@ -26,7 +26,8 @@ This module is the mechanism, for both sides; it knows nothing of folding. The h
 to what a host sends); the link side is in ``link_firmware.firmware``. docs/security.md says
 what it defends and what it costs.
 
-The key: :func:`provisioned_key` reads ``$CHAINFOLD_KEY_FILE`` (16 or more bytes, raw or hex);
+The key: :func:`provisioned_key` reads ``$CHAINFOLD_KEY_FILE`` (16 to 64 bytes, raw or hex;
+the CLI's ``--key-file`` is checked by ``chainfold.keys``);
 without it, :data:`DEMO_KEY`, which is public: a simulated chain demonstrates and tests the
 mechanism with it, a deployment provisions its own.
 """
@@ -52,8 +53,8 @@ from .protocol import (
     NmtCommand,
 )
 
-__all__ = ["DEMO_KEY", "KIND_OF", "MAC_BYTES", "SECURED", "WINDOW", "Authenticator",
-           "FreshnessWindow", "SecureBus", "mac", "plan_digest", "provisioned_key"]
+__all__ = ["DEMO_KEY", "KEY_BYTES", "KIND_OF", "MAC_BYTES", "SECURED", "WINDOW", "Authenticator",
+           "FreshnessWindow", "SecureBus", "mac", "parse_key", "plan_digest", "provisioned_key"]
 
 MAC_BYTES = 4
 FV_MAX = (1 << 24) - 1
@@ -70,22 +71,37 @@ SECURED = frozenset(int(f) for f in KIND_OF)
 FN_OF = {int(k): int(f) for f, k in KIND_OF.items()}
 
 
+#: a key is 16..64 bytes (HMAC-SHA256 takes up to its 64-byte block as it is); a key file
+#: larger than this is not a key file (hex text of 64 bytes, whitespace and a newline)
+KEY_BYTES = (16, 64)
+KEY_FILE_MAX = 1024
+
+
+def parse_key(raw: bytes, where: str) -> bytes:
+    """The key in a key file's bytes: hex text (whitespace around it ignored), else the raw
+    bytes as they are. Raises ValueError, naming ``where``, unless 16..64 bytes of key."""
+    try:
+        text = raw.decode("ascii").strip()
+        key = bytes.fromhex(text) if text else raw
+    except (UnicodeDecodeError, ValueError):
+        key = raw  # raw bytes, as they are
+    lo, hi = KEY_BYTES
+    if not lo <= len(key) <= hi:
+        raise ValueError(f"{where}: a key is {lo} to {hi} bytes, raw or as hex text (this "
+                         f"file holds {len(key)})")
+    return key
+
+
 def provisioned_key() -> bytes:
     """The key in ``$CHAINFOLD_KEY_FILE`` (raw bytes, or hex text), else :data:`DEMO_KEY`.
 
-    Raises ValueError for a file that holds fewer than 16 bytes of key."""
+    Raises ValueError for a file that does not hold 16 to 64 bytes of key."""
     path = os.environ.get("CHAINFOLD_KEY_FILE")
     if not path:
         return DEMO_KEY
     with open(path, "rb") as f:
-        raw = f.read()
-    try:
-        key = bytes.fromhex(raw.decode("ascii").strip())
-    except (UnicodeDecodeError, ValueError):
-        key = raw  # raw bytes, as they are
-    if len(key) < 16:
-        raise ValueError(f"{path}: a key needs at least 16 bytes (got {len(key)})")
-    return key
+        raw = f.read(KEY_FILE_MAX + 1)
+    return parse_key(raw, path)
 
 
 def mac(key: bytes, epoch: int, arbitration_id: int, data: bytes, fv: int,

@@ -59,6 +59,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", "-q", action="store_true", help="no progress lines")
     from bus.pcan import add_bus_arguments
     add_bus_arguments(p)
+    from chainfold.keys import add_key_argument
+    add_key_argument(p)
 
 
 def _load_shape(spec: str):
@@ -88,7 +90,8 @@ async def run_fleet(args, bus, out=sys.stdout, world=None) -> dict:
     world = world if world is not None else build_world(args)
     n = world.n_links if args.links is None else args.links
     # the rig builds the fleet on the given bus (the caller's to close) and closes it again
-    async with SimRig(n, world, bus=bus, shared_chunks=bool(args.shared_chunks)) as rig:
+    async with SimRig(n, world, bus=bus, shared_chunks=bool(args.shared_chunks),
+                      key=getattr(args, "key", None)) as rig:
         rig.start()  # powered on (cold): the chain numbers itself
         return await _serve(args, bus, rig.fleet, world, n, out)
 
@@ -137,6 +140,7 @@ async def _serve(args, bus, fleet, world, n: int, out) -> dict:
     summary["bus"] = bus.stats.as_dict()
     summary["bitrate"] = bus.bitrate
     summary["bus_lost"] = None if bus.lost is None else str(bus.lost)
+    summary["key"] = getattr(args, "key_source", "demo")
     if args.plan and getattr(args, "no_verify", False):
         summary["plan_verified"] = False
     if bus.lost is not None:
@@ -160,10 +164,14 @@ def _run(args) -> int:
     from chainfold.arg_checks import check_fleet_args
 
     check_fleet_args(args)  # flags, numbers, output paths: before the bus opens
+    from chainfold.keys import resolve_key
+    resolve_key(args)
     world = build_world(args)  # the shape and the plan (checked) before the bus opens, too
+    from chainfold.keys import warn_demo_key
 
     async def main():
         bus = from_namespace(args)
+        warn_demo_key(args, "fleet")  # every input checked, the bus open
         try:
             return await run_fleet(args, bus, world=world)
         finally:

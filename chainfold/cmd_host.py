@@ -51,6 +51,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     from bus.pcan import add_bus_arguments
     add_bus_arguments(p)
+    from chainfold.keys import add_key_argument
+    add_key_argument(p)
 
 
 async def run_host(args, plan, bus, out=sys.stdout) -> dict:
@@ -76,7 +78,8 @@ async def run_host(args, plan, bus, out=sys.stdout) -> dict:
                      settle_after_s=0.05)
     core = HostCore(expect, cfg)
     # the epoch: wall-clock seconds, above every epoch an earlier host opened (docs/security.md)
-    shell = HostShell(core, SecureBus(bus, Authenticator(provisioned_key(), int(time.time()))))
+    shell = HostShell(core, SecureBus(bus, Authenticator(
+        getattr(args, "key", None) or provisioned_key(), int(time.time()))))
     rec = None
     if args.log:
         from bus.logs import LogRecorder
@@ -133,6 +136,7 @@ async def run_host(args, plan, bus, out=sys.stdout) -> dict:
                    "fold_commands": core.counters.get("tx_FOLD_CMD", 0),
                    "bad_frames": core.counters.get("bad_frames", 0)},
         "host": core.summary(),
+        "key": getattr(args, "key_source", "demo"),
     }
     if rec is not None:
         rec.close()
@@ -154,8 +158,11 @@ def _run(args) -> int:
     from chainfold.arg_checks import check_host_args
     from chainfold.cmd_run import get_plan
     check_host_args(args)  # flags, numbers, output paths: before anything
+    from chainfold.keys import resolve_key
+    resolve_key(args)
     plan, _region = get_plan(args, command="host")
     from bus.pcan import from_namespace
+    from chainfold.keys import warn_demo_key
 
     async def main():
         try:
@@ -163,6 +170,7 @@ def _run(args) -> int:
         except OSError as e:  # bus.pcan.BusOpenError: one line already
             print(f"chainfold host: error: {e}", file=sys.stderr)
             return None
+        warn_demo_key(args, "host")  # every input checked, the bus open
         try:
             return await run_host(args, plan, bus)
         finally:

@@ -82,6 +82,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_bus_arguments(p)
     from chainfold.view.outputs import add_run_arguments
     add_run_arguments(p)
+    from chainfold.keys import add_key_argument
+    add_key_argument(p)
 
 
 def load_region(spec: str):
@@ -178,6 +180,8 @@ def _checked_run(args) -> int:
     from chainfold.view.outputs import OutputError, RunViews
     check_run_args(args)  # flags, numbers, output paths, the fault spec: before anything
     _check_log_epoch(args)
+    from chainfold.keys import resolve_key
+    resolve_key(args)
     try:
         views = RunViews.from_args(args)  # --html/--gif/--mp4: checked before any work
     except OutputError as e:
@@ -210,7 +214,8 @@ def _run(args, views) -> int:
     progress, close_progress = _progress_bar(plan.n_links, args.quiet)
     kw = dict(seed=args.seed, log=args.log, faults=views.faults(faults), links=args.links,
               target=region, config=cfg, progress=progress, log_epoch=args.log_epoch,
-              bitrate=int(getattr(args, "bitrate", None) or 1_000_000))  # -b: SimBus too
+              bitrate=int(getattr(args, "bitrate", None) or 1_000_000),  # -b: SimBus too
+              key=args.key)
     try:
         if _bus_requested(args):
             report = _run_on_interface(args, plan, kw)
@@ -235,6 +240,7 @@ def _run(args, views) -> int:
                               f"{report['outcome']}: {len(report['vertices']) - 1} of "
                               f"{report['links']} links laid ({report['reason'][:60]})"))
     out = public_report(report)
+    out["key"] = args.key_source
     views.done(out, plan, region)
     if faults is not None:
         from bus.fault_spec import idle_rules
@@ -261,6 +267,7 @@ def _run_on_interface(args, plan, kw):
     import asyncio
 
     from bus.pcan import from_namespace
+    from chainfold.keys import warn_demo_key
     from chainfold.sim.harness import simulate_async
 
     async def main():
@@ -270,6 +277,7 @@ def _run_on_interface(args, plan, kw):
             msg = str(e).splitlines()[0] if str(e) else type(e).__name__
             print(f"chainfold run: error: cannot open the bus: {msg}", file=sys.stderr)
             return None
+        warn_demo_key(args, "run")  # every input checked, the bus open
         try:
             kw.pop("faults", None)
             report = await simulate_async(plan, bus=bus, **kw)

@@ -72,6 +72,11 @@ FILES: dict[str, object] = {
     "nan.log": "(nan) can0 00300001#00\n(1.000000) can0 00300001#00\n",
     "inf.log": "(1e400) can0 00300001#00\n(1.000000) can0 00300001#00\n",
     "a-file": "not a directory\n",
+    # key files
+    "short.key": "00112233\n",          # 4 bytes of hex
+    "long.key": "k" * 65,                # 65 raw bytes
+    "empty.key": "",
+    "huge.key": "0" * 2000,
 }
 
 
@@ -240,4 +245,16 @@ CASES: dict[str, tuple[list[str], int, str]] = {
     "shape-far": (["plan", "far.wkt"], 2, "too small for its position"),
     "run-shape-3d": (["run", "3d.geojson"], 2, "3-D coordinates"),
     "fleet-shape-nan": (["fleet", "--shape", "nan.geojson", *BUS], 2, "non-finite coordinates"),
+    # -- key files (--key-file; $CHAINFOLD_KEY_FILE: tests/test_cli_keys.py)
+    "key-missing": (["run", "--plan", "strip.json", "--key-file", "no-such.key"], 2,
+                    "--key-file no-such.key: no such file"),
+    "key-directory": (["host", "--plan", "strip.json", "--key-file", ".", *BUS], 2,
+                      "--key-file .: not a regular file"),
+    "key-short": (["fleet", "--key-file", "short.key", *BUS], 2,
+                  "a key is 16 to 64 bytes, raw or as hex text (this file holds 4)"),
+    "key-long": (["run", "--plan", "strip.json", "--key-file", "long.key"], 2,
+                 "(this file holds 65)"),
+    "key-empty": (["host", "--plan", "strip.json", "--key-file", "empty.key", *BUS], 2,
+                  "(this file holds 0)"),
+    "key-huge": (["fleet", "--key-file", "huge.key", *BUS], 2, "2000 bytes is not a key file"),
 }

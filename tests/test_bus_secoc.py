@@ -150,7 +150,7 @@ def test_provisioned_key(tmp_path, monkeypatch):
     f.write_bytes(bytes(range(1, 33)))
     assert provisioned_key() == bytes(range(1, 33))
     f.write_text("abcd")
-    with pytest.raises(ValueError, match="at least 16 bytes"):
+    with pytest.raises(ValueError, match="a key is 16 to 64 bytes"):
         provisioned_key()
 
 

@@ -22,8 +22,9 @@ from chainfold.cli import main
 GOLDEN = Path(__file__).parent / "data" / "golden_runs.json"
 UPDATE = os.environ.get("CHAINFOLD_GOLDEN_UPDATE") == "1"
 
-# report fields that depend on the machine or the paths, not on the run
-VOLATILE = {"wall_time_s", "log", "report", "png"}
+# report fields that depend on the machine or the paths, not on the run ("key": which key
+# file the environment provides; the frames, the MACs included, are pinned)
+VOLATILE = {"wall_time_s", "log", "report", "png", "key"}
 
 CASES = {
     "disc_clean": ["run", "disc", "-l", "1.5", "--seed", "3"],

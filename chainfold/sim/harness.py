@@ -93,13 +93,14 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
                          progress_interval: float = 1.0, timeout: float | None = None,
                          shared_chunks: bool | None = None,
                          power_on_s: float | None = None, bus: Any = None,
-                         log_epoch: float | None = None) -> dict:
+                         log_epoch: float | None = None, key: bytes | None = None) -> dict:
     """Build bus + fleet + world + host on the running loop, fold, return the report.
 
     ``bus``: an open bus to use instead of a new SimBus (e.g. a ``bus.pcan.PcanBus``; then
     ``seed`` and ``faults`` do not apply). ``setup(ctx)`` runs once everything is built (fault
     injection: ``ctx.at(t, ctx.fleet.jam, 5)``). ``progress(dict)`` is called every
-    ``progress_interval`` simulated seconds.
+    ``progress_interval`` simulated seconds. ``key``: the key the links and the host share
+    (None: :func:`bus.secoc.provisioned_key`).
     """
     from link_firmware.sim import World
 
@@ -109,7 +110,7 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
     world = World.from_plan(plan, n_links=links or n, target=target)
     async with SimRig(links or n, world, seed=seed, bitrate=bitrate, faults=faults, log=log,
                       bus=bus, shared_chunks=shared_chunks, log_epoch=log_epoch,
-                      params=model) as rig:
+                      params=model, key=key) as rig:
         cfg = config or HostConfig()
         cfg.model = model
         cfg.bitrate = float(rig.bitrate)

@@ -89,7 +89,7 @@ async def simulate_online_async(world_shape, base: Base, link_length: float, *, 
                                 log: str | None = None, config=None,
                                 timeout: float | None = None,
                                 power_on_s: float | None = None, setup=None,
-                                log_epoch: float | None = None) -> dict:
+                                log_epoch: float | None = None, key: bytes | None = None) -> dict:
     """Fleet + world (``world_shape`` under the sensors: a shapely geometry or a callable
     ``(x, y) -> bool``) + the online host, built from ``base`` and ``link_length`` only.
 
@@ -102,7 +102,7 @@ async def simulate_online_async(world_shape, base: Base, link_length: float, *, 
     world = World(links, link_length, (base.x, base.y), base.deg, target=world_shape)
     m = LinkParams()  # the links' data sheet: the simulated hardware's and the host's
     async with SimRig(links, world, seed=seed, bitrate=bitrate, faults=faults, log=log,
-                      shared_chunks=False, log_epoch=log_epoch, params=m) as rig:
+                      shared_chunks=False, log_epoch=log_epoch, params=m, key=key) as rig:
         cfg = config or OnlineHostConfig()
         cfg.model = m  # the host's link model: the hardware's own parameters (as offline)
         host = OnlineHostCore(base, link_length, cfg)
@@ -210,7 +210,7 @@ def run_online(polygon, link_length: float, *, links: int, base: Base | None = N
                seed: int = 0, faults: Any = None, log: str | None = None, offline: bool = True,
                stop: str = "frontier", reach: float = 1.0, realtime: bool = False,
                bitrate: int = 1_000_000, config=None, setup=None, world_shape=None,
-               log_epoch: float | None = None) -> dict:
+               log_epoch: float | None = None, key: bytes | None = None) -> dict:
     """Fold ``polygon`` online from ``base`` (None: :func:`operator_base`), then compare with
     the offline walk from the same placement.
 
@@ -231,7 +231,8 @@ def run_online(polygon, link_length: float, *, links: int, base: Base | None = N
     cfg.stop, cfg.reach = stop, reach
     rep = simulate_online(polygon if world_shape is None else world_shape, base, link_length,
                           links=links, seed=seed, faults=faults, log=log, config=cfg,
-                          realtime=realtime, bitrate=bitrate, setup=setup, log_epoch=log_epoch)
+                          realtime=realtime, bitrate=bitrate, setup=setup, log_epoch=log_epoch,
+                          key=key)
     # the comparison, computed beside the run from the same placement (never given to the host)
     try:
         m, off = offline_from_placement(polygon, base, link_length)
@@ -250,7 +251,7 @@ def run_online(polygon, link_length: float, *, links: int, base: Base | None = N
     if offline:
         from .harness import simulate
         plan = Plan.from_lattice_chain(off.chain, off.labels, m.frame)
-        o = simulate(plan, seed=seed, faults=faults, bitrate=bitrate, realtime=realtime)
+        o = simulate(plan, seed=seed, faults=faults, bitrate=bitrate, realtime=realtime, key=key)
         rep["offline_sim_time_s"] = o["sim_time_s"]
         rep["offline_ok"] = o["ok"]
         if o["sim_time_s"]:
@@ -313,7 +314,8 @@ def run_cli(args, InputError, load_region, summary_text) -> int:
             rep = run_online(region, args.l, base=base, seed=args.seed, faults=args.faults,
                              links=links, log=args.log,
                              bitrate=int(getattr(args, "bitrate", None) or 1_000_000),
-                             log_epoch=getattr(args, "log_epoch", None))
+                             log_epoch=getattr(args, "log_epoch", None),
+                             key=getattr(args, "key", None))
         except (PlannerError, OSError, ValueError) as e:
             raise InputError(str(e).splitlines()[0] if str(e) else type(e).__name__) from None
     except InputError as e:
@@ -327,6 +329,7 @@ def run_cli(args, InputError, load_region, summary_text) -> int:
         draw_structure(rep["_structure"], args.png, plan=plan, region=region,
                        title=f"online: {rep['links']} links, {rep['probes']} probes")
     out = {k: v for k, v in rep.items() if not k.startswith("_")}
+    out["key"] = getattr(args, "key_source", "demo")
     if args.report:
         Path(args.report).write_text(json.dumps(out, indent=1) + "\n")
     if not args.quiet:

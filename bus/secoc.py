@@ -148,7 +148,8 @@ class FreshnessWindow:
 class Authenticator:
     """The host's side (sans-IO): ``protect(arbitration_id, data)`` -> the frames to send.
 
-    A secured frame gets its AUTH frame after it; the first one, every NMT enumerate and every
+    A secured frame gets its AUTH frame after it; the first one, every NMT enumerate, every
+    broadcast NMT clear_fault (a recovery: links hold an earlier host's epoch) and every
     PLAN_BEGIN get an NMT open_session of ``epoch`` before them (a link that joins late learns
     the epoch there; one that has it counts a repeat as nothing). PLAN_CHUNKs pass unchanged
     and are remembered: the AUTH of PLAN_BEGIN and of PLAN_END covers the plan digest, so
@@ -199,8 +200,9 @@ class Authenticator:
         except ValueError:
             return [(arb, data)]  # not ours to fix: the links count it as a bad frame
         out: list[tuple[int, bytes]] = []
-        if not self.opened or fn == Fn.PLAN_BEGIN or (
-                fn == Fn.NMT and d.signals["Command"] == NmtCommand.enumerate):
+        if not self.opened or fn == Fn.PLAN_BEGIN or (fn == Fn.NMT and (
+                d.signals["Command"] == NmtCommand.enumerate or (
+                    d.signals["Command"] == NmtCommand.clear_fault and not arb & NODE_MASK))):
             out += self.open_session()
         s = d.signals
         if fn == Fn.PLAN_BEGIN:

@@ -1357,7 +1357,10 @@ class Firmware:
         self._status(out, s["Seq"])
 
     def _status(self, out, seq: int) -> None:
-        self._send(out, "STATUS", State=int(self.state), Session=self.session,
+        # the session held: after a reboot, an estopped link holds the stop's (its recovery
+        # is a clear_fault of that session, docs/security.md)
+        held = self.session or (self.estop_session if self.estop_latched else 0)
+        self._send(out, "STATUS", State=int(self.state), Session=held,
                    Angle=_angle_sig(self.angle), Latch=int(self.latch),
                    Contact=int(self.contact), Boundary=int(self.boundary),
                    PlanOk=int(self.plan_ok), Turn=self.own_turn or 0, Seq=seq,

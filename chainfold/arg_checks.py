@@ -219,9 +219,25 @@ def check_run_args(args) -> None:
     args.session = 1 if args.session is None else args.session
 
 
+RECOVER_REFUSES = {"shape": "SHAPE", "plan": "--plan", "l": "-l/--link-length",
+                   "no_verify": "--no-verify", "session": "--session", "wait": "--wait",
+                   "timeout": "--timeout"}
+
+
 def check_host_args(args) -> None:
-    """``chainfold host``."""
-    session(args.session)
+    """``chainfold host`` (and ``host --recover``)."""
+    if getattr(args, "recover", False):
+        refuse_given(args, RECOVER_REFUSES, "--recover folds nothing: it asks the chain as it "
+                                            "is (each link says the session it holds)")
+        if args.links is not None and args.links < 1:
+            raise InputError(f"--links {args.links}: must be at least 1")
+        from bus.protocol import NODE_MASK
+        if args.links is not None and args.links > NODE_MASK:
+            raise InputError(f"--links {args.links}: node numbers are 1..{NODE_MASK}")
+    elif getattr(args, "links", None) is not None:
+        raise InputError("--links: applies to --recover (a fold has its plan's links)")
+    args.session = session(1 if args.session is None else args.session)
+    args.wait = 10.0 if args.wait is None else args.wait
     if args.plan and args.shape:
         raise InputError(f"{args.shape}: the host has no boundary sensors; with --plan the "
                          f"region under them goes to the fleet (chainfold fleet --shape)")

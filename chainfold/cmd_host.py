@@ -13,6 +13,13 @@ this process heard on the bus, sim_time_s (here: the real duration), actuation_b
 planned, 1 halted, 2 bad input (one line, before anything moves), 3 internal error, 4 CAN bus
 lost (the interface went away: one line on stderr names the cause, the report is written with
 outcome: halted); docs/errors.md.
+
+    chainfold host --recover -i socketcan -c vcan0 [--links N] [--report R.json]
+
+lifts the emergency stop of a stopped chain (it latches in every link until its host, holding
+the key, recovers it): every link is asked, the stopped ones cleared, checked; nothing moves
+(chainfold/host_recover.py; docs/security.md). Exit status 0 when every link answered and none
+is stopped, 1 otherwise.
 """
 from __future__ import annotations
 
@@ -42,12 +49,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_plan_arguments(p)
     p.add_argument("--report", metavar="REPORT.json", help="write the host's report here")
     p.add_argument("--log", metavar="RUN.log", help="record every frame heard (candump .log)")
-    p.add_argument("--session", type=int, default=1, help="plan session number 1..15")
+    p.add_argument("--session", type=int, default=None,
+                   help="plan session number 1..15 (default 1)")
     p.add_argument("--timeout", type=float, default=None,
                    help="give up (ESTOP) after this many seconds (default: 2 x the "
                         "actuation bound + 60 s)")
-    p.add_argument("--wait", type=float, default=10.0,
+    p.add_argument("--wait", type=float, default=None,
                    help="keep asking the chain to enumerate this long (default 10 s)")
+    p.add_argument("--recover", action="store_true",
+                   help="lift the emergency stop of a stopped chain (no plan: every link is "
+                        "asked, the stopped ones cleared with the key; nothing moves)")
+    p.add_argument("--links", type=int, default=None,
+                   help="with --recover: the chain's link count (links that do not answer "
+                        "are named; default: 1 .. the highest node that answers)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     from bus.pcan import add_bus_arguments
     add_bus_arguments(p)
@@ -160,6 +174,8 @@ def _run(args) -> int:
     check_host_args(args)  # flags, numbers, output paths: before anything
     from chainfold.keys import resolve_key
     resolve_key(args)
+    if args.recover:
+        return _recover(args)
     plan, _region = get_plan(args, command="host")
     from bus.pcan import from_namespace
     from chainfold.keys import warn_demo_key
@@ -180,6 +196,32 @@ def _run(args) -> int:
         return 2
     if args.plan and args.no_verify:
         report["plan_verified"] = False
+    if args.report:
+        Path(args.report).write_text(json.dumps(report, indent=1) + "\n")
+    if report["bus_lost"]:
+        return EXIT_BUS_LOST
+    return 0 if report["ok"] else 1
+
+
+def _recover(args) -> int:
+    from bus.pcan import from_namespace
+    from chainfold.host_recover import run_recover
+    from chainfold.keys import warn_demo_key
+
+    async def main():
+        try:
+            bus = from_namespace(args)
+        except OSError as e:  # bus.pcan.BusOpenError: one line already
+            print(f"chainfold host: error: {e}", file=sys.stderr)
+            return None
+        warn_demo_key(args, "host")
+        try:
+            return await run_recover(args, bus)
+        finally:
+            bus.close()
+    report = asyncio.run(main())
+    if report is None:
+        return 2
     if args.report:
         Path(args.report).write_text(json.dumps(report, indent=1) + "\n")
     if report["bus_lost"]:

@@ -28,7 +28,7 @@ FLAGS = {
             "--faults", "--session", "-q", "--online", "--no-verify", "-i", "-c", "-b", "--fd",
             "--data-bitrate"],
     "host": ["-l", "--plan", "--report", "--log", "--session", "--timeout", "--wait", "-q",
-             "--no-verify", "-i", "-c", "-b"],
+             "--no-verify", "-i", "-c", "-b", "--recover", "--links"],
     "fleet": ["--links", "--plan", "--shape", "-l", "--duration", "--exit-when-done",
               "--report", "--shared-chunks", "-q", "--no-verify", "-i", "-c"],
     "replay": ["--json", "--summary", "--no-summary", "--frames", "--bitrate", "--window",

@@ -7,7 +7,8 @@ when it stopped. :class:`RecoveryCore` is that host (``chainfold host --recover`
 
 1. **survey**: one broadcast STATUS_REQ; every link answers STATUS (state, session). The survey
    ends ``quiet_s`` after the last answer (``first_reply_s`` after the request if nobody
-   answers; then asked again, ``rounds`` times, before giving up).
+   answers; then asked again, ``rounds`` times, before giving up), and at the latest
+   ``survey_max_s`` after the request (answers that never stop are no reason to wait forever).
 2. **clear**: for the links that answered ``estopped`` or ``fault``, one broadcast NMT
    ``clear_fault`` per session they hold; from round 2 on also one addressed to each link
    still stopped (a link without a key takes only an addressed clear after a stop). The bus
@@ -30,7 +31,7 @@ from collections import Counter
 from dataclasses import dataclass
 
 from bus.codec import DecodeError, default_codec
-from bus.protocol import AckReason, AckResult, FaultCode, Fn, NmtCommand, State
+from bus.protocol import NODE_MASK, AckReason, AckResult, FaultCode, Fn, NmtCommand, State
 
 from .events import (
     BusLost,
@@ -55,6 +56,7 @@ class RecoveryConfig:
     quiet_s: float = 0.25         # ... else this long after the last STATUS
     settle_s: float = 0.2          # from a clear_fault to the survey that checks it
     rounds: int = 3               # surveys with no answer, and clear rounds, before giving up
+    survey_max_s: float = 10.0    # a survey ends this long after its request at the latest
 
 
 class RecoveryCore:
@@ -77,6 +79,7 @@ class RecoveryCore:
         self.impersonated: dict[int, int] = {}              # node -> function code
         self.round = 0
         self._surveys = 0
+        self._survey_end = 0.0
         self._seq = 0
 
     # -- entry point ------------------------------------------------------------------------
@@ -116,6 +119,7 @@ class RecoveryCore:
         self._surveys += 1
         self._seq = self._seq % 255 + 1
         self._send(out, "STATUS_REQ", 0, Seq=self._seq, Session=0)
+        self._survey_end = self.now + self.cfg.survey_max_s
         out.append(SetTimer("survey", self.now + self.cfg.first_reply_s))
 
     def _on_frame(self, arb: int, data: bytes, out) -> None:
@@ -131,14 +135,14 @@ class RecoveryCore:
             else:
                 self.counters["host_frames_echoed"] += 1
             return
-        if not 1 <= k <= 0xFFFF:
+        if not 1 <= k <= NODE_MASK:
             self.counters["foreign"] += 1
             return
         if fn == Fn.STATUS and self.phase in ("survey", "check"):
             self.counters["status"] += 1
             self.status[k] = (int(s["State"]), int(s["Session"]), int(s["FaultCode"]))
             self.answered.add(k)
-            out.append(SetTimer("survey", self.now + self.cfg.quiet_s))
+            out.append(SetTimer("survey", min(self.now + self.cfg.quiet_s, self._survey_end)))
         elif fn == Fn.ACK and s["Function"] == Fn.NMT and s["Result"] == AckResult.nack:
             self.counters["nacks"] += 1
             try:

@@ -191,3 +191,53 @@ def test_sessions_and_nothing_folded(tmp_path, capsys):
     assert cmd_replay.main([empty, "--reconstruct", "-o", str(tmp_path / "x.json")]) == 1
     assert "no link folded" in capsys.readouterr().err
     assert not (tmp_path / "x.json").exists()
+
+
+def status_line(node, t, angle, session=2, state=8, latch=0, contact=0, turn=None):
+    f = mkframe("STATUS", node=node, State=state, Session=session, Angle=angle, Latch=latch,
+                Contact=contact, Boundary=0, PlanOk=1,
+                Turn=round(angle / 60) if turn is None else turn, Seq=7, FaultCode=0)
+    return format_candump(f.copy(timestamp=t))
+
+
+def test_a_lost_fold_done_is_taken_from_the_links_status_reply(tmp_path):
+    """Node 3's FOLD_DONE is lost; the host asked it and its STATUS said where it is. The
+    reconstruction uses that, not the plan: here node 3 folded -1 where the plan says +2."""
+    turns = [-2, 2, 2, -2, -2]
+    extra = [status_line(3, 104.0, -59.6)]
+    path = write(tmp_path, fold_log(turns, lands=LANDS, drop={3}, extra=extra))
+    _, rec, _ = scan(path, reconstruct=True)
+    r = rec.result(BasePose())
+    assert r.inferred == [] and r.from_status == [3] and r.n_links == 6
+    assert r.folds[2].source == "STATUS" and r.folds[2].angle == -59.6
+    assert r.turns_all.tolist() == [0, -2, -1, 2, -2, -2]
+    assert r.plan_mismatch[0] == {"node": 3, "folded": -1, "planned": 2}
+    assert "from STATUS replies (no FOLD_DONE): nodes [3]" in r.text()
+    j = r.to_json()
+    assert j["from_status_nodes"] == [3] and j["folds"][2]["source"] == "STATUS"
+    # what the links said, the same with the STATUS at the planned angle: no mismatch
+    extra = [status_line(3, 104.0, 120.3)]
+    path = write(tmp_path, fold_log(turns, lands=LANDS, drop={3}, extra=extra), "b.log")
+    r = scan(path, reconstruct=True)[1].result(BasePose())
+    assert r.lattice_vertices.tolist() == [list(v) for v in CHAIN] and r.plan_mismatch == []
+
+
+def test_status_replies_that_are_not_folds_are_not_folds(tmp_path):
+    """A STATUS of a link not folded (estopped mid-move, holding its plan), or of no session,
+    is no fold report: the gap is inferred from the plan as before."""
+    turns = [-2, 2, 2, -2, -2]
+    extra = [status_line(3, 104.0, 30.0, state=10), status_line(3, 104.1, 0.0, state=3),
+             status_line(3, 104.2, 120.0, session=0)]
+    path = write(tmp_path, fold_log(turns, lands=LANDS, drop={3}, extra=extra))
+    r = scan(path, reconstruct=True)[1].result(BasePose())
+    assert r.inferred == [3] and r.from_status == []
+
+
+def test_a_later_status_updates_a_fold_done(tmp_path):
+    turns = [-2, 2, 2, -2, -2]
+    extra = [status_line(5, 104.0, -119.2, latch=0)]
+    path = write(tmp_path, fold_log(turns, lands=LANDS, extra=extra))
+    r = scan(path, reconstruct=True)[1].result(BasePose())
+    f = r.folds[4]
+    assert f.source == "FOLD_DONE" and f.reports == 2 and f.angle == -119.2
+    assert f.t_first < 104.0 == f.t and r.from_status == []

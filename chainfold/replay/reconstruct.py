@@ -16,9 +16,14 @@ direction). Vertices are the forward kinematics of the measured angles
 theta_k)``); ``turns`` are the angles of nodes 2..N rounded to multiples of 60 degrees (the max
 rounding error is reported; ``snap=True`` writes the vertices of the rounded turns instead).
 
-Per session: the structure is the session of the last FOLD_DONE (or the one asked for). A link
-that reported twice keeps its last report (a re-fold after a reboot is the truth) and its
-first time for the order. A node without FOLD_DONE between folded ones is filled from the
+What a link says of its fold is its FOLD_DONE and, when the host asked (a FOLD_DONE lost or
+corrupted, the host's last sweep), its ``STATUS`` reply: a STATUS in state ``folded`` is a
+report like a FOLD_DONE (angle, latch, contact, boundary, turn) and so is counted, its node
+listed as ``from_status`` when it is the only one.
+
+Per session: the structure is the session of the last fold report (or the one asked for). A
+link that reported twice keeps its last report (a re-fold after a reboot is the truth) and its
+first time for the order. A node that never reported between folded ones is filled from the
 plan's turn when the log (or ``--plan``) holds the plan, and listed as inferred; otherwise the
 structure stops before it.
 """
@@ -30,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bus.codec import PlanAssembler, plan_crc
-from bus.protocol import ChainKind, Fn, Latch
+from bus.protocol import ChainKind, Fn, Latch, State
 
 from .decode import Item
 
@@ -87,6 +92,7 @@ class FoldRecord:
     seq: int
     session: int
     reports: int = 1
+    source: str = "FOLD_DONE"   # the first report's frame: FOLD_DONE, or STATUS (a reply)
 
 
 @dataclass
@@ -128,19 +134,9 @@ class Reconstructor:
         fn = item.fn
         sig = item.signals
         t = frame.timestamp
-        if fn == Fn.FOLD_DONE:
-            ses = sig["Session"]
-            s = self._s(ses)
-            r = s.folds.get(item.node)
-            if r is None:
-                s.folds[item.node] = FoldRecord(item.node, t, t, sig["Angle"], sig["Latch"],
-                                                sig["Contact"], sig["Boundary"], sig["Turn"],
-                                                sig["Seq"], ses)
-            else:
-                r.t, r.angle, r.latch, r.contact = t, sig["Angle"], sig["Latch"], sig["Contact"]
-                r.boundary, r.turn, r.seq = sig["Boundary"], sig["Turn"], sig["Seq"]
-                r.reports += 1
-            self.last_fold_session = ses
+        if fn == Fn.FOLD_DONE or (fn == Fn.STATUS and sig["State"] == State.folded
+                                  and sig["Session"]):
+            self._fold_report(item.node, t, sig, fn == Fn.FOLD_DONE)
         elif fn == Fn.PLAN_BEGIN:
             s = self._s(sig["Session"])
             s.plan = PlanAssembler(sig["Session"], sig["NTurns"], sig["Crc"])
@@ -176,6 +172,24 @@ class Reconstructor:
             self._event({"t": t, "msg": "BOOTUP", "node": item.node, "reason": int(sig["Reason"]),
                          "angle": sig["Angle"]})
 
+    def _fold_report(self, node: int, t: float, sig: dict, fold_done: bool) -> None:
+        """A FOLD_DONE, or a STATUS of a folded link (its Seq is the request's, not kept)."""
+        ses = sig["Session"]
+        s = self._s(ses)
+        r = s.folds.get(node)
+        if r is None:
+            s.folds[node] = FoldRecord(node, t, t, sig["Angle"], sig["Latch"], sig["Contact"],
+                                       sig["Boundary"], sig["Turn"],
+                                       sig["Seq"] if fold_done else 0, ses,
+                                       source="FOLD_DONE" if fold_done else "STATUS")
+        else:
+            r.t, r.angle, r.latch, r.contact = t, sig["Angle"], sig["Latch"], sig["Contact"]
+            r.boundary, r.turn = sig["Boundary"], sig["Turn"]
+            if fold_done:
+                r.seq = sig["Seq"]
+            r.reports += 1
+        self.last_fold_session = ses
+
     # -----------------------------------------------------------------------------------------
     def result(self, base: BasePose, session: int | None = None, snap: bool = False
                ) -> Reconstruction:
@@ -196,6 +210,7 @@ class Reconstruction:
     order: list[int]  # nodes by time of first FOLD_DONE
     out_of_order: list[int]
     inferred: list[int]
+    from_status: list[int]  # nodes whose only fold report is a STATUS reply
     beyond_gap: list[int]  # folded nodes not in the structure (after an unfillable gap)
     stop_reason: str | None
     angles: np.ndarray
@@ -246,10 +261,11 @@ class Reconstruction:
         real = [r for r in chain if r is not None]
         last = max(real, key=lambda r: r.t_first) if real else None
         complete = expected is not None and n == expected and not stop_reason
+        from_status = [r.node for r in chain if r is not None and r.source == "STATUS"]
         return cls(session, base, chain, n, expected, expected_from, order, out_of_order,
-                   inferred, beyond, stop_reason, a, t_all, float(err.max()) if n else 0.0,
-                   int(np.argmax(err)) + 1 if n else None, V, lat, latches, anomalies, planned,
-                   plan_source, mism, last.node if last else None,
+                   inferred, from_status, beyond, stop_reason, a, t_all,
+                   float(err.max()) if n else 0.0, int(np.argmax(err)) + 1 if n else None, V,
+                   lat, latches, anomalies, planned, plan_source, mism, last.node if last else None,
                    last.t_first if last else None, rec.t_last, rec.events, complete, snap)
 
     # -----------------------------------------------------------------------------------------
@@ -284,6 +300,7 @@ class Reconstruction:
             "angles_deg": [round(float(x), 2) for x in self.angles],
             "order": self.order,
             "inferred_nodes": self.inferred,
+            "from_status_nodes": self.from_status,
             "latches": self.latches,
             "anomalies": self.anomalies,
         }
@@ -308,6 +325,7 @@ class Reconstruction:
             "stopped": self.stop_text(), "last_node": self.last_node,
             "last_time": self.last_time, "order": self.order,
             "out_of_order": self.out_of_order, "inferred_nodes": self.inferred,
+            "from_status_nodes": self.from_status,
             "beyond_gap": self.beyond_gap,
             "max_rounding_error_deg": self.rounding_error,
             "max_rounding_error_node": self.rounding_node,
@@ -315,7 +333,8 @@ class Reconstruction:
             "folds": [None if r is None else {
                 "node": r.node, "t": r.t_first, "angle": r.angle,
                 "latch": Latch(r.latch).name, "contact": r.contact, "boundary": r.boundary,
-                "turn": r.turn, "seq": r.seq, "reports": r.reports} for r in self.folds],
+                "turn": r.turn, "seq": r.seq, "reports": r.reports, "source": r.source}
+                for r in self.folds],
             "latches": self.latches, "anomalies": self.anomalies,
             "plan_source": self.plan_source, "plan_mismatch": self.plan_mismatch,
             "events": self.events[:50],
@@ -348,8 +367,10 @@ class Reconstruction:
                     f"{round(r.angle / 60):+d}  latch {Latch(r.latch).name:<8} "
                     f"contact {r.contact} boundary {r.boundary}"
                     + (f" ({r.reports} reports)" if r.reports > 1 else ""))
+        if self.from_status:
+            add(f"from STATUS replies (no FOLD_DONE): nodes {self.from_status[:20]}")
         if self.inferred:
-            add(f"inferred from the plan (no FOLD_DONE): nodes {self.inferred[:20]}")
+            add(f"inferred from the plan (no report): nodes {self.inferred[:20]}")
         add(f"latches closed: {len(self.latches)}" + ("" if not self.latches else ": " + ", ".join(
             f"node {x['node']}" + (f" onto p{x['onto_vertex']}" if x['onto_vertex'] is not None
                                    else "") for x in self.latches[:rows])))
@@ -420,8 +441,8 @@ def _chain(folds: dict, planned: list[int] | None
             inferred.append(k)
             angles.append(0.0 if k == 1 else 60.0 * planned[k - 2])
         else:
-            return chain, inferred, angles, f"node {k} has no FOLD_DONE (and no plan to fill " \
-                f"it from)"
+            return chain, inferred, angles, f"node {k} has no FOLD_DONE nor STATUS of its fold " \
+                f"(and no plan to fill it from)"
     return chain, inferred, angles, None
 
 

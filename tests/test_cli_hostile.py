@@ -169,9 +169,44 @@ def test_every_corpus_case_is_in_the_table_and_back():
     """docs/errors.md names, per class of bad input, the corpus cases (``corpus:ID``) and the
     tests (``tests/FILE.py::NAME``) that cover it: every case is named, every name exists."""
     named, tests = set(), set()
-    for row in _table("Bad input and hostile frames, and the tests that cover them"):
-        named |= set(re.findall(r"corpus:([a-z0-9.\-]+)", row[-1]))
-        tests |= set(re.findall(r"(tests/[a-z0-9_]+\.py)::([a-z0-9_]+)", row[-1]))
+    rows = _table("Bad input and hostile frames, and the tests that cover them")
+    assert len(rows) >= 30
+    for row in rows:
+        cases = set(re.findall(r"corpus:([a-z0-9.\-]+)", row[-1]))
+        these = set(re.findall(r"(tests/[a-z0-9_]+\.py)::([a-z0-9_]+)", row[-1]))
+        # every row is covered, in exactly these words: nothing else in the tests column
+        assert cases or these, row
+        rest = re.sub(r"corpus:[a-z0-9.\-]+|tests/[a-z0-9_]+\.py::[a-z0-9_]+", "", row[-1])
+        assert not rest.strip(), (row[0], rest)
+        assert row[1], row
+        named |= cases
+        tests |= these
     assert named == set(CASES), sorted(set(CASES) ^ named)
     for path, name in sorted(tests):
         assert re.search(rf"^(async )?def {name}\(", (ROOT / path).read_text(), re.M), (path, name)
+
+
+def _defined_tests() -> dict[str, set[str]]:
+    """test function name -> the test files that define it."""
+    out: dict[str, set[str]] = {}
+    for f in (ROOT / "tests").glob("test_*.py"):
+        for name in re.findall(r"^(?:async )?def (test_[a-z0-9_]+)\(", f.read_text(), re.M):
+            out.setdefault(name, set()).add(f"tests/{f.name}")
+    return out
+
+
+def test_every_test_docs_security_names_exists():
+    """docs/security.md names its tests as ``tests/FILE.py::NAME``, ``tests/FILE.py`` or, in
+    its tables, ``NAME`` alone: each exists (where a file is given, in that file)."""
+    text = (ROOT / "docs" / "security.md").read_text()
+    defined = _defined_tests()
+    qualified = re.findall(r"(tests/[a-z0-9_]+\.py)::\s*([a-z0-9_]+)", text)
+    bare = set(re.findall(r"`(test_[a-z0-9_]+)`", text))
+    files = set(re.findall(r"`(tests/[a-z0-9_]+\.py)`", text))
+    assert len(qualified) + len(bare) >= 10 and files
+    for path, name in qualified:
+        assert path in defined.get(name, ()), (path, name)
+    for name in sorted(bare):
+        assert name in defined, name
+    for path in sorted(files):
+        assert (ROOT / path).is_file(), path

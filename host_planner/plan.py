@@ -198,10 +198,12 @@ class Plan:
         n = len(V) - 1
         try:
             lv = d.get("lattice_vertices")
-            lv = None if lv is None else np.asarray(lv, dtype=np.int64).reshape(-1, 2)
+            lv = None if lv is None else _integers(lv, "lattice_vertices", 2).reshape(-1, 2)
             turns = d.get("turns")
-            turns = None if turns is None else np.asarray(turns, dtype=np.int64).reshape(-1)
+            turns = None if turns is None else _integers(turns, "turns", 1)
             frame = None if d.get("lattice") is None else LatticeFrame.from_json(d["lattice"])
+        except PlanFormatError:
+            raise
         except (TypeError, ValueError, KeyError) as e:
             raise PlanFormatError(f"plan has a malformed field: {e}") from None
         if lv is not None and len(lv) != n + 1:
@@ -348,6 +350,30 @@ def _read(path: str | Path, how):
         raise PlanFormatError(f"cannot read plan {str(path)!r}: no such file") from None
     except OSError as e:
         raise PlanFormatError(f"cannot read plan {str(path)!r}: {e.strerror or e}") from None
+
+
+def _integers(value: Any, name: str, width: int) -> np.ndarray:
+    """``value`` as an int64 array of rows of ``width`` (1: a flat list), refusing what is not
+    a whole number (1.5, NaN, true: a cast would truncate it silently) and any other shape (a
+    reshape would reinterpret it). Whole floats (``1.0``) are the integers they are."""
+    a = value if isinstance(value, np.ndarray) else np.asarray(value)
+    if a.size and (a.ndim != (1 if width == 1 else 2) or (width > 1 and a.shape[1] != width)):
+        what = "a list of whole numbers" if width == 1 else f"a list of {width}-number lists"
+        raise PlanFormatError(f"plan has a malformed field: '{name}' must be {what}")
+    if a.dtype.kind in "iu":
+        return a.astype(np.int64, copy=False)
+    if a.dtype.kind == "f":
+        bad = ~np.isfinite(a) | (np.round(a) != a) | (np.abs(a) > 2.0 ** 53)
+        if bad.any():
+            i = np.unravel_index(int(np.argmax(bad)), a.shape)
+            where = "][".join(str(int(j)) for j in i)
+            raise PlanFormatError(f"plan '{name}' must be whole numbers: {name}[{where}] is "
+                                  f"{float(a[i])!r}")
+        return a.astype(np.int64)
+    if a.dtype.kind == "b":
+        raise PlanFormatError(f"plan '{name}' must be whole numbers, not true/false")
+    raise PlanFormatError(f"plan has a malformed field: '{name}' must be a list of whole "
+                          f"numbers")
 
 
 #: top-level fields that ``read_plan`` hands out as numpy arrays when they have the usual shape:

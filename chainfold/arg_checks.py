@@ -164,9 +164,19 @@ def refuse_fd(args) -> None:
                          "(29-bit IDs, at most 8 data bytes, see docs/protocol.md)")
 
 
+def bus_bitrate(args) -> None:
+    """-b/--bitrate of a real interface: a positive number of bit/s (python-can's virtual
+    interface takes any; a controller would be misconfigured)."""
+    b = getattr(args, "bitrate", None)
+    if b is not None and b <= 0:
+        raise InputError(f"-b/--bitrate {b}: must be a positive number of bit/s")
+
+
 def check_run_args(args) -> None:
     """``chainfold run``: everything that can be checked before the shape or plan is read."""
     refuse_fd(args)
+    if _real_bus(args):
+        bus_bitrate(args)
     if args.links is not None and args.links < 1:
         raise InputError(f"--links {args.links}: must be at least 1")
     if args.session is not None:
@@ -226,6 +236,7 @@ RECOVER_REFUSES = {"shape": "SHAPE", "plan": "--plan", "l": "-l/--link-length",
 
 def check_host_args(args) -> None:
     """``chainfold host`` (and ``host --recover``)."""
+    bus_bitrate(args)
     if getattr(args, "recover", False):
         refuse_given(args, RECOVER_REFUSES, "--recover folds nothing: it asks the chain as it "
                                             "is (each link says the session it holds)")
@@ -258,6 +269,7 @@ def check_fleet_args(args) -> None:
     """``chainfold fleet`` (the plan's own link count is checked when it is read)."""
     from chainfold.size_guard import check_simulated_links
 
+    bus_bitrate(args)
     if args.links is not None:
         if args.links < 1:
             raise InputError(f"--links {args.links}: must be at least 1")

@@ -65,11 +65,16 @@ class _Bad(Exception):
 
 
 def run(args) -> int:
+    from chainfold.boundary import guarded
+    return guarded("view", _bad_is_input, args)  # the one error boundary, as every command
+
+
+def _bad_is_input(args) -> int:
+    from chainfold.boundary import InputError
     try:
         return _run(args)
     except _Bad as e:
-        print(f"chainfold view: error: {e}", file=sys.stderr)
-        return 2
+        raise InputError(str(e)) from None
 
 
 class _StopProbe(Exception):

@@ -348,6 +348,8 @@ def _read(path: str | Path, how):
         return how(Path(path))
     except FileNotFoundError:
         raise PlanFormatError(f"cannot read plan {str(path)!r}: no such file") from None
+    except UnicodeDecodeError:
+        raise PlanFormatError(f"plan {Path(path).name}: not a text file (not UTF-8)") from None
     except OSError as e:
         raise PlanFormatError(f"cannot read plan {str(path)!r}: {e.strerror or e}") from None
 

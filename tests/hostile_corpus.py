@@ -79,6 +79,7 @@ FILES: dict[str, object] = {
     "nan.log": "(nan) can0 00300001#00\n(1.000000) can0 00300001#00\n",
     "inf.log": "(1e400) can0 00300001#00\n(1.000000) can0 00300001#00\n",
     "a-file": "not a directory\n",
+    "binary.json": b"\x80\xb1\xff{",
     # key files
     "short.key": "00112233\n",          # 4 bytes of hex
     "long.key": "k" * 65,                # 65 raw bytes
@@ -90,7 +91,10 @@ FILES: dict[str, object] = {
 def write_files(d) -> None:
     for name, content in FILES.items():
         c = content() if callable(content) else content
-        (d / name).write_text(c if isinstance(c, str) else json.dumps(c))
+        if isinstance(c, bytes):
+            (d / name).write_bytes(c)
+        else:
+            (d / name).write_text(c if isinstance(c, str) else json.dumps(c))
 
 
 def _faults(spec: str, code: int, needle: str):
@@ -235,6 +239,15 @@ CASES: dict[str, tuple[list[str], int, str]] = {
     "fleet-duration-zero": (["fleet", "--duration", "0", *BUS], 2, "--duration 0: must be > 0"),
     "fleet-link-length-inf": (["fleet", "-l", "inf", *BUS], 2, "-l/--link-length inf"),
     "fleet-links-zero": (["fleet", "--links", "0", *BUS], 2, "--links 0: must be at least 1"),
+    "host-bitrate-negative": (["host", "-b", "-5", *BUS], 2,
+                              "-b/--bitrate -5: must be a positive number of bit/s"),
+    "fleet-bitrate-zero": (["fleet", "-b", "0", *BUS], 2, "-b/--bitrate 0: must be a positive"),
+    "view-gif-extension": (["view", "ok.log", "--gif", "x.foo"], 2,
+                           "--gif x.foo: the file name must end in .gif"),
+    "view-plan-deep": (["view", "ok.log", "--plan", "deep-plan.json"], 2, "nested too deeply"),
+    "replay-format-mismatch": (["replay", "ok.log", "--format", "blf"], 2,
+                               "cannot read ok.log as blf"),
+    "verify-not-text": (["verify", "binary.json"], 2, "plan binary.json: not a text file"),
     "replay-window-nan": (["replay", "ok.log", "--window", "nan"], 2,
                           "--window nan: must be a finite number"),
     "replay-window-tiny": (["replay", "ok.log", "--window", "1e-9"], 2, "must be >= 1e-06"),

@@ -72,6 +72,11 @@ def is_compressed(path: str) -> bool:
         return False
 
 
+#: python-can's reader class of each format (``--format``)
+_READERS = {"asc": "ASCReader", "blf": "BLFReader", "csv": "CSVReader", "trc": "TRCReader",
+            "db": "SqliteReader", "mf4": "MF4Reader"}
+
+
 def detect_format(path: str) -> str:
     """``candump`` | ``asc`` | ``blf`` | other python-can extension, by extension (else candump);
     a ``.gz`` suffix is looked through (``x.asc.gz`` is ``asc``)."""
@@ -171,7 +176,9 @@ class LogSource:
         try:
             if self.compressed and not self.path.lower().endswith(".gz"):
                 raise ValueError("compressed (gzip): name it with .gz for python-can's readers")
-            reader = can.LogReader(self.path)
+            cls = None if self.compressed else getattr(can, _READERS.get(self.fmt, ""), None)
+            # the format asked for, whatever the file's name (can.LogReader goes by the name)
+            reader = can.LogReader(self.path) if cls is None else cls(self.path)
         except Exception as e:  # unknown extension, bad header
             raise LogOpenError(f"cannot read {self.path} as {self.fmt}: {_first_line(e)}") \
                 from None

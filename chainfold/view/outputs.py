@@ -57,6 +57,9 @@ def check_outputs(outputs: dict[str, str | None], inputs: dict[str, str | None])
         if real in seen:
             raise OutputError(f"{flag} {path}: the same file as {seen[real]}")
         seen[real] = flag
+        want = {"--gif": ".gif", "--mp4": ".mp4"}.get(flag)
+        if want and Path(path).suffix.lower() != want:  # matplotlib picks its writer by it
+            raise OutputError(f"{flag} {path}: the file name must end in {want}")
     if outputs.get("--mp4") and not mp4_available():
         raise OutputError(f"--mp4 {outputs['--mp4']}: needs ffmpeg, which is not on the PATH "
                           f"(install ffmpeg, or write --gif instead)")

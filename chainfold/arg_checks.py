@@ -136,9 +136,14 @@ def fault_layer(spec: str, seed: int | None, flag: str = "--faults"):
     from bus.fault_spec import FaultSpecError, parse_fault_spec
 
     try:
-        return parse_fault_spec(spec, seed=seed)
+        layer = parse_fault_spec(spec, seed=seed)
     except FaultSpecError as e:
         raise InputError(f"{flag}: {e}") from None
+    if not (layer.rules or getattr(layer, "rx_rules", None) or getattr(layer, "events", None)
+            or getattr(layer, "extra", None)):
+        raise InputError(f"{flag} {spec!r}: no fault item: it would inject nothing (leave "
+                         f"{flag} out for a run without faults)")
+    return layer
 
 
 def fault_warnings(layer, links: int, ports=("host",), flag: str = "--faults") -> list[str]:
@@ -223,7 +228,7 @@ def check_run_args(args) -> None:
         writable(args.report, "--report")
     if args.png:
         picture_path(args.png)
-    if args.faults:
+    if args.faults is not None:
         fault_layer(args.faults, args.seed)
     args.seed = 0 if args.seed is None else args.seed
     args.session = 1 if args.session is None else args.session
@@ -340,7 +345,7 @@ def check_replay_args(args) -> None:
         writable(args.output, "-o/--output")
     if args.png:
         picture_path(args.png)
-    if args.faults:
+    if args.faults is not None:
         layer = fault_layer(args.faults, args.seed)
         if args.links is not None:
             fault_warnings(layer, args.links, ports=("replay-host",))

@@ -8,6 +8,7 @@ python-can virtual bus is tests/test_cli_recover.py.
 from __future__ import annotations
 
 import asyncio
+from collections import Counter
 
 import pytest
 
@@ -231,3 +232,58 @@ def test_a_forged_status_is_reported_by_the_link_it_impersonates():
         assert oc.reason.startswith("link 9: another node sends STATUS frames with its ID")
         assert core.summary()["impersonated"] == [9]
     scenario(body)
+
+
+def test_any_frames_at_the_recovery_core_never_crash_and_never_command_more():
+    """Random frames (any ID, any length, any bytes) with the timers: the core sends only
+    STATUS_REQ and NMT clear_fault, never raises, and ends with an outcome."""
+    import random
+
+    from host_planner.host.events import FrameIn, SendFrame, SetTimer, Start, TimerFired
+    rng = random.Random(15)
+    seen = Counter()
+    for _case in range(200):
+        core = RecoveryCore(RecoveryConfig(links=rng.choice([None, 2, 3])))
+        now, timers, sent = 0.0, {}, []
+
+        def run(acts, sent=sent, timers=timers):
+            for a in acts:
+                if type(a) is SendFrame:
+                    sent.append(a)
+                elif type(a) is SetTimer:
+                    timers[a.name] = a.at
+        run(core.handle(Start(now)))
+        for _ in range(rng.randrange(1, 60)):
+            now += rng.random() * 0.1
+            if rng.random() < 0.2 and timers:
+                name = min(timers, key=timers.get)
+                now = max(now, timers.pop(name))
+                run(core.handle(TimerFired(now, name)))
+                continue
+            if rng.random() < 0.5:   # a well-formed STATUS of a random node and state
+                arb, data = C.encode("STATUS", dict(
+                    State=rng.choice([8, 8, 3, 10, 9, rng.randrange(11)]),
+                    Session=rng.randrange(16), Angle=0.0, Latch=rng.randrange(4), Contact=0,
+                    Boundary=0, PlanOk=1, Turn=0, Seq=1, FaultCode=rng.randrange(14)),
+                    rng.randrange(1, (core.cfg.links or 4) + 1))
+            else:
+                arb = rng.randrange(1 << 29)
+                data = bytes(rng.randrange(256) for _ in range(rng.randrange(9)))
+            run(core.handle(FrameIn(now, arb, data)))
+        while core.outcome is None and timers:
+            name = min(timers, key=timers.get)
+            now = max(now, timers.pop(name))
+            run(core.handle(TimerFired(now, name)))
+        assert core.outcome is not None and core.outcome.outcome in ("recovered",
+                                                                      "not_recovered")
+        for a in sent:
+            fn = a.arbitration_id >> 16
+            assert fn in (Fn.STATUS_REQ, Fn.NMT), a
+            if fn == Fn.NMT:
+                assert C.decode(a.arbitration_id, a.data).signals["Command"] == \
+                    NmtCommand.clear_fault
+        assert core.counters["tx_STATUS_REQ"] <= 2 * core.cfg.rounds + 1
+        core.summary()
+        seen[core.outcome.outcome] += 1
+        seen["cleared"] += bool(core.counters["tx_NMT"])
+    assert min(seen["recovered"], seen["not_recovered"], seen["cleared"]) >= 10, seen

@@ -300,8 +300,10 @@ def test_killing_the_remote_server_mid_fold_ends_both_processes(tmp_path):
     plan_path = tmp_path / "plan.json"
     plan.save(plan_path)
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    key = tmp_path / "site.key"   # a provisioned key: no demo key warning on stderr
+    key.write_text(os.urandom(16).hex())
     with RemoteServer() as srv:
-        bus = ["-i", "remote", "-c", srv.url]
+        bus = ["-i", "remote", "-c", srv.url, "--key-file", str(key)]
         fleet = subprocess.Popen(
             _cmd("fleet", "--plan", str(plan_path), "--exit-when-done", "--report",
                  str(tmp_path / "fleet.json"), *bus),

@@ -12,9 +12,9 @@ import pytest
 
 pytest.importorskip("can_remote")
 
-from bus.pcan import RemoteServer  # noqa: E402
-from chainfold.sim.plans import strip_plan  # noqa: E402
-from host_planner.host import Expectation  # noqa: E402
+from bus.pcan import RemoteServer
+from chainfold.sim.plans import strip_plan
+from host_planner.host import Expectation
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -27,9 +27,11 @@ def test_fleet_and_host_as_processes_fold_over_remote(tmp_path):
     plan = strip_plan(6)  # 25 links, ~24 s of actuation
     plan_path = tmp_path / "plan.json"
     plan.save(plan_path)
+    key = tmp_path / "site.key"  # the deployment's own key, given to both processes
+    key.write_text(os.urandom(32).hex() + "\n")
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     with RemoteServer() as srv:
-        bus = ["-i", "remote", "-c", srv.url]
+        bus = ["-i", "remote", "-c", srv.url, "--key-file", str(key)]
         fleet = subprocess.Popen(
             _cmd("fleet", "--plan", str(plan_path), "--exit-when-done", "--report",
                  str(tmp_path / "fleet.json"), *bus),
@@ -51,6 +53,7 @@ def test_fleet_and_host_as_processes_fold_over_remote(tmp_path):
     assert host.returncode == 0, host.stdout + host.stderr
     rep = json.loads((tmp_path / "host.json").read_text())
     assert rep["ok"] and rep["outcome"] == "folded" and rep["links"] == 25
+    assert rep["key"] == "--key-file" and host.stderr == ""   # no demo key warning
     want = [k for k, c in enumerate(Expectation.from_plan(plan).contacts, start=1) if c]
     assert rep["reported"]["latched_nodes"] == want
     assert np.allclose(rep["reported"]["vertices"], plan.vertices, atol=1e-6)

@@ -136,9 +136,14 @@ def fault_layer(spec: str, seed: int | None, flag: str = "--faults"):
     from bus.fault_spec import FaultSpecError, parse_fault_spec
 
     try:
-        return parse_fault_spec(spec, seed=seed)
+        layer = parse_fault_spec(spec, seed=seed)
     except FaultSpecError as e:
         raise InputError(f"{flag}: {e}") from None
+    if not (layer.rules or getattr(layer, "rx_rules", None) or getattr(layer, "events", None)
+            or getattr(layer, "extra", None)):
+        raise InputError(f"{flag} {spec!r}: no fault item: it would inject nothing (leave "
+                         f"{flag} out for a run without faults)")
+    return layer
 
 
 def fault_warnings(layer, links: int, ports=("host",), flag: str = "--faults") -> list[str]:
@@ -164,9 +169,19 @@ def refuse_fd(args) -> None:
                          "(29-bit IDs, at most 8 data bytes, see docs/protocol.md)")
 
 
+def bus_bitrate(args) -> None:
+    """-b/--bitrate of a real interface: a positive number of bit/s (python-can's virtual
+    interface takes any; a controller would be misconfigured)."""
+    b = getattr(args, "bitrate", None)
+    if b is not None and b <= 0:
+        raise InputError(f"-b/--bitrate {b}: must be a positive number of bit/s")
+
+
 def check_run_args(args) -> None:
     """``chainfold run``: everything that can be checked before the shape or plan is read."""
     refuse_fd(args)
+    if _real_bus(args):
+        bus_bitrate(args)
     if args.links is not None and args.links < 1:
         raise InputError(f"--links {args.links}: must be at least 1")
     if args.session is not None:
@@ -213,15 +228,32 @@ def check_run_args(args) -> None:
         writable(args.report, "--report")
     if args.png:
         picture_path(args.png)
-    if args.faults:
+    if args.faults is not None:
         fault_layer(args.faults, args.seed)
     args.seed = 0 if args.seed is None else args.seed
     args.session = 1 if args.session is None else args.session
 
 
+RECOVER_REFUSES = {"shape": "SHAPE", "plan": "--plan", "l": "-l/--link-length",
+                   "no_verify": "--no-verify", "session": "--session", "wait": "--wait",
+                   "timeout": "--timeout"}
+
+
 def check_host_args(args) -> None:
-    """``chainfold host``."""
-    session(args.session)
+    """``chainfold host`` (and ``host --recover``)."""
+    bus_bitrate(args)
+    if getattr(args, "recover", False):
+        refuse_given(args, RECOVER_REFUSES, "--recover folds nothing: it asks the chain as it "
+                                            "is (each link says the session it holds)")
+        if args.links is not None and args.links < 1:
+            raise InputError(f"--links {args.links}: must be at least 1")
+        from bus.protocol import NODE_MASK
+        if args.links is not None and args.links > NODE_MASK:
+            raise InputError(f"--links {args.links}: node numbers are 1..{NODE_MASK}")
+    elif getattr(args, "links", None) is not None:
+        raise InputError("--links: applies to --recover (a fold has its plan's links)")
+    args.session = session(1 if args.session is None else args.session)
+    args.wait = 10.0 if args.wait is None else args.wait
     if args.plan and args.shape:
         raise InputError(f"{args.shape}: the host has no boundary sensors; with --plan the "
                          f"region under them goes to the fleet (chainfold fleet --shape)")
@@ -242,6 +274,7 @@ def check_fleet_args(args) -> None:
     """``chainfold fleet`` (the plan's own link count is checked when it is read)."""
     from chainfold.size_guard import check_simulated_links
 
+    bus_bitrate(args)
     if args.links is not None:
         if args.links < 1:
             raise InputError(f"--links {args.links}: must be at least 1")
@@ -317,7 +350,7 @@ def check_replay_args(args) -> None:
         writable(args.output, "-o/--output")
     if args.png:
         picture_path(args.png)
-    if args.faults:
+    if args.faults is not None:
         layer = fault_layer(args.faults, args.seed)
         if args.links is not None:
             fault_warnings(layer, args.links, ports=("replay-host",))

@@ -17,6 +17,13 @@ this process heard on the bus, sim_time_s (here: the real duration), actuation_b
 planned, 1 halted, 2 bad input (one line, before anything moves), 3 internal error, 4 CAN bus
 lost (the interface went away: one line on stderr names the cause, the report is written with
 outcome: halted); docs/errors.md.
+
+    chainfold host --recover -i socketcan -c vcan0 [--links N] [--report R.json]
+
+lifts the emergency stop of a stopped chain (it latches in every link until its host, holding
+the key, recovers it): every link is asked, the stopped ones cleared, checked; nothing moves
+(chainfold/host_recover.py; docs/security.md). Exit status 0 when every link answered and none
+is stopped, 1 otherwise.
 """
 from __future__ import annotations
 
@@ -46,17 +53,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_plan_arguments(p)
     p.add_argument("--report", metavar="REPORT.json", help="write the host's report here")
     p.add_argument("--log", metavar="RUN.log", help="record every frame heard (candump .log)")
-    p.add_argument("--session", type=int, default=1, help="plan session number 1..15")
+    p.add_argument("--session", type=int, default=None,
+                   help="plan session number 1..15 (default 1)")
     p.add_argument("--timeout", type=float, default=None,
                    help="give up (ESTOP) after this many seconds (default: 2 x the "
                         "actuation bound + 60 s)")
-    p.add_argument("--wait", type=float, default=10.0,
+    p.add_argument("--wait", type=float, default=None,
                    help="keep asking the chain to enumerate this long (default 10 s)")
+    p.add_argument("--recover", action="store_true",
+                   help="lift the emergency stop of a stopped chain (no plan: every link is "
+                        "asked, the stopped ones cleared with the key; nothing moves)")
+    p.add_argument("--links", type=int, default=None,
+                   help="with --recover: the chain's link count (links that do not answer "
+                        "are named; default: 1 .. the highest node that answers)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     from bus.pcan import add_bus_arguments
     add_bus_arguments(p)
     from chainfold.network_args import add_network_arguments
     add_network_arguments(p, segments=True)
+    from chainfold.keys import add_key_argument
+    add_key_argument(p)
 
 
 async def run_host(args, plan, bus, out=sys.stdout) -> dict:
@@ -79,7 +95,8 @@ async def run_host(args, plan, bus, out=sys.stdout) -> dict:
     cfg.hop_s = GatewayConfig().hop_bound_s(cfg.bitrate) if cfg.gateways else 0.0
     core = HostCore(expect, cfg)
     # the epoch: wall-clock seconds, above every epoch an earlier host opened (docs/security.md)
-    shell = HostShell(core, SecureBus(bus, Authenticator(provisioned_key(), int(time.time()))))
+    shell = HostShell(core, SecureBus(bus, Authenticator(
+        getattr(args, "key", None) or provisioned_key(), int(time.time()))))
     rec = None
     if args.log:
         from bus.logs import LogRecorder
@@ -98,6 +115,7 @@ async def run_host(args, plan, bus, out=sys.stdout) -> dict:
         await asyncio.sleep(0.1 if outcome.ok else 2.0)
     report = _report(outcome, core, bus, n, bound, (outcome.time or loop.time()) - t0,
                      time.perf_counter() - wall0)
+    report["key"] = getattr(args, "key_source", "demo")
     if rec is not None:
         rec.close()
     shell.close()
@@ -192,9 +210,14 @@ def _run(args) -> int:
     if len(channels_of(args)) > 1:
         raise InputError("-c given more than once: the host runs on the first segment alone "
                          "(one -c); tell it the network with --segments K or --segment-size")
+    from chainfold.keys import resolve_key
+    resolve_key(args)
+    if args.recover:
+        return _recover(args)
     plan, _region = get_plan(args, command="host")
     channel_layout(args, plan.n_links, 1, fleet=False)  # a layout that cannot be: refused
     from bus.pcan import from_namespace
+    from chainfold.keys import warn_demo_key
 
     async def main():
         try:
@@ -202,6 +225,7 @@ def _run(args) -> int:
         except OSError as e:  # bus.pcan.BusOpenError: one line already
             print(f"chainfold host: error: {e}", file=sys.stderr)
             return None
+        warn_demo_key(args, "host")  # every input checked, the bus open
         try:
             return await run_host(args, plan, bus)
         finally:
@@ -211,6 +235,32 @@ def _run(args) -> int:
         return 2
     if args.plan and args.no_verify:
         report["plan_verified"] = False
+    if args.report:
+        Path(args.report).write_text(json.dumps(report, indent=1) + "\n")
+    if report["bus_lost"]:
+        return EXIT_BUS_LOST
+    return 0 if report["ok"] else 1
+
+
+def _recover(args) -> int:
+    from bus.pcan import from_namespace
+    from chainfold.host_recover import run_recover
+    from chainfold.keys import warn_demo_key
+
+    async def main():
+        try:
+            bus = from_namespace(args)
+        except OSError as e:  # bus.pcan.BusOpenError: one line already
+            print(f"chainfold host: error: {e}", file=sys.stderr)
+            return None
+        warn_demo_key(args, "host")
+        try:
+            return await run_recover(args, bus)
+        finally:
+            bus.close()
+    report = asyncio.run(main())
+    if report is None:
+        return 2
     if args.report:
         Path(args.report).write_text(json.dumps(report, indent=1) + "\n")
     if report["bus_lost"]:

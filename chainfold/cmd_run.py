@@ -93,6 +93,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_bus_arguments(p)
     from chainfold.view.outputs import add_run_arguments
     add_run_arguments(p)
+    from chainfold.keys import add_key_argument
+    add_key_argument(p)
 
 
 def load_region(spec: str):
@@ -191,6 +193,8 @@ def _checked_run(args) -> int:
     _check_log_epoch(args)
     from chainfold.network_args import check_network_args
     check_network_args(args)
+    from chainfold.keys import resolve_key
+    resolve_key(args)
     try:
         views = RunViews.from_args(args)  # --html/--gif/--mp4: checked before any work
     except OutputError as e:
@@ -239,7 +243,7 @@ def _run(args, views) -> int:
     kw = dict(seed=args.seed, log=args.log, faults=views.faults(faults), links=args.links,
               target=region, config=cfg, progress=progress, log_epoch=args.log_epoch,
               bitrate=int(getattr(args, "bitrate", None) or 1_000_000),  # -b: SimBus too
-              layout=layout, link_metres=_link_metres(args))
+              layout=layout, link_metres=_link_metres(args), key=args.key)
     try:
         if _bus_requested(args):
             report = _run_on_interface(args, plan, kw)
@@ -264,6 +268,7 @@ def _run(args, views) -> int:
                               f"{report['outcome']}: {len(report['vertices']) - 1} of "
                               f"{report['links']} links laid ({report['reason'][:60]})"))
     out = public_report(report)
+    out["key"] = args.key_source
     views.done(out, plan, region)
     if faults is not None:
         from bus.fault_spec import idle_rules
@@ -314,6 +319,7 @@ def _run_on_interface(args, plan, kw):
     from bus.pcan import channels_of, from_namespace_channel
     from bus.segments import Network
     from chainfold.boundary import warn
+    from chainfold.keys import warn_demo_key
     from chainfold.network_args import cable_notes, channel_layout
     from chainfold.sim.harness import simulate_async
 
@@ -334,6 +340,7 @@ def _run_on_interface(args, plan, kw):
         net = Network(layout, buses, names=_interface_names(chans))
         for w in cable_notes(layout, args, buses[0].bitrate, refuse=False):
             warn("run", w)
+        warn_demo_key(args, "run")  # every input checked, the bus open
         try:
             kw.pop("faults", None)
             kw["layout"] = None

@@ -57,6 +57,13 @@ FILES: dict[str, object] = {
     "turns-range.json": {"link_length": 1, "vertices": TRI, "turns": [5, 5]},
     "turns-type.json": {"link_length": 1, "vertices": TRI, "turns": ["a", "b"]},
     "r-type.json": {"link_length": 1, "vertices": TRI, "r": "x"},
+    "turns-fraction.json": {"link_length": 1, "vertices": TRI, "turns": [2, 1.5]},
+    "turns-bool.json": {"link_length": 1, "vertices": TRI, "turns": [True, True]},
+    "turns-nested.json": {"link_length": 1, "vertices": TRI, "turns": [[2], [2]]},
+    "lattice-fraction.json": {"link_length": 1, "vertices": TRI,
+                              "lattice_vertices": [[0, 0], [2, 0], [1, 1.5], [0, 0]]},
+    "lattice-flat.json": {"link_length": 1, "vertices": TRI,
+                          "lattice_vertices": [0, 0, 2, 0, 1, 1, 0, 0]},
     # shapes
     "3d.geojson": _poly([[x, y, 1.0] for x, y in SQ]),
     "1e308.geojson": _poly([[0, 0], [1e308, 0], [1e308, 1e308], [0, 1e308], [0, 0]]),
@@ -72,13 +79,22 @@ FILES: dict[str, object] = {
     "nan.log": "(nan) can0 00300001#00\n(1.000000) can0 00300001#00\n",
     "inf.log": "(1e400) can0 00300001#00\n(1.000000) can0 00300001#00\n",
     "a-file": "not a directory\n",
+    "binary.json": b"\x80\xb1\xff{",
+    # key files
+    "short.key": "00112233\n",          # 4 bytes of hex
+    "long.key": "k" * 65,                # 65 raw bytes
+    "empty.key": "",
+    "huge.key": "0" * 2000,
 }
 
 
 def write_files(d) -> None:
     for name, content in FILES.items():
         c = content() if callable(content) else content
-        (d / name).write_text(c if isinstance(c, str) else json.dumps(c))
+        if isinstance(c, bytes):
+            (d / name).write_bytes(c)
+        else:
+            (d / name).write_text(c if isinstance(c, str) else json.dumps(c))
 
 
 def _faults(spec: str, code: int, needle: str):
@@ -104,6 +120,16 @@ CASES: dict[str, tuple[list[str], int, str]] = {
     "plan-turns-range": (["run", "--plan", "turns-range.json"], 2, "must lie in -2..2"),
     "plan-turns-type": (["run", "--plan", "turns-type.json"], 2, "malformed field"),
     "plan-field-type": (["run", "--plan", "r-type.json"], 2, "plan r-type.json: malformed field"),
+    "plan-turns-fraction": (["run", "--plan", "turns-fraction.json"], 2,
+                            "'turns' must be whole numbers: turns[1] is 1.5"),
+    "plan-turns-bool": (["host", "--plan", "turns-bool.json", *BUS], 2,
+                        "'turns' must be whole numbers, not true/false"),
+    "plan-turns-nested": (["fleet", "--plan", "turns-nested.json", *BUS], 2,
+                          "'turns' must be a list of whole numbers"),
+    "plan-lattice-fraction": (["run", "--plan", "lattice-fraction.json"], 2,
+                              "lattice_vertices[2][1] is 1.5"),
+    "plan-lattice-flat": (["run", "--plan", "lattice-flat.json"], 2,
+                          "'lattice_vertices' must be a list of 2-number lists"),
     "plan-missing": (["run", "--plan", "no-such.json"], 2, "no such file"),
     "plan-directory": (["run", "--plan", "."], 2, "cannot read plan"),
     "host-plan-collinear": (["host", "--plan", "collinear.json", *BUS], 2,
@@ -213,6 +239,19 @@ CASES: dict[str, tuple[list[str], int, str]] = {
     "fleet-duration-zero": (["fleet", "--duration", "0", *BUS], 2, "--duration 0: must be > 0"),
     "fleet-link-length-inf": (["fleet", "-l", "inf", *BUS], 2, "-l/--link-length inf"),
     "fleet-links-zero": (["fleet", "--links", "0", *BUS], 2, "--links 0: must be at least 1"),
+    "faults-empty": (["run", "--plan", "strip.json", "--faults", ","], 2,
+                     "--faults ',': no fault item: it would inject nothing"),
+    "faults-only-seed": (["run", "--plan", "strip.json", "--faults", "seed=3"], 2,
+                         "no fault item"),
+    "host-bitrate-negative": (["host", "-b", "-5", *BUS], 2,
+                              "-b/--bitrate -5: must be a positive number of bit/s"),
+    "fleet-bitrate-zero": (["fleet", "-b", "0", *BUS], 2, "-b/--bitrate 0: must be a positive"),
+    "view-gif-extension": (["view", "ok.log", "--gif", "x.foo"], 2,
+                           "--gif x.foo: the file name must end in .gif"),
+    "view-plan-deep": (["view", "ok.log", "--plan", "deep-plan.json"], 2, "nested too deeply"),
+    "replay-format-mismatch": (["replay", "ok.log", "--format", "blf"], 2,
+                               "cannot read ok.log as blf"),
+    "verify-not-text": (["verify", "binary.json"], 2, "plan binary.json: not a text file"),
     "replay-window-nan": (["replay", "ok.log", "--window", "nan"], 2,
                           "--window nan: must be a finite number"),
     "replay-window-tiny": (["replay", "ok.log", "--window", "1e-9"], 2, "must be >= 1e-06"),
@@ -240,4 +279,16 @@ CASES: dict[str, tuple[list[str], int, str]] = {
     "shape-far": (["plan", "far.wkt"], 2, "too small for its position"),
     "run-shape-3d": (["run", "3d.geojson"], 2, "3-D coordinates"),
     "fleet-shape-nan": (["fleet", "--shape", "nan.geojson", *BUS], 2, "non-finite coordinates"),
+    # -- key files (--key-file; $CHAINFOLD_KEY_FILE: tests/test_cli_keys.py)
+    "key-missing": (["run", "--plan", "strip.json", "--key-file", "no-such.key"], 2,
+                    "--key-file no-such.key: no such file"),
+    "key-directory": (["host", "--plan", "strip.json", "--key-file", ".", *BUS], 2,
+                      "--key-file .: not a regular file"),
+    "key-short": (["fleet", "--key-file", "short.key", *BUS], 2,
+                  "a key is 16 to 64 bytes, raw or as hex text (this file holds 4)"),
+    "key-long": (["run", "--plan", "strip.json", "--key-file", "long.key"], 2,
+                 "(this file holds 65)"),
+    "key-empty": (["host", "--plan", "strip.json", "--key-file", "empty.key", *BUS], 2,
+                  "(this file holds 0)"),
+    "key-huge": (["fleet", "--key-file", "huge.key", *BUS], 2, "2000 bytes is not a key file"),
 }

@@ -94,7 +94,8 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
                          shared_chunks: bool | None = None,
                          power_on_s: float | None = None, bus: Any = None,
                          log_epoch: float | None = None, layout: Any = None,
-                         gateway: Any = None, link_metres: float | None = None) -> dict:
+                         gateway: Any = None, link_metres: float | None = None,
+                         key: bytes | None = None) -> dict:
     """Build bus + fleet + world + host on the running loop, fold, return the report.
 
     ``bus``: an open bus to use instead of a new SimBus (e.g. a ``bus.pcan.PcanBus``, or a
@@ -103,7 +104,8 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
     ``gateway``: every gateway's :class:`bus.gateway.GatewayConfig`; ``link_metres``: the
     modules' length, for the report's cable figures. ``setup(ctx)`` runs once everything is
     built (fault injection: ``ctx.at(t, ctx.fleet.jam, 5)``). ``progress(dict)`` is called
-    every ``progress_interval`` simulated seconds.
+    every ``progress_interval`` simulated seconds. ``key``: the key the links and the host
+    share (None: :func:`bus.secoc.provisioned_key`).
     """
     from bus.gateway import GatewayConfig
     from link_firmware.sim import World
@@ -118,7 +120,7 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
     gateway = gateway or GatewayConfig()
     async with SimRig(links or n, world, seed=seed, bitrate=bitrate, faults=faults, log=log,
                       bus=bus, shared_chunks=shared_chunks, log_epoch=log_epoch,
-                      params=model, layout=layout, gateway=gateway) as rig:
+                      params=model, layout=layout, gateway=gateway, key=key) as rig:
         cfg = config or HostConfig()
         cfg.model = model
         cfg.bitrate = float(rig.bitrate)

@@ -24,10 +24,19 @@ def _cmd(*args):
     return [sys.executable, "-m", "chainfold.cli", *args]
 
 
+def _key(tmp_path) -> str:
+    """The deployment's own key, given to both processes (no demo-key warning on stderr)."""
+    key = tmp_path / "site.key"
+    if not key.exists():
+        key.write_text(os.urandom(32).hex() + "\n")
+    return str(key)
+
+
 def _fleet(plan_path, tmp_path, urls):
     chans = [a for u in urls for a in ("-c", u)]
     p = subprocess.Popen(_cmd("fleet", "--plan", str(plan_path), "--exit-when-done",
-                              "--report", str(tmp_path / "fleet.json"), "-i", "remote", *chans),
+                              "--report", str(tmp_path / "fleet.json"), "-i", "remote", *chans,
+                              "--key-file", _key(tmp_path)),
                          cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                          text=True)
     first = p.stdout.readline()  # the fleet is on both buses
@@ -54,7 +63,8 @@ def test_fleet_on_two_channels_and_host_on_the_first_fold(tmp_path):
         try:
             host = subprocess.run(
                 _cmd("host", "--plan", str(plan_path), "--report", str(tmp_path / "host.json"),
-                     "--timeout", "40", "--segments", "2", "-i", "remote", "-c", s0.url),
+                     "--timeout", "40", "--segments", "2", "-i", "remote", "-c", s0.url,
+                     "--key-file", _key(tmp_path)),
                 cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=60)
         finally:
             fleet_out = _finish(fleet)

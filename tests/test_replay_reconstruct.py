@@ -193,9 +193,9 @@ def test_sessions_and_nothing_folded(tmp_path, capsys):
     assert not (tmp_path / "x.json").exists()
 
 
-def status_line(node, t, angle, session=2, state=8, latch=0, contact=0, turn=None):
+def status_line(node, t, angle, session=2, state=8, latch=0, contact=0, turn=None, plan_ok=1):
     f = mkframe("STATUS", node=node, State=state, Session=session, Angle=angle, Latch=latch,
-                Contact=contact, Boundary=0, PlanOk=1,
+                Contact=contact, Boundary=0, PlanOk=plan_ok,
                 Turn=round(angle / 60) if turn is None else turn, Seq=7, FaultCode=0)
     return format_candump(f.copy(timestamp=t))
 
@@ -241,3 +241,15 @@ def test_a_later_status_updates_a_fold_done(tmp_path):
     f = r.folds[4]
     assert f.source == "FOLD_DONE" and f.reports == 2 and f.angle == -119.2
     assert f.t_first < 104.0 == f.t and r.from_status == []
+
+
+def test_a_status_says_its_fold_by_its_angle_not_its_plan_turn(tmp_path):
+    """A STATUS's Turn is the turn of the plan the link holds (0 once a reboot lost it, the
+    link then folded by FOLD_CMD); the fold it reports is its measured angle."""
+    turns = [-2, 2, 2, -2, -2]
+    extra = [status_line(3, 104.0, 120.0, turn=0, plan_ok=0),  # rebooted, refolded: +2
+             status_line(5, 104.0, -119.6, turn=2)]            # holds a plan of +2, at -2
+    path = write(tmp_path, fold_log(turns, lands=LANDS, extra=extra))
+    r = scan(path, reconstruct=True)[1].result(BasePose())
+    assert [r.folds[k].turn for k in (2, 4)] == [2, -2] and r.plan_mismatch == []
+    assert r.lattice_vertices.tolist() == [list(v) for v in CHAIN]

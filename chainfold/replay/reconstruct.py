@@ -177,14 +177,19 @@ class Reconstructor:
         ses = sig["Session"]
         s = self._s(ses)
         r = s.folds.get(node)
+        turn = sig["Turn"]
+        if not fold_done:
+            # a STATUS's Turn is the link's turn in the plan it holds (0 without a plan, e.g.
+            # rebooted, then folded by FOLD_CMD): the fold it reports is the angle it measures
+            turn = max(-2, min(2, round(sig["Angle"] / 60.0)))
         if r is None:
             s.folds[node] = FoldRecord(node, t, t, sig["Angle"], sig["Latch"], sig["Contact"],
-                                       sig["Boundary"], sig["Turn"],
+                                       sig["Boundary"], turn,
                                        sig["Seq"] if fold_done else 0, ses,
                                        source="FOLD_DONE" if fold_done else "STATUS")
         else:
             r.t, r.angle, r.latch, r.contact = t, sig["Angle"], sig["Latch"], sig["Contact"]
-            r.boundary, r.turn = sig["Boundary"], sig["Turn"]
+            r.boundary, r.turn = sig["Boundary"], turn
             if fold_done:
                 r.seq = sig["Seq"]
             r.reports += 1

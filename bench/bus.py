@@ -24,7 +24,7 @@ import can  # noqa: E402
 
 from bus.clock import run_virtual  # noqa: E402
 from bus.frame import Frame  # noqa: E402
-from bus.protocol import FUNCTION_ID_MASK, Fn, make_id  # noqa: E402
+from bus.protocol import FUNCTION_ID_MASK, NODE_MASK, Fn, make_id  # noqa: E402
 from bus.simbus import SimBus  # noqa: E402
 
 FULL = 0x1FFFFFFF
@@ -32,7 +32,7 @@ FULL = 0x1FFFFFFF
 
 def _frames(n_nodes: int, n_frames: int, broadcast: bool) -> list[Frame]:
     if broadcast:
-        return [Frame(make_id(Fn.PLAN_CHUNK, k & 0xFFFF), (k & 0xFF).to_bytes(1, "little") * 8)
+        return [Frame(make_id(Fn.PLAN_CHUNK, k & NODE_MASK), (k & 0xFF).to_bytes(1, "little") * 8)
                 for k in range(n_frames)]
     return [Frame(make_id(Fn.FOLD_DONE, 1 + k % n_nodes), bytes(5)) for k in range(n_frames)]
 

@@ -147,7 +147,7 @@ def rogue_setup(plan_name: str, seed: int):
     goes on the wire (plus a random delay)."""
     from bus.codec import default_codec, plan_frames
     from bus.frame import Frame
-    from bus.protocol import Fn, Latch, State
+    from bus.protocol import Fn, Latch, State, make_id
     plan, _region, x = get_plan(plan_name)
     n = plan.n_links
     rng = random.Random(f"rogue/{plan_name}/{seed}")
@@ -180,8 +180,8 @@ def rogue_setup(plan_name: str, seed: int):
         else:
             spec = rng.choice(list(C.by_name.values()))
             ln = rng.choice([i for i in range(9) if i != spec.length])
-            frames.append(((spec.fn << 16) | rng.randint(0, n), rng.randbytes(ln)))
-    when = (int(Fn.FOLD_DONE) << 16) | rng.randint(1, max(1, n - 1))
+            frames.append((make_id(spec.fn, rng.randint(0, n)), rng.randbytes(ln)))
+    when = make_id(Fn.FOLD_DONE, rng.randint(1, max(1, n - 1)))
     delay = rng.uniform(0.0, 1.0)
 
     def setup(ctx):

@@ -247,7 +247,7 @@ def _online_rogue(x, n: int, seed: int):
 
     from bus.codec import default_codec
     from bus.frame import Frame
-    from bus.protocol import Fn, Latch, State
+    from bus.protocol import Fn, Latch, State, make_id
     rng = random.Random(f"online-rogue/{seed}")
     C = default_codec()
     frames = []
@@ -276,8 +276,8 @@ def _online_rogue(x, n: int, seed: int):
         else:
             spec = rng.choice(list(C.by_name.values()))
             ln = rng.choice([i for i in range(9) if i != spec.length])
-            frames.append(((spec.fn << 16) | rng.randint(0, n), rng.randbytes(ln)))
-    when = (int(Fn.FOLD_DONE) << 16) | rng.randint(1, max(1, n - 1))
+            frames.append((make_id(spec.fn, rng.randint(0, n)), rng.randbytes(ln)))
+    when = make_id(Fn.FOLD_DONE, rng.randint(1, max(1, n - 1)))
     delay = rng.uniform(0.0, 1.0)
 
     def setup(ctx):

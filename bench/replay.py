@@ -11,7 +11,7 @@ frames and frames that are not ours), timestamps 120 us apart. Measured in the s
    windows, retransmissions), no per-frame output;
 2. ``chainfold replay LOG`` as a subprocess, every frame printed (to /dev/null), + summary;
 3. ``chainfold replay LOG --json`` likewise;
-4. ``cantools decode --single-line -m 0x1FFF0000 bus/protocol.dbc < LOG`` as a subprocess
+4. ``cantools decode --single-line -m 0x1FF00000 bus/protocol.dbc < LOG`` as a subprocess
    (to /dev/null): cantools' own candump parser and decoder, one line per frame.
 
 Figures are frames/s (wall clock, subprocesses include their start-up: ~0.4 s for replay,
@@ -148,7 +148,7 @@ def main(argv=None) -> int:
             cantools = str(Path(py).with_name("cantools"))
             if not os.path.exists(cantools):
                 cantools = "cantools"
-            d_ct = timed([cantools, "decode", "--single-line", "-m", "0x1FFF0000",
+            d_ct = timed([cantools, "decode", "--single-line", "-m", "0x1FF00000",
                           str(ROOT / "bus" / "protocol.dbc")], stdin_path=path)
             print(f"cantools decode (subprocess): {a.frames / d_ct:,.0f} frames/s "
                   f"({d_ct:.2f} s)")

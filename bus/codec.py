@@ -203,7 +203,7 @@ def _compile_decoder(spec: MessageSpec):
 
 
 class Codec:
-    """Codec over a DBC whose frame IDs carry node 0 and whose node is the low 16 bits."""
+    """Codec over a DBC whose frame IDs carry node 0; the node is the ID's node field."""
 
     def __init__(self, dbc_path: str = DBC_PATH):
         db = cantools.database.load_file(dbc_path, frame_id_mask=FUNCTION_MASK << FUNCTION_SHIFT)

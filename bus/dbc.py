@@ -1,8 +1,8 @@
 """A DBC with every node's IDs, for tools that match a frame's whole ID and cannot mask.
 
-``bus/protocol.dbc`` lists each message once, with node 0 in its ID (``ID = fn << 16 | node``).
+``bus/protocol.dbc`` lists each message once, with node 0 in its ID (``ID = fn << 20 | node``).
 Tools that can mask the node out read it as it is (``cantools decode --frame-id-mask
-0x1FFF0000``); SavvyCAN, Vector's tools or a plain ``cantools decode`` cannot, and leave every
+0x1FF00000``); SavvyCAN, Vector's tools or a plain ``cantools decode`` cannot, and leave every
 frame of node k != 0 "unknown". :func:`per_node_dbc` writes one message per node instead:
 
 * a link's messages (FOLD_DONE, ACK, STATUS, ...: the node is the sender) as ``FOLD_DONE_7``;
@@ -22,7 +22,7 @@ import cantools
 from cantools.database.can import Bus, Database, Message
 
 from .codec import DBC_PATH
-from .protocol import FUNCTION_SHIFT, MAX_NODE, TURNS_PER_CHUNK, Fn
+from .protocol import MAX_NODE, TURNS_PER_CHUNK, Fn, function_of
 
 #: messages whose node field is always 0
 NODE_ZERO = frozenset({Fn.ESTOP, Fn.PLAN_BEGIN, Fn.PLAN_END})
@@ -31,11 +31,11 @@ MAX_NODES = 4096
 
 COMMENT = ("chainfold CAN protocol, every message for each node in {nodes} ({count} messages, "
            "written by chainfold dbc), for tools that match the whole arbitration ID. 29-bit "
-           "extended IDs: ID = (function_code << 16) | node; node is the sender for link "
+           "extended IDs: ID = (function_code << 20) | node; node is the sender for link "
            "frames (FOLD_DONE_7: from link 7), the target for host commands (NMT_7; NMT: all "
            "links), the chunk index for PLAN_CHUNK (PLAN_CHUNK_K). bus/protocol.dbc lists each "
            "message once, with node 0, and decodes every node with the node masked out: "
-           "cantools decode --frame-id-mask 0x1FFF0000 bus/protocol.dbc < run.log. See "
+           "cantools decode --frame-id-mask 0x1FF00000 bus/protocol.dbc < run.log. See "
            "docs/protocol.md.")
 
 
@@ -82,7 +82,7 @@ def per_node_database(nodes: Iterable[int], dbc_path: str = DBC_PATH) -> Databas
     db = copy.deepcopy(base)
     out: list[Message] = []
     for m in base.messages:
-        fn = m.frame_id >> FUNCTION_SHIFT
+        fn = function_of(m.frame_id)
         host = "HOST" in m.senders
         if fn == Fn.PLAN_CHUNK:
             out.extend(_message(m, k, f"{m.name}_{k}") for k in chunks_of(nodes))

@@ -4,21 +4,28 @@ The DBC file is the reference; ``tests/test_bus_codec.py`` checks that every enu
 its value table there. Enums are ``IntEnum`` so they compare equal to the raw integers that
 :func:`bus.codec.decode` returns.
 
-ID layout (29-bit extended): ``ID = (function_code << 16) | node``.
+ID layout (29-bit extended): ``ID = (function_code << 20) | node``: 9 bits of function code
+(the priority; the highest code is 0x102), 20 bits of node (links 1..1,048,575; docs/protocol.md,
+"ID layout"). Code outside this module composes and splits IDs with :func:`make_id`,
+:func:`function_of` and :func:`node_of` (or the masks below), never with literal shifts.
 """
 from __future__ import annotations
 
 from enum import IntEnum
 
-FUNCTION_SHIFT = 16
-NODE_MASK = 0xFFFF
-FUNCTION_MASK = 0x1FFF
+#: bits of the node field (the low bits of the ID) and of the function code (the high bits)
+NODE_BITS = 20
+FUNCTION_BITS = 9
+FUNCTION_SHIFT = NODE_BITS
+NODE_MASK = (1 << NODE_BITS) - 1            # 0xFFFFF
+FUNCTION_MASK = (1 << FUNCTION_BITS) - 1    # 0x1FF
 ID_MASK = 0x1FFFFFFF
 #: Mask of the function-code bits inside an arbitration ID (acceptance filter mask).
-FUNCTION_ID_MASK = FUNCTION_MASK << FUNCTION_SHIFT
+FUNCTION_ID_MASK = FUNCTION_MASK << FUNCTION_SHIFT   # 0x1FF00000
 HOST_NODE = 0
 BROADCAST = 0
-MAX_NODE = 0xFFFF
+#: the highest node number (links are 1..MAX_NODE): the chain's hard limit on one bus
+MAX_NODE = NODE_MASK
 TURNS_PER_CHUNK = 20
 #: The nominal bit rate of a chainfold bus (bit/s): the simulated bus's, and the one bus-load
 #: figures assume (host, fleet, replay) when neither ``-b`` nor the interface gives another.

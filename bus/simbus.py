@@ -2,7 +2,7 @@
 
     bus = SimBus(bitrate=1_000_000, seed=7)
     host = bus.attach("host")                                # accepts everything
-    link = bus.attach("link5", filters=[(FOLD_DONE << 16 | 4, 0x1FFFFFFF)], callback=on_frame)
+    link = bus.attach("link5", filters=[(make_id(FOLD_DONE, 4), 0x1FFFFFFF)], callback=on_frame)
     host.send(frame)                                         # queued; arbitrated; delivered
 
 Timing model

@@ -63,10 +63,10 @@ class BusStats:
 
     def per_function(self) -> Counter:
         """Frames per message name (function code in hex for codes not in the protocol)."""
-        from .protocol import Fn
+        from .protocol import Fn, function_of
         out: Counter = Counter()
         for arb, n in self.per_id.items():
-            fn = (arb >> 16) & 0x1FFF
+            fn = function_of(arb)
             try:
                 out[Fn(fn).name] += n
             except ValueError:

@@ -2,11 +2,11 @@
 
     chainfold dbc --nodes 1-161 -o chain.dbc
     python -m cantools decode chain.dbc < run.log                  # every frame decoded
-    python -m cantools decode --frame-id-mask 0x1FFF0000 bus/protocol.dbc < run.log   # the same
+    python -m cantools decode --frame-id-mask 0x1FF00000 bus/protocol.dbc < run.log   # the same
 
-The node number is in the arbitration ID (ID = function_code << 16 | node), so
+The node number is in the arbitration ID (ID = function_code << 20 | node), so
 bus/protocol.dbc, which lists each message once with node 0, decodes a run only with the
-node masked out (cantools' --frame-id-mask 0x1FFF0000). SavvyCAN, Vector's tools and a plain
+node masked out (cantools' --frame-id-mask 0x1FF00000). SavvyCAN, Vector's tools and a plain
 cantools decode match the whole ID: give them this file, which lists every message for each
 node in --nodes (FOLD_DONE_7: from link 7; NMT_7: to link 7, NMT: to all;
 PLAN_CHUNK_K: chunk K). C code: cantools generate_c_source bus/protocol.dbc and the

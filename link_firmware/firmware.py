@@ -47,6 +47,7 @@ from bus.protocol import (
     FLAG_PROBE_RETURN,
     FUNCTION_SHIFT,
     ID_MASK,
+    MAX_NODE,
     TURNS_PER_CHUNK,
     AckReason,
     AckResult,
@@ -371,7 +372,7 @@ class Firmware:
             node = hw.chain_in.number
         elif isinstance(ev, Reboot) and keep_node is not None:
             node = keep_node  # number kept in non-volatile memory if the line is not driven
-        self._set_node(node if node is not None and 1 <= node <= 0xFFFF else None)
+        self._set_node(node if node is not None and 1 <= node <= MAX_NODE else None)
         self._update_filters(out)
         if self.auth is not None:
             self.auth.forget_pending()
@@ -408,7 +409,7 @@ class Firmware:
             self._drive_line(out)
             return
         n = value.number
-        if not 1 <= n <= 0xFFFF:
+        if not 1 <= n <= MAX_NODE:
             self.counters["chain_bad_value"] += 1
             return
         if self._node is None or (n != self._node and self.state in RENUMBER_STATES):
@@ -659,7 +660,7 @@ class Firmware:
             return
         first = s["Param"]
         if self.is_head:
-            first = first if 1 <= first <= 0xFFFF else 1
+            first = first if 1 <= first <= MAX_NODE else 1
             self.first_number = first
             if self._node is None or (first != self._node and self.state in RENUMBER_STATES):
                 self._assign(first, out)
@@ -1541,7 +1542,7 @@ class Firmware:
         if self.plan_ok:
             assert 1 <= self.session <= 15
         if st not in (State.boot, State.wait_node, State.estopped):
-            assert self._node is not None and 1 <= self._node <= 0xFFFF
+            assert self._node is not None and 1 <= self._node <= MAX_NODE
         assert 0 <= self.session <= 15
         if st == State.fault:
             assert self.fault_code != FaultCode.none

@@ -1,4 +1,5 @@
 """Codec: every message round-trips, boundary values, agreement with cantools, garbage frames."""
+import itertools
 import random
 import subprocess
 import sys
@@ -26,7 +27,7 @@ from bus.codec import (
     unpack_plan,
 )
 from bus.frame import Frame
-from bus.protocol import Fn, make_id
+from bus.protocol import Fn, function_of, make_id, node_of
 
 C = codec.default_codec()
 REQUIRED = ["ESTOP", "EMCY", "NMT", "AUTH", "FOLD_CMD", "PROBE_CMD", "FOLD_DONE", "PROBE_RESULT",
@@ -39,14 +40,33 @@ def test_message_set_and_function_codes_match_enum():
     assert set(REQUIRED) <= names
     for m in C.db.messages:
         assert m.is_extended_frame
-        assert m.frame_id & 0xFFFF == 0
-        assert Fn[m.name] == m.frame_id >> 16
+        assert node_of(m.frame_id) == 0
+        assert Fn[m.name] == function_of(m.frame_id)
     # priorities as in docs/design.md: lower function code = higher priority
     order = ["ESTOP", "EMCY", "NMT", "AUTH", "FOLD_CMD", "FOLD_DONE", "ACK", "STATUS",
              "CHAIN_REPORT",
              "HEARTBEAT", "PLAN_BEGIN", "PLAN_CHUNK", "PLAN_END"]
     assert [Fn[n] for n in order] == sorted(Fn[n] for n in order)
     assert max(Fn) <= protocol.FUNCTION_MASK
+
+
+def test_id_layout_nine_function_bits_twenty_node_bits():
+    # docs/protocol.md, "ID layout": exact IDs, as a C program or a capture shows them
+    assert (protocol.FUNCTION_BITS, protocol.NODE_BITS) == (9, 20)
+    assert protocol.MAX_NODE == 1_048_575 == protocol.NODE_MASK
+    assert protocol.FUNCTION_ID_MASK == 0x1FF00000
+    assert make_id(Fn.FOLD_DONE, 7) == 0x03000007
+    assert make_id(Fn.PLAN_CHUNK, 4999) == 0x10101387
+    assert make_id(Fn.ESTOP) == 0x00100000
+    assert make_id(Fn.PLAN_END, protocol.MAX_NODE) == 0x102FFFFF <= 0x1FFFFFFF
+    assert max(Fn) < 1 << protocol.FUNCTION_BITS
+    # the function code is the priority whatever the node: every function's highest node
+    # still wins over the next function's node 0
+    fns = sorted(Fn)
+    for hi, lo in itertools.pairwise(fns):
+        assert make_id(hi, protocol.MAX_NODE) < make_id(lo, 0)
+    with pytest.raises(EncodeError, match=r"out of 0\.\.1048575"):
+        encode("FOLD_DONE", {}, node=protocol.MAX_NODE + 1)
 
 
 def test_value_tables_match_dbc():
@@ -84,13 +104,14 @@ def _extremes(spec):
 
 
 @pytest.mark.parametrize("name", REQUIRED)
-@pytest.mark.parametrize("node", [0, 1, 4096, 65535])
+@pytest.mark.parametrize("node", [0, 1, 4096, 65535, 65536, 100_001, protocol.MAX_NODE])
 def test_round_trip_every_message_boundaries(name, node):
     spec = C.message(name)
     cm = C.db.get_message_by_name(name)
     for sig in _extremes(spec):
         arb, data = encode(name, sig, node=node)
-        assert arb == (spec.fn << 16) | node and arb <= 0x1FFFFFFF
+        assert arb == make_id(spec.fn, node) and arb <= 0x1FFFFFFF
+        assert (function_of(arb), node_of(arb)) == (spec.fn, node)
         assert len(data) == cm.length
         d = decode(arb, data)
         assert d.name == name and d.node == node and d.fn == spec.fn
@@ -123,7 +144,9 @@ def test_encode_rejects(name, sig):
 
 def test_encode_rejects_bad_node_and_name():
     with pytest.raises(EncodeError):
-        encode("FOLD_CMD", {}, node=65536)
+        encode("FOLD_CMD", {}, node=-1)
+    with pytest.raises(EncodeError):
+        encode("FOLD_CMD", {}, node=protocol.MAX_NODE + 1)
     with pytest.raises(EncodeError):
         encode("NOPE", {})
 

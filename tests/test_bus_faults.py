@@ -7,7 +7,7 @@ import pytest
 from bus.clock import run_virtual
 from bus.faults import FaultLayer, FaultSpecError, parse_fault_spec
 from bus.frame import Frame
-from bus.protocol import Fn, make_id
+from bus.protocol import Fn, function_of, make_id
 from bus.simbus import ERROR_FRAME_BITS, SimBus, frame_bits
 
 FULL = 0x1FFFFFFF
@@ -117,7 +117,8 @@ def test_reorder_swaps_with_next_frame():
         await bus.wait_idle()
         return got, bus.stats
     got, st = run_virtual(main())
-    assert [f.arbitration_id >> 16 for f in got] == [Fn.STATUS, Fn.STATUS, Fn.FOLD_DONE, Fn.STATUS]
+    assert [function_of(f.arbitration_id) for f in got] == [Fn.STATUS, Fn.STATUS, Fn.FOLD_DONE,
+                                                            Fn.STATUS]
     assert st.faults["reorder"] == 1
 
 
@@ -160,7 +161,8 @@ def test_node_cut_off_for_an_interval():
         return got5, got_host, bus.stats, link5
     got5, mon, st, link5 = run_virtual(main())
     assert [f.data[0] for f in got5] == [0, 1, 6, 7]  # cut during [10 ms, 30 ms)
-    assert [f.data[0] for f in mon if f.arbitration_id >> 16 == Fn.HEARTBEAT] == [0, 1, 6, 7]
+    assert [f.data[0] for f in mon
+            if function_of(f.arbitration_id) == Fn.HEARTBEAT] == [0, 1, 6, 7]
     assert st.faults["cut"] == 1 and st.faults["offline_tx"] == 4 and link5.rx_missed == 4
 
 
@@ -182,7 +184,7 @@ def test_bus_off_flushes_queue_and_recovers():
         return got, bus.stats, flag, link7
     got, st, flag, link7 = run_virtual(main())
     assert flag is True and link7.bus_off is False
-    assert [f.arbitration_id >> 16 for f in got] == [Fn.FOLD_DONE, Fn.BOOTUP]
+    assert [function_of(f.arbitration_id) for f in got] == [Fn.FOLD_DONE, Fn.BOOTUP]
     assert st.faults["bus_off"] == 1 and st.tx_dropped == 3
 
 

@@ -52,9 +52,9 @@ def _wire_order(sent):
     """The order the bus puts them on the wire: first batch by ID, then the second batch."""
     first = sorted(sent[:6], key=lambda f: f.arbitration_id)
     estop, std, req, hb = sent[6:]
-    # arbitration compares the 11-bit base ID first: ESTOP 0x000, STATUS_REQ 0x014 and
-    # HEARTBEAT 0x01C (top 11 bits of the 29) all beat the standard frame 0x123
-    return [*first, estop, req, hb, std]
+    # arbitration compares the 11-bit base ID first (the top 11 bits of the 29): ESTOP 0x004
+    # beats the standard frame 0x123, which beats STATUS_REQ 0x140 and HEARTBEAT 0x1C0
+    return [*first, estop, std, req, hb]
 
 
 def test_candump_round_trip(tmp_path):

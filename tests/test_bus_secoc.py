@@ -7,7 +7,7 @@ import pytest
 
 from bus.clock import run_virtual
 from bus.codec import default_codec, plan_frames
-from bus.protocol import AckReason, AuthKind, Fn, NmtCommand
+from bus.protocol import AckReason, AuthKind, Fn, NmtCommand, function_of
 from bus.secoc import (
     DEMO_KEY,
     WINDOW,
@@ -136,7 +136,7 @@ def test_secure_bus_on_a_simbus():
         assert sb.stats is bus.stats   # everything else is the bus's own
         return seen
     seen = run_virtual(main())
-    assert sorted(f.arbitration_id >> 16 for f in seen) == sorted(
+    assert sorted(function_of(f.arbitration_id) for f in seen) == sorted(
         [Fn.NMT, Fn.AUTH, Fn.PROBE_CMD, Fn.AUTH])
 
 

@@ -6,7 +6,7 @@ import pytest
 
 from bus.clock import run_virtual
 from bus.frame import Frame
-from bus.protocol import FUNCTION_ID_MASK, Fn, make_id
+from bus.protocol import FUNCTION_ID_MASK, Fn, function_of, make_id
 from bus.simbus import SimBus, frame_bit_list, frame_bits, stuff_bits
 
 FULL = 0x1FFFFFFF
@@ -111,7 +111,7 @@ def test_busy_bus_arbitrates_at_idle_moment():
         return got, end
 
     got, end = run_virtual(main())
-    ids = [f.arbitration_id >> 16 for f in got]
+    ids = [function_of(f.arbitration_id) for f in got]
     assert ids == [Fn.PLAN_CHUNK, Fn.EMCY, Fn.FOLD_DONE, Fn.PLAN_CHUNK]
     assert got[1].timestamp == end
     t0 = frame_bits(make_id(Fn.PLAN_CHUNK, 0), bytes(8)) * 1e-6

@@ -94,7 +94,7 @@ def test_lenient_log_skips_the_nan_line_and_says_so(clean_env, capsys):
     out, err = capsys.readouterr()
     assert rc == 0
     assert err.splitlines() == ["chainfold replay: nan.log: skipped line 1: timestamp is not a "
-                                "finite number: '(nan) can0 00300001#00'"]
+                                "finite number: '(nan) can0 03000001#00'"]
     assert "frames: 1 " in out and "malformed lines skipped: 1" in out
 
 

@@ -13,7 +13,7 @@ import pytest
 from bus import codec
 from bus.dbc import chunks_of, parse_nodes, per_node_database
 from bus.logs import read_log
-from bus.protocol import FUNCTION_ID_MASK, FUNCTION_SHIFT, NODE_MASK, TURNS_PER_CHUNK, Fn
+from bus.protocol import FUNCTION_ID_MASK, FUNCTION_SHIFT, MAX_NODE, NODE_MASK, TURNS_PER_CHUNK, Fn
 from chainfold.cli import main as cli
 from chainfold.sim import simulate
 from chainfold.sim.plans import strip_plan
@@ -42,7 +42,7 @@ def test_plain_cantools_needs_the_mask_or_the_per_node_dbc(run_log, tmp_path, ca
     # only node-0 IDs are in the DBC: every frame to or from a node k != 0 is unknown
     assert len(plain) == n
     assert len(unknown) == sum(1 for f in read_log(run_log) if f.arbitration_id & NODE_MASK)
-    masked = _cantools_decode(Path(codec.DBC_PATH), run_log, "--frame-id-mask", "0x1FFF0000")
+    masked = _cantools_decode(Path(codec.DBC_PATH), run_log, "--frame-id-mask", "0x1FF00000")
     assert not [x for x in masked if "Unknown" in x]
     out = tmp_path / "chain.dbc"
     assert cli(["dbc", "--nodes", "1-25", "-o", str(out)]) == 0
@@ -71,7 +71,7 @@ def test_per_node_dbc_is_strict_and_decodes_as_our_codec():
             "PLAN_BEGIN", "PLAN_CHUNK_0", "PLAN_CHUNK_1"} <= names
     assert not {"ESTOP_1", "PLAN_END_3", "FOLD_DONE", "PLAN_CHUNK_2"} & names
     assert len(again.messages) == 9 * 40 + 5 * 41 + 3 + 2  # link, host (+all), node 0, chunks
-    assert "--frame-id-mask 0x1FFF0000" in text and "1..40" in text
+    assert "--frame-id-mask 0x1FF00000" in text and "1..40" in text
     C = codec.default_codec()
     for name, node in (("FOLD_DONE", 7), ("NMT", 12), ("AUTH", 12), ("STATUS", 40),
                        ("ACK", 1)):
@@ -85,7 +85,7 @@ def test_per_node_dbc_is_strict_and_decodes_as_our_codec():
     assert chunks_of([1]) == [] and chunks_of([2, 21, 22]) == [0, 1]
 
 
-@pytest.mark.parametrize("text, err", [("0-5", "1..65535"), ("5-3", "low to high"),
+@pytest.mark.parametrize("text, err", [("0-5", "1..1048575"), ("5-3", "low to high"),
                                        ("a", "expected"), ("1-5000", "more than 4096"),
                                        ("1,,2", "empty")])
 def test_bad_node_ranges(text, err, capsys):
@@ -107,6 +107,7 @@ def test_header_matches_the_protocol():
     assert int(consts["CHAINFOLD_NODE_MASK"], 0) == NODE_MASK
     assert int(consts["CHAINFOLD_FUNCTION_ID_MASK"], 0) == FUNCTION_ID_MASK
     assert int(consts["CHAINFOLD_TURNS_PER_CHUNK"], 0) == TURNS_PER_CHUNK
+    assert int(consts["CHAINFOLD_MAX_NODE"], 0) == MAX_NODE
 
 
 MAIN_C = r"""
@@ -162,12 +163,12 @@ def test_generated_c_composes_node_ids_with_the_shipped_header(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert c.returncode == 0, c.stderr
     arb, data = codec.encode("STATUS", {"State": 8, "Angle": -120.0, "Turn": -2, "Latch": 2},
-                             node=41)
+                             node=100_001)   # beyond 16 bits of node: the 20-bit layout
     out = subprocess.run([str(exe), f"{arb:X}", *[f"{b:02X}" for b in data]],
                          capture_output=True, text=True, check=True, timeout=30).stdout
     tx, rx = out.splitlines()
     want_arb, want_data = codec.encode("FOLD_DONE", {"Session": 3, "Latch": 2, "Angle": 60.0,
                                                     "Turn": 1}, node=7)
     assert tx == f"tx {want_arb:08X} " + " ".join(f"{b:02X}" for b in want_data)
-    assert rx == "rx STATUS node=41 state=8 turn=-2 angle=-120.00 chunk=1"
+    assert rx == "rx STATUS node=100001 state=8 turn=-2 angle=-120.00 chunk=4999"
     assert (want_arb >> FUNCTION_SHIFT) == Fn.FOLD_DONE

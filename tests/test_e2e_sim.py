@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bus.codec import default_codec
-from bus.protocol import EstopReason, Fn
+from bus.protocol import EstopReason, Fn, function_of, make_id
 from chainfold.sim import public_report, simulate
 from chainfold.sim.harness import plan_actuation_bound
 from chainfold.sim.plans import strip_plan
@@ -89,7 +89,7 @@ def test_report_is_json_and_deterministic(tmp_path):
 def _estops(r, log):
     from bus.logs import read_log
     return [C.decode(f.arbitration_id, f.data) for f in read_log(log)
-            if not f.is_error and (f.arbitration_id >> 16) == Fn.ESTOP]
+            if not f.is_error and function_of(f.arbitration_id) == Fn.ESTOP]
 
 
 def test_stuck_actuator_halts_naming_the_link(tmp_path):
@@ -136,7 +136,7 @@ def test_lost_fold_done_is_recovered():
 
 def test_lost_chunks_are_resent():
     plan = strip_plan(12)  # 49 links: 3 chunks
-    r = simulate(plan, faults="loss=1/id=0x1010001")  # chunk 1 is lost the first time...
+    r = simulate(plan, faults="loss=1/id=0x10100001")  # chunk 1 is lost the first time...
     # ... and every time: the download fails, bounded, naming the link that misses it
     assert r["outcome"] == "halted" and r["host"]["counters"]["chunk_resends"] >= 10
     assert "misses plan chunks" in r["reason"]
@@ -149,7 +149,7 @@ def test_reboot_mid_fold_is_recovered():
 
     def setup(ctx):
         def tap(frame):
-            if frame.arbitration_id == (int(Fn.FOLD_DONE) << 16 | 4):
+            if frame.arbitration_id == make_id(Fn.FOLD_DONE, 4):
                 ctx.loop.call_later(0.2, ctx.fleet.reboot, 5)  # link 5 is mid-swing
         ctx.bus.add_tap(tap)
     r = simulate(plan, setup=setup)

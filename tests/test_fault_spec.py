@@ -24,7 +24,7 @@ from bus.fault_spec import (
     parse_fault_spec,
 )
 from bus.frame import Frame
-from bus.protocol import Fn, make_id
+from bus.protocol import Fn, function_of, make_id
 from bus.simbus import SimBus
 
 N_EXAMPLES = int(os.environ.get("FAULT_FUZZ_EXAMPLES", "150"))
@@ -36,7 +36,7 @@ def test_every_form_of_the_grammar_parses_to_exact_values():
     layer = parse_fault_spec(
         "seed=7,loss=0.1,rxloss=0.05/rx=3|link4,burst=0.01:5/fn=PLAN_CHUNK,dup=0.01/sender=host,"
         "reorder=0.02:3,delay=2ms:1ms:0.5/fn=FOLD_DONE|0x40/node=1-3,jitter=500us,"
-        "corrupt=0.001:retx,loss=1/id=0x300004,node=5:cut@2.0+1.5,node=9:busoff@FOLD_DONE:8+0.5,"
+        "corrupt=0.001:retx,loss=1/id=0x3000004,node=5:cut@2.0+1.5,node=9:busoff@FOLD_DONE:8+0.5,"
         "node=5:cut+1.5,node=link6:bus-off@1e+1,node=7:reboot@3+0,node=2-3:stuck@1.0,"
         "node=4:latch_fail,node=3:sensor_lie@STATUS:02+2s")
     assert layer.seed == 7
@@ -56,7 +56,7 @@ def test_every_form_of_the_grammar_parses_to_exact_values():
     d = layer.rules[5].match
     assert d.fns == {Fn.FOLD_DONE, Fn.ACK} and d.nodes == {1, 2, 3}
     assert layer.rules[2].match.fns == {Fn.PLAN_CHUNK} and layer.rules[3].match.senders == {"host"}
-    assert layer.rules[8].match.ids == {0x300004}
+    assert layer.rules[8].match.ids == {0x3000004}
     assert [r.source for r in layer.rules][:2] == ["loss=0.1", "rxloss=0.05/rx=3|link4"]
     assert [(e.kind, e.node, e.at, e.duration) for e in layer.events] == [
         ("cut", "5", 2.0, 1.5), ("bus_off", "9", "FOLD_DONE:8", 0.5), ("cut", "5", 0.0, 1.5),
@@ -81,10 +81,10 @@ def test_every_form_of_the_grammar_parses_to_exact_values():
     ("loss=0.1/bogus=1", "bad selector 'bogus=1'"), ("loss=0.1/fn", "bad selector 'fn'"),
     ("loss=0.1/fn=", "empty value in fn="), ("loss=0.1/fn=ACK||NMT", "empty value"),
     ("loss=0.1/fn=0x999", "function code 0x999 is no message"),
-    ("loss=0.1/node=70000", "node 70000 out of range 0..65535"),
+    ("loss=0.1/node=1100000", "node 1100000 out of range 0..1048575"),
     ("loss=0.1/node=9-2", "empty range '9-2' (9 > 2)"),
     ("loss=0.1/id=0x99990001", "not a 29-bit arbitration ID"),
-    ("loss=0.1/id=0x1230001", "function code 0x123 is no message"),
+    ("loss=0.1/id=0x12300001", "function code 0x123 is no message"),
     ("loss=0.1/id=x", "id 'x' is not a number"), ("loss=0.1/id=0-70000", "more than 65536"),
     ("loss=0.1/sender=a b", "'a b' is no port name or node number"),
     ("loss=0.1/fn=ACK/fn=NMT", "selector fn= given twice"),
@@ -96,7 +96,7 @@ def test_every_form_of_the_grammar_parses_to_exact_values():
     ("node=5:cut@ACK:x", "trigger node 'x'"), ("node=5:cut@WHAT:3", "unknown message 'WHAT'"),
     ("node=5:cut@1+nan", "is not a finite number"), ("node=5:stuck+0", "a stuck of 0 s"),
     ("node=*:cut", "needs a node, not '*'"), ("node=host:jam", "jam is an event of a link"),
-    ("node=0:reboot", "node 0 out of range 1..65535"), ("seed=1.5", "not a whole number"),
+    ("node=0:reboot", "node 0 out of range 1..1048575"), ("seed=1.5", "not a whole number"),
     ("seed=1/fn=ACK", "seed '1/fn=ACK' is not a whole number"),
 ])
 def test_refusals_name_the_item(spec, needle):
@@ -108,7 +108,7 @@ def test_refusals_name_the_item(spec, needle):
 
 @pytest.mark.parametrize("spec, needle", [
     ("loss=0.1/node=10", "node=10: IDs carry node 0 (host, broadcast) or 1..9"),
-    ("loss=0.1/id=0x30000a", "id=3145738 is for no node of this chain"),
+    ("loss=0.1/id=0x300000a", f"id={0x300000a} is for no node of this chain"),
     ("loss=0.1/sender=link10", "sender=link10: no such port"),
     ("loss=0.1/sender=nobody", "sender=nobody: no such port"),
     ("rxloss=0.1/rx=10", "rx=10: no such port"),
@@ -158,7 +158,7 @@ def test_idle_rules_name_what_did_nothing():
     layer = parse_fault_spec("loss=0.5/fn=STATUS,loss=1/fn=PLAN_END,dup=0.000001,"
                              "node=2:cut@ACK:1+0.1,node=1:cut@0.01+0.01", seed=3)
     stats, wire = _run(layer)
-    status = sum(f.arbitration_id >> 16 == Fn.STATUS for f in wire)
+    status = sum(function_of(f.arbitration_id) == Fn.STATUS for f in wire)
     assert status == 12 and layer.rules[0].matched == status  # two sent while link 1 was cut
     assert 0 < layer.rules[0].fired < status and stats.faults["loss"] == layer.rules[0].fired
     assert layer.events[1].fired and stats.faults["cut"] == 1

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from bus.codec import DecodeError, default_codec
-from bus.protocol import FUNCTION_SHIFT, Fn, Latch, State
+from bus.protocol import FUNCTION_SHIFT, MAX_NODE, Fn, Latch, State, make_id, node_of
 from chainfold.sim import simulate
 from chainfold.sim.plans import strip_plan
 from host_planner.host import Expectation, HostConfig, HostCore
@@ -50,7 +50,7 @@ def malformed(draw):
     """A frame that does not decode: random, wrong length, reserved bits, bad values."""
     kind = draw(st.integers(0, 3))
     spec = draw(st.sampled_from(SPECS))
-    node = draw(st.integers(0, 0xFFFF))
+    node = draw(st.integers(0, MAX_NODE))
     arb = (spec.fn << FUNCTION_SHIFT) | node
     if kind == 0:
         arb = draw(st.integers(0, 0x1FFFFFFF) | st.integers(-5, 1 << 32))
@@ -73,7 +73,7 @@ def malformed(draw):
 def link_frame(draw, not_node=None):
     """A well-formed frame of a function only links send, from some node (not ``not_node``)."""
     spec = draw(st.sampled_from(LINK_SPECS))
-    node = draw(st.integers(0, 0xFFFF).filter(lambda k: k != not_node))
+    node = draw(st.integers(0, MAX_NODE).filter(lambda k: k != not_node))
     v = 0
     for s in spec.sigs:
         if s.allowed is not None:
@@ -140,7 +140,7 @@ def test_firmware_ignores_other_links_frames(which, frames):
     for arb, data in frames:
         out = fw.handle(FrameReceived(arb, data))
         assert not any(isinstance(a, SetActuatorTarget) for a in out)
-        if (arb >> FUNCTION_SHIFT) == Fn.FOLD_DONE and (arb & 0xFFFF) == 2:
+        if (arb >> FUNCTION_SHIFT) == Fn.FOLD_DONE and node_of(arb) == 2:
             return  # its predecessor's FOLD_DONE: the pipeline (tested elsewhere)
         fw.check()
     assert fw_snapshot(fw) == before
@@ -248,7 +248,7 @@ def test_malformed_frames_on_the_bus_during_a_fold_are_counted_and_harmless():
         rogue = ctx.bus.attach("rogue")
 
         def tap(fr):
-            if fr.arbitration_id == (int(Fn.FOLD_DONE) << 16) | 4:
+            if fr.arbitration_id == make_id(Fn.FOLD_DONE, 4):
                 from bus.frame import Frame
                 for arb, data in junk:
                     rogue.send(Frame(arb, data))

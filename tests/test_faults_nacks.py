@@ -5,7 +5,7 @@ listening to the other links' acks meanwhile, and drops its nack when another li
 same (session, reason, first missing chunk) first; the host resends from that chunk either way.
 """
 from bus.codec import default_codec, plan_frames
-from bus.protocol import FUNCTION_ID_MASK, AckReason, Fn
+from bus.protocol import FUNCTION_ID_MASK, AckReason, Fn, make_id
 from chainfold.sim import simulate
 from chainfold.sim.plans import strip_plan
 from link_firmware.events import (CancelTimer, FrameReceived, SetAcceptanceFilters, SetTimer,
@@ -15,7 +15,7 @@ from link_firmware.testing import boot, frame, sent
 
 C = default_codec()
 TURNS = list(range(-2, 3)) * 10  # 50 turns: 3 chunks
-ACK_ALL = ((int(Fn.ACK) << 16), FUNCTION_ID_MASK)
+ACK_ALL = (make_id(Fn.ACK), FUNCTION_ID_MASK)
 
 
 def missing_chunk_1(node=30, config=None):
@@ -23,7 +23,7 @@ def missing_chunk_1(node=30, config=None):
     fs = plan_frames(TURNS, 2)
     out = []
     for f in fs:
-        if f.arbitration_id != ((int(Fn.PLAN_CHUNK) << 16) | 1):
+        if f.arbitration_id != make_id(Fn.PLAN_CHUNK, 1):
             out += fw.handle(FrameReceived(f.arbitration_id, f.data))
     return fw, fs, out
 
@@ -86,7 +86,7 @@ def test_slot_zero_and_config_zero_nack_at_once():
 
 def test_one_nack_per_round_on_the_bus():
     # chunk 1 is lost every time for all 49 links: one nack per PLAN_END, not 49
-    r = simulate(strip_plan(12), faults="loss=1/id=0x1010001")
+    r = simulate(strip_plan(12), faults="loss=1/id=0x10100001")
     fm = r["frames_by_message"]
     assert r["outcome"] == "halted" and "misses plan chunks" in r["reason"]
     assert fm["ACK"] <= fm["PLAN_END"] + 2

@@ -17,7 +17,7 @@ import pytest
 
 from bus.codec import default_codec, plan_crc, plan_frames
 from bus.frame import Frame
-from bus.protocol import AckReason, FaultCode, Fn, NmtCommand, State
+from bus.protocol import MAX_NODE, AckReason, FaultCode, Fn, NmtCommand, State, function_of, make_id
 from chainfold.sim import simulate
 from chainfold.sim.plans import strip_plan
 from host_planner.host import Expectation, HostConfig
@@ -86,7 +86,7 @@ class Rogue:
         for f in frames:
             if f[0] == "replay":
                 wanted = {int(f[1]), int(Fn.AUTH)}
-                out = [x for x in self.log if x[0] >> 16 in wanted]
+                out = [x for x in self.log if function_of(x[0]) in wanted]
             elif isinstance(f[0], str):
                 name, node, sig = f
                 out = [C.encode(name, sig, node)]
@@ -98,11 +98,11 @@ class Rogue:
 
 
 def fd(k):
-    return (int(Fn.FOLD_DONE) << 16) | k
+    return make_id(Fn.FOLD_DONE, k)
 
 
-ESTOP_ID = int(Fn.ESTOP) << 16
-CHUNK_0 = int(Fn.PLAN_CHUNK) << 16
+ESTOP_ID = make_id(Fn.ESTOP)
+CHUNK_0 = make_id(Fn.PLAN_CHUNK)
 
 
 def nmt(cmd, node=0, session=1, param=0):
@@ -221,7 +221,7 @@ def test_rogue_spam_with_losses_never_moves_off_plan():
 def test_links_listen_to_their_own_link_ids_and_report_forgeries():
     f = link_filters(7)
     for fn in LINK_FUNCTIONS:
-        assert ((int(fn) << 16) | 7, 0x1FFFFFFF) in f
+        assert (make_id(fn, 7), 0x1FFFFFFF) in f
     fw, _ = holding(3, TURNS)
     for fn_name in ("STATUS", "ACK", "BOOTUP", "HEARTBEAT", "FOLD_DONE"):
         spec = C.by_name[fn_name]
@@ -240,7 +240,7 @@ def test_links_listen_to_their_own_link_ids_and_report_forgeries():
 
 def test_links_ignore_link_frames_and_other_nodes_commands():
     fw, _ = holding(3, TURNS)
-    for k in (1, 4, 9, 0xFFFF):
+    for k in (1, 4, 9, 0xFFFF, MAX_NODE):
         for fn_name in ("FOLD_CMD", "PROBE_CMD"):
             out = fw.handle(frame(fn_name, k, Session=1, Flags=0, Seq=1, Turn=1))
             assert not moves(out) and not sent(out)

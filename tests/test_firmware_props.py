@@ -6,7 +6,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from bus.codec import default_codec, plan_frames
-from bus.protocol import FUNCTION_SHIFT, Fn, NmtCommand, State
+from bus.protocol import FUNCTION_SHIFT, MAX_NODE, Fn, NmtCommand, State
 from link_firmware.events import (
     ActuatorArrived,
     ActuatorSettled,
@@ -39,7 +39,7 @@ TURNS = [1, -1, 2, 0, 1, -2, 1]
 def wellformed(draw, nodes=(0, 1, 2, 3, 4, 9), any_node=True, specs=SPECS):
     """A frame that decodes (random signal values within their ranges / value tables)."""
     spec = draw(st.sampled_from(specs))
-    node = draw(st.sampled_from(nodes) | st.integers(0, 0xFFFF) if any_node
+    node = draw(st.sampled_from(nodes) | st.integers(0, MAX_NODE) if any_node
                 else st.sampled_from(nodes))
     v = 0
     for s in spec.sigs:
@@ -200,7 +200,8 @@ def test_random_sequences_never_crash_or_move_without_command(kind, data):
         check_step(fw, ev, out, pre, c)
 
 
-invalid_frame = st.one_of(garbage, wellformed(nodes=(0, 5, 7, 100, 65535), any_node=False))
+invalid_frame = st.one_of(garbage, wellformed(nodes=(0, 5, 7, 100, 65535, MAX_NODE),
+                                              any_node=False))
 
 
 @settings(max_examples=N_EXAMPLES, deadline=None,

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bus.codec import plan_crc, plan_frames
-from bus.protocol import AckReason, Fn, Latch, NmtCommand, State
+from bus.protocol import AckReason, Fn, Latch, NmtCommand, State, function_of, node_of
 from bus.secoc import Authenticator
 from link_firmware.events import (
     ActuatorArrived,
@@ -65,7 +65,7 @@ def nmt(h, cmd, node=0, session=1, **kw):
 
 def raw(events):
     """The frames of ``events`` without their AUTH (what a forger without the key can send)."""
-    return [e for e in events if e.arbitration_id >> 16 != Fn.AUTH]
+    return [e for e in events if function_of(e.arbitration_id) != Fn.AUTH]
 
 
 def rebooted(fw):
@@ -79,7 +79,7 @@ def test_a_command_acts_only_once_its_auth_verifies_in_either_order():
     h = host()
     fw, _ = boot(3, key=KEY)
     evs = fold_cmd(h, turn=2)
-    assert [e.arbitration_id >> 16 for e in evs] == [Fn.NMT, Fn.AUTH, Fn.FOLD_CMD, Fn.AUTH]
+    assert [function_of(e.arbitration_id) for e in evs] == [Fn.NMT, Fn.AUTH, Fn.FOLD_CMD, Fn.AUTH]
     assert feed(fw, evs[:2]) == [] and fw.auth.epoch == 1           # the epoch opens
     assert fw.handle(evs[2]) == [] and fw.state == State.idle       # FOLD_CMD alone: waits
     out = fw.handle(evs[3])
@@ -180,7 +180,7 @@ def test_an_authenticated_plan_needs_a_signed_begin_or_end():
     evs = []
     for f in frames:
         evs += [FrameReceived(a, d) for a, d in h.protect(f.arbitration_id, f.data)]
-    kinds = [(e.arbitration_id >> 16, e.arbitration_id & 0xFFFF) for e in evs]
+    kinds = [(function_of(e.arbitration_id), node_of(e.arbitration_id)) for e in evs]
     assert kinds[:4] == [(Fn.NMT, 0), (Fn.AUTH, 0), (Fn.PLAN_BEGIN, 0), (Fn.PLAN_CHUNK, 0)]
     begin_auth, end_auth = evs[4], evs[6]                 # after the chunk; after PLAN_END
     assert kinds[4:] == [(Fn.AUTH, 0), (Fn.PLAN_END, 0), (Fn.AUTH, 0)]

@@ -13,6 +13,7 @@ from bus.protocol import (
     NmtCommand,
     ProbeOutcome,
     State,
+    make_id,
 )
 from link_firmware.events import (
     ActuatorArrived,
@@ -225,7 +226,7 @@ def test_missing_chunk_nack_then_resend():
     fw, _ = boot(30)
     out = []
     for f in fs:
-        if f.arbitration_id == ((int(Fn.PLAN_CHUNK) << 16) | 1):
+        if f.arbitration_id == make_id(Fn.PLAN_CHUNK, 1):
             continue
         out += fw.handle(FrameReceived(f.arbitration_id, f.data))
     out += fw.handle(TimerExpired("nack"))  # plan nacks wait for the link's slot
@@ -913,7 +914,7 @@ def test_bad_frames_counted_never_acted_on(st):
     node = fw.node or 3
     arb_fc, data_fc = C.encode("FOLD_CMD", {"Session": 1, "Seq": 1, "Turn": 1}, node)
     cases = [
-        (FrameReceived(0x1FFF0000 | node, b"\x00" * 8), "bad_unknown_id"),  # unknown function
+        (FrameReceived(make_id(0x1FF, node), b"\x00" * 8), "bad_unknown_id"),  # unknown function
         (FrameReceived(0x7FF, b""), "bad_unknown_id"),                       # 11-bit-looking id
         (FrameReceived(arb_fc, data_fc[:2]), "bad_bad_length"),             # short
         (FrameReceived(arb_fc, data_fc + b"\x00"), "bad_bad_length"),       # long
@@ -932,7 +933,7 @@ def test_bad_frames_counted_never_acted_on(st):
         _assert_no_effect(fw, FrameReceived(f.arbitration_id, f.data, frame=f), "bad_not_data")
     # a bad plan chunk (raw turn 4 is not -2..2)
     bad_chunk = (0x01 | (4 << 4)).to_bytes(8, "little")
-    _assert_no_effect(fw, FrameReceived((int(Fn.PLAN_CHUNK) << 16) | 0, bad_chunk), "bad_frames")
+    _assert_no_effect(fw, FrameReceived(make_id(Fn.PLAN_CHUNK, 0), bad_chunk), "bad_frames")
     assert fw.counters["bad_frames"] >= 9
 
 
@@ -948,7 +949,7 @@ def test_other_links_traffic_ignored():
 def test_garbage_chunk_session_zero():
     fw = _in_state(State.idle)
     data = (0).to_bytes(8, "little")  # session 0: does not decode
-    _assert_no_effect(fw, FrameReceived((int(Fn.PLAN_CHUNK) << 16) | 3, data), "bad_frames")
+    _assert_no_effect(fw, FrameReceived(make_id(Fn.PLAN_CHUNK, 3), data), "bad_frames")
     out = fw.handle(ChunkReceived(3, data))  # the shell's chunk event too
     assert out == [] and fw.dl is None
 
@@ -957,7 +958,7 @@ def test_chunk_index_beyond_plan_ignored():
     fw, _ = boot(3)
     fs = plan_frames(TURNS, 1)
     fw.handle(FrameReceived(fs[0].arbitration_id, fs[0].data))
-    fw.handle(FrameReceived((int(Fn.PLAN_CHUNK) << 16) | 5, fs[1].data))
+    fw.handle(FrameReceived(make_id(Fn.PLAN_CHUNK, 5), fs[1].data))
     assert fw.counters["chunk_out_of_range"] == 1
     for f in fs[1:]:
         fw.handle(FrameReceived(f.arbitration_id, f.data))

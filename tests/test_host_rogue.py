@@ -17,7 +17,7 @@ import pytest
 from shapely.geometry import box
 
 from bus.codec import default_codec
-from bus.protocol import FLAG_PROBE_AIM, FLAG_PROBE_RETURN, FUNCTION_SHIFT, Fn, NmtCommand
+from bus.protocol import FLAG_PROBE_AIM, FLAG_PROBE_RETURN, FUNCTION_SHIFT, Fn, NmtCommand, node_of
 from chainfold.sim import simulate
 from chainfold.sim.online import run_online
 from chainfold.sim.plans import strip_plan
@@ -54,7 +54,7 @@ class Rogue:
 
 def after_fold_done(k, delay, *frames):
     """Send ``frames`` (name, node, signals) ``delay`` s after link k's FOLD_DONE."""
-    return Rogue(lambda f: fn_of(f) == Fn.FOLD_DONE and f.arbitration_id & 0xFFFF == k,
+    return Rogue(lambda f: fn_of(f) == Fn.FOLD_DONE and node_of(f.arbitration_id) == k,
                  lambda f, ctx: [C.encode(n, s, k2) for n, k2, s in frames], delay)
 
 
@@ -74,8 +74,8 @@ def mimic_fold_done(k, online):
     latch and the command's seq."""
     def when(f):
         if online:
-            return fn_of(f) == Fn.FOLD_CMD and f.arbitration_id & 0xFFFF == k
-        return fn_of(f) == Fn.FOLD_DONE and f.arbitration_id & 0xFFFF == k - 1
+            return fn_of(f) == Fn.FOLD_CMD and node_of(f.arbitration_id) == k
+        return fn_of(f) == Fn.FOLD_DONE and node_of(f.arbitration_id) == k - 1
 
     def act(f, ctx):
         if online:
@@ -92,7 +92,7 @@ def mimic_fold_done(k, online):
 def replay(fn, k, delay):
     """Record link k's (None: any link's) first ``fn`` frame, send it again ``delay`` s
     later."""
-    return Rogue(lambda f: fn_of(f) == fn and k in (None, f.arbitration_id & 0xFFFF),
+    return Rogue(lambda f: fn_of(f) == fn and k in (None, node_of(f.arbitration_id)),
                  lambda f, ctx: [f.copy(timestamp=0.0)], delay)
 
 

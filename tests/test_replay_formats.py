@@ -30,8 +30,8 @@ def sample_frames():
     fr.append(mkframe("ACK", node=6, Function=0x20, Session=4, Seq=3))
     fr.append(mkframe("HEARTBEAT", node=2, State=8, Session=4, Uptime=12))
     fr.append(Frame(0x123, b"\x11\x22", is_extended=False))       # not ours, 11-bit
-    fr.append(Frame(0x00500003, bytes(2), is_remote=True))        # remote
-    fr.append(Frame(0x00300007, bytes(12), is_fd=True))           # FD
+    fr.append(Frame(0x05000003, bytes(2), is_remote=True))        # remote
+    fr.append(Frame(0x03000007, bytes(12), is_fd=True))           # FD
     for i, f in enumerate(fr):
         f.timestamp = 1700000000.0 + 0.000250 * (i + 1)
     return fr
@@ -85,7 +85,7 @@ def test_error_frames_through_asc(tmp_path):
     # back as a bus-error class frame; both still count as error frames in the summary
     log = tmp_path / "err.log"
     log.write_text("(1700000000.000100) can0 20000040#0000000000000000\n"
-                   "(1700000000.000200) can0 00300001#0300000000\n"
+                   "(1700000000.000200) can0 03000001#0300000000\n"
                    "(1700000000.000300) can0 20000004#0004000000000000\n")
     asc = tmp_path / "err.asc"
     back = tmp_path / "err2.log"

@@ -18,23 +18,23 @@ from chainfold.replay.bits import classic_bits
 # line, expected (kind, name-or-reason, node, signals-subset or error info)
 LINES = [
     # classic extended, ours: FOLD_DONE node 7 (Session 3, Latch engaged, Contact, Boundary, 60 deg, +1)
-    ("(1700000000.000100) can0 00300007#E370170100",
+    ("(1700000000.000100) can0 03000007#E370170100",
      ("msg", "FOLD_DONE", 7, {"Session": 3, "Latch": "engaged", "Contact": 1, "Boundary": 1,
                               "Angle": 60.0, "Turn": 1, "Seq": 0})),
     # same bytes with '.' separators
-    ("(1700000000.000200) can0 00300008#E3.70.17.01.00",
+    ("(1700000000.000200) can0 03000008#E3.70.17.01.00",
      ("msg", "FOLD_DONE", 8, {"Session": 3, "Latch": "engaged", "Angle": 60.0, "Turn": 1})),
     # 8-byte frame with a length-code suffix _E (DLC 14 on the wire, 8 bytes)
-    ("(1700000000.000300) can0 01000000#0107000078563412_E",
+    ("(1700000000.000300) can0 10000000#0107000078563412_E",
      ("msg", "PLAN_BEGIN", 0, {"Session": 1, "NTurns": 7, "Crc": 0x12345678})),
     # lower-case hex, negative angle (-120.00 deg = 0xD120), turn -2
-    ("(1700000000.000400) can0 00300009#1320d1fe00",
+    ("(1700000000.000400) can0 03000009#1320d1fe00",
      ("msg", "FOLD_DONE", 9, {"Session": 3, "Latch": "engaging", "Angle": -120.0, "Turn": -2})),
     # host command, FOLD_CMD to node 5: session 3, seq 1, turn -1
-    ("(1700000000.000500) can0 00200005#0301FF",
+    ("(1700000000.000500) can0 02000005#0301FF",
      ("msg", "FOLD_CMD", 5, {"Session": 3, "Flags": 0, "Seq": 1, "Turn": -1})),
     # ACK nack from 4: Function=PLAN_END (258 = 0x102), Result nack, Session 2, Reason missing_chunk, Detail 3
-    ("(1700000000.000600) can0 00400004#02810200050300",
+    ("(1700000000.000600) can0 04000004#02810200050300",
      ("msg", "ACK", 4, {"Function": "PLAN_END", "Result": "nack", "Session": 2,
                         "Reason": "missing_chunk", "Detail": 3})),
     # standard 11-bit frame: not ours
@@ -42,18 +42,18 @@ LINES = [
     # 8-digit ID with a small value is extended (candump's rule): unknown function code
     ("(1700000000.000800) can0 00000123#11", ("foreign", "unknown_id", None, None)),
     # wrong length for FOLD_DONE, reserved bit set in FOLD_CMD
-    ("(1700000000.000900) can0 00300007#E3701701", ("foreign", "bad_length", None, None)),
-    ("(1700000000.001000) can0 00200005#0301FF00", ("foreign", "bad_length", None, None)),
-    ("(1700000000.001100) can0 00100000#0100000000000080", ("msg", "NMT", 0,
+    ("(1700000000.000900) can0 03000007#E3701701", ("foreign", "bad_length", None, None)),
+    ("(1700000000.001000) can0 02000005#0301FF00", ("foreign", "bad_length", None, None)),
+    ("(1700000000.001100) can0 01000000#0100000000000080", ("msg", "NMT", 0,
                                                              {"Command": "start", "Session": 0,
                                                               "Param": 0x80000000})),
-    ("(1700000000.001200) can0 00500003#0300", ("msg", "STATUS_REQ", 3, {"Session": 3, "Seq": 0})),
+    ("(1700000000.001200) can0 05000003#0300", ("msg", "STATUS_REQ", 3, {"Session": 3, "Seq": 0})),
     # CAN FD (##, flags nibble), extended and standard: not ours
-    ("(1700000000.001300) can0 00300007##1E370170100", ("foreign", "fd", None, None)),
+    ("(1700000000.001300) can0 03000007##1E370170100", ("foreign", "fd", None, None)),
     ("(1700000000.001400) can0 123##0112233445566778899AABBCC", ("foreign", "fd", None, None)),
     # remote frames, with and without a length
-    ("(1700000000.001500) can0 00500003#R", ("foreign", "remote", None, None)),
-    ("(1700000000.001600) can0 00500003#R2", ("foreign", "remote", None, None)),
+    ("(1700000000.001500) can0 05000003#R", ("foreign", "remote", None, None)),
+    ("(1700000000.001600) can0 05000003#R2", ("foreign", "remote", None, None)),
     ("(1700000000.001700) can0 7FF#R8", ("foreign", "remote", None, None)),
     # error frames by CAN_ERR_FLAG, several classes (python-can reads 20000040 as data)
     ("(1700000000.001800) can0 20000040#0000000000000000", ("error", ["bus_off"], None, {})),
@@ -69,7 +69,7 @@ LINES = [
       {"controller": ["rx_passive"], "tec": 128, "rec": 96})),
     ("(1700000000.002400) can0 20000100#0000000000000000", ("error", ["restarted"], None, {})),
     # asc2log appends a direction flag
-    ("(1700000000.002500) can0 00300007#E370170100 R",
+    ("(1700000000.002500) can0 03000007#E370170100 R",
      ("msg", "FOLD_DONE", 7, {"Angle": 60.0})),
 ]
 
@@ -80,7 +80,7 @@ GARBAGE = [
     "(1700000000.002600) can0 12#00",
     "(1700000000.002600) can0 123#0",
     "(1700000000.002600) can0 123#112233445566778899",
-    "(1700000000.002600) can0 00300007#E3.7",
+    "(1700000000.002600) can0 03000007#E3.7",
     "(1700000000.002600) can0 123#1122_E",
     "(1700000000.002600) can0 123#R9",
     "(1700000000.002600) can0 123#11#22",
@@ -248,7 +248,7 @@ def test_classic_bits_equal_frame_bits():
 
 
 def test_stdin(monkeypatch, capsys):
-    text = "(1.000000) can0 00300007#E370170100\n"
+    text = "(1.000000) can0 03000007#E370170100\n"
     monkeypatch.setattr("sys.stdin", io.TextIOWrapper(io.BytesIO(text.encode())))
     assert cmd_replay.main(["-", "--json", "--no-summary"]) == 0
     assert json.loads(capsys.readouterr().out)["node"] == 7

@@ -187,7 +187,7 @@ def test_sessions_and_nothing_folded(tmp_path, capsys):
     _, rec, _ = scan(path, reconstruct=True)
     assert rec.result(BasePose()).n_links == 4  # the last session
     assert rec.result(BasePose(), session=1).n_links == 3
-    empty = write(tmp_path, ["(1.000000) can0 00700003#0200000000000000"], "e.log")
+    empty = write(tmp_path, ["(1.000000) can0 07000003#0200000000000000"], "e.log")
     assert cmd_replay.main([empty, "--reconstruct", "-o", str(tmp_path / "x.json")]) == 1
     assert "no link folded" in capsys.readouterr().err
     assert not (tmp_path / "x.json").exists()

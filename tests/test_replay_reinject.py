@@ -40,7 +40,7 @@ def test_cli_identical_and_changed(run_log, tmp_path, capsys):
     assert cmd_replay.main([str(log), "--reinject", "--plan", str(pf), "--no-summary"]) == 0
     assert "identical:" in capsys.readouterr().out
     lines = log.read_text().splitlines()
-    k = next(i for i, l in enumerate(lines) if " 00300004#" in l)  # FOLD_DONE of link 4
+    k = next(i for i, l in enumerate(lines) if " 03000004#" in l)  # FOLD_DONE of link 4
     head, data = lines[k].rsplit("#", 1)
     lines[k] = head + "#" + data[:-2] + ("01" if data[-2:] != "01" else "02")
     bad = tmp_path / "changed.log"

@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 from bus.codec import DecodeError, default_codec
 from bus.errors import describe_error
-from bus.protocol import FUNCTION_SHIFT, NODE_MASK, Fn
+from bus.protocol import FUNCTION_MASK, FUNCTION_SHIFT, NODE_MASK, Fn
 
 
 # -- error frames: decoded as in linux/can/error.h (bus.errors) ---------------------------------
@@ -173,13 +173,13 @@ class Decoder:
         arb = frame.arbitration_id
         data = frame.data
         # the codec's own fast path, inlined (same checks; anything odd goes to codec.decode)
-        spec = self._by_fn.get(arb >> 16)
+        spec = self._by_fn.get(arb >> FUNCTION_SHIFT)
         if spec is not None and len(data) == spec.length:
             v = int.from_bytes(data, "little")
             if not v & spec.reserved:
                 sig = spec.fast_decode(v)
                 if sig is not None:
-                    return Item("msg", spec.name, arb & 0xFFFF, sig, spec.fn, None)
+                    return Item("msg", spec.name, arb & NODE_MASK, sig, spec.fn, None)
         try:
             d = self._decode(arb, data)
         except DecodeError as e:
@@ -263,7 +263,7 @@ class Decoder:
 
 
 def function_of(arb: int) -> int:
-    return (arb >> FUNCTION_SHIFT) & 0x1FFF
+    return (arb >> FUNCTION_SHIFT) & FUNCTION_MASK
 
 
 def node_of(arb: int) -> int:

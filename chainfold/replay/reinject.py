@@ -26,7 +26,7 @@ import asyncio
 from dataclasses import dataclass, field
 
 from bus.logs import SIM_LOG_EPOCH
-from bus.protocol import FUNCTION_SHIFT, ChainKind, Fn
+from bus.protocol import ChainKind, Fn, function_of
 
 from .bits import wire_bits
 from .decode import Decoder
@@ -250,7 +250,7 @@ class _HostReplay:
         for _, f in self.src:
             if f.is_error or not f.is_extended:
                 continue
-            if ((f.arbitration_id >> FUNCTION_SHIFT) & 0x1FFF) in self.host_fns:
+            if function_of(f.arbitration_id) in self.host_fns:
                 return f
         return None
 

@@ -18,7 +18,7 @@ from importlib import resources
 
 import numpy as np
 
-from bus.protocol import FaultCode
+from bus.protocol import NODE_MASK, FaultCode
 
 from .scan import MARKER_KINDS
 from .timeline import RESULTS, ROLES, STATES
@@ -152,6 +152,7 @@ def header(view) -> dict:
                 "t0": view.t0, "duration": view.duration, "ours": sc.ours,
                 "kinds": dict(summ.per_kind), "backwards": summ.backwards},
         "classes": sc.classes,
+        "node_mask": NODE_MASK,   # the node field of an ID (bus.protocol's layout)
         "messages": _signal_table(sc.classes),
         "err_classes": [[b, n] for b, n in _err_classes()],
         "fault_codes": [c.name for c in FaultCode],

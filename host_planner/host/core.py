@@ -47,6 +47,7 @@ from bus.codec import DecodeError, default_codec, n_chunks, plan_crc, plan_frame
 from bus.protocol import (
     FLAG_RETRY,
     FUNCTION_SHIFT,
+    MAX_NODE,
     AckReason,
     AckResult,
     ChainKind,
@@ -296,7 +297,7 @@ class HostCore:
     def _estop(self, out) -> None:
         reason, culprit = self._estop_args
         self._send(out, "ESTOP", 0, Reason=reason, Session=self.session,
-                   Culprit=max(0, min(0xFFFF, culprit)))
+                   Culprit=max(0, min(MAX_NODE, culprit)))
         self._estops_left -= 1
         if self._estops_left > 0:
             self._timer(out, "estop", self.cfg.estop_gap_s)
@@ -322,7 +323,7 @@ class HostCore:
         self.counters["estop_extra"] += 1
         reason, culprit = getattr(self, "_estop_args", (int(EstopReason.host_abort), 0))
         self._send(out, "ESTOP", 0, Reason=reason, Session=self.session,
-                   Culprit=max(0, min(0xFFFF, culprit)))
+                   Culprit=max(0, min(MAX_NODE, culprit)))
 
     def _on_bus_lost(self, reason: str, out) -> None:
         """Nothing can be sent or heard any more: end now, naming the real cause (an ESTOP

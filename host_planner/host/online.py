@@ -52,6 +52,7 @@ from bus.codec import DecodeError, default_codec
 from bus.protocol import (
     FLAG_PROBE_AIM,
     FUNCTION_SHIFT,
+    MAX_NODE,
     AckReason,
     ChainKind,
     EstopReason,
@@ -248,7 +249,7 @@ class OnlineHostCore:
         self._cmd = None
         self.phase = "halting"
         estop = EstopReason.link_fault if self.emcy else EstopReason.host_abort
-        self._estop_args = (int(estop), int(culprit) & 0xFFFF)
+        self._estop_args = (int(estop), max(0, min(MAX_NODE, int(culprit))))
         self._pending_outcome = Outcome(False, "halted", reason, culprit, cause, self.now)
         self._estops_left = max(1, self.cfg.estop_repeats)
         self._estop(out)

@@ -22,7 +22,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from bus.interface import Bus
-from bus.protocol import State
+from bus.protocol import State, node_of
 from bus.secoc import provisioned_key
 from link_spec import LinkParams
 
@@ -101,7 +101,7 @@ class Fleet:
             for sh in self.shells:
                 sh.on_frame(frame)  # the generic path counts the bad frame at every link
             return
-        ev = ChunkReceived(frame.arbitration_id & 0xFFFF, frame.data)  # one for all links
+        ev = ChunkReceived(node_of(frame.arbitration_id), frame.data)  # one for all links
         for sh in self.shells:
             sh.on_chunk(ev)
 

@@ -538,7 +538,7 @@
     const d = dataOf(i);
     const spec = H.messages[cls];
     if (spec) {
-      const node = A.f_id[i] & 0xFFFF;
+      const node = A.f_id[i] & H.node_mask;
       const sig = signalValues(spec, d);
       let who, text;
       if (cls === "PLAN_CHUNK") {
@@ -573,7 +573,7 @@
     for (let i = 0; i < A.f_id.length; i++) {
       const c = A.f_cls[i];
       if (c === chunk || !H.messages[H.classes[c]]) continue;
-      if ((A.f_id[i] & 0xFFFF) === node) out.push(i);
+      if ((A.f_id[i] & H.node_mask) === node) out.push(i);
     }
     const a = Int32Array.from(out);
     byNode.set(node, a);

@@ -120,7 +120,7 @@ def get_plan(args, simulate: bool = False, command: str = "run"):
     file must pass the verifier's structural checks (chainfold.plan_check) unless
     ``--no-verify``; with ``simulate``, a plan too big to simulate is refused."""
     from chainfold.plan_check import load_plan
-    from chainfold.size_guard import check_simulated_links
+    from chainfold.size_guard import check_addressable, check_simulated_links
     from host_planner.errors import PlannerError
     links = getattr(args, "links", None)
     try:
@@ -135,9 +135,11 @@ def get_plan(args, simulate: bool = False, command: str = "run"):
         raise
     except (PlannerError, OSError, ValueError) as e:
         raise InputError(str(e).splitlines()[0] if str(e) else type(e).__name__) from None
+    n = max(plan.n_links, links or 0)
+    what = f"--links {n}" if n > plan.n_links else "the plan"
+    check_addressable(n, what)
     if simulate:
-        n = max(plan.n_links, links or 0)
-        check_simulated_links(n, f"--links {n}" if n > plan.n_links else "the plan")
+        check_simulated_links(n, what)
     return plan, region
 
 

@@ -122,7 +122,7 @@ def load_plan(path: str, *, command: str, no_verify: bool = False, simulate: boo
     chain (``links``, default the plan's) within the size guard when ``simulate``, and checked
     by :func:`check_plan` unless ``no_verify`` (then a warning on stderr says so)."""
     from chainfold.boundary import warn
-    from chainfold.size_guard import check_simulated_links
+    from chainfold.size_guard import check_addressable, check_simulated_links
     from host_planner.errors import PlannerError
     from host_planner.plan import Plan
 
@@ -138,9 +138,11 @@ def load_plan(path: str, *, command: str, no_verify: bool = False, simulate: boo
         raise InputError(f"plan {path}: the plan has no links")
     if links is not None and links < plan.n_links:
         raise InputError(f"--links {links}: the plan needs {plan.n_links} links")
+    n = max(plan.n_links, links or 0)
+    what = f"--links {n}" if n > plan.n_links else f"plan {path}"
+    check_addressable(n, what)
     if simulate:
-        n = max(plan.n_links, links or 0)
-        check_simulated_links(n, f"--links {n}" if n > plan.n_links else f"plan {path}")
+        check_simulated_links(n, what)
     if no_verify:
         warn(command, f"--no-verify: {path} is folded without the structural checks "
                       f"(chainfold verify {path} runs them)")

@@ -101,6 +101,18 @@ def check_shape_fold(poly, l: float, *, simulate: bool, how: str = "") -> None:
                     advice="give a larger -l/--link-length")
 
 
+def check_addressable(n: int, what: str) -> None:
+    """Refuse a chain of ``n`` links when one bus cannot number them all: node numbers are the
+    arbitration ID's node field, 1..``bus.protocol.MAX_NODE`` (docs/protocol.md, "ID layout")."""
+    from bus import protocol
+
+    if n > protocol.MAX_NODE:
+        raise InputError(
+            f"{what}: {n} links, but one CAN bus numbers at most {protocol.MAX_NODE:,} links "
+            f"(the {protocol.NODE_BITS}-bit node field of the arbitration ID, docs/protocol.md): "
+            f"give a larger -l/--link-length or a shorter chain")
+
+
 def check_simulated_links(n: int, what: str) -> None:
     """Refuse a simulated chain of ``n`` links beyond :data:`SIM_MAX_LINKS`."""
     check_links(n, what=what, limit=SIM_MAX_LINKS, bytes_per_link=SIM_BYTES_PER_LINK,

@@ -1,6 +1,6 @@
 """Frames/s through the simulated bus vs python-can ``virtual``, same receivers, same run.
 
-    python bench/bus.py [--nodes 10,1000,10000] [--budget 2.0]
+    python bench/bus.py [--nodes 10,1000,10000] [--budget 2.0] [--refilter 1000 10000]
 
 Two workloads for each number N of receiving nodes:
   addressed   every frame is accepted by exactly one receiver (exact-ID filter), as FOLD_DONE
@@ -10,6 +10,8 @@ The simulated bus runs on the virtual clock (its bit timing is computed but cost
 time); python-can ``virtual`` gets one Bus per receiver with the same filters (its filters
 apply at recv, and send copies each frame into every receiver's queue). Both sides drain every
 receiver's queue. Figures are wall-clock frames per second (a broadcast frame counts once).
+First, the cost of re-programming the acceptance filters of N ports that share one function
+bucket, per port, against attaching them (it stays flat in N: the index is by key).
 """
 from __future__ import annotations
 
@@ -20,12 +22,12 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-import can  # noqa: E402
+import can
 
-from bus.clock import run_virtual  # noqa: E402
-from bus.frame import Frame  # noqa: E402
-from bus.protocol import FUNCTION_ID_MASK, NODE_MASK, Fn, make_id  # noqa: E402
-from bus.simbus import SimBus  # noqa: E402
+from bus.clock import run_virtual
+from bus.frame import Frame
+from bus.protocol import FUNCTION_ID_MASK, NODE_MASK, Fn, make_id
+from bus.simbus import SimBus
 
 FULL = 0x1FFFFFFF
 
@@ -86,12 +88,36 @@ def bench_pycan(n_nodes: int, n_frames: int, broadcast: bool) -> tuple[float, in
             b.shutdown()
 
 
+def bench_refilter(n_ports: int) -> tuple[float, float]:
+    """Seconds to attach ``n_ports`` ports (two filters each, one shared function bucket) and to
+    re-program every one's filters afterwards (as enumeration does when numbers change)."""
+    async def main():
+        bus = SimBus()
+        t = time.perf_counter()
+        ports = [bus.attach(f"l{k}", filters=[(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK),
+                                              (make_id(Fn.NMT, 0), FULL)])
+                 for k in range(n_ports)]
+        t_attach = time.perf_counter() - t
+        t = time.perf_counter()
+        for k, p in enumerate(ports):
+            p.set_filters([(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK),
+                           (make_id(Fn.NMT, k + 1), FULL), (make_id(Fn.FOLD_DONE, k), FULL)])
+        return t_attach, time.perf_counter() - t
+    return run_virtual(main())
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", default="10,1000,10000")
     ap.add_argument("--budget", type=float, default=2.0,
                     help="approximate seconds of python-can work per case (sets frame counts)")
+    ap.add_argument("--refilter", type=int, nargs="*", default=[1000, 10000],
+                    help="port counts for the re-filtering figures")
     args = ap.parse_args(argv)
+    for n in args.refilter:
+        ta, tr = bench_refilter(n)
+        print(f"refilter {n:,} ports: attach {1e6 * ta / n:.1f} us/port, re-program "
+              f"{1e6 * tr / n:.1f} us/port ({tr:.3f} s; {tr / ta:.2f}x attaching)", flush=True)
     print(f"{'nodes':>6} {'workload':>10} {'frames':>7} {'sim frames/s':>13} "
           f"{'pcan frames/s':>14} {'ratio':>8}")
     for n in (int(x) for x in args.nodes.split(",")):

@@ -1,14 +1,39 @@
 """Virtual clock: fast, exact, deterministic; real I/O still served."""
 import asyncio
+import selectors
 import socket
-import time
 
 import pytest
 
 from bus.clock import VirtualEventLoop, VirtualEventLoopPolicy, is_virtual, run_virtual
 
 
-def test_one_hour_of_timers_in_well_under_a_second():
+class _RecordingSelector(selectors.DefaultSelector):
+    """The real selector under the virtual loop, recording every timeout it was asked to wait."""
+
+    def __init__(self):
+        super().__init__()
+        self.timeouts: list = []
+
+    def select(self, timeout=None):
+        self.timeouts.append(timeout)
+        return super().select(timeout)
+
+
+def _run_recorded(main, start=0.0):
+    """``run_virtual``, and how the loop used its selector: (result, timeouts, jumps)."""
+    sel = _RecordingSelector()
+    loops = []
+
+    def factory():
+        loops.append(VirtualEventLoop(start, selector=sel))
+        return loops[0]
+    with asyncio.Runner(loop_factory=factory) as runner:
+        out = runner.run(main)
+    return out, sel.timeouts, loops[0].jumps
+
+
+def test_one_hour_of_timers_without_real_waiting():
     fired = []
 
     async def ticker(name, period, until):
@@ -24,10 +49,10 @@ def test_one_hour_of_timers_in_well_under_a_second():
                              ticker("c", 7.0, 3600))
         return loop.time()
 
-    t = time.perf_counter()
-    end = run_virtual(main())
-    wall = time.perf_counter() - t
-    assert wall < 1.0
+    end, timeouts, jumps = _run_recorded(main())
+    # the clock jumped once to every distinct instant (b's 7,200 half seconds, which a's and
+    # c's times fall on, and c's last at 3605 s); the real selector was polled, never waited
+    assert set(timeouts) == {0} and jumps == 7201
     assert end == pytest.approx(3605.0, abs=1e-6)  # c's last sleep ends at 515*7
     assert len(fired) == 3600 + 7200 + 515
     assert fired == sorted(fired, key=lambda x: x[0])  # time never goes backwards
@@ -58,10 +83,9 @@ def test_start_time_and_no_real_sleep():
         await asyncio.sleep(86400 * 3)  # beyond the selector's 24 h cap
         return t0, loop.time()
 
-    w = time.perf_counter()
-    t0, t1 = run_virtual(main(), start=1000.0)
+    (t0, t1), timeouts, jumps = _run_recorded(main(), start=1000.0)
     assert t0 == 1000.0 and t1 == 1000.0 + 86400 * 3
-    assert time.perf_counter() - w < 0.5
+    assert set(timeouts) == {0} and jumps == 1
 
 
 def test_wait_for_timeout_on_virtual_time():

@@ -1,6 +1,5 @@
 """Simulated bus: filters, arbitration, bit timing, statistics, scale, determinism."""
 import asyncio
-import time
 
 import pytest
 
@@ -49,7 +48,8 @@ def test_crc15_against_long_division():
 
 
 @pytest.mark.parametrize("arb,data,ext", [
-    (0, b"", True), (0x1FFFFFFF, bytes(8), True), (make_id(Fn.PLAN_CHUNK, 3), bytes([0x55] * 8), True),
+    (0, b"", True), (0x1FFFFFFF, bytes(8), True),
+    (make_id(Fn.PLAN_CHUNK, 3), bytes([0x55] * 8), True),
     (make_id(Fn.FOLD_DONE, 7), b"\x03\x70\x17\x01\x00", True), (0x7FF, b"\xff" * 8, False),
     (0x123, b"", False), (make_id(Fn.ESTOP), b"\0\0\0\0", True),
 ])
@@ -79,7 +79,8 @@ def test_arbitration_lowest_id_first_and_exact_timing():
         bus = SimBus(500_000)
         a, b, c = bus.attach("a"), bus.attach("b"), bus.attach("c")
         rx = bus.attach("rx")
-        frames = [Frame(make_id(Fn.HEARTBEAT, 1), bytes(7)), Frame(make_id(Fn.FOLD_DONE, 2), bytes(5)),
+        frames = [Frame(make_id(Fn.HEARTBEAT, 1), bytes(7)),
+                  Frame(make_id(Fn.FOLD_DONE, 2), bytes(5)),
                   Frame(make_id(Fn.ESTOP), bytes(4)), Frame(make_id(Fn.FOLD_DONE, 1), bytes(5))]
         a.send(frames[0])
         b.send(frames[1])
@@ -138,17 +139,22 @@ def test_filters_exact_function_general_and_dedupe():
         bus = SimBus()
         host = bus.attach("host")
         seen = {k: [] for k in ("exact", "fn", "general", "multi", "all", "own")}
-        bus.attach("exact", filters=[(make_id(Fn.FOLD_DONE, 4), FULL)], callback=seen["exact"].append)
+        bus.attach("exact", filters=[(make_id(Fn.FOLD_DONE, 4), FULL)],
+                   callback=seen["exact"].append)
         bus.attach("fn", filters=[{"can_id": make_id(Fn.PLAN_CHUNK), "can_mask": FUNCTION_ID_MASK,
                                    "extended": True}], callback=seen["fn"].append)
-        bus.attach("general", filters=[(0x00000004, 0x0000FFFF)], callback=seen["general"].append)
+        bus.attach("general", filters=[(0x00000004, 0x0000FFFF)],
+                   callback=seen["general"].append)
         bus.attach("multi", filters=[(make_id(Fn.FOLD_DONE, 4), FULL),
                                      (make_id(Fn.FOLD_DONE), FUNCTION_ID_MASK), (0, 0)],
                    callback=seen["multi"].append)
         bus.attach("all", callback=seen["all"].append)
-        own = bus.attach("own", filters=[(0x42, FULL)], receive_own=True, callback=seen["own"].append)
-        for f in [Frame(make_id(Fn.FOLD_DONE, 4), bytes(5)), Frame(make_id(Fn.FOLD_DONE, 5), bytes(5)),
-                  Frame(make_id(Fn.PLAN_CHUNK, 4), bytes(8)), Frame(make_id(Fn.PLAN_CHUNK, 5), bytes(8))]:
+        own = bus.attach("own", filters=[(0x42, FULL)], receive_own=True,
+                         callback=seen["own"].append)
+        for f in [Frame(make_id(Fn.FOLD_DONE, 4), bytes(5)),
+                  Frame(make_id(Fn.FOLD_DONE, 5), bytes(5)),
+                  Frame(make_id(Fn.PLAN_CHUNK, 4), bytes(8)),
+                  Frame(make_id(Fn.PLAN_CHUNK, 5), bytes(8))]:
             host.send(f)
         own.send(Frame(0x42, b""))
         await bus.wait_idle()
@@ -244,7 +250,33 @@ def test_deterministic_trace():
     assert t1 == t2 and len(t1) == 200
 
 
-def test_ten_thousand_nodes_cheap():
+class _CountingBucket(dict):
+    """A dispatch bucket that counts how it is used: entries set and popped, and scans."""
+
+    def __init__(self, *a):
+        super().__init__(*a)
+        self.sets = self.pops = self.scans = 0
+
+    def __setitem__(self, k, v):
+        self.sets += 1
+        super().__setitem__(k, v)
+
+    def pop(self, *a):
+        self.pops += 1
+        return super().pop(*a)
+
+    def values(self):
+        self.scans += 1
+        return super().values()
+
+    def __iter__(self):
+        self.scans += 1
+        return super().__iter__()
+
+
+def test_ten_thousand_nodes_each_frame_looks_only_at_its_receivers():
+    # an addressed frame is offered to its exact-ID bucket only, never to the 10^4 ports of
+    # the PLAN_CHUNK bucket; a chunk scans that bucket once (the time: bench/bus.py)
     async def main():
         bus = SimBus()
         host = bus.attach("host")
@@ -258,17 +290,20 @@ def test_ten_thousand_nodes_cheap():
             bus.attach(f"l{k}", filters=[(make_id(Fn.FOLD_DONE, k - 1), FULL),
                                          (make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK)],
                        callback=cb_for(k))
-        t = time.perf_counter()
+        by_fn = bus.dispatcher.by_fn
+        big = by_fn[Fn.PLAN_CHUNK] = _CountingBucket(by_fn[Fn.PLAN_CHUNK])
         for k in range(200):
             host.send(Frame(make_id(Fn.FOLD_DONE, k), bytes(5)))  # one receiver each
+        await bus.wait_idle()
+        scans = big.scans
         host.send(Frame(make_id(Fn.PLAN_CHUNK, 0), bytes(8)))  # 10^4 receivers
         await bus.wait_idle()
-        return counts, time.perf_counter() - t
+        return counts, scans, big.scans
 
-    counts, dt = run_virtual(main())
+    counts, scans_addressed, scans_all = run_virtual(main())
     assert sum(counts) == 200 + 10_000
     assert counts[1] == 2 and counts[201] == 1 and counts[202] == 1
-    assert dt < 0.5
+    assert (scans_addressed, scans_all) == (0, 1)
 
 
 def test_mixed_standard_and_extended_arbitration():
@@ -291,23 +326,37 @@ def test_mixed_standard_and_extended_arbitration():
         (0x123, False, True), (0x123 << 18, True, False)]
 
 
-def test_refiltering_ten_thousand_ports_is_cheap():
+def test_refiltering_ten_thousand_ports_touches_only_their_own_entries():
+    # re-programming one port's filters costs O(its filters), never a scan of the 10^4
+    # entries of the function bucket it shares with every other port; delivering an addressed
+    # frame scans only its exact-ID bucket (the bench for the time: bench/bus.py --refilter)
+    n = 10_000
+
     async def main():
         bus = SimBus()
         ports = [bus.attach(f"l{k}", filters=[(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK),
-                                              (make_id(Fn.NMT, 0), FULL)]) for k in range(10_000)]
-        t = time.perf_counter()
+                                              (make_id(Fn.NMT, 0), FULL)]) for k in range(n)]
+        by_fn = bus.dispatcher.by_fn
+        big = by_fn[Fn.PLAN_CHUNK] = _CountingBucket(by_fn[Fn.PLAN_CHUNK])
+        exact = bus.dispatcher.exact
+        bcast = exact[make_id(Fn.NMT, 0)] = _CountingBucket(exact[make_id(Fn.NMT, 0)])
+        assert len(big) == len(bcast) == n
         for k, p in enumerate(ports):
-            p.set_filters([(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK), (make_id(Fn.NMT, k + 1), FULL),
-                           (make_id(Fn.FOLD_DONE, k), FULL)])
-        dt = time.perf_counter() - t
+            p.set_filters([(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK),
+                           (make_id(Fn.NMT, k + 1), FULL), (make_id(Fn.FOLD_DONE, k), FULL)])
+        counts = (big.sets, big.pops, big.scans, bcast.pops, bcast.scans)
         host = bus.attach("host")
         host.send(Frame(make_id(Fn.NMT, 77), bytes(8)))
         host.send(Frame(make_id(Fn.NMT, 0), bytes(8)))  # nobody listens to broadcast NMT now
         await bus.wait_idle()
-        return dt, [k for k, p in enumerate(ports) if p.pending()]
-    dt, heard = run_virtual(main())
-    assert heard == [76] and dt < 0.5
+        return counts, big.scans, [k for k, p in enumerate(ports) if p.pending()], bus
+    counts, scans_after, heard, bus = run_virtual(main())
+    # each port out of the shared bucket and back in once; the broadcast bucket emptied
+    assert counts == (n, n, 0, n, 0)
+    assert scans_after == 0          # two NMT frames: the PLAN_CHUNK bucket never looked at
+    assert make_id(Fn.NMT, 0) not in bus.dispatcher.exact
+    assert heard == [76]
+    assert all(len(bus.dispatcher.exact[make_id(Fn.NMT, k + 1)]) == 1 for k in range(n))
 
 
 def test_fast_frame_bits_equals_bitwise_reference():

@@ -137,15 +137,21 @@ def test_from_plan_dict():
     assert math.isclose(w.direction_deg, 90.0) and math.isclose(w.link_length, 2.0)
 
 
-def test_large_chain_grid_cost():
-    # a long straight-ish zigzag: contact/collision queries stay O(1)
-    import time
+def test_large_chain_grid_cost(monkeypatch):
+    # a long straight-ish zigzag: each joint's collision check looks at the few links in its
+    # grid cells, never at the whole chain (O(1) per link; 3,000 links, 4,009 link pairs)
+    from link_firmware.sim import world as world_mod
+    pairs = [0]
+    conflict = world_mod.segment_conflict
+
+    def counted(*a):
+        pairs[0] += 1
+        return conflict(*a)
+    monkeypatch.setattr(world_mod, "segment_conflict", counted)
     n = 3000
     w = World(n, 1.0)
-    t = time.perf_counter()
     for node in range(1, n + 1):
         w.lay_out(node)
         w.set_joint_angle(node, 0.0 if node == 1 else (60.0 if node % 2 else -60.0), check=True)
-    dt = time.perf_counter() - t
     assert not w.faults
-    assert dt < 3.0
+    assert pairs[0] <= 2 * n    # all pairs would be n^2 / 2 = 4.5 million

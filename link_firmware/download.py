@@ -20,7 +20,7 @@ import zlib
 from bus.codec import unpack_chunk
 from bus.protocol import TURNS_PER_CHUNK
 
-__all__ = ["MAX_BUFFERED_CHUNKS", "ChunkTurns", "PlanDownload"]
+__all__ = ["MAX_BUFFERED_CHUNKS", "ChunkStreams", "ChunkTurns", "PlanDownload"]
 
 #: out-of-order chunks a link buffers at most
 MAX_BUFFERED_CHUNKS = 4096
@@ -50,58 +50,33 @@ class ChunkTurns:
         return b
 
 
-class PlanDownload:
-    """One session's plan download as one link receives it."""
+class _Chunks:
+    """The chunk state of a download: what only the chunks heard so far decide (the CRC and
+    SHA-256 run, the held chunk, the out-of-order buffer). Links that started the same download
+    at the same point and hear the same chunks share one (:class:`ChunkStreams`)."""
 
-    __slots__ = ("authentic", "buf", "crc", "end_auth", "end_seen", "held", "n", "n_ch", "next",
-                 "own", "run", "session", "sha")
+    __slots__ = ("buf", "held", "next", "own_at", "pool", "riders", "run", "sha")
 
-    def __init__(self, session: int, n: int | None = None, crc: int | None = None,
-                 secure: bool = False):
-        self.session = session
-        self.n: int | None = None
-        self.crc: int | None = None
-        self.n_ch: int | None = None
-        self.set_plan(n, crc)
+    def __init__(self, secure: bool, pool: ChunkStreams | None = None):
         self.next = 0                      # the next chunk index expected in order
         self.run = 0                       # CRC-32 of the chunks before ``held``
         self.held: bytes | None = None     # the last in-order chunk's turn codes
         self.buf: dict[int, bytes] = {}    # out-of-order chunks
-        self.own: int | None = None        # this link's turn code, once its chunk came
-        self.end_seen = False
         self.sha = hashlib.sha256() if secure else None   # of the chunks before ``held``
-        self.authentic = False             # an authenticated PLAN_END covers these chunks
-        self.end_auth: list = []           # PLAN_END pairs waiting for the digest (Verified)
+        self.pool = pool                   # shared: the pool that hands it out, else None
+        self.riders: dict[PlanDownload, None] = {}
+        self.own_at: dict[int, dict[PlanDownload, int]] = {}   # chunk -> {rider: position}
 
-    def set_plan(self, n: int | None, crc: int | None) -> None:
-        """The plan's length and CRC (from PLAN_BEGIN, or PLAN_END when BEGIN was lost)."""
-        self.n = n
-        self.crc = crc
-        self.n_ch = None if n is None else (n + TURNS_PER_CHUNK - 1) // TURNS_PER_CHUNK
+    def pristine(self) -> bool:
+        return self.next == 0 and self.held is None and not self.buf
 
-    def complete(self) -> bool:
-        return self.n_ch is not None and self.crc is not None and self.next >= self.n_ch
+    def copy(self) -> _Chunks:
+        c = _Chunks(False)
+        c.next, c.run, c.held, c.buf = self.next, self.run, self.held, dict(self.buf)
+        c.sha = None if self.sha is None else self.sha.copy()
+        return c
 
-    def crc_ok(self) -> bool:
-        n_ch = self.n_ch
-        if n_ch is None or self.n is None or self.next != n_ch:
-            return False
-        run = self.run
-        if self.held is not None:
-            last = self.n - TURNS_PER_CHUNK * (n_ch - 1)
-            run = zlib.crc32(self.held[:last], run)
-        return run == self.crc
-
-    def append(self, turns: bytes) -> None:
-        """The next chunk in order (``next`` moves on), then any buffered successors."""
-        self._take(turns)
-        nxt = self.next = self.next + 1
-        buf = self.buf
-        while buf and nxt in buf:
-            self._take(buf.pop(nxt))
-            nxt = self.next = nxt + 1
-
-    def _take(self, turns: bytes) -> None:
+    def take(self, turns: bytes) -> None:
         held = self.held
         if held is not None:
             self.run = zlib.crc32(held, self.run)
@@ -109,24 +84,192 @@ class PlanDownload:
                 self.sha.update(held)
         self.held = turns
 
+
+class PlanDownload:
+    """One session's plan download as one link receives it.
+
+    The chunk state (``next``, ``run``, ``held``, ``buf``, ``sha``) may be shared with other
+    links of a simulated fleet (:class:`ChunkStreams`): it is copied before this link changes
+    it on its own (copy on write), so that sharing never changes what a link does.
+    """
+
+    __slots__ = ("authentic", "c", "crc", "end_auth", "end_seen", "n", "n_ch", "own", "owner",
+                 "session")
+
+    def __init__(self, session: int, n: int | None = None, crc: int | None = None,
+                 secure: bool = False, streams: ChunkStreams | None = None, owner=None,
+                 own: tuple[int, int] = (-1, 0)):
+        self.session = session
+        self.n: int | None = None
+        self.crc: int | None = None
+        self.n_ch: int | None = None
+        self.set_plan(n, crc)
+        self.own: int | None = None        # this link's turn code, once its chunk came
+        self.end_seen = False
+        self.authentic = False             # an authenticated PLAN_END covers these chunks
+        self.end_auth: list = []           # PLAN_END pairs waiting for the digest (Verified)
+        self.owner = owner
+        if streams is not None:
+            self.c = streams.join(self, secure, own)
+        else:
+            self.c = _Chunks(secure)
+
+    # the chunk state, read through; every change goes through _mine()
+    @property
+    def next(self) -> int:
+        return self.c.next
+
+    @property
+    def run(self) -> int:
+        return self.c.run
+
+    @property
+    def held(self) -> bytes | None:
+        return self.c.held
+
+    @property
+    def buf(self) -> dict[int, bytes]:
+        """Out-of-order chunks (read only: :meth:`buffer` adds one)."""
+        return self.c.buf
+
+    @property
+    def shared(self) -> bool:
+        return self.c.pool is not None
+
+    def _mine(self) -> _Chunks:
+        c = self.c
+        if c.pool is not None:
+            self.unshare()
+            c = self.c
+        return c
+
+    def unshare(self) -> None:
+        """Leave the shared chunk state (a private copy from now on)."""
+        c = self.c
+        if c.pool is not None:
+            self.c = c.copy()
+            c.pool.leave(c, self)
+
+    def set_plan(self, n: int | None, crc: int | None) -> None:
+        """The plan's length and CRC (from PLAN_BEGIN, or PLAN_END when BEGIN was lost)."""
+        if getattr(self, "c", None) is not None and (n, crc) != (self.n, self.crc):
+            self.unshare()   # the riders of a stream agree on the plan
+        self.n = n
+        self.crc = crc
+        self.n_ch = None if n is None else (n + TURNS_PER_CHUNK - 1) // TURNS_PER_CHUNK
+
+    def complete(self) -> bool:
+        return self.n_ch is not None and self.crc is not None and self.c.next >= self.n_ch
+
+    def crc_ok(self) -> bool:
+        n_ch = self.n_ch
+        c = self.c
+        if n_ch is None or self.n is None or c.next != n_ch:
+            return False
+        run = c.run
+        if c.held is not None:
+            last = self.n - TURNS_PER_CHUNK * (n_ch - 1)
+            run = zlib.crc32(c.held[:last], run)
+        return run == self.crc
+
+    def append(self, turns: bytes) -> None:
+        """The next chunk in order (``next`` moves on), then any buffered successors."""
+        c = self._mine()
+        c.take(turns)
+        nxt = c.next = c.next + 1
+        buf = c.buf
+        while buf and nxt in buf:
+            c.take(buf.pop(nxt))
+            nxt = c.next = nxt + 1
+
+    def buffer(self, index: int, turns: bytes) -> None:
+        """An out-of-order chunk, kept until the gap before it fills."""
+        self._mine().buf[index] = turns
+
     def digest_for(self, n: int) -> bytes | None:
         """The plan digest if this download holds exactly the chunks of an ``n``-turn plan."""
-        if self.sha is None:
+        c = self.c
+        if c.sha is None:
             return None
         n_ch = (n + TURNS_PER_CHUNK - 1) // TURNS_PER_CHUNK
-        if n == 0 and self.next == 0:
+        if n == 0 and c.next == 0:
             return hashlib.sha256().digest()
-        if n < 1 or self.next != n_ch or self.held is None:
+        if n < 1 or c.next != n_ch or c.held is None:
             return None
-        h = self.sha.copy()
-        h.update(self.held[:n - TURNS_PER_CHUNK * (n_ch - 1)])
+        h = c.sha.copy()
+        h.update(c.held[:n - TURNS_PER_CHUNK * (n_ch - 1)])
         return h.digest()
 
     def reset_chunks(self) -> None:
-        self.next = 0
-        self.run = 0
-        self.held = None
-        self.buf.clear()
-        if self.sha is not None:
-            self.sha = hashlib.sha256()
+        c = self._mine()
+        c.next = 0
+        c.run = 0
+        c.held = None
+        c.buf.clear()
+        if c.sha is not None:
+            c.sha = hashlib.sha256()
         self.authentic = False
+
+
+class ChunkStreams:
+    """Shared chunk state for the links of one simulated fleet (never on a real link).
+
+    Every link hears every PLAN_CHUNK and runs the same CRC over the same chunks: N links x
+    N/20 chunks of identical work. The links that open the same download (session, count, CRC,
+    authentication) before any chunk came share one chunk state, and :meth:`in_order` advances
+    it once for all of them, keeping each one's own turn code; a link that has to do anything
+    else with it (a chunk out of order, a reset, the last chunk, a reboot) first takes a
+    private copy (:meth:`PlanDownload.unshare`), so every link still does exactly what it would
+    do alone. ``listener(download, riding)`` hears every link that joins or leaves.
+    """
+
+    def __init__(self, listener=None):
+        self.open: dict[tuple, _Chunks] = {}
+        self.listener = listener
+
+    def join(self, dl: PlanDownload, secure: bool, own: tuple[int, int]) -> _Chunks:
+        key = (dl.session, dl.n, dl.crc, secure)
+        c = self.open.get(key)
+        if c is None or not c.pristine():
+            c = self.open[key] = _Chunks(secure, self)
+        c.riders[dl] = None
+        chunk, pos = own
+        if chunk >= 0:
+            c.own_at.setdefault(chunk, {})[dl] = pos
+        if self.listener is not None:
+            self.listener(dl, True)
+        return c
+
+    def leave(self, c: _Chunks, dl: PlanDownload) -> None:
+        c.riders.pop(dl, None)
+        for at in c.own_at.values():
+            if at.pop(dl, None) is not None:
+                break
+        if not c.riders:
+            for k, v in list(self.open.items()):
+                if v is c:
+                    del self.open[k]
+        if self.listener is not None:
+            self.listener(dl, False)
+
+    def streams(self) -> list[_Chunks]:
+        return [c for c in self.open.values() if c.riders]
+
+    def in_order(self, c: _Chunks, index: int, session: int, turns: bytes) -> bool:
+        """Chunk ``index`` of ``session`` (its turn codes ``turns``) for every rider of ``c``,
+        if it is their next one in order, no chunk waits in the buffer and it does not finish
+        the download: what each rider's firmware would do with it alone, done once. False
+        (nothing done) otherwise: the caller gives it to each link."""
+        if not c.riders or index != c.next or c.buf:
+            return False
+        dl = next(iter(c.riders))   # the riders agree on session and plan (join's key)
+        if dl.session != session or dl.n_ch is None or index + 1 >= dl.n_ch:
+            return False
+        at = c.own_at.get(index)
+        if at:
+            for r, pos in at.items():
+                t = turns[pos]
+                r.own = t - 8 if t > 3 else t
+        c.take(turns)
+        c.next = index + 1
+        return True

@@ -36,7 +36,6 @@ Decisions (documented in docs/firmware.md):
 from __future__ import annotations
 
 import dataclasses
-import zlib
 from collections import Counter
 from dataclasses import dataclass
 from typing import ClassVar
@@ -63,7 +62,7 @@ from bus.protocol import (
 from bus.secoc import SECURED
 
 from .auth import AuthReceiver, Verified
-from .download import MAX_BUFFERED_CHUNKS, ChunkTurns, PlanDownload
+from .download import MAX_BUFFERED_CHUNKS, ChunkStreams, ChunkTurns, PlanDownload
 from .events import (
     ActuatorArrived,
     ActuatorSettled,
@@ -160,12 +159,17 @@ class Firmware:
     """One link's firmware. ``handle(event) -> list[Action]``; see the module docstring.
 
     ``chunk_turns``: the PLAN_CHUNK decoder, ``mac_memo``: the MACs computed (a fleet of
-    emulated links shares one of each).
+    emulated links shares one of each); ``chunk_streams``: the chunk state of downloads that
+    a simulated fleet's links share (``link_firmware.download.ChunkStreams``; never on a real
+    link).
     """
 
     def __init__(self, config: FirmwareConfig | None = None, codec=None,
-                 chunk_turns: ChunkTurns | None = None, mac_memo: dict | None = None):
+                 chunk_turns: ChunkTurns | None = None, mac_memo: dict | None = None,
+                 chunk_streams: ChunkStreams | None = None):
         self.cfg = config or FirmwareConfig()
+        self._streams = chunk_streams
+        self._dl: PlanDownload | None = None
         self.codec = codec or default_codec()
         self._enc = self.codec.encode
         self._chunks = chunk_turns if chunk_turns is not None else ChunkTurns()
@@ -186,7 +190,27 @@ class Firmware:
         """The node number (None before enumeration)."""
         return self._node
 
+    @property
+    def dl(self) -> PlanDownload | None:
+        """The download in progress (None: none)."""
+        return self._dl
+
+    @dl.setter
+    def dl(self, d: PlanDownload | None) -> None:
+        old = self._dl
+        if old is not None and old is not d:
+            old.unshare()  # a download left behind no longer rides a shared chunk state
+        self._dl = d
+
+    def unshare_download(self) -> None:
+        """Take a private copy of any shared chunk state (the link goes its own way: it
+        reboots, or its simulated fleet stops delivering chunks to all links at once)."""
+        if self._dl is not None:
+            self._dl.unshare()
+
     def _set_node(self, k: int | None) -> None:
+        if k != self._node:
+            self.unshare_download()  # its own turn code moves to another chunk
         self._node = k
         if k is not None and k >= 2:
             self._own_chunk, self._own_pos = divmod(k - 2, TURNS_PER_CHUNK)
@@ -795,7 +819,9 @@ class Firmware:
             self._finish_download(out)
 
     def _download(self, sess: int, n: int | None, crc: int | None) -> PlanDownload:
-        return PlanDownload(sess, n, crc, secure=self.auth is not None)
+        streams = self._streams if self._node is not None else None
+        return PlanDownload(sess, n, crc, secure=self.auth is not None, streams=streams,
+                            owner=self, own=(self._own_chunk, self._own_pos))
 
     def _new_download(self, sess: int, n: int | None, crc: int | None) -> PlanDownload:
         # the plan held stays valid (and its session current) until the new one is complete
@@ -823,13 +849,7 @@ class Firmware:
                     return
             if index == self._own_chunk:
                 self._keep_own(dl, tb)
-            # PlanDownload.append, inlined (10^4 links x every chunk): nothing is buffered
-            if dl.held is not None:
-                dl.run = zlib.crc32(dl.held, dl.run)
-                if dl.sha is not None:
-                    dl.sha.update(dl.held)
-            dl.held = tb
-            dl.next = index + 1
+            dl.append(tb)  # nothing is buffered
             if dl.n_ch is not None and index + 1 >= dl.n_ch and dl.crc is not None:
                 self._finish_download(out)
             return
@@ -853,7 +873,7 @@ class Firmware:
             if len(dl.buf) >= MAX_BUFFERED_CHUNKS:
                 self.counters["chunk_buffer_full"] += 1
                 return
-            dl.buf[index] = tb
+            dl.buffer(index, tb)
             self.counters["chunk_out_of_order"] += 1
             return
         self._take_chunk(dl, index, tb, out)

@@ -98,6 +98,9 @@ class LinkShell:
         if hasattr(self.hw, "line"):
             self.hw.line.set_out(None)  # the output drops while the module is unpowered
         self.offline = True
+        unshare = getattr(self.fw, "unshare_download", None)
+        if unshare is not None:
+            unshare()  # deaf from now on: no longer one of the links a fleet feeds at once
         self.reboots += 1
         delay = self.boot_time_s if down_s is None else down_s
         self.sched.call_at(self.sched.time() + delay, self._rebooted, reason)

@@ -21,12 +21,13 @@ from collections import Counter
 from collections.abc import Iterable
 from typing import Any
 
+from bus.codec import DecodeError
 from bus.interface import Bus
 from bus.protocol import State, node_of
 from bus.secoc import provisioned_key
 from link_spec import LinkParams
 
-from ..download import ChunkTurns
+from ..download import ChunkStreams, ChunkTurns
 from ..events import ChunkReceived
 from ..filters import link_filters
 from ..firmware import Firmware, FirmwareConfig
@@ -41,7 +42,8 @@ class Fleet:
                  target: Any = None, params: LinkParams | None = None,
                  chain_line: ChainLineParams | None = None,
                  config: FirmwareConfig | None = None, scheduler: Any = None,
-                 prefix: str = "link", shared_chunks: bool = False):
+                 prefix: str = "link", shared_chunks: bool = False,
+                 share_downloads: bool = True):
         self.bus = bus
         self.n = int(n_links)
         self.world = world or World(self.n, link_length, p0, direction_deg, target=target)
@@ -54,6 +56,13 @@ class Fleet:
         self.params = params = params or LinkParams()
         chunk_turns = ChunkTurns()  # every link decodes the same chunks: once for all
         mac_memo: dict = {}         # and verifies the same broadcast AUTH frames
+        self._chunk_turns = chunk_turns
+        #: with shared chunks, the links that open the same download share its chunk state
+        #: (ChunkStreams): an in-order chunk costs O(1), not O(links); ``_walkers`` are the
+        #: shells (by position) that get each chunk one by one, every other one rides a stream
+        self.streams = ChunkStreams(self._riding) if shared_chunks and share_downloads else None
+        self._walkers: dict[int, LinkShell] = {}
+        self._at: dict[int, int] = {}
         self.shells: list[LinkShell] = []
         for i in range(1, self.n + 1):
             cell: list = [None]
@@ -61,15 +70,19 @@ class Fleet:
             def notify(ev, cell=cell):
                 cell[0](ev)
             hw = SimLink(i, self.world, self.sched, self.wiring, notify, params)
-            fw = Firmware(self.config, chunk_turns=chunk_turns, mac_memo=mac_memo)
+            fw = Firmware(self.config, chunk_turns=chunk_turns, mac_memo=mac_memo,
+                          chunk_streams=self.streams)
             sh = LinkShell(fw, hw, self.sched,
                            name=f"{prefix}{i}")
             cell[0] = sh.on_hw_event
             self.shells.append(sh)
+            self._walkers[i] = sh
+            self._at[id(fw)] = i
         self.started = False
         #: PLAN_CHUNK frames reach all links through one shared port (one bus delivery per
-        #: chunk instead of N): 3x faster downloads for 10^4 links, but per-link bus faults
-        #: then hit the chunks of all links together.
+        #: chunk instead of N; with ``share_downloads``, one chunk-state update for all the
+        #: links of a download too), but per-link bus faults then hit the chunks of all links
+        #: together.
         self.shared_chunks = shared_chunks
         self._chunk_port: Any = None
 
@@ -96,12 +109,40 @@ class Fleet:
             sh.power_on()
         return self
 
+    def _riding(self, dl, riding: bool) -> None:
+        """ChunkStreams' listener: a link's download joined or left a shared chunk state."""
+        i = self._at.get(id(dl.owner))
+        if i is None:
+            return
+        if riding:
+            self._walkers.pop(i, None)
+        else:
+            self._walkers[i] = self.shells[i - 1]
+
     def _on_shared_chunk(self, frame) -> None:
         if len(frame.data) != 8 or frame.is_error or frame.is_remote or not frame.is_extended:
             for sh in self.shells:
                 sh.on_frame(frame)  # the generic path counts the bad frame at every link
             return
         ev = ChunkReceived(node_of(frame.arbitration_id), frame.data)  # one for all links
+        streams = self.streams
+        if streams is not None:
+            try:
+                turns = self._chunk_turns.turns(frame.data)
+            except DecodeError:
+                turns = None
+            for c in streams.streams():
+                # what every rider would do with it alone, once; anything else: each alone
+                if turns is None or not streams.in_order(c, ev.chunk, frame.data[0] & 0xF,
+                                                         turns):
+                    for dl in list(c.riders):
+                        dl.unshare()
+            walkers = self._walkers
+            order = self.shells if len(walkers) == self.n else \
+                [walkers[i] for i in sorted(walkers)]
+            for sh in order:
+                sh.on_chunk(ev)
+            return
         for sh in self.shells:
             sh.on_chunk(ev)
 

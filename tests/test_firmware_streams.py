@@ -1,0 +1,88 @@
+"""A simulated fleet's links share the chunk state of one plan download (ChunkStreams): every
+link still ends with exactly what it would hold alone, and an in-order chunk costs one update
+for all of them instead of one per link."""
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+from test_firmware_fleet import MiniHost
+
+from bus.clock import run_virtual
+from bus.codec import plan_frames
+from bus.protocol import NmtCommand, State
+from bus.simbus import SimBus
+from chainfold.sim.plans import strip_of_links
+from link_firmware.shell import LinkShell
+from link_firmware.sim import Fleet
+
+N = 401                                               # 400 turns: 20 chunks
+TURNS = [int(t) for t in strip_of_links(N).turns]
+
+
+def _download(share: bool, *, drop: int | None = None, reboot: int | None = None,
+              fold: bool = False):
+    """Enumerate, download (chunk ``drop`` left out of the first pass, link ``reboot``
+    rebooted during it), optionally fold; what every link holds, and the host's frames."""
+    async def main():
+        bus = SimBus()
+        host = MiniHost(bus)
+        fleet = Fleet(bus, N, shared_chunks=True, share_downloads=share).start()
+        await host.enumerated()
+        frames = plan_frames(TURNS, 1)
+        loop = asyncio.get_running_loop()
+        if reboot is not None:  # the 7th chunk is on the wire 1 ms after the plan's start
+            loop.call_at(loop.time() + 0.001, fleet.reboot, reboot)
+        for f in frames:
+            if drop is None or f.arbitration_id != frames[1 + drop].arbitration_id:
+                host.port.send(f)
+        await asyncio.sleep(1.0)
+        if drop is not None or reboot is not None:  # the host's second pass: all again
+            for f in frames:
+                host.port.send(f)
+            await asyncio.sleep(2.0)
+        if fold:
+            host.send("NMT", Command=int(NmtCommand.start), Session=1)
+            await host.wait(lambda: host.frames("FOLD_DONE", N), 2000.0)
+        links = [(sh.fw.state, sh.fw.own_turn, sh.fw.plan_ok, sh.fw.plan_crc,
+                  sorted(sh.fw.counters.items()), sh.dropped_while_off) for sh in fleet]
+        sent = [(round(t, 9), d.name, d.node, tuple(sorted(d.signals.items())))
+                for t, d in host.log]
+        return links, sent, fleet.streams
+    return run_virtual(main())
+
+
+def test_every_link_keeps_its_own_turn_and_chunks_cost_one_update(monkeypatch):
+    calls = [0]
+    on_chunk = LinkShell.on_chunk
+
+    def counted(self, ev):
+        calls[0] += 1
+        on_chunk(self, ev)
+    monkeypatch.setattr(LinkShell, "on_chunk", counted)
+    alone, sent_alone, _ = _download(False, fold=True)
+    assert calls[0] == N * 20           # each link handles each chunk
+    calls[0] = 0
+    shared, sent_shared, streams = _download(True, fold=True)
+    assert calls[0] == N                # only the last chunk, which ends every link's download
+    assert shared == alone and sent_shared == sent_alone
+    assert [own for _, own, *_ in shared] == [None, *TURNS]
+    assert {st for st, *_ in shared} == {State.folded}
+    assert streams.streams() == []      # every link left its stream with the plan held
+
+
+@pytest.mark.parametrize("drop, reboot", [(7, None), (None, 150), (3, 9)])
+def test_a_lost_chunk_or_a_reboot_during_the_download_changes_nothing(drop, reboot):
+    # the links leave their shared state where one alone would do something else: the gap
+    # after a lost chunk (out of order, buffered, nacked), a reboot; the end is the same
+    alone = _download(False, drop=drop, reboot=reboot)[:2]
+    shared = _download(True, drop=drop, reboot=reboot)[:2]
+    assert shared == alone
+    links, _ = shared
+    assert all(ok for _, _, ok, *_ in links)
+    if drop is not None:
+        # every chunk after the gap came out of order (the rebooted link: those after it)
+        assert all(dict(c)["chunk_out_of_order"] == 19 - drop
+                   for k, (*_, c, _) in enumerate(links, start=1) if k != reboot)
+    if reboot is not None:
+        assert links[reboot - 1][5] > 0  # it missed frames while it was off

@@ -16,7 +16,7 @@ CASES = {
     "plan_holed": ["bench/plan.py", "--sizes", "--holed", "annulus", "--holed-sizes", "2e3",
                    "--png-sizes", "2e3"],
     "holes": ["bench/holes.py", "--random", "1", "--angles", "0", "-l", "1.0"],
-    "run": ["bench/run.py", "--sizes", "60"],
+    "run": ["bench/run.py", "--sizes", "60", "120", "--online-sizes", "80"],
     "bus": ["bench/bus.py", "--nodes", "10", "--budget", "0.05"],
     "replay": ["bench/replay.py", "--frames", "2000", "--no-cantools"],
     "view": ["bench/view.py", "--sizes", "60", "--frames", "400", "--loads", "1"],
@@ -35,6 +35,11 @@ def test_bench_runs(name):
     assert r.stdout.strip(), "a benchmark prints its figures"
     if name == "view":
         assert "1st paint ms" in r.stdout and "disc 60 hb" in r.stdout, r.stdout
+    if name == "run":  # every mode's rows, the exponents, the loss ratio, what was not run
+        out = r.stdout
+        assert "exponent clean:" in out and "exponent loss:" in out, out
+        assert "loss / clean wall at 61 links" in out and "not measured: links/s at 10^4" in out
+        assert "failed:" not in out, out
     if name == "holes":
         totals = [ln for ln in r.stdout.splitlines() if "planned and verified" in ln]
         assert len(totals) == 2 and all(ln.endswith(" refused, 0 wrong") for ln in totals), r.stdout

@@ -219,6 +219,13 @@ class FaultLayer:
         self.events.append(NodeEvent("bus_off", str(node), at, duration))
         return self
 
+    def receiver_independent(self) -> bool:
+        """True when every receiver meets the same fate for every frame: no rule names
+        receivers (``rx``), no node is cut off or goes bus-off. Then one port may take a frame
+        for many nodes (a fleet's shared chunk port) without changing a run (tested with
+        loss, bursts, duplicates, reordering, delay and corruption together)."""
+        return not self.events and all(r.rx is None for r in self.rules)
+
     # -- wiring (called by SimBus) -----------------------------------------------------------
     def attach(self, bus) -> None:
         self.bus = bus

@@ -74,6 +74,9 @@ class LinkShell:
         self.reboots = 0
         self.on_action = None  # optional hook(action) for tests and tracing
         self.program_filters = True
+        #: filters the shell leaves out of the port (another port takes those frames for it:
+        #: a simulated fleet's shared chunk port)
+        self.filters_elsewhere: frozenset = frozenset()
 
     # -- wiring -----------------------------------------------------------------------------
     def attach(self, bus, filters=None, **kw) -> Any:
@@ -202,9 +205,11 @@ class LinkShell:
                 # (and never narrowed to the pre-enumeration set: the firmware itself ignores
                 # everything but ESTOP / NMT until it has a number)
                 p = self.port
+                want = [f for f in a.filters if f not in self.filters_elsewhere] \
+                    if self.filters_elsewhere else list(a.filters)
                 if p is not None and self.program_filters and self.fw.node is not None and \
-                        [tuple(x) for x in (p.filters or [])] != list(a.filters):
-                    p.set_filters(list(a.filters))
+                        [tuple(x) for x in (p.filters or [])] != want:
+                    p.set_filters(want)
             elif t is RequestReboot:
                 self.sched.call_at(self.sched.time(), self.reboot, a.reason)
             else:  # pragma: no cover

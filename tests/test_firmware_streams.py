@@ -12,7 +12,9 @@ from bus.clock import run_virtual
 from bus.codec import plan_frames
 from bus.protocol import NmtCommand, State
 from bus.simbus import SimBus
+from chainfold.sim import public_report, simulate
 from chainfold.sim.plans import strip_of_links
+from chainfold.sim.rig import SimRig
 from link_firmware.shell import LinkShell
 from link_firmware.sim import Fleet
 
@@ -86,3 +88,28 @@ def test_a_lost_chunk_or_a_reboot_during_the_download_changes_nothing(drop, rebo
                    for k, (*_, c, _) in enumerate(links, start=1) if k != reboot)
     if reboot is not None:
         assert links[reboot - 1][5] > 0  # it missed frames while it was off
+
+
+def _run(spec: str, shared: bool | None, tmp_path) -> tuple:
+    log = tmp_path / f"{shared}.log"
+    r = public_report(simulate(strip_of_links(N), seed=3, faults=spec, log=str(log),
+                               shared_chunks=shared))
+    r.pop("wall_time_s")
+    r.pop("log")
+    return log.read_bytes(), r
+
+
+def test_faults_that_hit_every_receiver_alike_keep_the_shared_chunk_port(tmp_path):
+    # loss, bursts, duplicates, reordering, delay and corruption decide a frame's fate once
+    # for all receivers: the same run with the chunks through one port (and shared downloads)
+    # or through each link's own; the harness shares them beyond 2,000 links under such
+    # faults only
+    spec = "loss=0.1,dup=0.05,reorder=0.05:2,delay=1ms:2ms:0.3,corrupt=0.05,burst=0.02:3"
+    alone, shared = _run(spec, False, tmp_path), _run(spec, True, tmp_path)
+    assert shared == alone and alone[1]["ok"]
+    assert alone[1]["faults"]["injected_by_kind"]["loss"] > 10
+    for each, share in ((spec, True), ("loss=0.1,rxloss=0.1", False),
+                        ("delay=1ms:2ms:0.3", True), ("corrupt=0.05", True),
+                        ("node=5:cut@1.0+0.5", False), ("node=5:reboot@1.0", True), ("", True)):
+        rig = SimRig(2001, None, faults=each or None)
+        assert rig.shared_chunks is share, each

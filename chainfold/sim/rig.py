@@ -33,7 +33,8 @@ NODE_EVENTS = ("reboot", "stuck", "jam", "latch_fail", "sensor_lie")
 
 class SimRig:
     """See the module docstring. ``shared_chunks`` (None: for more than 2,000 links without
-    faults) delivers plan chunks to all links through one port. ``params``: the links' data
+    faults, or with faults that hit every receiver alike, ``FaultLayer.receiver_independent``)
+    delivers plan chunks to all links through one port. ``params``: the links' data
     sheet (None: :class:`link_spec.LinkParams`'s defaults); ``key``: the key the links hold
     (None: :func:`bus.secoc.provisioned_key`)."""
 
@@ -52,8 +53,9 @@ class SimRig:
         self.given_bus = bus
         self.bitrate = int(getattr(bus, "bitrate", None) or bitrate) if bus is not None \
             else bitrate
-        self.shared_chunks = (self.n > 2000 and self.faults is None) if shared_chunks is None \
-            else shared_chunks
+        self.shared_chunks = (self.n > 2000 and (self.faults is None or
+                                                 self.faults.receiver_independent())) \
+            if shared_chunks is None else shared_chunks
         self.bus: Any = None
         self.fleet: Any = None
         self.rec: Any = None

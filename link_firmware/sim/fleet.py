@@ -23,7 +23,7 @@ from typing import Any
 
 from bus.codec import DecodeError
 from bus.interface import Bus
-from bus.protocol import State, node_of
+from bus.protocol import FUNCTION_ID_MASK, Fn, State, make_id, node_of
 from bus.secoc import provisioned_key
 from link_spec import LinkParams
 
@@ -93,18 +93,17 @@ class Fleet:
         if self.started:
             return self
         self.started = True
+        chunks = (make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK)
         for i, sh in enumerate(self.shells, start=1):
             # pre-program the filters of the number the link will get, so the bus does not
             # re-index 10^4 ports at enumeration (the firmware reprograms them if it differs)
             sh.attach(self.bus, filters=list(link_filters(i, chunks=not self.shared_chunks)),
                       node=i)  # node tag: fault specs select links by number (node=5:cut, rx=5)
             if self.shared_chunks:
-                sh.program_filters = False
+                sh.filters_elsewhere = frozenset([chunks])  # the shared port takes the chunks
         if self.shared_chunks:
-            from bus.protocol import FUNCTION_ID_MASK, FUNCTION_SHIFT, Fn
-            self._chunk_port = self.bus.attach(
-                "fleet-chunks", filters=[(int(Fn.PLAN_CHUNK) << FUNCTION_SHIFT, FUNCTION_ID_MASK)],
-                callback=self._on_shared_chunk)
+            self._chunk_port = self.bus.attach("fleet-chunks", filters=[chunks],
+                                               callback=self._on_shared_chunk)
         for sh in self.shells:
             sh.power_on()
         return self

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import zlib
+from collections import Counter
 
 from bus.codec import unpack_chunk
 from bus.protocol import TURNS_PER_CHUNK
@@ -55,7 +56,7 @@ class _Chunks:
     SHA-256 run, the held chunk, the out-of-order buffer). Links that started the same download
     at the same point and hear the same chunks share one (:class:`ChunkStreams`)."""
 
-    __slots__ = ("buf", "held", "next", "own_at", "pool", "riders", "run", "sha")
+    __slots__ = ("buf", "counts", "held", "next", "own_at", "pool", "riders", "run", "sha")
 
     def __init__(self, secure: bool, pool: ChunkStreams | None = None):
         self.next = 0                      # the next chunk index expected in order
@@ -66,9 +67,12 @@ class _Chunks:
         self.pool = pool                   # shared: the pool that hands it out, else None
         self.riders: dict[PlanDownload, None] = {}
         self.own_at: dict[int, dict[PlanDownload, int]] = {}   # chunk -> {rider: position}
+        #: what each rider's firmware would have counted (dup_chunk, chunk_out_of_order, ...):
+        #: added to its counters when it leaves
+        self.counts: Counter = Counter()
 
     def pristine(self) -> bool:
-        return self.next == 0 and self.held is None and not self.buf
+        return self.next == 0 and self.held is None and not self.buf and not self.counts
 
     def copy(self) -> _Chunks:
         c = _Chunks(False)
@@ -148,6 +152,8 @@ class PlanDownload:
         c = self.c
         if c.pool is not None:
             self.c = c.copy()
+            if c.counts and self.owner is not None:
+                self.owner.counters.update(c.counts)
             c.pool.leave(c, self)
 
     def set_plan(self, n: int | None, crc: int | None) -> None:
@@ -224,7 +230,8 @@ class ChunkStreams:
     """
 
     def __init__(self, listener=None):
-        self.open: dict[tuple, _Chunks] = {}
+        self.open: dict[tuple, _Chunks] = {}     # per download: the state new links may join
+        self.live: dict[_Chunks, None] = {}      # every state with riders, oldest first
         self.listener = listener
 
     def join(self, dl: PlanDownload, secure: bool, own: tuple[int, int]) -> _Chunks:
@@ -233,6 +240,7 @@ class ChunkStreams:
         if c is None or not c.pristine():
             c = self.open[key] = _Chunks(secure, self)
         c.riders[dl] = None
+        self.live[c] = None
         chunk, pos = own
         if chunk >= 0:
             c.own_at.setdefault(chunk, {})[dl] = pos
@@ -246,6 +254,7 @@ class ChunkStreams:
             if at.pop(dl, None) is not None:
                 break
         if not c.riders:
+            self.live.pop(c, None)
             for k, v in list(self.open.items()):
                 if v is c:
                     del self.open[k]
@@ -253,23 +262,62 @@ class ChunkStreams:
             self.listener(dl, False)
 
     def streams(self) -> list[_Chunks]:
-        return [c for c in self.open.values() if c.riders]
+        """Every chunk state that links ride now (a link that joins a download later than the
+        others rides a state of its own: theirs has moved on)."""
+        return list(self.live)
 
-    def in_order(self, c: _Chunks, index: int, session: int, turns: bytes) -> bool:
-        """Chunk ``index`` of ``session`` (its turn codes ``turns``) for every rider of ``c``,
-        if it is their next one in order, no chunk waits in the buffer and it does not finish
-        the download: what each rider's firmware would do with it alone, done once. False
-        (nothing done) otherwise: the caller gives it to each link."""
-        if not c.riders or index != c.next or c.buf:
+    def deliver(self, c: _Chunks, index: int, session: int, turns: bytes) -> bool:
+        """Chunk ``index`` of ``session`` (its turn codes ``turns``) for every rider of ``c``:
+        what each rider's firmware would do with it alone (``Firmware._on_chunk``: the next
+        chunk in order, one out of order buffered, a duplicate or one beyond the plan
+        counted), done once, as long as no action follows (it does not complete the
+        download). False (nothing done) otherwise: the caller gives it to each link."""
+        if not c.riders:
             return False
         dl = next(iter(c.riders))   # the riders agree on session and plan (join's key)
-        if dl.session != session or dl.n_ch is None or index + 1 >= dl.n_ch:
+        n_ch = dl.n_ch
+        if dl.session != session or n_ch is None or dl.crc is None:
             return False
+        if index >= n_ch:
+            c.counts["chunk_out_of_range"] += 1
+            return True
+        if index < c.next or index in c.buf:
+            c.counts["dup_chunk"] += 1
+            return True
+        if index != c.next:
+            self._own(c, index, turns)
+            if len(c.buf) >= MAX_BUFFERED_CHUNKS:
+                c.counts["chunk_buffer_full"] += 1
+                return True
+            c.buf[index] = turns
+            c.counts["chunk_out_of_order"] += 1
+            return True
+        nxt = index + 1
+        while nxt in c.buf:
+            nxt += 1
+        if nxt >= n_ch:
+            return False  # it completes the download: every link checks and acts on its own
+        self._own(c, index, turns)
+        c.take(turns)
+        nxt = c.next = index + 1
+        buf = c.buf
+        while buf and nxt in buf:
+            c.take(buf.pop(nxt))
+            nxt = c.next = nxt + 1
+        return True
+
+    @staticmethod
+    def _own(c: _Chunks, index: int, turns: bytes) -> None:
         at = c.own_at.get(index)
         if at:
             for r, pos in at.items():
                 t = turns[pos]
                 r.own = t - 8 if t > 3 else t
-        c.take(turns)
-        c.next = index + 1
-        return True
+
+    def pending_counts(self) -> Counter:
+        """The counts of the riders still riding, as their firmware would hold them."""
+        out: Counter = Counter()
+        for c in self.live:
+            for _ in c.riders:
+                out.update(c.counts)
+        return out

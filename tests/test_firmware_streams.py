@@ -113,3 +113,26 @@ def test_faults_that_hit_every_receiver_alike_keep_the_shared_chunk_port(tmp_pat
                         ("node=5:cut@1.0+0.5", False), ("node=5:reboot@1.0", True), ("", True)):
         rig = SimRig(2001, None, faults=each or None)
         assert rig.shared_chunks is share, each
+
+
+def test_a_link_that_joins_late_rides_alone_and_the_others_go_on():
+    # link 9 reboots after half the chunks and comes back; the whole plan again: its new
+    # download cannot join the others' (theirs has moved on), and theirs must go on being fed
+    async def main():
+        bus = SimBus()
+        host = MiniHost(bus)
+        fleet = Fleet(bus, N, shared_chunks=True).start()
+        await host.enumerated()
+        frames = plan_frames(TURNS, 1)
+        for f in frames[:11]:                   # PLAN_BEGIN, chunks 0..9
+            host.port.send(f)
+        await asyncio.sleep(0.1)
+        fleet.reboot(9, down_s=0.05)
+        await asyncio.sleep(0.5)
+        for f in frames:
+            host.port.send(f)
+        await asyncio.sleep(2.0)
+        return [(sh.fw.plan_ok, sh.fw.own_turn) for sh in fleet], fleet.streams.streams()
+    links, left = run_virtual(main())
+    assert links == [(True, t) for t in [None, *TURNS]]
+    assert left == []

@@ -132,8 +132,8 @@ class Fleet:
                 turns = None
             for c in streams.streams():
                 # what every rider would do with it alone, once; anything else: each alone
-                if turns is None or not streams.in_order(c, ev.chunk, frame.data[0] & 0xF,
-                                                         turns):
+                if turns is None or not streams.deliver(c, ev.chunk, frame.data[0] & 0xF,
+                                                        turns):
                     for dl in list(c.riders):
                         dl.unshare()
             walkers = self._walkers
@@ -215,6 +215,8 @@ class Fleet:
         c: Counter = Counter()
         for sh in self.shells:
             c.update(sh.fw.counters)
+        if self.streams is not None:
+            c.update(self.streams.pending_counts())
         return c
 
     def folded(self) -> int:

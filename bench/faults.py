@@ -198,7 +198,7 @@ def rogue_setup(plan_name: str, seed: int):
 
 def one(job) -> dict:
     plan_name, mix, seed = job
-    name, template, kind = next(m for m in MIXES if m[0] == mix)
+    _name, template, kind = next(m for m in MIXES if m[0] == mix)
     plan, region, _x = get_plan(plan_name)
     spec, target = fault_spec(template, plan_name, seed)
     kw = {}

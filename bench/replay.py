@@ -46,7 +46,7 @@ def generate(path: str, n: int, seed: int = 1) -> None:
     out = []
     write_every = 20_000
     with open(path, "w") as fh:
-        for i in range(n):
+        for _ in range(n):
             t += 200e-6
             r = rnd.random()
             if r < 0.55:
@@ -141,7 +141,7 @@ def main(argv=None) -> int:
         d_text = timed(cmd)
         print(f"chainfold replay LOG (text, subprocess): {a.frames / d_text:,.0f} frames/s "
               f"({d_text:.2f} s)")
-        d_json = timed(cmd + ["--json"])
+        d_json = timed([*cmd, "--json"])
         print(f"chainfold replay LOG --json (subprocess): {a.frames / d_json:,.0f} frames/s "
               f"({d_json:.2f} s)")
         if not a.no_cantools:

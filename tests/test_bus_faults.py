@@ -43,7 +43,7 @@ def _idx(frames):
 
 
 def test_loss_for_all_receivers_exact():
-    rx, wire, st = _run(FaultLayer(seed=7).loss(0.3), _frames(1000))
+    rx, _wire, st = _run(FaultLayer(seed=7).loss(0.3), _frames(1000))
     r = random.Random(7)
     expect = [i for i in range(1000) if not r.random() < 0.3]
     assert _idx(rx["r1"]) == expect and _idx(rx["r2"]) == expect
@@ -81,7 +81,8 @@ def test_burst_loss_exact():
 
 
 def test_targeting_by_function_and_node():
-    frames = _frames(50, Fn.STATUS) + [Frame(make_id(Fn.FOLD_DONE, k), bytes(5)) for k in range(1, 11)]
+    frames = _frames(50, Fn.STATUS) + [Frame(make_id(Fn.FOLD_DONE, k), bytes(5))
+                                       for k in range(1, 11)]
     rx, _, st = _run(FaultLayer(seed=0).loss(1.0, fn="FOLD_DONE", node=[3, 4]), frames)
     got = [f.arbitration_id for f in rx["r1"]]
     assert make_id(Fn.FOLD_DONE, 3) not in got and make_id(Fn.FOLD_DONE, 4) not in got
@@ -98,7 +99,7 @@ def test_duplication_seen_twice_and_on_the_wire_twice():
 
 def test_reorder_swaps_with_next_frame():
     frames = _frames(5)
-    rx, wire, st = _run(FaultLayer(seed=0).reorder(1.0, depth=2, sender="tx", node=1),
+    rx, _wire, st = _run(FaultLayer(seed=0).reorder(1.0, depth=2, sender="tx", node=1),
                         frames[:1])
     # a lone held frame is released by the max_hold timeout
     assert _idx(rx["r1"]) == [0]
@@ -125,7 +126,7 @@ def test_reorder_swaps_with_next_frame():
 def test_delay_and_jitter_exact():
     rx, wire, st = _run(FaultLayer(seed=9).delay(0.002, jitter=0.001), _frames(30), gap=0.01)
     r = random.Random(9)
-    for w, f in zip(wire, rx["r1"]):
+    for w, f in zip(wire, rx["r1"], strict=False):
         r.random()  # every rule draws once per matching frame for its probability
         assert f.timestamp == pytest.approx(w.timestamp + 0.002 + r.random() * 0.001, abs=1e-12)
     assert st.faults["delay"] == 30
@@ -193,7 +194,8 @@ def test_same_seed_same_outcome_other_seed_other():
     a = _run(parse_fault_spec(spec, seed=1), _frames(300), gap=0.001)
     b = _run(parse_fault_spec(spec, seed=1), _frames(300), gap=0.001)
     c = _run(parse_fault_spec(spec, seed=2), _frames(300), gap=0.001)
-    key = lambda res: [(f.timestamp, f.data, f.is_error) for f in res[0]["r1"]]
+    def key(res):
+        return [(f.timestamp, f.data, f.is_error) for f in res[0]["r1"]]
     assert key(a) == key(b) != key(c)
     assert dict(a[2].faults) == dict(b[2].faults)
     assert all(a[2].faults[k] > 0 for k in ("loss", "dup", "reorder", "delay", "corrupt"))
@@ -216,7 +218,8 @@ def test_parse_fault_spec_grammar():
     assert layer.rules[6].retransmit
     ev = [(e.kind, e.node, e.at, e.duration) for e in layer.events]
     assert ev == [("cut", "5", 2.0, 1.5), ("bus_off", "9", "FOLD_DONE:8", 0.5)]
-    assert [(e.kind, e.node, e.at) for e in layer.extra] == [("reboot", "7", 3.0), ("stuck", "2", 1.0)]
+    assert [(e.kind, e.node, e.at) for e in layer.extra] == [("reboot", "7", 3.0),
+                                                             ("stuck", "2", 1.0)]
     for bad in ["loss", "loss=2", "nope=1", "loss=0.1/bogus=1", "node=5", "burst=x:3"]:
         with pytest.raises(FaultSpecError):
             parse_fault_spec(bad)

@@ -8,8 +8,13 @@ from bus.codec import default_codec, plan_frames
 from bus.protocol import FUNCTION_ID_MASK, AckReason, Fn, make_id
 from chainfold.sim import simulate
 from chainfold.sim.plans import strip_plan
-from link_firmware.events import (CancelTimer, FrameReceived, SetAcceptanceFilters, SetTimer,
-                                  TimerExpired)
+from link_firmware.events import (
+    CancelTimer,
+    FrameReceived,
+    SetAcceptanceFilters,
+    SetTimer,
+    TimerExpired,
+)
 from link_firmware.firmware import FirmwareConfig
 from link_firmware.testing import boot, frame, sent
 

@@ -63,7 +63,7 @@ def test_log2asc_then_python_can_reads_the_same(tmp_path):
     # timestamps: python-can's ASC reader gives them relative to the first frame
     ts_log = [f.timestamp for _, f in LogSource(str(log))]
     ts_asc = [f.timestamp for _, f in LogSource(str(asc))]
-    assert all(abs((a - ts_log[0]) - b) < 2e-6 for a, b in zip(ts_log, ts_asc))
+    assert all(abs((a - ts_log[0]) - b) < 2e-6 for a, b in zip(ts_log, ts_asc, strict=False))
 
 
 @needs_can_utils

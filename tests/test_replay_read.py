@@ -17,7 +17,8 @@ from chainfold.replay.bits import classic_bits
 
 # line, expected (kind, name-or-reason, node, signals-subset or error info)
 LINES = [
-    # classic extended, ours: FOLD_DONE node 7 (Session 3, Latch engaged, Contact, Boundary, 60 deg, +1)
+    # classic extended, ours: FOLD_DONE node 7 (Session 3, Latch engaged, Contact, Boundary,
+    # 60 deg, +1)
     ("(1700000000.000100) can0 03000007#E370170100",
      ("msg", "FOLD_DONE", 7, {"Session": 3, "Latch": "engaged", "Contact": 1, "Boundary": 1,
                               "Angle": 60.0, "Turn": 1, "Seq": 0})),
@@ -33,7 +34,8 @@ LINES = [
     # host command, FOLD_CMD to node 5: session 3, seq 1, turn -1
     ("(1700000000.000500) can0 02000005#0301FF",
      ("msg", "FOLD_CMD", 5, {"Session": 3, "Flags": 0, "Seq": 1, "Turn": -1})),
-    # ACK nack from 4: Function=PLAN_END (258 = 0x102), Result nack, Session 2, Reason missing_chunk, Detail 3
+    # ACK nack from 4: Function=PLAN_END (258 = 0x102), Result nack, Session 2,
+    # Reason missing_chunk, Detail 3
     ("(1700000000.000600) can0 04000004#02810200050300",
      ("msg", "ACK", 4, {"Function": "PLAN_END", "Result": "nack", "Session": 2,
                         "Reason": "missing_chunk", "Detail": 3})),
@@ -201,7 +203,7 @@ def test_missing_and_unreadable_files(tmp_path, capsys):
     assert len(e) == 1 and "no such file" in e[0]
     assert cmd_replay.main([str(tmp_path)]) == 2
     assert "is a directory" in capsys.readouterr().err
-    with pytest.raises(Exception):
+    with pytest.raises(OSError, match=r"nope\.log"):
         LogSource(str(tmp_path / "nope.log"))
 
 
@@ -264,13 +266,13 @@ def test_fast_line_parser_agrees_with_bus_logs():
                                                 "(1.5) can0 20000000#00", "(1e3) can0 123#00",
                                                 "(1.5) ca#n0 123#00", "(1.5) can0 123#0g"]
     for _ in range(3000):
-        ident = r.choice(["%03X" % r.getrandbits(12), "%08X" % r.getrandbits(31),
-                          "%08x" % r.getrandbits(29), "%02X" % r.getrandbits(8)])
+        ident = r.choice([f"{r.getrandbits(12):03X}", f"{r.getrandbits(31):08X}",
+                          f"{r.getrandbits(29):08x}", f"{r.getrandbits(8):02X}"])
         data = "".join(r.choice("0123456789abcdefABCDEF") for _ in range(r.randint(0, 18)))
         lines.append(f"({r.randint(0, 2**31)}.{r.randint(0, 999999):06d}) can{r.randint(0, 9)} "
                      f"{ident}#{data}" + r.choice(["", "\n", " ", " R\n"]))
     for i, line in enumerate(lines):
-        def run(fn):
+        def run(fn, line=line, i=i):
             try:
                 f = fn(line, i)
             except LogFormatError as e:

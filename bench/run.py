@@ -20,6 +20,7 @@ the host's expectation), frames per link, the busiest 100 ms of bus load, sim ti
 actuation bound. Then the cost exponent of each mode between its sizes (log wall ratio over log
 links ratio), loss against fault-free wall time at each size, the targets and what missed them.
 Wall figures depend on what else the machine runs: the load average is printed with them.
+Exit status 1 when a fold failed or did not fold; a missed target is printed, not an error.
 """
 from __future__ import annotations
 
@@ -266,7 +267,10 @@ def main(argv=None) -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)
-    return 0 if not misses else 1
+    # a missed figure is printed, not an error (it depends on the machine); a fold that
+    # failed or did not fold is
+    broken = [r for r in rows if "error" in r or not r["ok"]]
+    return 1 if broken else 0
 
 
 if __name__ == "__main__":

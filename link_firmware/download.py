@@ -65,7 +65,7 @@ class _Chunks:
         self.buf: dict[int, bytes] = {}    # out-of-order chunks
         self.sha = hashlib.sha256() if secure else None   # of the chunks before ``held``
         self.pool = pool                   # shared: the pool that hands it out, else None
-        self.riders: dict[PlanDownload, None] = {}
+        self.riders: dict[PlanDownload, int] = {}             # rider -> its own chunk
         self.own_at: dict[int, dict[PlanDownload, int]] = {}   # chunk -> {rider: position}
         #: what each rider's firmware would have counted (dup_chunk, chunk_out_of_order, ...):
         #: added to its counters when it leaves
@@ -239,9 +239,9 @@ class ChunkStreams:
         c = self.open.get(key)
         if c is None or not c.pristine():
             c = self.open[key] = _Chunks(secure, self)
-        c.riders[dl] = None
-        self.live[c] = None
         chunk, pos = own
+        c.riders[dl] = chunk
+        self.live[c] = None
         if chunk >= 0:
             c.own_at.setdefault(chunk, {})[dl] = pos
         if self.listener is not None:
@@ -249,10 +249,10 @@ class ChunkStreams:
         return c
 
     def leave(self, c: _Chunks, dl: PlanDownload) -> None:
-        c.riders.pop(dl, None)
-        for at in c.own_at.values():
-            if at.pop(dl, None) is not None:
-                break
+        chunk = c.riders.pop(dl, -1)
+        at = c.own_at.get(chunk)
+        if at is not None:
+            at.pop(dl, None)   # O(1): N links leave at the end of a download
         if not c.riders:
             self.live.pop(c, None)
             for k, v in list(self.open.items()):

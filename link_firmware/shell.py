@@ -75,6 +75,9 @@ class LinkShell:
         self.on_action = None  # optional hook(action) for tests and tracing
         self.program_filters = True
         self.powered_off = False  # power_off(): for good
+        #: filters the shell leaves out of the port (another port takes those frames for it:
+        #: a simulated fleet's shared chunk port)
+        self.filters_elsewhere: frozenset = frozenset()
 
     # -- wiring -----------------------------------------------------------------------------
     def attach(self, bus, filters=None, **kw) -> Any:
@@ -99,6 +102,9 @@ class LinkShell:
         if hasattr(self.hw, "line"):
             self.hw.line.set_out(None)  # the output drops while the module is unpowered
         self.offline = True
+        unshare = getattr(self.fw, "unshare_download", None)
+        if unshare is not None:
+            unshare()  # deaf from now on: no longer one of the links a fleet feeds at once
         self.reboots += 1
         delay = self.boot_time_s if down_s is None else down_s
         self.sched.call_at(self.sched.time() + delay, self._rebooted, reason)
@@ -215,9 +221,11 @@ class LinkShell:
                 # (and never narrowed to the pre-enumeration set: the firmware itself ignores
                 # everything but ESTOP / NMT until it has a number)
                 p = self.port
+                want = [f for f in a.filters if f not in self.filters_elsewhere] \
+                    if self.filters_elsewhere else list(a.filters)
                 if p is not None and self.program_filters and self.fw.node is not None and \
-                        [tuple(x) for x in (p.filters or [])] != list(a.filters):
-                    p.set_filters(list(a.filters))
+                        [tuple(x) for x in (p.filters or [])] != want:
+                    p.set_filters(want)
             elif t is RequestReboot:
                 self.sched.call_at(self.sched.time(), self.reboot, a.reason)
             else:  # pragma: no cover

@@ -75,9 +75,9 @@ FILES: dict[str, object] = {
     "far.wkt": "POLYGON ((1e13 1e13, 10000000000010 1e13, 10000000000010 10000000000010, "
                "1e13 10000000000010, 1e13 1e13))",  # 10 x 10 at 10^13 from the origin
     # logs
-    "ok.log": "(1.000000) can0 00300001#00\n",
-    "nan.log": "(nan) can0 00300001#00\n(1.000000) can0 00300001#00\n",
-    "inf.log": "(1e400) can0 00300001#00\n(1.000000) can0 00300001#00\n",
+    "ok.log": "(1.000000) can0 03000001#00\n",
+    "nan.log": "(nan) can0 03000001#00\n(1.000000) can0 03000001#00\n",
+    "inf.log": "(1e400) can0 03000001#00\n(1.000000) can0 03000001#00\n",
     "a-file": "not a directory\n",
     "binary.json": b"\x80\xb1\xff{",
     # key files

@@ -5,7 +5,7 @@ import pytest
 
 from bus.clock import run_virtual
 from bus.frame import Frame
-from bus.protocol import FUNCTION_ID_MASK, Fn, make_id
+from bus.protocol import FUNCTION_ID_MASK, Fn, function_of, make_id
 from bus.simbus import SimBus, frame_bit_list, frame_bits, stuff_bits
 
 FULL = 0x1FFFFFFF
@@ -112,7 +112,7 @@ def test_busy_bus_arbitrates_at_idle_moment():
         return got, end
 
     got, end = run_virtual(main())
-    ids = [f.arbitration_id >> 16 for f in got]
+    ids = [function_of(f.arbitration_id) for f in got]
     assert ids == [Fn.PLAN_CHUNK, Fn.EMCY, Fn.FOLD_DONE, Fn.PLAN_CHUNK]
     assert got[1].timestamp == end
     t0 = frame_bits(make_id(Fn.PLAN_CHUNK, 0), bytes(8)) * 1e-6
@@ -143,7 +143,8 @@ def test_filters_exact_function_general_and_dedupe():
                    callback=seen["exact"].append)
         bus.attach("fn", filters=[{"can_id": make_id(Fn.PLAN_CHUNK), "can_mask": FUNCTION_ID_MASK,
                                    "extended": True}], callback=seen["fn"].append)
-        bus.attach("general", filters=[(0x00000004, 0x0000FFFF)], callback=seen["general"].append)
+        bus.attach("general", filters=[(0x00000004, 0x0000FFFF)],
+                   callback=seen["general"].append)
         bus.attach("multi", filters=[(make_id(Fn.FOLD_DONE, 4), FULL),
                                      (make_id(Fn.FOLD_DONE), FUNCTION_ID_MASK), (0, 0)],
                    callback=seen["multi"].append)
@@ -249,8 +250,33 @@ def test_deterministic_trace():
     assert t1 == t2 and len(t1) == 200
 
 
-def test_ten_thousand_nodes_each_frame_to_its_receivers_only():
-    """(what delivery costs at 10^4 ports is bench/bus.py's to measure)"""
+class _CountingBucket(dict):
+    """A dispatch bucket that counts how it is used: entries set and popped, and scans."""
+
+    def __init__(self, *a):
+        super().__init__(*a)
+        self.sets = self.pops = self.scans = 0
+
+    def __setitem__(self, k, v):
+        self.sets += 1
+        super().__setitem__(k, v)
+
+    def pop(self, *a):
+        self.pops += 1
+        return super().pop(*a)
+
+    def values(self):
+        self.scans += 1
+        return super().values()
+
+    def __iter__(self):
+        self.scans += 1
+        return super().__iter__()
+
+
+def test_ten_thousand_nodes_each_frame_looks_only_at_its_receivers():
+    # an addressed frame is offered to its exact-ID bucket only, never to the 10^4 ports of
+    # the PLAN_CHUNK bucket; a chunk scans that bucket once (the time: bench/bus.py)
     async def main():
         bus = SimBus()
         host = bus.attach("host")
@@ -264,15 +290,20 @@ def test_ten_thousand_nodes_each_frame_to_its_receivers_only():
             bus.attach(f"l{k}", filters=[(make_id(Fn.FOLD_DONE, k - 1), FULL),
                                          (make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK)],
                        callback=cb_for(k))
+        by_fn = bus.dispatcher.by_fn
+        big = by_fn[Fn.PLAN_CHUNK] = _CountingBucket(by_fn[Fn.PLAN_CHUNK])
         for k in range(200):
             host.send(Frame(make_id(Fn.FOLD_DONE, k), bytes(5)))  # one receiver each
+        await bus.wait_idle()
+        scans = big.scans
         host.send(Frame(make_id(Fn.PLAN_CHUNK, 0), bytes(8)))  # 10^4 receivers
         await bus.wait_idle()
-        return counts
+        return counts, scans, big.scans
 
-    counts = run_virtual(main())
+    counts, scans_addressed, scans_all = run_virtual(main())
     assert sum(counts) == 200 + 10_000
     assert counts[1] == 2 and counts[201] == 1 and counts[202] == 1
+    assert (scans_addressed, scans_all) == (0, 1)
 
 
 def test_mixed_standard_and_extended_arbitration():
@@ -295,28 +326,37 @@ def test_mixed_standard_and_extended_arbitration():
         (0x123, False, True), (0x123 << 18, True, False)]
 
 
-def test_refiltering_ten_thousand_ports_leaves_the_index_exact():
-    """Every port's old filters leave the dispatch index when it sets new ones (what a
-    refilter costs is bench/bus.py's to measure: no timed assertion here)."""
+def test_refiltering_ten_thousand_ports_touches_only_their_own_entries():
+    # re-programming one port's filters costs O(its filters), never a scan of the 10^4
+    # entries of the function bucket it shares with every other port; delivering an addressed
+    # frame scans only its exact-ID bucket (the bench for the time: bench/bus.py --refilter)
+    n = 10_000
+
     async def main():
         bus = SimBus()
         ports = [bus.attach(f"l{k}", filters=[(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK),
-                                              (make_id(Fn.NMT, 0), FULL)]) for k in range(10_000)]
+                                              (make_id(Fn.NMT, 0), FULL)]) for k in range(n)]
+        by_fn = bus.dispatcher.by_fn
+        big = by_fn[Fn.PLAN_CHUNK] = _CountingBucket(by_fn[Fn.PLAN_CHUNK])
+        exact = bus.dispatcher.exact
+        bcast = exact[make_id(Fn.NMT, 0)] = _CountingBucket(exact[make_id(Fn.NMT, 0)])
+        assert len(big) == len(bcast) == n
         for k, p in enumerate(ports):
             p.set_filters([(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK),
                            (make_id(Fn.NMT, k + 1), FULL), (make_id(Fn.FOLD_DONE, k), FULL)])
-        d = bus.dispatcher
-        index = (len(d.by_fn[int(Fn.PLAN_CHUNK)]), make_id(Fn.NMT, 0) in d.exact,
-                 len(d.exact[make_id(Fn.NMT, 77)]), len(d.exact))
+        counts = (big.sets, big.pops, big.scans, bcast.pops, bcast.scans)
         host = bus.attach("host")
         host.send(Frame(make_id(Fn.NMT, 77), bytes(8)))
         host.send(Frame(make_id(Fn.NMT, 0), bytes(8)))  # nobody listens to broadcast NMT now
         await bus.wait_idle()
-        return index, [k for k, p in enumerate(ports) if p.pending()]
-    index, heard = run_virtual(main())
-    # one chunk entry per port, the broadcast NMT bucket gone, one port per exact ID
-    assert index == (10_000, False, 1, 20_000)
+        return counts, big.scans, [k for k, p in enumerate(ports) if p.pending()], bus
+    counts, scans_after, heard, bus = run_virtual(main())
+    # each port out of the shared bucket and back in once; the broadcast bucket emptied
+    assert counts == (n, n, 0, n, 0)
+    assert scans_after == 0          # two NMT frames: the PLAN_CHUNK bucket never looked at
+    assert make_id(Fn.NMT, 0) not in bus.dispatcher.exact
     assert heard == [76]
+    assert all(len(bus.dispatcher.exact[make_id(Fn.NMT, k + 1)]) == 1 for k in range(n))
 
 
 def test_fast_frame_bits_equals_bitwise_reference():

@@ -15,7 +15,7 @@ from bus.codec import default_codec
 from bus.frame import Frame
 from bus.logs import read_log
 from bus.pcan import PcanBus
-from bus.protocol import Fn, NmtCommand, State
+from bus.protocol import Fn, NmtCommand, State, function_of
 from chainfold import cmd_fleet
 from chainfold.cli import main
 
@@ -73,7 +73,7 @@ def test_host_recover_lifts_a_stop_that_forgeries_and_replays_cannot(tmp_path, m
             # stopped again; the recovery's own frames, replayed off its log: refused
             rogue.send(Frame(*C.encode("ESTOP", dict(Reason=0, Session=0, Culprit=0), 0)))
             await asyncio.sleep(0.1)
-            replay = [f for f in read_log(str(log)) if f.arbitration_id >> 16 in
+            replay = [f for f in read_log(str(log)) if function_of(f.arbitration_id) in
                       (Fn.NMT, Fn.AUTH)]
             assert len(replay) == 4                     # open_session, clear_fault, 2 AUTH
             for f in replay:

@@ -15,7 +15,7 @@ import pytest
 from bus.clock import run_virtual
 from bus.codec import default_codec
 from bus.frame import Frame
-from bus.protocol import Fn, NmtCommand, State
+from bus.protocol import Fn, NmtCommand, State, function_of, make_id
 from bus.secoc import Authenticator, SecureBus
 from chainfold.sim.plans import strip_plan
 from chainfold.sim.rig import SimRig
@@ -46,7 +46,7 @@ class Tape:
 
     def host_frames(self, since: int = 0) -> list[Frame]:
         return [Frame(a, d) for a, d in self.frames[since:]
-                if a >> 16 in (Fn.NMT, Fn.AUTH)]
+                if function_of(a) in (Fn.NMT, Fn.AUTH)]
 
 
 def states(rig) -> set:
@@ -111,7 +111,7 @@ def test_forged_and_replayed_recoveries_are_refused_the_real_one_is_not():
         after = rig.fleet.structure()
         assert after.angles_deg == at_halt.angles_deg     # a recovery moves nothing
         recovery = tape.host_frames(0)
-        kinds = [(a.arbitration_id >> 16, C.decode(a.arbitration_id, bytes(a.data)).signals
+        kinds = [(function_of(a.arbitration_id), C.decode(a.arbitration_id, bytes(a.data)).signals
                   .get("Command")) for a in recovery]
         assert (int(Fn.NMT), int(NmtCommand.open_session)) in kinds
         assert (int(Fn.NMT), int(NmtCommand.clear_fault)) in kinds
@@ -174,7 +174,7 @@ def test_a_lost_broadcast_is_cleared_link_by_link():
         dropped = []
 
         def drop(f):  # link 6 loses the first broadcast clear_fault (and the AUTH frames)
-            if f.arbitration_id == int(Fn.NMT) << 16 and not dropped and \
+            if f.arbitration_id == make_id(Fn.NMT) and not dropped and \
                     f.data[0] == NmtCommand.clear_fault:
                 dropped.append(f)
                 rig.fleet.cut_off(6, duration=0.01)
@@ -222,7 +222,7 @@ def test_a_forged_status_is_reported_by_the_link_it_impersonates():
         rogue = rig.bus.attach("rogue")
 
         def forge(f):  # the rogue answers every STATUS_REQ for link 9: "holding_plan"
-            if f.arbitration_id >> 16 == Fn.STATUS_REQ:
+            if function_of(f.arbitration_id) == Fn.STATUS_REQ:
                 rogue.send(Frame(*C.encode("STATUS", dict(
                     State=int(State.holding_plan), Session=1, Angle=0.0, Latch=0, Contact=0,
                     Boundary=0, PlanOk=1, Turn=0, Seq=f.data[0], FaultCode=0), 9)))
@@ -277,7 +277,7 @@ def test_any_frames_at_the_recovery_core_never_crash_and_never_command_more():
         assert core.outcome is not None and core.outcome.outcome in ("recovered",
                                                                       "not_recovered")
         for a in sent:
-            fn = a.arbitration_id >> 16
+            fn = function_of(a.arbitration_id)
             assert fn in (Fn.STATUS_REQ, Fn.NMT), a
             if fn == Fn.NMT:
                 assert C.decode(a.arbitration_id, a.data).signals["Command"] == \

@@ -10,7 +10,7 @@ import pytest
 from bus.gateway import GatewayConfig
 from bus.logs import read_log
 from bus.network import Layout
-from bus.protocol import Fn, State, function_of, node_of
+from bus.protocol import Fn, State, function_of, make_id, node_of
 from bus.wire import frame_bits
 from chainfold.replay.network import ForwardedCopies
 from chainfold.sim import simulate
@@ -273,7 +273,7 @@ def test_a_host_frame_forged_behind_two_gateways_reaches_the_host():
     """On one bus the host hears every host frame it did not send and halts on it; behind
     gateways too: a forged release_latch on segment 2 goes up to the host, which names it."""
     forged = [("NMT", 0, {"Command": 8, "Session": 1, "Param": 0, "Param2": 0})]
-    _, r, _ = run(16, 32, setup=_forge_on(2, (int(Fn.FOLD_DONE) << 16) | 63, forged))
+    _, r, _ = run(16, 32, setup=_forge_on(2, make_id(Fn.FOLD_DONE, 63), forged))
     assert not r["ok"] and r["outcome"] == "halted"
     assert "this host did not send" in r["reason"] and "NMT" in r["reason"]
     assert r["network"]["gateway_totals"]["suspicious"] == 2   # once per gateway crossed
@@ -290,7 +290,7 @@ def test_a_link_frame_forged_upstream_reaches_the_link_it_impersonates(tmp_path)
 
     def setup(ctx):
         got["fleet"] = ctx.fleet
-        _forge_on(0, (int(Fn.FOLD_DONE) << 16) | 3, [
+        _forge_on(0, make_id(Fn.FOLD_DONE, 3), [
             ("STATUS", 40, {"State": 8, "Session": 1, "Angle": 0.0, "Latch": 0, "Contact": 0,
                             "Boundary": 0, "PlanOk": 1, "Turn": 0, "Seq": 0,
                             "FaultCode": 0})])(ctx)
@@ -299,10 +299,10 @@ def test_a_link_frame_forged_upstream_reaches_the_link_it_impersonates(tmp_path)
     assert fw.counters["own_id_conflict"] == 1 and fw.counters["own_id_reported"] == 1
     assert r["network"]["gateway_totals"]["suspicious"] == 1
     codec = default_codec()
-    status40 = [f.channel for f in read_log(log) if f.arbitration_id == (int(Fn.STATUS) << 16) | 40]
+    status40 = [f.channel for f in read_log(log) if f.arbitration_id == make_id(Fn.STATUS, 40)]
     assert status40 == ["can0", "can1"]   # forged on can0, taken down to its owner
     emcy = [(f.channel, codec.decode(f.arbitration_id, f.data).signals) for f in read_log(log)
-            if f.arbitration_id == (int(Fn.EMCY) << 16) | 40]
+            if f.arbitration_id == make_id(Fn.EMCY, 40)]
     assert [c for c, _ in emcy] == ["can1", "can0"]
     assert emcy[0][1]["FaultCode"] == FaultCode.bus_error and emcy[0][1]["Detail"] == Fn.STATUS
 

@@ -15,7 +15,7 @@ import time
 
 import can
 
-from bus.protocol import Fn
+from bus.protocol import Fn, make_id
 from chainfold.cli import main
 
 S3 = math.sqrt(3) / 2
@@ -28,15 +28,15 @@ def garbage() -> list[can.Message]:
     return [
         can.Message(arbitration_id=0x123, data=b"\x01\x02", is_extended_id=False),
         can.Message(arbitration_id=0x000, data=b"", is_extended_id=False),      # 11-bit ID 0
-        can.Message(arbitration_id=(int(Fn.FOLD_DONE) << 16) | 2, is_remote_frame=True,
+        can.Message(arbitration_id=make_id(Fn.FOLD_DONE, 2), is_remote_frame=True,
                     dlc=8, is_extended_id=True),                               # remote
         can.Message(arbitration_id=0x20000080, is_error_frame=True, data=bytes(8)),
-        can.Message(arbitration_id=0x1FFF0001, data=bytes(8), is_extended_id=True),  # fn 8191
+        can.Message(arbitration_id=0x1FFF0001, data=bytes(8), is_extended_id=True),  # fn 511
         can.Message(arbitration_id=0x1ABC0000, data=b"\xff" * 3, is_extended_id=True),
         ext(Fn.FOLD_DONE, 500, b"\x01"),                  # a node the chain has not, too short
         ext(Fn.STATUS, 400, bytes(7)),                    # a node the chain has not
         ext(Fn.HEARTBEAT, 65535, b"\x08" * 7),
-        can.Message(arbitration_id=(int(Fn.BOOTUP) << 16) | 300, data=bytes(12),
+        can.Message(arbitration_id=make_id(Fn.BOOTUP, 300), data=bytes(12),
                     is_extended_id=True, is_fd=True),      # CAN FD, 12 bytes
     ]
 

@@ -26,6 +26,7 @@ from collections import Counter
 from collections.abc import Iterable
 from typing import Any
 
+from bus.codec import DecodeError
 from bus.gateway import GatewayConfig, GatewayCore
 from bus.gateway_shell import GatewayShell
 from bus.interface import Bus
@@ -33,7 +34,7 @@ from bus.protocol import FUNCTION_ID_MASK, Fn, State, make_id, node_of
 from bus.secoc import provisioned_key
 from link_spec import LinkParams
 
-from ..download import ChunkTurns
+from ..download import ChunkStreams, ChunkTurns
 from ..events import ChunkReceived, SetAcceptanceFilters
 from ..filters import link_filters
 from ..firmware import Firmware, FirmwareConfig
@@ -49,7 +50,7 @@ class Fleet:
                  chain_line: ChainLineParams | None = None,
                  config: FirmwareConfig | None = None, scheduler: Any = None,
                  prefix: str = "link", shared_chunks: bool = False, network: Any = None,
-                 gateway: GatewayConfig | None = None):
+                 gateway: GatewayConfig | None = None, share_downloads: bool = True):
         self.bus = bus
         #: a segmented network (bus.segments.Network): links on their segments' buses,
         #: gateway modules between them; None: every link on ``bus``
@@ -67,6 +68,15 @@ class Fleet:
         self.params = params = params or LinkParams()
         chunk_turns = ChunkTurns()  # every link decodes the same chunks: once for all
         mac_memo: dict = {}         # and verifies the same broadcast AUTH frames
+        self._chunk_turns = chunk_turns
+        #: with shared chunks, the links that open the same download share its chunk state
+        #: (ChunkStreams): an in-order chunk costs O(1), not O(links); ``_walkers`` are the
+        #: shells (by position) that get each chunk one by one, every other one rides a stream
+        # (a segmented network's segments hear each chunk at their own times: no sharing there)
+        self.streams = ChunkStreams(self._riding) \
+            if shared_chunks and share_downloads and network is None else None
+        self._walkers: dict[int, LinkShell] = {}
+        self._at: dict[int, int] = {}
         self.shells: list[LinkShell] = []
         for i in range(1, self.n + 1):
             cell: list = [None]
@@ -74,15 +84,19 @@ class Fleet:
             def notify(ev, cell=cell):
                 cell[0](ev)
             hw = SimLink(i, self.world, self.sched, self.wiring, notify, params)
-            fw = Firmware(self.config, chunk_turns=chunk_turns, mac_memo=mac_memo)
+            fw = Firmware(self.config, chunk_turns=chunk_turns, mac_memo=mac_memo,
+                          chunk_streams=self.streams)
             sh = LinkShell(fw, hw, self.sched,
                            name=f"{prefix}{i}")
             cell[0] = sh.on_hw_event
             self.shells.append(sh)
+            self._walkers[i] = sh
+            self._at[id(fw)] = i
         self.started = False
         #: PLAN_CHUNK frames reach all links through one shared port (one bus delivery per
-        #: chunk instead of N): 3x faster downloads for 10^4 links, but per-link bus faults
-        #: then hit the chunks of all links together.
+        #: chunk instead of N; with ``share_downloads``, one chunk-state update for all the
+        #: links of a download too), but per-link bus faults then hit the chunks of all links
+        #: together.
         self.shared_chunks = shared_chunks
         self._chunk_ports: list = []
 
@@ -94,6 +108,7 @@ class Fleet:
             return self
         self.started = True
         net = self.network
+        chunks = (make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK)
         for i, sh in enumerate(self.shells, start=1):
             bus = self.bus if net is None else self._module_bus(i, sh)
             # pre-program the filters of the number the link will get, so the bus does not
@@ -101,9 +116,8 @@ class Fleet:
             sh.attach(bus, filters=list(link_filters(i, chunks=not self.shared_chunks)),
                       node=i)  # node tag: fault specs select links by number (node=5:cut, rx=5)
             if self.shared_chunks:
-                sh.program_filters = False
+                sh.filters_elsewhere = frozenset([chunks])  # the shared port takes the chunks
         if self.shared_chunks:
-            chunk_filter = [(make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK)]
             if net is None:
                 groups = [(self.bus, self.shells)]
             else:
@@ -113,7 +127,7 @@ class Fleet:
             for j, (bus, shells) in enumerate(groups):
                 name = "fleet-chunks" if net is None else f"fleet-chunks{j}"
                 self._chunk_ports.append(bus.attach(
-                    name, filters=chunk_filter,
+                    name, filters=[chunks],
                     callback=lambda f, shells=shells: self._on_shared_chunk(f, shells)))
         for sh in self.shells:
             sh.power_on()
@@ -134,6 +148,16 @@ class Fleet:
         sh.on_action = _NodeWatch(sh, gw, sh.on_action)  # the link tells its module its number
         return gw.link_bus
 
+    def _riding(self, dl, riding: bool) -> None:
+        """ChunkStreams' listener: a link's download joined or left a shared chunk state."""
+        i = self._at.get(id(dl.owner))
+        if i is None:
+            return
+        if riding:
+            self._walkers.pop(i, None)
+        else:
+            self._walkers[i] = self.shells[i - 1]
+
     def _on_shared_chunk(self, frame, shells=None) -> None:
         shells = self.shells if shells is None else shells
         if len(frame.data) != 8 or frame.is_error or frame.is_remote or not frame.is_extended:
@@ -141,6 +165,24 @@ class Fleet:
                 sh.on_frame(frame)  # the generic path counts the bad frame at every link
             return
         ev = ChunkReceived(node_of(frame.arbitration_id), frame.data)  # one for all links
+        streams = self.streams
+        if streams is not None:
+            try:
+                turns = self._chunk_turns.turns(frame.data)
+            except DecodeError:
+                turns = None
+            for c in streams.streams():
+                # what every rider would do with it alone, once; anything else: each alone
+                if turns is None or not streams.deliver(c, ev.chunk, frame.data[0] & 0xF,
+                                                        turns):
+                    for dl in list(c.riders):
+                        dl.unshare()
+            walkers = self._walkers
+            order = self.shells if len(walkers) == self.n else \
+                [walkers[i] for i in sorted(walkers)]
+            for sh in order:
+                sh.on_chunk(ev)
+            return
         for sh in shells:
             sh.on_chunk(ev)
 
@@ -233,6 +275,8 @@ class Fleet:
         c: Counter = Counter()
         for sh in self.shells:
             c.update(sh.fw.counters)
+        if self.streams is not None:
+            c.update(self.streams.pending_counts())
         return c
 
     def folded(self) -> int:

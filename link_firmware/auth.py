@@ -11,8 +11,10 @@ value, in the order their pairs completed, and acts on those alone.
   tried against every waiting partner, so a forged frame or AUTH in between costs nothing but
   itself.
 * Epochs: NMT open_session (Param = epoch) opens an epoch greater than any accepted before; its
-  AUTH is computed with that epoch. Frames of no open epoch, or of a smaller one, never verify,
-  not even later: the AUTH frames waiting when an epoch opens are dropped.
+  AUTH is computed with that epoch. Frames of a smaller epoch never verify. The pairs waiting
+  when an epoch opens are tried again under it: a command whose AUTH came while this link had
+  lost open_session acts once the host's resend of open_session arrives (an AUTH of an earlier
+  epoch never verifies under it: it waits, as a forged one does, until newer ones push it out).
 * Freshness: each freshness value once, within ``bus.secoc.WINDOW`` of the highest, checked only
   after the MAC verified (a forger cannot burn values).
 * The MAC of PLAN_BEGIN and of PLAN_END also covers the plan digest, which the firmware
@@ -83,7 +85,7 @@ class AuthReceiver:
         """An authenticated host frame ``d`` (decoded) arrived."""
         key = (d.fn, d.node)
         _push(self._frames.setdefault(key, []), (arb, bytes(data), d))
-        return self._match(key)
+        return self._match_and_rematch(key)
 
     def auth(self, d) -> list[Verified]:
         """An AUTH frame arrived."""
@@ -101,7 +103,7 @@ class AuthReceiver:
             return [*(Verified(arb, data, f, fv, tag, True, fn) for arb, data, f in
                       reversed(frames)), Verified(0, b"", None, fv, tag, True, fn)]
         _push(self._auths.setdefault(key, []), (fv, tag))
-        return self._match(key)
+        return self._match_and_rematch(key)
 
     def verify(self, v: Verified, digest: bytes) -> bool | None:
         """A deferred pair, now that its download's digest is known: True (act on it),
@@ -138,6 +140,16 @@ class AuthReceiver:
                 memo.clear()
             memo[k] = t
         return t
+
+    def _match_and_rematch(self, key) -> list[Verified]:
+        """The pairs ``key``'s new frame completes; if one opened an epoch, then every pair
+        waiting that verifies under it (the open_session first: the firmware acts in order)."""
+        epoch = self.epoch
+        out = self._match(key)
+        if self.epoch != epoch:
+            for k in list(self._auths):
+                out += self._match(k)
+        return out
 
     def _match(self, key) -> list[Verified]:
         out: list[Verified] = []
@@ -184,8 +196,6 @@ class AuthReceiver:
             self.epoch = epoch
             self.window = FreshnessWindow()
             self.window.accept(fv)
-            # AUTH frames that came before their epoch was open never verify late
-            self._auths.clear()
             self.counters["epochs_opened"] += 1
             return Verified(arb, data, d, fv, tag)
         if epoch == self.epoch and self.window.accept(fv):

@@ -244,7 +244,8 @@ class Firmware:
         self.plan_digest = b""                   # SHA-256 of the plan held (authentication)
         self._plan_sigs: list[Verified] = []     # plan AUTH frames that came before the plan
         self._epoch_nack = False                 # a no_epoch nack waits for its slot
-        self._epoch_nacks_sent = 0
+        self._epoch_nack_credit = float(self.MAX_EPOCH_NACKS)   # nacks it may send now
+        self._epoch_nack_t = 0.0                 # when the credit was last refilled
 
     # ------------------------------------------------------------------------------------
     # entry point
@@ -1021,15 +1022,26 @@ class Firmware:
                                            decoded=self.codec.decode(arb, data)))
         return out
 
-    #: no_epoch nacks a link sends per boot at most (a forger's AUTH frames cannot make it
-    #: flood the bus)
+    #: no_epoch nacks a link sends in a row at most, then one per EPOCH_NACK_REFILL_S (a
+    #: forger's AUTH frames cannot make it flood the bus; the host's resends, seconds apart,
+    #: each still get theirs: a link that stopped asking would never get the epoch)
     MAX_EPOCH_NACKS = 16
+    EPOCH_NACK_REFILL_S = 1.0
 
     def _no_epoch(self, out) -> None:
         """An AUTH came and no epoch is open (the host's open_session was lost here): tell the
         host (ACK nack no_epoch, Function AUTH; bus.secoc.SecureBus opens it again), after
         this link's slot unless another link says so first."""
-        if self._epoch_nack or self._epoch_nacks_sent >= self.MAX_EPOCH_NACKS:
+        if self._epoch_nack:
+            return
+        now = self.now
+        if now > self._epoch_nack_t:
+            self._epoch_nack_credit = min(
+                float(self.MAX_EPOCH_NACKS),
+                self._epoch_nack_credit + (now - self._epoch_nack_t) / self.EPOCH_NACK_REFILL_S)
+        self._epoch_nack_t = max(now, self._epoch_nack_t)
+        if self._epoch_nack_credit < 1.0:
+            self.counters["epoch_nack_held"] += 1
             return
         self._epoch_nack = True
         out.append(SetTimer(Timer.epoch_nack, self.cfg.nack_slot_s * ((self._node or 0) % 32)))
@@ -1051,7 +1063,7 @@ class Firmware:
         self._epoch_nack = False
         self._update_filters(out)
         if self.auth is not None and self.auth.epoch == 0:
-            self._epoch_nacks_sent += 1
+            self._epoch_nack_credit -= 1.0
             self._ack(out, Fn.AUTH, 0, 0, AckReason.no_epoch)
 
     def _plan_nack(self, out, sess: int, reason: AckReason, detail: int) -> None:

@@ -370,6 +370,63 @@ def test_a_rogue_mixed_into_the_host_changes_nothing_the_link_does(bursts):
     assert got == want
 
 
+def test_a_command_waiting_when_the_epoch_opens_acts_then():
+    """open_session lost here; its AUTH, the FOLD_CMD and its AUTH came: they wait. The
+    host's resend of open_session loses its AUTH: its frame pairs with the first AUTH, the
+    epoch opens, and the FOLD_CMD waiting acts at once (once: its retry is a duplicate)."""
+    h = host()
+    evs = fold_cmd(h, node=5, seq=1, turn=1)       # open_session + AUTH, FOLD_CMD + AUTH
+    fw, _ = boot(5, key=KEY)
+    assert not moves(feed(fw, evs[1:])) and fw.auth.epoch == 0
+    reopen = [FrameReceived(a, d) for a, d in h.open_session()]
+    assert moves(feed(fw, reopen[:1])) == [60.0]
+    assert fw.auth.epoch == 1
+    assert moves(feed(fw, [reopen[1], *fold_cmd(h, node=5, seq=1, turn=1)])) == []
+    assert fw.counters["epochs_opened"] == 1    # the FOLD_CMD and its retry: 2 verified
+    assert fw.counters["authenticated"] == 2
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.permutations(range(8)), st.lists(st.booleans(), min_size=8, max_size=8))
+def test_any_half_of_either_pair_lost_or_late_the_command_acts_once_iff_both_pairs_came(
+        order, kept):
+    """The host's first try (open_session pair, FOLD_CMD pair) and its resend (both pairs
+    again, fresh freshness values), any of the 8 frames lost, the rest in any order: the link
+    folds exactly once if one open_session frame, one open_session AUTH, one FOLD_CMD and one
+    of its AUTH frames came, else not at all."""
+    h = host()
+    first = fold_cmd(h, node=5, seq=1, turn=1)
+    again = [FrameReceived(a, d) for a, d in h.open_session()] + \
+        fold_cmd(h, node=5, seq=1, turn=1)
+    evs = first + again                            # 0 open, 1 AUTH, 2 FOLD_CMD, 3 AUTH, ...
+    fw, _ = boot(5, key=KEY)
+    came = [i for i in order if kept[i]]
+    got = moves(feed(fw, [evs[i] for i in came]))
+    opened = {i % 4 for i in came} >= {0, 1}
+    commanded = {i % 4 for i in came} >= {2, 3}
+    assert got == ([60.0] if opened and commanded else [])
+    assert fw.auth.epoch == (1 if opened else 0)
+
+
+def test_a_link_without_the_epoch_keeps_asking_at_the_pace_of_the_hosts_resends():
+    """16 no_epoch nacks in a row at most (a forger's AUTH flood), then one a second: a link
+    that stopped asking for good would never get the epoch if the host's open_sessions after
+    its nacks were lost."""
+    bcast = nmt(host(), NmtCommand.start)[3]        # the AUTH of a broadcast NMT start
+    fw, _ = boot(7, key=KEY)
+
+    def ask(t):
+        fw.handle(FrameReceived(bcast.arbitration_id, bcast.data, timestamp=t))
+        return names(fw.handle(TimerExpired("epoch_nack", t + 0.01)))
+    assert sum(len(ask(1.0)) for _ in range(40)) == 16
+    assert ask(1.5) == []                           # half a second: no credit yet
+    assert ask(2.6) == ["ACK"]
+    assert ask(2.7) == []
+    # the host's resends, seconds apart, each get their nack: 30 more after the 16
+    assert [len(ask(10.0 + 6 * i)) for i in range(30)] == [1] * 30
+    assert fw.counters["nack_no_epoch"] == 16 + 1 + 30
+
+
 def test_a_link_that_lost_open_session_asks_for_it_once_per_slot():
     h = host()
     evs = fold_cmd(h, node=5, seq=1, turn=1)        # open_session + AUTH, FOLD_CMD + AUTH
@@ -381,11 +438,11 @@ def test_a_link_that_lost_open_session_asks_for_it_once_per_slot():
     (n,) = sent(fw.handle(TimerExpired("epoch_nack")))
     assert n.name == "ACK" and n.signals["Function"] == Fn.AUTH
     assert n.signals["Reason"] == AckReason.no_epoch and n.signals["Result"] == 1
-    # the host opens it again; its retry of the command now acts
-    feed(fw, [FrameReceived(a, d) for a, d in h.open_session()])
+    # the host opens it again: the command waiting acts then, its retry is a duplicate
+    assert moves(feed(fw, [FrameReceived(a, d) for a, d in h.open_session()])) == [60.0]
     assert fw.auth.epoch == 1
-    assert moves(feed(fw, fold_cmd(h, node=5, seq=1, turn=1))) == [60.0]
-    # another link's nack first: this one is dropped; and never more than 16 a boot
+    assert moves(feed(fw, fold_cmd(h, node=5, seq=1, turn=1))) == []
+    # another link's nack first: this one is dropped; and never more than 16 in a row
     bcast = nmt(host(), NmtCommand.start)[3]        # the AUTH of a broadcast NMT start
     fw2, _ = boot(7, key=KEY)
     fw2.handle(bcast)

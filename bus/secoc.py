@@ -159,10 +159,11 @@ class Authenticator:
                                           "Mac": mac(self.key, self.epoch, arb, data, self.fv,
                                                      extra)}, arb & NODE_MASK)
 
-    def open_session(self) -> list[tuple[int, bytes]]:
+    def open_session(self, node: int = 0) -> list[tuple[int, bytes]]:
+        """NMT open_session of the epoch and its AUTH, broadcast or (``node``) to one link."""
         self.opened = True
         arb, data = self.codec.encode("NMT", {"Command": int(NmtCommand.open_session),
-                                              "Session": 0, "Param": self.epoch}, 0)
+                                              "Session": 0, "Param": self.epoch}, node)
         return [(arb, data), self._auth(arb, data)]
 
     def protect(self, arb: int, data: bytes) -> list[tuple[int, bytes]]:
@@ -263,6 +264,8 @@ class _SecurePort:
         self._sent: dict[tuple[int, bytes], float] = {}   # frames this port added -> when
         self._reopened = -1e9
         self.reopens = 0
+        self._secured: dict[tuple[int, bytes], None] = {}   # secured frames sent (in order)
+        self.resend_reopens = 0
 
     @staticmethod
     def _now() -> float:
@@ -273,6 +276,8 @@ class _SecurePort:
 
     #: open_session is sent again at most this often for links that lost it
     reopen_gap_s = 0.02
+    #: the last secured frames sent, to know a resend (one that comes again gets open_session)
+    resends_remembered = 4096
 
     def _receiver(self, callback: Callable) -> Callable:
         def receive(frame):
@@ -308,7 +313,23 @@ class _SecurePort:
         now = self._now()
         if len(self._sent) > 4096:
             self._sent = {k: t for k, t in self._sent.items() if now - t <= self.echo_window_s}
-        for arb, data in self.auth.protect(*own):
+        out = self.auth.protect(*own)
+        if own[0] >> FUNCTION_SHIFT in SECURED:
+            node = own[0] & NODE_MASK
+            if own in self._secured and len(out) == 2 and (
+                    node or now - self._reopened >= self.reopen_gap_s):
+                # the host sends this frame again: its answer did not come. The link may lack
+                # the epoch, and its no_epoch nack or our open_session after it may be lost
+                # too: the resend carries open_session, to the link it is for (a link that has
+                # one half of an open_session pair pairs it with this one's)
+                if not node:
+                    self._reopened = now
+                self.resend_reopens += 1
+                out = [*self.auth.open_session(node), *self.auth.protect(*own)]
+            self._secured[own] = None
+            if len(self._secured) > self.resends_remembered:
+                del self._secured[next(iter(self._secured))]
+        for arb, data in out:
             if (arb, data) != own:
                 self._sent[(arb, data)] = now
             self._port.send(Frame(arb, data))

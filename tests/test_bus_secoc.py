@@ -2,6 +2,7 @@
 import asyncio
 import hashlib
 import hmac
+import itertools
 
 import pytest
 
@@ -184,3 +185,44 @@ def test_secure_bus_opens_the_epoch_again_for_a_link_that_lost_it():
                       wire[names.index("NMT")].data).signals
     assert opened["Command"] == NmtCommand.open_session and opened["Param"] == 9
     assert heard == [] and port.reopens == 2      # the host never sees them
+
+
+def test_a_resend_carries_open_session_to_the_link_it_is_for():
+    """A secured frame the host sends again (its answer did not come) is preceded by
+    open_session, addressed as the frame is: the link may have lost the epoch, and its
+    no_epoch nack with it. First sends carry none (beyond the first frame's)."""
+    async def main():
+        bus = SimBus()
+        wire = []
+        bus.attach("tap", callback=wire.append)
+        port = SecureBus(bus, Authenticator(KEY, epoch=9)).attach("host")
+        cmd = C.frame("PROBE_CMD", dict(Session=1, Flags=2, Seq=1, Turn=1, Aim=60.0,
+                                        Station=0.5), 5)
+        start = C.frame("NMT", Command=int(NmtCommand.start), Session=1)
+        sends = [cmd, C.frame("FOLD_CMD", dict(Session=1, Flags=0, Seq=2, Turn=1), 5),
+                 cmd, cmd, start, start, start, start]
+        marks = []
+        for i, f in enumerate(sends):
+            if i == 7:
+                await asyncio.sleep(0.05)       # a broadcast one: at most every 20 ms
+            marks.append(len(wire))
+            port.send(f)
+            await bus.wait_idle()
+        marks.append(len(wire))
+        return [[(d.name, d.node, d.signals.get("Command")) for d in
+                 (C.decode(x.arbitration_id, x.data) for x in wire[a:b])]
+                for a, b in itertools.pairwise(marks)], port
+    per_send, port = run_virtual(main())
+    opn = int(NmtCommand.open_session)
+    assert per_send == [
+        [("NMT", 0, opn), ("AUTH", 0, None), ("AUTH", 5, None), ("PROBE_CMD", 5, None)],
+        [("AUTH", 5, None), ("FOLD_CMD", 5, None)],
+        [("NMT", 5, opn), ("AUTH", 5, None), ("AUTH", 5, None), ("PROBE_CMD", 5, None)],
+        [("NMT", 5, opn), ("AUTH", 5, None), ("AUTH", 5, None), ("PROBE_CMD", 5, None)],
+        [("NMT", 0, int(NmtCommand.start)), ("AUTH", 0, None)],
+        [("NMT", 0, opn), ("NMT", 0, int(NmtCommand.start)), ("AUTH", 0, None),
+         ("AUTH", 0, None)],
+        [("NMT", 0, int(NmtCommand.start)), ("AUTH", 0, None)],
+        [("NMT", 0, opn), ("NMT", 0, int(NmtCommand.start)), ("AUTH", 0, None),
+         ("AUTH", 0, None)]]
+    assert port.resend_reopens == 4

@@ -118,12 +118,10 @@ def test_run_online_html_without_log_reports_no_deleted_log(tmp_path, capsys):
 def test_a_burst_of_lost_frames_is_outlasted():
     # bursts of 4 lost frames (6 % of frames start one): with resends at a fixed deadline and
     # 10 retries this seed halted ("link 91 did not answer PROBE_CMD after 10 retries"); the
-    # backoff and 16 retries outlast it, and the fold is the fault-free one
-    from host_planner.host import OnlineHostConfig
+    # backoff and 16 retries outlast it, and the fold is the fault-free one. (Since a resend
+    # carries open_session, bus/secoc.py, the fixed deadline outlasts seeds 1..12 too: a burst
+    # that hits a resend takes its open_session pair first.)
     faults = "burst=0.06:4"
-    old = run_online(DISC, L_DISC, links=400, seed=3, offline=False, faults=faults,
-                     config=OnlineHostConfig(retries=10, backoff=1.0))
-    assert not old["ok"] and "after 10 retries" in old["reason"]
     rep = run_online(DISC, L_DISC, links=400, seed=3, offline=False, faults=faults)
     assert rep["ok"], rep["reason"]
     _frame, res, log = _inprocess(DISC, L_DISC)

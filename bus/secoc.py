@@ -322,6 +322,8 @@ class _SecurePort:
                 # the epoch, and its no_epoch nack or our open_session after it may be lost
                 # too: the resend carries open_session, to the link it is for (a link that has
                 # one half of an open_session pair pairs it with this one's)
+                # (protected again after it, so that its freshness value comes first; the one
+                # the first protect took is never sent: a gap, which the window allows)
                 if not node:
                     self._reopened = now
                 self.resend_reopens += 1

@@ -53,7 +53,7 @@ from .dispatch import Dispatcher
 from .errors import controller_state, is_transient, one_line
 from .frame import Frame
 from .interface import BusLost
-from .port import Filters, Port, normalize_filters
+from .port import Filters, FrameDone, Port, normalize_filters
 from .protocol import DEFAULT_BITRATE
 from .remote import RemoteServer, free_port
 from .stats import BusStats
@@ -95,7 +95,7 @@ class PcanPort(Port):
         super().__init__(name, **kw)
         self.owner = owner
 
-    def _submit(self, frame: Frame, fut: asyncio.Future | None) -> None:
+    def _submit(self, frame: Frame, fut: FrameDone) -> None:
         self.owner._send(self, frame, fut)
 
     async def recv(self, timeout: float | None = None) -> Frame | None:
@@ -162,7 +162,7 @@ class PcanBus:
         self.controller_states: Counter = Counter()  # state -> times entered
         self._loss_listeners: list[Callable[[BusLost], None]] = []
         self._state_listeners: list[Callable[[str, Frame], None]] = []
-        self._retry: deque[tuple[PcanPort, Frame, asyncio.Future | None, float]] = deque()
+        self._retry: deque[tuple[PcanPort, Frame, FrameDone, float]] = deque()
         self._retry_handle: asyncio.TimerHandle | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._fd: int | None = None
@@ -362,7 +362,7 @@ class PcanBus:
         st.per_node[f.sender or "wire"] += 1
         st._busy(now - n / self.bitrate, now)
 
-    def _drop(self, fut: asyncio.Future | None, exc: BaseException,
+    def _drop(self, fut: FrameDone, exc: BaseException,
               port: PcanPort | None = None) -> None:
         self.stats.tx_dropped += 1
         if port is not None:
@@ -370,7 +370,7 @@ class PcanBus:
         if fut is not None and not fut.done():
             fut.set_exception(exc)
 
-    def _send(self, port: PcanPort, frame: Frame, fut: asyncio.Future | None) -> None:
+    def _send(self, port: PcanPort, frame: Frame, fut: FrameDone) -> None:
         if self._loop is None:
             self.start()
         if self.lost is not None or self.down is not None:
@@ -382,7 +382,7 @@ class PcanBus:
             return
         self._send_now(port, frame, fut)
 
-    def _send_now(self, port: PcanPort, frame: Frame, fut: asyncio.Future | None,
+    def _send_now(self, port: PcanPort, frame: Frame, fut: FrameDone,
                   deadline: float | None = None) -> bool:
         """Send one frame; False if it must wait for a retry (queued at the front)."""
         loop = self._loop
@@ -497,7 +497,7 @@ def add_bus_arguments(parser: argparse.ArgumentParser, **kw: Any) -> None:
     can.cli.add_bus_arguments(parser, **kw)
     for a in parser._actions:
         if a.dest == "channel" and type(a) is argparse._StoreAction:
-            a.__class__ = _Channels
+            a.__class__ = _Channels  # type: ignore[assignment]  # -c repeatable
     parser.add_argument(
         "--reconnect", type=float, default=0.0, metavar="SECONDS",
         help="when the CAN interface fails, try to open it again for this long before giving "

@@ -13,7 +13,7 @@ from __future__ import annotations
 import asyncio
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 from .frame import Frame
 
@@ -208,7 +208,7 @@ class Port:
         arb, data = default_codec().encode(name, signals, node, **kw)
         self.send(Frame(arb, data))
 
-    def _submit(self, frame: Frame, fut: asyncio.Future | None) -> None:
+    def _submit(self, frame: Frame, fut: FrameDone) -> None:
         raise NotImplementedError
 
     def close(self) -> None:
@@ -249,3 +249,8 @@ def _timeout(w: asyncio.Future) -> None:
 
 def iter_filters(filters: Filters) -> Iterable[tuple[int, int]]:
     return normalize_filters(filters) or [(0, 0)]
+
+
+#: what a bus completes when a frame leaves the wire or is dropped: a future (``send``), a
+#: callback's :class:`_Completion` (``submit``), or nothing
+FrameDone: TypeAlias = "asyncio.Future | _Completion | None"

@@ -20,6 +20,7 @@ firmware never sees a re-entrant call.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from typing import Any
 
 from bus.frame import Frame
@@ -72,7 +73,8 @@ class LinkShell:
         self.sent = 0
         self.dropped_while_off = 0
         self.reboots = 0
-        self.on_action = None  # optional hook(action) for tests and tracing
+        #: optional hook(action) for tests and tracing
+        self.on_action: Callable[[Any], None] | None = None
         self.program_filters = True
         self.powered_off = False  # power_off(): for good
         #: filters the shell leaves out of the port (another port takes those frames for it:

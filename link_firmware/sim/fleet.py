@@ -22,6 +22,7 @@ next (docs/segments.md); the link talks through the gateway's upstream controlle
 from __future__ import annotations
 
 import asyncio
+import functools
 from collections import Counter
 from collections.abc import Iterable
 from typing import Any
@@ -128,7 +129,7 @@ class Fleet:
                 name = "fleet-chunks" if net is None else f"fleet-chunks{j}"
                 self._chunk_ports.append(bus.attach(
                     name, filters=[chunks],
-                    callback=lambda f, shells=shells: self._on_shared_chunk(f, shells)))
+                    callback=functools.partial(self._on_shared_chunk, shells=shells)))
         for sh in self.shells:
             sh.power_on()
         return self

@@ -21,13 +21,15 @@ vertices (the links fold from the turns).  The checks, one module per section of
 
 A chain's link graph is always connected (every link joins two consecutive vertices), so there
 is no check of it.  ``structure_holes(lattice_vertices)`` is the hole count alone, for the
-planner (:mod:`.holes`).
+planner (:mod:`.holes`), and ``farthest_uncovered(shape, l, vertices)`` the planner's check of
+``coverage_in`` (:mod:`.covered`).
 """
 from .check import verify_plan, verify_vertices
+from .covered import farthest_uncovered
 from .holes import structure_holes
 from .lattice import infer_lattice
 from .report import VerifyReport
 from .rigidity import rigidity_steps
 
-__all__ = ["VerifyReport", "infer_lattice", "rigidity_steps", "structure_holes", "verify_plan",
-           "verify_vertices"]
+__all__ = ["VerifyReport", "farthest_uncovered", "infer_lattice", "rigidity_steps",
+           "structure_holes", "verify_plan", "verify_vertices"]

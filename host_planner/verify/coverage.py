@@ -46,6 +46,17 @@ def _interior_grid(shape, g: float) -> np.ndarray:
     return np.stack([minx + g / 2 + m * g, miny + g / 2 + rows[k] * g], axis=1)
 
 
+def coverage_samples(shape, l: float, n_links: int) -> tuple[np.ndarray, float]:
+    """The shape points ``coverage_in`` measures, and the interior grid's spacing: the boundary
+    every l/4 and an interior grid at l/2, coarser for huge plans (at most about 2 points per
+    link).  The planner's check (:mod:`.covered`) measures the same points."""
+    from ..feature_size import sample_boundary
+
+    bs = sample_boundary(shape, l / 4)
+    g = max(l / 2, math.sqrt(shape.area / max(1.0, 2.0 * n_links)))
+    return np.concatenate([bs.points, _interior_grid(shape, g)]), g
+
+
 def _coverage(shape, eu, ev, pos, l: float, bound: float):
     """(coverage_in, its shape point, coverage_out, its link point, interior grid spacing), in
     world units."""
@@ -58,12 +69,8 @@ def _coverage_in(shape, eu, ev, pos, l: float, bound: float):
     """Shape -> structure: the boundary sampled every l/4 and an interior grid at l/2 (coarser
     for huge plans, so that the grid has at most about 2 points per link); the farthest sample
     from the links, its point, and the grid spacing."""
-    from ..feature_size import sample_boundary
-
     A, B = pos[eu], pos[ev]
-    bs = sample_boundary(shape, l / 4)
-    g = max(l / 2, math.sqrt(shape.area / max(1.0, 2.0 * len(eu))))
-    pts = np.concatenate([bs.points, _interior_grid(shape, g)])
+    pts, g = coverage_samples(shape, l, len(eu))
     far = _farthest_from_links(pts, eu, ev, pos, A, B, l, bound)
     if far is None:  # beyond the bound (the check fails): every point's distance, as before
         din = _dist_to_segments(pts, A, B, l, bound)

@@ -3,8 +3,11 @@
 ``plan_shape`` is what ``chainfold plan`` and ``chainfold run`` call.  The fold walk has corner
 configurations it does not fold (see docs/folding.md, "Limits"); when it meets one, the planner
 shifts the lattice origin by a fraction of the lattice period and tries again (deterministic
-sequence, at most ``attempts`` tries).  A plan whose climbing reaches more than
-:data:`REACH_WANTED` l outside the shape is kept only when a few more offsets do no better.
+sequence, at most ``attempts`` tries).  A plan that leaves a shape point farther than the
+verifier's bound from every link (:func:`host_planner.verify.farthest_uncovered`) is dropped like
+a failed walk; when no offset covers, the refusal names the nearest miss.  A plan whose climbing
+reaches more than :data:`REACH_WANTED` l outside the shape is kept only when a few more offsets
+do no better.
 Without an angle, other lattice angles are tried (:data:`AUTO_ANGLES`) before refusing.  The
 offset and the angle that worked are recorded in the plan.
 """
@@ -22,7 +25,8 @@ from .pipes import check_holes, pipe_choices
 from .plan import Plan
 from .sublattice import ShapeMembership, make_frame
 
-__all__ = ["PlanningResult", "default_link_length", "lattice_offsets", "plan_shape"]
+__all__ = ["PlanningResult", "UncoveredError", "default_link_length", "lattice_offsets",
+           "plan_shape"]
 
 #: With holes: lattice offsets tried, pipe choices per offset, and how many of those on a first
 #: pass over all offsets (a failed attempt runs nearly the whole walk: 1.5 s at 10^6 links).
@@ -203,7 +207,8 @@ def _angle(polygon, link_length: float, angle: float, attempts: int, r) -> Plann
     beyond :data:`REACH_WANTED` at every offset), on the same lattice turned by 180 degrees (the
     same lines, so the angle is kept: the walk starts at the other end, the right-upmost strip,
     and meets other corners; it folds about a third of the cases refused at the angle as given
-    in bench/shapes.py's sweep).  Raises the first search's refusal."""
+    in bench/shapes.py's sweep).  Raises the first search's refusal, or the turned one's when
+    only its plans, or its plans nearer, left a shape point uncovered."""
     def turned() -> PlanningResult:
         res = _OffsetSearch(polygon, make_frame(polygon, link_length, angle + 180.0),
                             attempts, r).run()
@@ -215,8 +220,8 @@ def _angle(polygon, link_length: float, angle: float, attempts: int, r) -> Plann
     except FoldError as first:
         try:
             res = turned()
-        except FoldError:
-            raise first from None
+        except FoldError as second:  # the structure that came nearest to covering, if any
+            raise _nearer_cover(first, second) from None
         res.failures.insert(0, f"lattice not turned: {str(first).split('; try ')[0]}")
     else:
         if res.reach is not None:  # beyond the wanted reach at every offset tried: turned?
@@ -230,6 +235,31 @@ def _angle(polygon, link_length: float, angle: float, attempts: int, r) -> Plann
                 res = other
     res.angle = angle
     return res
+
+
+def _shape_point(gap: tuple[float, list[float]]) -> str:
+    """'shape point [x, y] is d l' (the verifier's words)."""
+    d, at = gap
+    return f"shape point [{at[0]:.4g}, {at[1]:.4g}] is {d:.3f} l"
+
+
+class UncoveredError(FoldError):
+    """Walks folded, but no plan covered the shape within the verifier's bound: ``uncovered`` is
+    the nearest miss, (distance in l, shape point)."""
+
+    def __init__(self, message: str, uncovered: tuple[float, list[float]]):
+        super().__init__(message)
+        self.uncovered = uncovered
+
+
+def _nearer_cover(first: FoldError, second: FoldError) -> FoldError:
+    """Of two refusals, the one whose walks folded but left a shape point uncovered, the
+    nearer of the two when both did; else the first."""
+    if not isinstance(second, UncoveredError):
+        return first
+    if isinstance(first, UncoveredError) and first.uncovered[0] <= second.uncovered[0]:
+        return first
+    return second
 
 
 class _OffsetSearch:
@@ -247,6 +277,8 @@ class _OffsetSearch:
         self.n_refused = 0
         self.retry: set[tuple[int, int]] = set()  # (offset, choice) whose walk could pair_past
         self.fallback: tuple[float, PlanningResult] | None = None  # (reach, plan) beyond wanted
+        self.uncovered: tuple[float, list[float]] | None = None  # the least uncovered plan's
+        self.n_uncovered = 0  # (farthest shape point from its structure, in l, and the point)
         self.waited = 0  # attempts since the fallback was found
 
     def passes(self) -> list[tuple[int, int | None, bool]]:
@@ -344,10 +376,10 @@ class _OffsetSearch:
         climbed round the structure more than twice somewhere: its outer layer would be out of
         the verifier's bound; another offset climbs less); with holes, the structure's holes
         (the verifier's own count: the climb round a hole must not close it, nor a pipe leave
-        it open).  Rigidity after every link and each lattice edge used once are enforced by
-        the walk itself (Walk.step); the shape's coverage by links is not re-checked (the
-        costly part): the pipe rows left open lie between filled rows and the hole or the
-        outside."""
+        it open); every shape point the verifier samples within its bound of a link (a sharp
+        corner the sub-lattice does not reach into, a strip cut off: the sliver's tip).
+        Rigidity after every link and each lattice edge used once are enforced by the walk
+        itself (Walk.step)."""
         far = climbing_beyond(plan, res.outside_links, self.polygon)
         if far is not None:
             return (f"a climbing layer reaches {far:.2f} l outside the shape "
@@ -358,11 +390,27 @@ class _OffsetSearch:
             got, _gaps = structure_holes(plan.lattice_vertices)
             if got != self.holes:
                 return f"the structure has {got} hole(s), the shape {self.holes}"
+        from .verify import farthest_uncovered
+
+        gap = farthest_uncovered(self.polygon, plan.link_length, plan.vertices, COVERAGE_OUT)
+        if gap is not None:
+            self.n_uncovered += 1
+            if self.uncovered is None or gap[0] < self.uncovered[0]:
+                self.uncovered = gap
+            return f"{_shape_point(gap)} from the structure (bound {COVERAGE_OUT:g} l)"
         return None
 
     def refuse(self) -> Exception:
-        """The one-line refusal once every attempt failed."""
+        """The one-line refusal once every attempt failed.  When some walk folded but its
+        structure left a shape point beyond the bound, the refusal names the point of the
+        attempt that came nearest (:class:`UncoveredError`)."""
         n = self.n_offsets
+        if self.uncovered is not None:
+            return UncoveredError(
+                f"no lattice offset covers the shape: at best {_shape_point(self.uncovered)} "
+                f"from the structure (bound {COVERAGE_OUT:g} l; {self.n_uncovered} plan(s) folded "
+                f"at {n} lattice offsets, none covering); try another --angle or a smaller link "
+                f"length", self.uncovered)
         if self.refusal is not None:
             if self.last is None:
                 return self.refusal

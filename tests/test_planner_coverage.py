@@ -1,0 +1,155 @@
+"""The planner's coverage check (issue 17): every plan ``plan_shape`` returns covers the shape
+within the verifier's bound (``coverage_in``), and a shape no lattice offset covers is refused
+in one line naming the farthest uncovered point.  ``verify.farthest_uncovered`` is checked
+against brute force (shapely's exact distances to every link) and against the verifier."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, event, example, given, settings
+from hypothesis import strategies as st
+
+from chainfold.cli import main
+from chainfold.hard_shapes import hard_shapes
+from host_planner import planner
+from host_planner.errors import PlannerError
+from host_planner.plan import Plan
+from host_planner.planner import UncoveredError, lattice_offsets, plan_shape
+from host_planner.sublattice import ShapeMembership, make_frame
+from host_planner.verify import covered, farthest_uncovered, verify_plan
+from host_planner.verify.coverage import coverage_samples
+
+SHAPES = hard_shapes()
+SLIVER = SHAPES["sliver"]  # [[0, 0], [24, 0], [23, 2.2]]: r = 1.1, l = r/4 = 0.275
+
+
+def _brute(shape, l, V):
+    """coverage_in's samples and their distances (in l) from the links, by shapely."""
+    pts, _g = coverage_samples(shape, l, len(V) - 1)
+    links = shapely.linestrings(np.stack([V[:-1], V[1:]], axis=1))
+    _i, d = shapely.STRtree(links).query_nearest(shapely.points(pts), return_distance=True,
+                                                 all_matches=False)
+    return pts, d / l
+
+
+def _walk(poly, l, angle, offset):
+    """The plan of one walk, as the planner walks it at a lattice angle (+ 180: turned) and
+    offset (None: the walk refuses)."""
+    frame = list(lattice_offsets(make_frame(poly, l, angle), offset + 1))[offset]
+    m = ShapeMembership(poly, frame)
+    try:
+        m.check()
+        res = planner.plan_fold(m, frame)
+    except PlannerError:
+        return None
+    return Plan.from_lattice_chain(res.chain, res.labels, frame)
+
+
+CASES = [("sliver", 0.275, 180.0, 3), ("sliver", 0.1375, 245.0, 3),
+         ("star 5 sharp", 0.5625, 37.0, 0), ("triangle", 1.0825, 0.0, 0),
+         ("comb deep", 0.3, 80.0, 0), ("spiral", 0.27, 10.0, 0)]
+
+
+@pytest.mark.parametrize("name, l, angle, offset", CASES)
+def test_farthest_uncovered_is_the_exact_farthest_sample(name, l, angle, offset):
+    """At bounds below and above each plan's farthest sample: None exactly when brute force
+    finds every sample within the bound, else brute force's distance and point; and the
+    verifier's coverage_in check agrees on pass or fail."""
+    poly = SHAPES[name]
+    plan = _walk(poly, l, angle, offset)
+    assert plan is not None
+    V = plan.vertices
+    pts, dist = _brute(poly, l, V)
+    d = float(dist.max())
+    seen = set()
+    for bound in (0.8, 1.5, 0.9 * d, 0.999 * d, 1.001 * d, 3.0):
+        got = farthest_uncovered(poly, l, V, bound)
+        rep = verify_plan(plan, poly, coverage=bound)
+        assert rep.checks["coverage_in"] == (got is None), (bound, got, rep.coverage_in)
+        if d <= bound:
+            assert got is None, bound
+        else:
+            assert got is not None and got[0] == pytest.approx(d, rel=1e-9), (bound, got, d)
+            at = np.flatnonzero((pts == got[1]).all(axis=1))  # a sample at that distance
+            assert len(at) and dist[at[0]] == pytest.approx(d, rel=1e-9)
+            assert got[0] >= rep.coverage_in - 1e-9  # (the verifier's, beyond: a lower bound)
+        seen.add(got is None)
+    assert seen == {True, False}
+
+
+def test_sorted_cells_give_what_the_dense_grid_gives(monkeypatch):
+    """A shape whose bounding box is far larger than itself uses sorted cell keys instead of a
+    dense grid; forced here, both give the same answer on the same plans."""
+    poly = SHAPES["rotated bar"]
+    plan = _walk(poly, 0.375, 5.0, 1)
+    assert plan is not None
+    bounds = (0.5, 0.8, 1.2, 3.0)
+    dense = [farthest_uncovered(poly, 0.375, plan.vertices, b) for b in bounds]
+    monkeypatch.setattr(covered, "DENSE_EXTRA", -(1 << 40))
+    assert [farthest_uncovered(poly, 0.375, plan.vertices, b) for b in bounds] == dense
+    assert dense[-1] is None and dense[0] is not None
+
+
+def test_sliver_at_0_degrees_plans_a_covering_fold(tmp_path):
+    """Issue 17's report: `chainfold plan sliver.geojson --angle 0 --verify` printed "verify:
+    FAIL - shape point [0.0, 0.0] is 3.027 l from the structure" (the lattice turned, offset 3).
+    That plan is dropped now and a later offset covers the tip."""
+    shape = tmp_path / "sliver.geojson"
+    shape.write_text(json.dumps({"type": "Polygon",
+                                 "coordinates": [[[0, 0], [24, 0], [23, 2.2], [0, 0]]]}))
+    out = tmp_path / "s.json"
+    assert main(["plan", str(shape), "--angle", "0", "-o", str(out), "--verify"]) == 0
+    rep = verify_plan(json.loads(out.read_text()), SLIVER)
+    assert rep.ok and rep.coverage_in <= 3.0, rep.failures
+
+
+def test_a_shape_no_offset_covers_is_refused_naming_the_point():
+    """With 4 offsets at 0 degrees only the turned lattice's offset 3 folds the sliver, and it
+    leaves the tip [0, 0] 3.027 l from the structure: refused, in one line, by that point."""
+    with pytest.raises(UncoveredError) as e:
+        plan_shape(SLIVER, 0.275, 0.0, attempts=4)
+    msg = str(e.value)
+    assert "\n" not in msg
+    assert msg.startswith("no lattice offset covers the shape: at best shape point [0, 0] is "
+                          "3.027 l from the structure (bound 3 l; 1 plan(s) folded at 4 lattice ")
+    d, at = e.value.uncovered
+    assert at == [0.0, 0.0] and d == pytest.approx(3.0265, abs=1e-4)
+
+
+def test_cli_refusal_is_one_line_exit_2(tmp_path, monkeypatch, capsys):
+    """docs/errors.md: a shape the planner cannot plan is exit 2, one line, no file written."""
+    monkeypatch.setattr(planner, "OFFSETS_KEPT", 4)
+    shape = tmp_path / "sliver.wkt"
+    shape.write_text("POLYGON ((0 0, 24 0, 23 2.2, 0 0))")
+    out = tmp_path / "s.json"
+    assert main(["plan", str(shape), "-l", "0.275", "--angle", "0", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "Traceback" not in err
+    assert "no lattice offset covers the shape: at best shape point [0, 0] is 3.027 l" in err
+    assert not out.exists()
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@example(name="sliver", k=8, angle=62.3, attempts=6)  # (returned offset 4: 16 l uncovered)
+@example(name="sliver", k=4, angle=99.1, attempts=3)  # (returned offset 0)
+@given(name=st.sampled_from(["sliver", "sliver", *sorted(SHAPES)]), k=st.sampled_from([4, 8]),
+       angle=st.floats(0, 180), attempts=st.integers(1, 5))
+def test_every_plan_returned_for_a_hard_shape_passes_the_verifier(name, k, angle, attempts):
+    """Any hard shape (the sliver twice as often: before this check 11 of its 72 sweep plans
+    failed coverage_in, up to 19.1 l at 65 degrees; the examples are two such plans of a random
+    search), l = r/4 or r/8, any angle, a few offsets: plan_shape refuses in one line or
+    returns a plan the verifier passes against the shape."""
+    r = {"sliver": 1.1, "triangle": 4.33}.get(name, 1.0)
+    poly = SHAPES[name]
+    try:
+        res = plan_shape(poly, r / k, angle, attempts=attempts)
+    except PlannerError as e:
+        assert "\n" not in str(e)
+        event("refused: uncovered" if "covers" in str(e) else "refused")
+        return
+    rep = verify_plan(res.plan, poly)
+    assert rep.ok, rep.failures
+    event("planned")

@@ -19,8 +19,10 @@ Shapes with holes (``--holed``, default the built-in ``annulus`` and ``disc3``, 
 minus three discs of radius 1.5) are planned at ``--holed-sizes`` links (default 10^4, 10^5, 10^6),
 each size in a fresh process, and verified against the shape there (holes verified: the
 structure's holes equal the shape's).  The planner itself counts a holed plan's pieces and holes
-(``verify.structure_holes``) and measures how far every plan's climbing reaches out before
-returning it, so a plan's time includes those checks; scipy (the verifier's, not the planner's)
+(``verify.structure_holes``) and measures how far every plan's climbing reaches out and checks
+that it covers the shape (``verify.farthest_uncovered``, timed again on its own for the disc:
+"cover s", beside the verifier's own coverage_in, "vcover s") before returning it, so a plan's
+time includes those checks; scipy (the verifier's, not the planner's)
 is imported before the timer.  A link length at which the planner refuses (a
 one-line FoldError / LatticeError) is printed as a refusal.  For the largest holed size the shape
 is written as WKT and ``chainfold plan SHAPE.wkt -l L -o PLAN.json`` and ``chainfold verify
@@ -196,6 +198,7 @@ def one(
         "links_per_s": n / t_plan,
         "climb_share": res.fold.stats["links_by_kind"].get("climb", 0) / n,
     }
+    out.update(_timed_cover(res.plan, poly))
     if save:
         out.update(_timed_save(res.plan, save))
     if plan_only:
@@ -231,6 +234,27 @@ def one(
         out["png_s"] = render(res.plan, poly)
     out["process_s"] = time.perf_counter() - t_start
     return out
+
+
+def _timed_cover(plan, poly) -> dict:
+    """Seconds of the planner's coverage check of ``plan`` (``verify.farthest_uncovered``, part
+    of ``plan_s``: every returned plan passes it) and of the verifier's own ``coverage_in`` on
+    the same plan (the exact farthest distance; scipy imported before either timer)."""
+    import numpy as np
+    import scipy.spatial  # noqa: F401
+
+    from host_planner.verify import farthest_uncovered
+    from host_planner.verify.coverage import _coverage_in
+
+    l, V = plan.link_length, plan.vertices
+    t0 = time.perf_counter()
+    gap = farthest_uncovered(poly, l, V)
+    t1 = time.perf_counter()
+    k = np.arange(1, len(V))
+    cin = _coverage_in(poly, k - 1, k, V, l, 3.0 * l)[0] / l
+    t2 = time.perf_counter()
+    return {"cover_s": t1 - t0, "covered": gap is None, "verifier_cover_s": t2 - t1,
+            "cover_in": cin}
 
 
 def _timed_save(plan, path: str) -> dict:
@@ -302,7 +326,8 @@ def main() -> int:
         print(
             f"{'links':>9} {'plan s':>8} {'links/s':>9} {'plan proc':>9} {'verify s':>9} "
             f"{'all proc':>9} {'peak MB':>8} "
-            f"{'nrig':>4} {'nx s':>8} {'nx/ours':>8} {'nx nrig':>7} {'png s':>6}"
+            f"{'nrig':>4} {'nx s':>8} {'nx/ours':>8} {'nx nrig':>7} {'png s':>6} "
+            f"{'cover s':>8} {'cover/plan':>10} {'vcover s':>8}"
         )
     for d in rows:
         nx_s = d.get("nx_s")
@@ -313,7 +338,8 @@ def main() -> int:
             f"{d['plan_process_s']:9.2f} {d['verify_s']:9.3f} "
             f"{d['whole_process_s']:9.2f} {d['peak_rss_mb']:8.0f} {d['max_nonrigid']:4d} "
             f"{nx_col} {ratio_col} "
-            f"{d.get('nx_max_nonrigid', '-'):>7} {_fmt(d.get('png_s'), 6, 2)}"
+            f"{d.get('nx_max_nonrigid', '-'):>7} {_fmt(d.get('png_s'), 6, 2)} "
+            f"{d['cover_s']:8.3f} {d['cover_s'] / d['plan_s']:10.1%} {d['verifier_cover_s']:8.3f}"
         )
     if len(rows) >= 2:
         big = [d for d in rows if d["links"] >= 5e3]
@@ -331,6 +357,8 @@ def main() -> int:
             "plan proc: a whole process that imports, plans and exits; all proc: plan + verify + "
             "networkx"
         )
+        print("cover s: the planner's coverage check of the plan (verify.farthest_uncovered, "
+              "part of plan s); vcover s: the verifier's coverage_in on the same plan")
         if any(d.get("nx_missing") for d in rows):
             print("networkx is not installed (it is a test extra: pip install -e '.[test]'): "
                   "no comparison with networkx.eulerian_path")

@@ -60,6 +60,7 @@ import shapely.affinity
 from scipy.spatial import Voronoi, cKDTree
 from shapely.geometry.polygon import orient
 
+from .boundary_samples import BoundarySamples, sample_boundary
 from .errors import ShapeError
 
 __all__ = ["FeatureSize", "estimate_feature_size", "local_feature_size", "min_width",
@@ -72,18 +73,6 @@ REFINE_FACTOR = 16.0  # final spacing <= r / REFINE_FACTOR (unless MAX_SAMPLES c
 
 
 @dataclass
-class BoundarySamples:
-    points: np.ndarray  # (n, 2)
-    ring: np.ndarray  # (n,) ring id (0 = exterior, 1.. holes)
-    edge: np.ndarray  # (n,) global edge index (ring-local edge + ring_offset)
-    arc: np.ndarray  # (n,) arc length from the ring's first vertex
-    ring_offset: np.ndarray  # (n_rings + 1,) edge index offsets
-    ring_length: np.ndarray  # (n_rings,)
-    turning: np.ndarray  # (n_edges,) signed turning at the start vertex of each edge (CCW +)
-    spacing: float
-
-
-@dataclass
 class FeatureSize:
     r: float  # minimum local feature size
     argmin: tuple[float, float]  # boundary point where it is attained
@@ -92,48 +81,6 @@ class FeatureSize:
     lfs: np.ndarray  # (n,) local feature size per sample
     medial: np.ndarray  # (m, 2) kept medial-axis points
     medial_inside: np.ndarray  # (m,) bool: inner (True) or outer medial axis
-
-
-def _rings(polygon) -> list[np.ndarray]:
-    rings = [np.asarray(polygon.exterior.coords)[:-1]]
-    rings += [np.asarray(h.coords)[:-1] for h in polygon.interiors]
-    return rings
-
-
-def sample_boundary(polygon, spacing: float) -> BoundarySamples:
-    """Sample every ring at (at most) ``spacing``, including all vertices."""
-    pts, ring_id, edge_id, arcs, turning = [], [], [], [], []
-    offsets = [0]
-    lengths = []
-    for k, ring in enumerate(_rings(polygon)):
-        nxt = np.roll(ring, -1, axis=0)
-        d = nxt - ring
-        seg = np.hypot(d[:, 0], d[:, 1])
-        n = np.maximum(1, np.ceil(seg / spacing).astype(np.int64))
-        e = np.repeat(np.arange(len(ring)), n)
-        first = np.repeat(np.cumsum(n) - n, n)
-        t = (np.arange(n.sum()) - first) / n[e]
-        pts.append(ring[e] + t[:, None] * d[e])
-        start_arc = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
-        arcs.append(start_arc[e] + t * seg[e])
-        ring_id.append(np.full(len(e), k))
-        edge_id.append(e + offsets[-1])
-        prev = np.roll(d, 1, axis=0)
-        cross = prev[:, 0] * d[:, 1] - prev[:, 1] * d[:, 0]
-        dot = (prev * d).sum(1)
-        turning.append(np.arctan2(cross, dot))
-        offsets.append(offsets[-1] + len(ring))
-        lengths.append(seg.sum())
-    return BoundarySamples(
-        points=np.concatenate(pts),
-        ring=np.concatenate(ring_id),
-        edge=np.concatenate(edge_id),
-        arc=np.concatenate(arcs),
-        ring_offset=np.asarray(offsets),
-        ring_length=np.asarray(lengths),
-        turning=np.concatenate(turning),
-        spacing=float(spacing),
-    )
 
 
 class _RangeMax:

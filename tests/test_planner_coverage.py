@@ -153,3 +153,15 @@ def test_every_plan_returned_for_a_hard_shape_passes_the_verifier(name, k, angle
     rep = verify_plan(res.plan, poly)
     assert rep.ok, rep.failures
     event("planned")
+
+
+def test_a_structure_far_from_the_shape_is_measured_exactly():
+    """A plan moved 100 l away (farther than the grid search goes: the verifier's k-d tree
+    search takes over): the farthest sample and its distance are brute force's."""
+    poly = SHAPES["triangle"]
+    plan = _walk(poly, 1.0825, 0.0, 0)
+    V = plan.vertices + np.array([108.25, 0.0])
+    pts, dist = _brute(poly, 1.0825, V)
+    d, at = farthest_uncovered(poly, 1.0825, V)
+    assert d == pytest.approx(float(dist.max()), rel=1e-9) and d > 90
+    assert dist[np.flatnonzero((pts == at).all(axis=1))[0]] == pytest.approx(d, rel=1e-9)

@@ -50,7 +50,7 @@ def coverage_samples(shape, l: float, n_links: int) -> tuple[np.ndarray, float]:
     """The shape points ``coverage_in`` measures, and the interior grid's spacing: the boundary
     every l/4 and an interior grid at l/2, coarser for huge plans (at most about 2 points per
     link).  The planner's check (:mod:`.covered`) measures the same points."""
-    from ..feature_size import sample_boundary
+    from ..boundary_samples import sample_boundary
 
     bs = sample_boundary(shape, l / 4)
     g = max(l / 2, math.sqrt(shape.area / max(1.0, 2.0 * n_links)))
@@ -86,7 +86,7 @@ def _coverage_out(shape, eu, ev, pos, l: float, bound: float):
     import shapely
     from scipy.spatial import cKDTree
 
-    from ..feature_size import sample_boundary
+    from ..boundary_samples import sample_boundary
 
     A, B = pos[eu], pos[ev]
     fine = sample_boundary(shape, l / 8)

@@ -1,6 +1,6 @@
 """The planner's coverage check: is every shape point that ``coverage_in`` measures within the
-bound of a link?  Decided without measuring most of them (docs/verifier.md, "The planner's
-coverage check").
+bound of a link?  Decided without measuring most of them (docs/verifier.md, "For the planner:
+farthest_uncovered").
 
 The verifier finds the largest distance exactly (:mod:`.farthest`: a k-d tree of every link end,
 a query per sample).  The planner only needs to know whether some sample is beyond the bound,
@@ -11,11 +11,10 @@ one joint kept per cell:
    a link: nearly every sample, one array lookup each;
 2. for the others (near the boundary, in corners), the distance to the joint kept in each cell
    within the bound's reach is an upper bound of the distance to the links;
-3. the few left get their exact distance over the links with an end within the bound + l/2 of
-   them (any link nearer than the bound has one), by the verifier's own
-   :class:`.farthest.FarthestSearch` on those samples and links.  When one of them is beyond
-   the bound, the farthest is measured again over every link, so that the point and distance
-   named are the verifier's exact ones (the plan is then dropped: rare, and cheap beside a walk).
+3. the few left get their distance over the links with an end in the cells within the bound
+   + l/2 (any link nearer than the bound has one): exact up to the bound.  When one is beyond
+   it, the farthest is measured exactly, over cells within its distance + l/2 (no scipy: the
+   planning process imports none, see chainfold/background.py).
 
 A sample is counted as covered only within (1 - 1e-9) of the bound, so that the verifier, which
 snaps the joints to the lattice it infers, cannot find it a rounding error beyond.
@@ -27,12 +26,14 @@ import math
 import numpy as np
 
 from .coverage import coverage_samples
-from .farthest import FarthestSearch
+from .distance import _point_segment_dist
 
 __all__ = ["farthest_uncovered"]
 
 #: Cells a dense grid may have beyond twice the samples and joints (else sorted cell keys).
 DENSE_EXTRA = 1 << 20
+#: Beyond this distance (in l) the farthest sample is measured by the verifier's k-d tree search.
+_FAR = 64.0
 
 
 def farthest_uncovered(shape, l: float, V, bound: float = 3.0) -> tuple[float, list[float]] | None:
@@ -44,16 +45,32 @@ def farthest_uncovered(shape, l: float, V, bound: float = 3.0) -> tuple[float, l
     if not len(pts) or len(V) < 2:
         return None
     bw = bound * l * (1.0 - 1e-9)
+    h = 0.5 * l * (1.0 + 1e-6)  # half a link (within the verifier's length tolerance)
     cells = _Cells(V, pts, l, reach=bw + l)
     left = cells.unresolved(bw)
-    if not len(left):
-        return None
-    P = pts[left]
-    k = cells.links_near(V, left, bw + 0.5 * l)
-    if len(k):
-        far = FarthestSearch(P, k - 1, k, V, V[k - 1], V[k], l, math.inf).run()
-        if far is not None and far[0] <= bw:
+    rho = bw + h
+    first = True
+    while len(left):
+        if rho > _FAR * l:  # a structure far from the shape (never the planner's): k-d tree
+            return _farthest_by_tree(pts[left], V, l)
+        if math.ceil(rho / l) > cells.m - 1:  # beyond the grid's margin: a grid with more
+            cells = _Cells(V, pts, l, reach=rho)
+        d = cells.near_distance(left, rho)
+        if first and float(d.max()) <= bw:
             return None
+        first = False
+        i = int(np.argmax(d))
+        if d[i] + h <= rho:  # exact (its nearest link has an end within rho), and the largest
+            return float(d[i]) / l, pts[left[i]].tolist()
+        left = left[d > rho - h]  # (the others' distances are exact and at most rho - h)
+        rho = max(2.0 * rho, float(d[i]) + h) if np.isfinite(d[i]) else 2.0 * rho
+    return None
+
+
+def _farthest_by_tree(P: np.ndarray, V: np.ndarray, l: float) -> tuple[float, list[float]]:
+    """The farthest of the samples P from every link, by the verifier's FarthestSearch."""
+    from .farthest import FarthestSearch
+
     k = np.arange(1, len(V))
     far = FarthestSearch(P, k - 1, k, V, V[:-1], V[1:], l, math.inf).run()
     assert far is not None
@@ -132,15 +149,39 @@ class _Cells:
                                                            P[has, 1] - q[:, 1]))
         return left[ub > bw]
 
-    def links_near(self, V: np.ndarray, left: np.ndarray, radius: float) -> np.ndarray:
-        """Links k (p[k-1]-p[k]) with an end in a cell within ``radius`` of a sample of
-        ``left``'s cells (so every link end within ``radius`` of those samples)."""
-        R = min(math.ceil(radius / self.c), self.m)
-        own = np.unique(self.pcx[left] * self.ny + self.pcy[left])
-        cx, cy = own // self.ny, own % self.ny
-        d = np.arange(-R, R + 1)
-        near = np.unique(((cx[:, None] + d[None, :]) * self.ny)[:, :, None]
-                         + (cy[:, None] + d[None, :])[:, None, :])
-        end = np.zeros(len(V), bool)
-        end[self.vid[np.isin(self.vkey, near)]] = True
-        return np.flatnonzero(end[:-1] | end[1:]) + 1
+    def near_distance(self, left: np.ndarray, rho: float) -> np.ndarray:
+        """Per sample of ``left``, its distance to the links with an end in a cell within ``rho``
+        of its own (inf: none): never below its distance to the links, and equal to it when that
+        is at most rho - l/2 (the nearest link's closest point is within l/2 of one of its
+        ends).  Step 3, on the few samples steps 1 and 2 leave."""
+        V, ny, c = self.V, self.ny, self.c
+        R = math.ceil(rho / c)
+        dx, dy = np.meshgrid(np.arange(-R, R + 1), np.arange(-R, R + 1), indexing="ij")
+        gap = (np.maximum(np.abs(dx) - 1, 0) ** 2 + np.maximum(np.abs(dy) - 1, 0) ** 2) * c * c
+        far = gap.ravel() <= rho * rho
+        off = (dx.ravel() * ny + dy.ravel())[far]
+        own = self.pcx[left] * ny + self.pcy[left]
+        # the links at the joints in those cells, by cell: (cell key, link k: p[k-1]-p[k])
+        sel = np.isin(self.vkey, np.unique(own[:, None] + off[None, :]))
+        v, key = self.vid[sel], self.vkey[sel]
+        n = len(V) - 1
+        ek = np.concatenate([key[v >= 1], key[v < n]])
+        el = np.concatenate([v[v >= 1], v[v < n] + 1])
+        o = np.argsort(ek, kind="stable")
+        ek, el = ek[o], el[o]
+        out = np.full(len(left), np.inf)
+        P = self.pts[left]
+        step = max(1, (1 << 18) // len(off))
+        for s0 in range(0, len(left), step):
+            keys = (own[s0 : s0 + step, None] + off[None, :]).ravel()
+            a = np.searchsorted(ek, keys)
+            cnt = np.searchsorted(ek, keys, side="right") - a
+            tot = int(cnt.sum())
+            if not tot:
+                continue
+            owner = np.repeat(np.arange(len(keys)) // len(off), cnt)
+            k = el[np.repeat(a - (np.cumsum(cnt) - cnt), cnt) + np.arange(tot)]
+            d = _point_segment_dist(P[s0 + owner], V[k - 1], V[k])
+            starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+            out[s0 + owner[starts]] = np.minimum.reduceat(d, starts)
+        return out

@@ -8,7 +8,7 @@ from shapely.geometry import Point
 
 from bench.faults import MIXES
 from bench.online import U
-from bus.protocol import Fn
+from bus.protocol import Fn, function_of
 from chainfold.sim.online import run_online
 
 EVERYTHING = dict((m[0], m[1]) for m in MIXES)["everything"]
@@ -34,7 +34,7 @@ def test_links_that_lost_open_session_get_the_epoch_from_the_hosts_resends(poly,
     assert r["world_ok"] and r["_chain"] == clean["_chain"]
     # the scenario happened: the host's first frame, open_session, was corrupted (an error
     # frame in its place), its AUTH arrived; links asked for the epoch (no_epoch) ...
-    assert wire[0].is_error and wire[1].arbitration_id >> 16 == Fn.AUTH
+    assert wire[0].is_error and function_of(wire[1].arbitration_id) == Fn.AUTH
     fws = [sh.fw for sh in fleet]
     assert sum(fw.counters["nack_no_epoch"] > 0 for fw in fws) >= 40
     # ... and in the end every link holds the epoch

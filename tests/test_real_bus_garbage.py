@@ -24,7 +24,7 @@ CH = "real-bus-garbage"
 
 def garbage() -> list[can.Message]:
     def ext(fn, node, data):
-        return can.Message(arbitration_id=(int(fn) << 16) | node, data=data, is_extended_id=True)
+        return can.Message(arbitration_id=make_id(fn, node), data=data, is_extended_id=True)
     return [
         can.Message(arbitration_id=0x123, data=b"\x01\x02", is_extended_id=False),
         can.Message(arbitration_id=0x000, data=b"", is_extended_id=False),      # 11-bit ID 0

@@ -37,11 +37,16 @@ class LineValue:
     ``number``: the node number offered to the successor (enumeration: link ``k`` passes ``k+1``).
     ``ready``: the plan-ready AND-chain token, ``(session, crc)`` of the plan that this link and
     every link before it hold, or ``None`` when the chain so far is not ready.
+    ``round``: the enumeration round (1..255, 0 = none yet). The head starts a new round at each
+    authenticated NMT enumerate it accepts; every link passes on the round of the value it took
+    its number from, so a new round cascades to the tail (which then reports the count) whether
+    or not the other links heard the NMT. A re-drive of an old round confirms nothing.
     The base (the spool) drives the head link's input with ``LineValue(1)``.
     """
 
     number: int
     ready: ReadyToken | tuple[int, int] | None = None
+    round: int = 0
 
 
 # --------------------------------------------------------------------------------------------

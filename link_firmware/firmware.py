@@ -183,6 +183,7 @@ class Firmware:
             else None
         self.estop_latched = False     # an ESTOP holds until an authenticated recovery
         self.estop_session = 0         # the session held when it came
+        self.line_round = 0            # the enumeration round passed on (LineValue.round)
         self._reset_volatile()
 
     @property
@@ -236,7 +237,6 @@ class Firmware:
         self.chain_in: LineValue | None = None
         self.chain_out: LineValue | None = None
         self.first_number = 1
-        self.enumerating = False
         self.session = 0
         self.plan_ok = False
         self.plan_n = 0
@@ -352,7 +352,7 @@ class Firmware:
         if self._node is None:
             return
         tok = self._ready_token()
-        v = LineValue(self._node + 1, tok)
+        v = LineValue(self._node + 1, tok, self.line_round)
         if force or v != self.chain_out:
             self.chain_out = v
             out.append(SetChainLineOut(v))
@@ -394,6 +394,7 @@ class Firmware:
             node = 1
         elif hw.chain_in is not None and hw.chain_in.number >= 1:
             node = hw.chain_in.number
+            self.line_round = hw.chain_in.round  # the round is the line's, not a new one
         elif isinstance(ev, Reboot) and keep_node is not None:
             node = keep_node  # number kept in non-volatile memory if the line is not driven
         self._set_node(node if node is not None and 1 <= node <= MAX_NODE else None)
@@ -437,15 +438,17 @@ class Firmware:
             self.counters["chain_bad_value"] += 1
             return
         if self._node is None or (n != self._node and self.state in RENUMBER_STATES):
-            self.enumerating = False
+            self.line_round = value.round
             self._assign(n, out)
             return
         if n != self._node:
-            self.counters["chain_number_mismatch"] += 1
+            self.counters["chain_number_mismatch"] += 1  # the round stops here too
             self._drive_line(out)
             return
-        if self.enumerating:
-            self.enumerating = False
+        if value.round != self.line_round:
+            # a new enumeration round: pass it on (a link that missed the NMT enumerate, or
+            # hears it after the cascade came by, behind a gateway, still does)
+            self.line_round = value.round
             self._drive_line(out, force=True)
             if self.is_tail:
                 self._chain_report(out, ChainKind.enumerated)
@@ -686,6 +689,7 @@ class Firmware:
         if self.is_head:
             first = first if 1 <= first <= MAX_NODE else 1
             self.first_number = first
+            self.line_round = self.line_round % 255 + 1  # a new round down the chain line
             if self._node is None or (first != self._node and self.state in RENUMBER_STATES):
                 self._assign(first, out)
             else:
@@ -693,8 +697,7 @@ class Firmware:
                 if self.is_tail:
                     self._chain_report(out, ChainKind.enumerated)
             return
-        # wait for the predecessor to re-drive the line (a cascade from the head)
-        self.enumerating = True
+        # the others wait for the new round on the chain line (a cascade from the head)
 
     def _nmt_set_heartbeat(self, s, addressed, out) -> None:
         if not self._nmt_session_ok(s, addressed, out, any_ok=True):

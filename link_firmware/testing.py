@@ -73,10 +73,10 @@ def moves(actions) -> list[float]:
 
 def hw(node: int | None = 3, *, tail: bool = False, encoder: float = 0.0,
        latch: bool = False, contact: bool = False, boundary: bool = False,
-       ready=None) -> HardwareState:
+       ready=None, round: int = 0) -> HardwareState:
     return HardwareState(encoder_deg=encoder, latch_engaged=latch, latch_contact=contact,
                          boundary=boundary,
-                         chain_in=LineValue(node, ready) if node is not None else None,
+                         chain_in=LineValue(node, ready, round) if node is not None else None,
                          is_head=node == 1, is_tail=tail)
 
 

@@ -152,15 +152,96 @@ def test_renumber_drops_plan():
 def test_nmt_enumerate_cascade():
     head, _ = boot(1)
     out = head.handle(nmt(NmtCommand.enumerate, param=1))
-    assert of(out, SetChainLineOut)[0].value.number == 2
+    assert of(out, SetChainLineOut)[0].value == LineValue(2, None, 1)  # round 1 starts
     tail, _ = boot(5, tail=True)
     out = tail.handle(nmt(NmtCommand.enumerate, param=1))
-    assert sent(out) == []  # waits for the predecessor's re-drive
-    out = tail.handle(ChainLineIn(LineValue(5)))
+    assert sent(out) == []  # waits for the new round on the chain line
+    out = tail.handle(ChainLineIn(LineValue(5, None, 1)))
     assert [d.signals["Kind"] for d in sent(out)] == [ChainKind.enumerated]
-    # head with another first number renumbers
+    assert of(out, SetChainLineOut)[0].value == LineValue(6, None, 1)
+    # head with another first number renumbers, in a new round
     out = head.handle(nmt(NmtCommand.enumerate, param=10))
-    assert head.node == 10 and of(out, SetChainLineOut)[0].value.number == 11
+    assert head.node == 10 and of(out, SetChainLineOut)[0].value == LineValue(11, None, 2)
+
+
+def test_enumerate_round_reaches_a_link_that_missed_the_nmt():
+    """The cascade needs the NMT at the head only: a link that never heard it (lost by its
+    receiver, or still on its way through a gateway) passes the new round on all the same."""
+    mid, _ = boot(3)
+    out = mid.handle(ChainLineIn(LineValue(3, None, 1)))
+    assert of(out, SetChainLineOut)[0].value == LineValue(4, None, 1) and sent(out) == []
+    tail, _ = boot(5, tail=True)
+    out = tail.handle(ChainLineIn(LineValue(5, None, 1)))
+    assert [(d.name, d.signals["Count"]) for d in sent(out)] == [("CHAIN_REPORT", 5)]
+    # the NMT heard after the cascade came by changes nothing
+    assert tail.handle(nmt(NmtCommand.enumerate, param=1)) == []
+
+
+def test_enumerate_confirms_only_a_new_round():
+    """A re-drive of the round the link already passed on (a predecessor's reboot, a plan-ready
+    change, an old value) never confirms enumeration, NMT heard or not."""
+    tail, _ = boot(5, tail=True)
+    assert names(tail.handle(ChainLineIn(LineValue(5, None, 4)))) == ["CHAIN_REPORT"]
+    assert sent(tail.handle(ChainLineIn(LineValue(5, None, 4)))) == []
+    tail.handle(nmt(NmtCommand.enumerate, param=1))
+    assert sent(tail.handle(ChainLineIn(LineValue(5, None, 4)))) == []
+    assert sent(tail.handle(ChainLineIn(LineValue(5, (1, 7), 4)))) == []  # plan-ready only
+    # a wrong number with a new round is refused where renumbering is not allowed
+    fw, _ = folded(3)
+    out = fw.handle(ChainLineIn(LineValue(5, None, 9)))
+    assert fw.node == 3 and sent(out) == []
+    assert [a.value.round for a in of(out, SetChainLineOut)] in ([], [0])  # round not passed on
+    assert fw.counters["chain_number_mismatch"] == 1
+
+
+def test_reboot_takes_the_round_of_the_line_and_reports_nothing():
+    """A link rebooted mid-cascade passes on the round its input carries (the cascade goes
+    on); one rebooted after it re-drives the old round, which its successors ignore."""
+    fw, _ = boot(6)
+    out = fw.handle(Reboot(hw(6, round=3), now=1.0, reason=2))
+    assert names(out) == ["BOOTUP"] and of(out, SetChainLineOut)[0].value == LineValue(7, None, 3)
+    assert sent(fw.handle(ChainLineIn(LineValue(6, None, 3)))) == []
+
+
+def test_head_starts_a_round_only_on_an_accepted_enumerate():
+    """The round changes only at the head and only for an NMT enumerate it acts on: a stale
+    session's enumerate, or an addressed one for another node, starts none."""
+    head, _ = boot(1)
+    head.handle(nmt(NmtCommand.enumerate, param=1))
+    out = head.handle(ChainLineIn(LineValue(1, None, 0)))  # the base's line: no round
+    assert not of(out, SetChainLineOut)
+    out = head.handle(nmt(NmtCommand.enumerate, node=7, param=1))
+    assert not of(out, SetChainLineOut)
+    out = head.handle(nmt(NmtCommand.enumerate, param=1))
+    assert of(out, SetChainLineOut)[0].value == LineValue(2, None, 2)
+    for _ in range(254):
+        head.handle(nmt(NmtCommand.enumerate, param=1))
+    out = head.handle(nmt(NmtCommand.enumerate, param=1))
+    assert of(out, SetChainLineOut)[0].value.round == 2  # 1..255, never 0 again
+
+
+def test_a_keyed_head_starts_a_round_only_for_an_authenticated_fresh_enumerate():
+    """With a key, the round (the only thing on CAN that moves the cascade) starts only for an
+    NMT enumerate whose AUTH verifies and is new: a forged one, one without its AUTH, or the
+    genuine pair replayed, starts none (docs/security.md)."""
+    from bus.protocol import Fn, function_of
+    from bus.secoc import Authenticator
+    from link_firmware.testing import KEY, feed, signed
+
+    h, rogue = Authenticator(KEY, 1), Authenticator(bytes(16), 1)
+    head, _ = boot(1, key=KEY)
+
+    def enum(who):
+        return signed(who, "NMT", 0, Command=int(NmtCommand.enumerate), Session=0, Param=1)
+
+    genuine = enum(h)
+    out = feed(head, genuine)
+    assert [a.value for a in of(out, SetChainLineOut)] == [LineValue(2, None, 1)]
+    for evs in (enum(rogue), [e for e in enum(h) if function_of(e.arbitration_id) != Fn.AUTH],
+                genuine[-2:]):
+        assert not of(feed(head, evs), SetChainLineOut)
+    assert head.counters["auth_replayed"] == 1
+    assert [a.value for a in of(feed(head, enum(h)), SetChainLineOut)] == [LineValue(2, None, 2)]
 
 
 def test_head_is_also_tail_reports_on_enumerate():

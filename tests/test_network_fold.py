@@ -183,7 +183,7 @@ def test_estop_reaches_every_segment_through_full_queues(tmp_path):
         def stop():
             ctx.shell.port.send_msg("ESTOP", {"Reason": 6})
             sent.append(ctx.loop.time())
-        ctx.at(0.0213, stop)  # the download is under way (chunks queued in the gateways)
+        ctx.at(0.0078, stop)  # the download is under way (chunks queued in the gateways)
     _, r, log = run(50, 11, tmp_path, setup=setup)   # 201 links, 20 segments
     assert r["network"]["segments"] == 21
     first = {}

@@ -67,6 +67,7 @@ from .sublattice import Membership
 
 __all__ = [
     "BASE_DEG",
+    "SHUT_OUT_DEG",
     "START",
     "Base",
     "ChainView",
@@ -75,6 +76,7 @@ __all__ = [
     "OnlineResult",
     "PlacementError",
     "ProbeMembership",
+    "ShutOutError",
     "StationAim",
     "compare_chains",
     "feature_points",
@@ -130,6 +132,25 @@ class Base:
 
 class PlacementError(FoldError):
     """The base is placed where the walk cannot start (found before it folds far)."""
+
+
+class ShutOutError(FoldError):
+    """The walk went round its structure without folding or sensing anything new while
+    components sensed in are left, or neighbours unsensed: they lie where the climb round the
+    outside of the structure cannot reach (inside a hole of the shape, which the online walk
+    does not fold yet, or a bay the structure shut).  The walk's climb is determined by the
+    structure and what was sensed, so with neither changing it would only go round again.
+    ``left``: the components sensed in and not folded; ``unsensed``: the neighbours never
+    sensed."""
+
+    def __init__(self, msg: str, left: list, unsensed: list):
+        super().__init__(msg)
+        self.left, self.unsensed = left, unsensed
+
+
+#: turning of the chain (degrees) with nothing folded or sensed after which the walk halts
+#: (ShutOutError): two full laps round the structure, plus one for concave partial sums
+SHUT_OUT_DEG = 1080.0
 
 
 class NeedMembership(Exception):
@@ -421,6 +442,8 @@ class OnlineFolder:
             if turning >= self.lap_deg and len(w.folded) >= m.n_in:
                 stop_reason = "lap"
                 break
+            if turning >= SHUT_OUT_DEG and self.stop == "frontier":
+                self._shut_out()
             steps += 1
             if steps > 20 * max(1, len(w.folded)) + 1000:
                 raise FoldError(f"the online walk climbed {steps} steps without stopping")
@@ -485,6 +508,24 @@ class OnlineFolder:
         self._cw = (tip, w.next_boundary(tip, prev))
         self.tails += 1
         return self._tail_step(tip, prev)
+
+    def _shut_out(self) -> None:
+        """Raise :class:`ShutOutError`: the walk went round without progress."""
+        w, m = self.w, self.m
+        left = sorted(k for k, v in m.known.items() if v and k not in w.folded
+                      and k not in w.pipe_cells)
+        unsensed = sorted(m.frontier)
+        what = []
+        if left:
+            what.append(f"{len(left)} component{'s' * (len(left) != 1)} sensed in and not "
+                        f"folded (first {left[0]})")
+        if unsensed:
+            what.append(f"{len(unsensed)} neighbour{'s' * (len(unsensed) != 1)} not sensed")
+        raise ShutOutError(
+            f"the online walk went round its structure ({SHUT_OUT_DEG:.0f} degrees) after "
+            f"{len(w.chain) - 1} links without folding or sensing anything new, with "
+            f"{' and '.join(what)} out of its reach: a hole in the shape, which the online "
+            f"walk does not fold yet, or a part the structure shut off", left, unsensed)
 
     def _in_reach(self, c: int, j: int) -> bool:
         """Are the feature points of (c, j) within the free link's reach from the tip?"""

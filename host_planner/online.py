@@ -301,6 +301,7 @@ class OnlineFolder:
         self._tail_spent = False
         self.m = ProbeMembership(self._ask)
         self.w = Walk(self.m, max_links=max_links)
+        self._dropped: set[tuple[int, int]] = set()  # pipe rows left open, out of the count
         self.questions = 0
         self.speculative = 0
         self.ahead_questions = 0  # questions handed with the climb step's certain first link
@@ -339,6 +340,27 @@ class OnlineFolder:
         if isinstance(r, OnlineResult):
             self._end = r
         return r
+
+    def add_pipe(self, c: int, lo: int, hi: int, mouth: int = -1) -> None:
+        """Cut a pipe (Section VI, :mod:`host_planner.pipes`): rows lo..hi of column c are
+        left out of the walk's sub-lattice until the strip beside it fills them on the way
+        out of the hole (``mouth`` -1: the hole above, the fill strip east; +1 rotated).  As
+        the offline walk's pipes, registered in ``Walk.pipes`` / ``Walk.pipe_cells``; the
+        walk does not fold a stacked part together with the strip beside it (``Walk.pair``,
+        on in offline walks with pipes): that pattern asks about the strip beside from 1.53 l
+        away, beyond a probe's reach.  Only rows not folded yet can be cut; the walk itself
+        does not find pipes yet (docs/online.md, "Not done yet")."""
+        w = self.w
+        c, lo, hi, mouth = int(c), int(lo), int(hi), int(mouth)
+        if lo > hi or mouth not in (-1, 1):
+            raise ValueError(f"a pipe is rows lo..hi with mouth -1 or +1 (got {lo}..{hi}, "
+                             f"{mouth})")
+        rows = [(c, k) for k in range(lo, hi + 1)]
+        if any(r in w.folded or r in w.pipe_cells for r in rows):
+            raise ValueError(f"pipe rows {lo}..{hi} of column {c} are folded or cut already")
+        pid = max(w.pipes, default=-1) + 1
+        w.pipes[pid] = (c, lo, hi, mouth)
+        w.pipe_cells.update({r: pid for r in rows})
 
     def answer(self, c: int, j: int, inside: bool, at: int | None = None) -> None:
         """Answer the question out.  ``at``: how many chain vertices were folded when it was
@@ -417,6 +439,8 @@ class OnlineFolder:
         turning = 0.0
         steps = 0
         while True:
+            if len(w.dropped) != len(self._dropped):
+                self._forget_dropped()
             # lap bookkeeping: turning of the chain since the last fold or discovery
             if len(w.folded) + m.n_in != n_fold:
                 n_fold = len(w.folded) + m.n_in
@@ -509,11 +533,29 @@ class OnlineFolder:
         self.tails += 1
         return self._tail_step(tip, prev)
 
+    def _forget_dropped(self) -> None:
+        """Pipe rows left open (``Walk.dropped``, :func:`host_planner.fold.close_pipe`) are
+        part of the hole from then on: out of the count of components to fold, and their
+        unsensed neighbours no longer need sensing (unless a live component has them too)."""
+        m = self.m
+        for key in w_new if (w_new := self.w.dropped - self._dropped) else ():
+            self._dropped.add(key)
+            if m.known.get(key):
+                m.n_in -= 1
+            c, j = key
+            for nb in ((c, j - 1), (c, j + 1), (c - 1, j), (c + 1, j)):
+                if nb not in m.frontier:
+                    continue
+                b, k = nb
+                if not any(m.known.get(x) and x not in self._dropped
+                           for x in ((b, k - 1), (b, k + 1), (b - 1, k), (b + 1, k))):
+                    m.frontier.discard(nb)
+
     def _shut_out(self) -> None:
         """Raise :class:`ShutOutError`: the walk went round without progress."""
         w, m = self.w, self.m
         left = sorted(k for k, v in m.known.items() if v and k not in w.folded
-                      and k not in w.pipe_cells)
+                      and k not in w.pipe_cells and k not in w.dropped)
         unsensed = sorted(m.frontier)
         what = []
         if left:

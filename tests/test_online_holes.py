@@ -1,12 +1,26 @@
-"""Shapes with holes folded online in process: a ring whose hole the walk folds round, and
-round holes it cannot reach, where it halts cleanly (ShutOutError) instead of climbing on."""
+"""Shapes with holes folded online in process: a ring whose hole the walk folds round, round
+holes it cannot reach, where it halts cleanly (ShutOutError) instead of climbing on, and the
+walk given its pipes (OnlineFolder.add_pipe), which folds them.
+
+The pipes here come from the offline planner (host_planner.pipes, from the shape): the online
+walk does not find them yet.  Everything else the walk learns by probe."""
 import pytest
 import shapely
 from shapely.geometry import Point, box
 
+from chainfold.holed_shapes import named
 from chainfold.sim.online import operator_base
-from host_planner.fold import FoldError
-from host_planner.online import SHUT_OUT_DEG, OnlineResult, ShutOutError, fold_online
+from host_planner.fold import FoldError, fold_components
+from host_planner.online import (
+    SHUT_OUT_DEG,
+    OnlineFolder,
+    OnlineResult,
+    ShutOutError,
+    fold_online,
+    probe_component,
+    sensing_index,
+)
+from host_planner.pipes import pipe_choices
 from host_planner.plan import Plan
 from host_planner.sublattice import ShapeMembership
 from host_planner.verify import verify_plan
@@ -63,3 +77,66 @@ def test_round_hole_halts_when_shut_out():
     n_links = int(msg.split(" after ")[1].split()[0])
     folded = ShapeMembership(ANNULUS, fr).n_components - len(e.left)
     assert n_links < 20 * folded + 1000
+
+
+def _offline_pipes(poly, fr, m):
+    """The first pipe set of the offline planner's choices that the offline walk folds from
+    this placement, with that walk."""
+    for pipes in pipe_choices(poly, m, fr, limit=4):
+        try:
+            return pipes, fold_components(m, (0, 0, m.run_end(0, 0, +1)), m.n_components,
+                                          pipes=pipes, batch=False)
+        except FoldError:
+            continue
+    raise AssertionError("no pipe choice folds offline")
+
+
+def _fold_with_pipes(poly, fr, pipes):
+    folder = OnlineFolder(fr)
+    for p in pipes:
+        folder.add_pipe(*p)
+    sense, log, folded = _sense(poly), [], 1
+    while True:
+        r = folder.step()
+        if isinstance(r, OnlineResult):
+            return folder, r, log
+        k = sensing_index(fr, r.c, r.j, r.chain, folded)
+        folded = max(folded, k + 1)
+        folder.answer(r.c, r.j, probe_component(fr, r.c, r.j, r.chain[k], sense, log),
+                      at=folded)
+
+
+@pytest.mark.parametrize("name,poly,l", [("annulus r 1.6..4", ANNULUS, 0.5),
+                                         ("hole near boundary", None, 0.8)])
+def test_online_walk_with_its_pipes_folds_the_hole(name, poly, l):
+    """Given the pipes, the online walk climbs into each hole, folds round it and fills the
+    pipe on its way out: every component is folded, the pipe rows left open are the hole's,
+    the plan passes the verifier against the shape, and no probe reaches beyond l."""
+    poly = named()[name] if poly is None else poly
+    fr = _frame(poly, l)
+    m = ShapeMembership(poly, fr)
+    pipes, off = _offline_pipes(poly, fr, m)
+    folder, res, log = _fold_with_pipes(poly, fr, pipes)
+    w = folder.w
+    assert not w.pipes and not w.pipe_cells  # every pipe filled (or its open rows dropped)
+    assert len(w.folded) + len(w.dropped) == m.n_components
+    assert w.dropped == off.dropped  # the same pipe rows left open as offline
+    assert all(m.contains(*k) for k in w.folded)
+    assert max(e[3] for e in log) <= 1.0 + 1e-9
+    plan = Plan.from_lattice_chain(res.chain, res.labels, fr)
+    assert verify_plan(plan, shape=poly).ok
+    assert res.chain[:len(off.chain)] == off.chain, "offline, then the climbing tail"
+
+
+def test_add_pipe_refuses_rows_folded_or_cut():
+    fr = _frame(ANNULUS, 0.5)
+    folder = OnlineFolder(fr)
+    folder.add_pipe(3, 6, 11, +1)
+    with pytest.raises(ValueError, match="cut already"):
+        folder.add_pipe(3, 11, 12, -1)
+    with pytest.raises(ValueError, match="mouth"):
+        folder.add_pipe(5, 0, 1, 0)
+    with pytest.raises(ValueError, match=r"lo\.\.hi"):
+        folder.add_pipe(5, 2, 1, -1)
+    assert folder.w.pipes == {0: (3, 6, 11, 1)}
+    assert not folder.w.pair  # its question about the strip beside is beyond reach l

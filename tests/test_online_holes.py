@@ -140,3 +140,18 @@ def test_add_pipe_refuses_rows_folded_or_cut():
         folder.add_pipe(5, 2, 1, -1)
     assert folder.w.pipes == {0: (3, 6, 11, 1)}
     assert not folder.w.pair  # its question about the strip beside is beyond reach l
+
+
+@pytest.mark.parametrize("shape", ["annulus", "POLYGON ((0 0, 6 0, 6 6, 0 6, 0 0), "
+                                              "(2 2, 4 2, 4 4, 2 4, 2 2))"])
+def test_cli_refuses_online_holes_in_one_line(shape, capsys):
+    """The walk does not find its pipes: `chainfold run --online` refuses any shape with a
+    hole before a link moves, in one line, exit 2 (a square ring that the walk happens to
+    fold round included: nothing tells the host beforehand)."""
+    from chainfold import cli
+
+    rc = cli.main(["run", shape, "--online", "-l", "0.5", "--links", "900"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1
+    assert "does not fold shapes with holes yet" in err and "Traceback" not in err

@@ -538,7 +538,7 @@ class OnlineFolder:
         part of the hole from then on: out of the count of components to fold, and their
         unsensed neighbours no longer need sensing (unless a live component has them too)."""
         m = self.m
-        for key in w_new if (w_new := self.w.dropped - self._dropped) else ():
+        for key in self.w.dropped - self._dropped:
             self._dropped.add(key)
             if m.known.get(key):
                 m.n_in -= 1

@@ -199,7 +199,6 @@ def _run_fatal(args) -> int:
 
 def _run(args) -> int:
     from chainfold.arg_checks import check_replay_args
-    from chainfold.replay import Decoder, LogFormatError, LogOpenError, scan
     check_replay_args(args)  # numbers, flags the mode ignores, output paths, --faults
     if args.window <= 0 or args.bitrate <= 0:
         raise _Fatal("--bitrate and --window must be positive")
@@ -207,86 +206,121 @@ def _run(args) -> int:
     out = sys.stdout
     write = out.write
     show_frames = not args.summary and (args.frames or not (args.reconstruct or args.reinject))
-    dec = Decoder()
-    if not show_frames:
-        frame_cb = None
-    else:
-        if args.json:
-            fmt = dec.json_line
-        else:
-            def fmt(lineno, f, it, h=dec.human):
-                return h(f, it)
-        buf: list[str] = []
-        # a log of several interfaces (a segmented network): each line says where the frame
-        # started; the first frames wait until the interfaces are known (or 256 have come)
-        look: list = []
-        chans: set = set()
-        multi = [None]
-
-        def line(lineno, f, it):
-            text = fmt(lineno, f, it)
-            if multi[0] and not args.json and f.channel is not None:
-                text += f"  @{f.channel}"
-            buf.append(text)
-            if len(buf) >= 4096:
-                buf.append("")
-                write("\n".join(buf))
-                buf.clear()
-
-        def frame_cb(lineno, f, it):
-            if multi[0] is not None:
-                line(lineno, f, it)
-                return
-            chans.add(f.channel)
-            look.append((lineno, f, it))
-            if len(chans) > 1 or len(look) >= 256:
-                flush_look()
-
-        def flush_look():
-            if multi[0] is None:
-                multi[0] = len(chans) > 1
-            for x in look:
-                line(*x)
-            look.clear()
-    reported = [0]
-
-    def on_error(e):
-        reported[0] += 1
-        if reported[0] <= MAX_REPORTED:
-            print(f"chainfold replay: {args.log}: skipped {e.where}: {e.reason}"
-                  + (f": {e.line.strip()[:80]!r}" if e.line.strip() else ""), file=sys.stderr)
-        elif reported[0] == MAX_REPORTED + 1:
-            print(f"chainfold replay: {args.log}: further malformed lines are counted, "
-                  f"not shown", file=sys.stderr)
-    try:
-        summ, rec, _src = scan(args.log, strict=args.strict, bitrate=args.bitrate,
-                              window=args.window, reconstruct=args.reconstruct,
-                              on_frame=frame_cb, on_error=on_error, fmt=args.fmt)
-    except LogOpenError as e:
-        raise _Fatal(str(e)) from None
-    except LogFormatError as e:
-        raise _Fatal(f"{args.log}: {e.where}: {e.reason}"
-                     + (f": {e.line.strip()[:80]!r}" if e.line.strip() else "")) from None
-    if show_frames:
-        flush_look()
-    if show_frames and buf:
-        buf.append("")
-        write("\n".join(buf))
+    printer = _FramePrinter(args.json, write) if show_frames else None
+    summ, rec, src = _scan(args, printer.on_frame if printer else None,
+                           _MalformedReporter(args.log))
+    if printer is not None:
+        printer.finish()
     if summ.frames == 0 and summ.malformed == 0 and _has_content(args.log):
-        raise _Fatal(f"{args.log}: no CAN frame in it: not a {_src.fmt} log (--format to "
+        raise _Fatal(f"{args.log}: no CAN frame in it: not a {src.fmt} log (--format to "
                      "say which)")
     status = 0
     if not args.no_summary:
-        if args.json:
-            write(json.dumps({"summary": summ.to_json()}, separators=(",", ":")) + "\n")
-        else:
-            write(summ.text() + "\n")
+        _write_summary(summ, args.json, write)
     if args.reconstruct:
         status = max(status, _reconstruct(args, rec, base))
     if args.reinject:
         status = max(status, _reinject(args, base))
     out.flush()
     return status
+
+
+class _FramePrinter:
+    """The per-frame lines (human or JSON), written in blocks of 4096 lines.
+
+    A log of several interfaces (a segmented network): each human line says where the frame
+    started; the first frames wait until the interfaces are known (or 256 have come).
+    """
+
+    def __init__(self, as_json: bool, write):
+        from chainfold.replay import Decoder
+        dec = Decoder()
+        if as_json:
+            self._fmt = dec.json_line
+        else:
+            def fmt(lineno, f, it, h=dec.human):
+                return h(f, it)
+            self._fmt = fmt
+        self._json = as_json
+        self._write = write
+        self._buf: list[str] = []
+        self._look: list = []
+        self._chans: set = set()
+        self._multi: bool | None = None
+
+    def on_frame(self, lineno, f, it) -> None:
+        if self._multi is not None:
+            self._line(lineno, f, it)
+            return
+        self._chans.add(f.channel)
+        self._look.append((lineno, f, it))
+        if len(self._chans) > 1 or len(self._look) >= 256:
+            self._flush_look()
+
+    def finish(self) -> None:
+        """After the last frame: the frames still held back and the last block."""
+        self._flush_look()
+        if self._buf:
+            self._buf.append("")
+            self._write("\n".join(self._buf))
+
+    def _line(self, lineno, f, it) -> None:
+        text = self._fmt(lineno, f, it)
+        if self._multi and not self._json and f.channel is not None:
+            text += f"  @{f.channel}"
+        buf = self._buf
+        buf.append(text)
+        if len(buf) >= 4096:
+            buf.append("")
+            self._write("\n".join(buf))
+            buf.clear()
+
+    def _flush_look(self) -> None:
+        if self._multi is None:
+            self._multi = len(self._chans) > 1
+        for x in self._look:
+            self._line(*x)
+        self._look.clear()
+
+
+class _MalformedReporter:
+    """``on_error`` of the scan: the first MAX_REPORTED malformed lines on stderr, then a note
+    that the rest are only counted."""
+
+    def __init__(self, log: str):
+        self._log = log
+        self._reported = 0
+
+    def __call__(self, e) -> None:
+        self._reported += 1
+        if self._reported <= MAX_REPORTED:
+            print(f"chainfold replay: {self._log}: skipped {e.where}: {e.reason}"
+                  + (f": {e.line.strip()[:80]!r}" if e.line.strip() else ""), file=sys.stderr)
+        elif self._reported == MAX_REPORTED + 1:
+            print(f"chainfold replay: {self._log}: further malformed lines are counted, "
+                  f"not shown", file=sys.stderr)
+
+
+def _scan(args, on_frame, on_error):
+    """(summary, reconstruction, source) of the log; an unreadable log or a fatal malformed
+    line as one _Fatal line."""
+    from chainfold.replay import LogFormatError, LogOpenError, scan
+    try:
+        return scan(args.log, strict=args.strict, bitrate=args.bitrate,
+                    window=args.window, reconstruct=args.reconstruct,
+                    on_frame=on_frame, on_error=on_error, fmt=args.fmt)
+    except LogOpenError as e:
+        raise _Fatal(str(e)) from None
+    except LogFormatError as e:
+        raise _Fatal(f"{args.log}: {e.where}: {e.reason}"
+                     + (f": {e.line.strip()[:80]!r}" if e.line.strip() else "")) from None
+
+
+def _write_summary(summ, as_json: bool, write) -> None:
+    if as_json:
+        write(json.dumps({"summary": summ.to_json()}, separators=(",", ":")) + "\n")
+    else:
+        write(summ.text() + "\n")
 
 
 def _has_content(path: str) -> bool:

@@ -206,19 +206,9 @@ def _checked_run(args) -> int:
 
 
 def _run(args, views) -> int:
-    from chainfold.arg_checks import fault_layer, fault_warnings
-    from chainfold.boundary import warn
     from chainfold.network_args import run_layout
     if getattr(args, "online", False):
-        from chainfold.sim.online import ONLINE_LINKS, run_cli
-        _guard_online(args)
-        args.network_layout, notes = run_layout(args, args.links or ONLINE_LINKS)
-        for w in notes:
-            warn("run", w)
-        if args.segment_size not in (None, 0):  # docs/segments.md, "Not done"
-            warn("run", f"--online folds on one flat bus: --segment-size {args.segment_size} "
-                        f"is not applied to an online fold yet")
-        return run_cli(args, InputError, load_region, summary_text, views)
+        return _run_online(args, views)
     plan, region = get_plan(args, simulate=True)
     if args.links is not None and args.links < plan.n_links:
         raise InputError(f"--links {args.links}: the plan needs {plan.n_links} links")
@@ -227,17 +217,8 @@ def _run(args, views) -> int:
         layout = None  # the channels given are the segments (_run_on_interface)
     else:
         layout, notes = run_layout(args, n_chain)
-        for w in notes:
-            warn("run", w)
-    faults, fault_notes = None, []
-    if args.faults:  # the layer the harness would parse, checked against this chain
-        faults = fault_layer(args.faults, args.seed)
-        fault_notes = fault_warnings(faults, n_chain)
-        _check_gateway_events(faults, layout)
-        for w in fault_notes:
-            warn("run", f"--faults: {w}")
-    from chainfold.sim import public_report
-    from chainfold.sim.harness import simulate_async
+        _warn_all(notes)
+    faults, fault_notes = _fault_layer(args, n_chain, layout)
     from host_planner.host import HostConfig
 
     cfg = HostConfig(session=args.session)
@@ -247,22 +228,67 @@ def _run(args, views) -> int:
               bitrate=int(getattr(args, "bitrate", None) or 1_000_000),  # -b: SimBus too
               layout=layout, link_metres=_link_metres(args), key=args.key)
     try:
-        if _bus_requested(args):
-            report = _run_on_interface(args, plan, kw)
-            if report is None:
-                return 2
-        elif args.realtime:
-            import asyncio
-            report = asyncio.run(simulate_async(plan, **kw))
-        else:
-            from bus.clock import run_virtual
-            report = run_virtual(simulate_async(plan, **kw))
+        report = _fold(args, plan, kw)
     except KeyboardInterrupt:
         close_progress()
         print("chainfold run: interrupted", file=sys.stderr)
         return 130
     finally:
         close_progress()
+    if report is None:  # the interface would not open (said on stderr)
+        return 2
+    return _finish(args, views, report, plan, region, faults, fault_notes)
+
+
+def _warn_all(notes, prefix: str = "") -> None:
+    from chainfold.boundary import warn
+    for w in notes:
+        warn("run", f"{prefix}{w}")
+
+
+def _run_online(args, views) -> int:
+    """``--online``: the shape only under the links' sensors (chainfold.sim.online)."""
+    from chainfold.boundary import warn
+    from chainfold.network_args import run_layout
+    from chainfold.sim.online import ONLINE_LINKS, run_cli
+    _guard_online(args)
+    args.network_layout, notes = run_layout(args, args.links or ONLINE_LINKS)
+    _warn_all(notes)
+    if args.segment_size not in (None, 0):  # docs/segments.md, "Not done"
+        warn("run", f"--online folds on one flat bus: --segment-size {args.segment_size} "
+                    f"is not applied to an online fold yet")
+    return run_cli(args, InputError, load_region, summary_text, views)
+
+
+def _fault_layer(args, n_chain: int, layout):
+    """(the fault layer of --faults or None, its warnings): the layer the harness would parse,
+    checked against this chain and network before anything moves."""
+    if not args.faults:
+        return None, []
+    from chainfold.arg_checks import fault_layer, fault_warnings
+    faults = fault_layer(args.faults, args.seed)
+    fault_notes = fault_warnings(faults, n_chain)
+    _check_gateway_events(faults, layout)
+    _warn_all(fault_notes, "--faults: ")
+    return faults, fault_notes
+
+
+def _fold(args, plan, kw):
+    """The fold's report: on the interfaces given, on the real clock, or in virtual time.
+    None when an interface would not open."""
+    from chainfold.sim.harness import simulate_async
+    if _bus_requested(args):
+        return _run_on_interface(args, plan, kw)
+    if args.realtime:
+        import asyncio
+        return asyncio.run(simulate_async(plan, **kw))
+    from bus.clock import run_virtual
+    return run_virtual(simulate_async(plan, **kw))
+
+
+def _finish(args, views, report, plan, region, faults, fault_notes) -> int:
+    """After the fold: --png, the views, REPORT.json, the summary, the exit status."""
+    from chainfold.sim import public_report
     if args.png:
         from chainfold.sim.draw import draw_structure
         draw_structure(report["_structure"], args.png, plan=plan, region=region,
@@ -275,8 +301,7 @@ def _run(args, views) -> int:
     if faults is not None:
         from bus.fault_spec import idle_rules
         idle = idle_rules(faults)
-        for w in idle:
-            warn("run", f"--faults: {w}")
+        _warn_all(idle, "--faults: ")
         if fault_notes or idle:
             out["fault_warnings"] = fault_notes + idle
     if args.plan and args.no_verify:

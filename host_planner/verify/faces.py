@@ -157,9 +157,39 @@ def _classify_faces(uniq: np.ndarray, ue: np.ndarray, nv: int):
     triangles sharing an edge are in one face unless that edge is a link.  Dense grids: vertex
     presence and, per vertex, its links in directions 0 (up), 1 (up-right), 2 (down-right).
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    i0, Y0, present, E = _box_grids(uniq, ue, nv)
+    nb, nY = present.shape
+    # the cells (b, Y), b < nb - 1, Y < nY - 2, as grids (b down, Y across), so that every
+    # (b + db, Y + dY) lookup is a slice
+    mb, mY = nb - 1, nY - 2
+    b_ = np.arange(mb)[:, None]
+    Y_ = np.arange(mY)[None, :]
+    isR = ((b_ + i0) - (Y_ + Y0)) % 2 == 0
+    n, lab = _label_cells(E, isR)
+    border = (b_ == 0) | (b_ == nb - 2) | (Y_ <= 1) | (Y_ >= nY - 4)
+    outer = np.zeros(n, bool)
+    outer[lab[border]] = True
+    # filled triangles and triangles with a vertex that is not in the structure
+    filled = _filled_cells(E, isR)
+    del E
+    free = _free_cells(present, isR)
+    size = np.bincount(lab.ravel(), minlength=n)
+    face_filled = np.zeros(n, bool)
+    face_filled[lab[filled]] = True  # a filled triangle is a face of its own
+    bounded = ~outer & ~face_filled & (size > 0)
+    has_free = np.zeros(n, bool)
+    has_free[lab[free]] = True
+    holes = bounded & has_free
+    gaps = bounded & ~has_free
+    max_gap = int(size[gaps].max()) if gaps.any() else 0
+    rhombi = int((gaps & (size == 2)).sum())
+    return int(bounded.sum()), int(holes.sum()), int(gaps.sum()), max_gap, rhombi
 
+
+def _box_grids(uniq: np.ndarray, ue: np.ndarray, nv: int):
+    """(i0, Y0, present, E): the bounding box with a margin of 3 from (i0, Y0), vertex
+    presence on it, and E[c] per vertex whether it has a link in direction c = 0 (up),
+    1 (up-right), 2 (down-right)."""
     i0, Y0 = (uniq.min(axis=0) - 3).tolist()
     i1, Y1 = (uniq.max(axis=0) + 3).tolist()
     nb, nY = i1 - i0 + 1, Y1 - Y0 + 1
@@ -177,15 +207,19 @@ def _classify_faces(uniq: np.ndarray, ue: np.ndarray, nv: int):
     code = np.where(d[:, 0] == 0, 0, np.where(d[:, 1] > 0, 1, 2))
     del d
     E[code, P[:, 0] - i0, P[:, 1] - Y0] = True
-    del P, code
-    E0, E1, E2 = E
+    return i0, Y0, present, E
 
-    # the cells (b, Y), b < nb - 1, Y < nY - 2, as grids (b down, Y across), so that every
-    # (b + db, Y + dY) lookup below is a slice; graph nodes numbered b * (nY - 2) + Y
-    mb, mY = nb - 1, nY - 2
+
+def _label_cells(E: np.ndarray, isR: np.ndarray):
+    """(number of faces, face label per cell): the cells' triangles joined across every edge
+    that is not a link; graph nodes numbered b * mY + Y."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    E0, E1, E2 = E
+    mb, mY = isR.shape
     b_ = np.arange(mb)[:, None]
     Y_ = np.arange(mY)[None, :]
-    isR = ((b_ + i0) - (Y_ + Y0)) % 2 == 0
     n_nodes = mb * mY
     idx = np.int32 if n_nodes < 2**31 - 1 else np.int64
     node = np.arange(n_nodes, dtype=idx).reshape(mb, mY)
@@ -203,33 +237,27 @@ def _classify_faces(uniq: np.ndarray, ue: np.ndarray, nv: int):
     src.append(node[m])
     dst.append(node[m] - mY)
     del node, m
-    src = np.concatenate(src)
-    dst = np.concatenate(dst)
-    A = coo_matrix((np.ones(len(src), np.int8), (src, dst)), shape=(n_nodes, n_nodes))
+    src_a = np.concatenate(src)
+    dst_a = np.concatenate(dst)
     del src, dst
+    A = coo_matrix((np.ones(len(src_a), np.int8), (src_a, dst_a)), shape=(n_nodes, n_nodes))
+    del src_a, dst_a
     n, lab = connected_components(A, directed=False)
-    del A
-    lab = lab.reshape(mb, mY)
-    border = (b_ == 0) | (b_ == nb - 2) | (Y_ <= 1) | (Y_ >= nY - 4)
-    outer = np.zeros(n, bool)
-    outer[lab[border]] = True
-    # filled triangles and triangles with a vertex that is not in the structure
+    return n, lab.reshape(mb, mY)
+
+
+def _filled_cells(E: np.ndarray, isR: np.ndarray) -> np.ndarray:
+    """Per cell: whether its triangle's three sides are links."""
+    E0, E1, E2 = E
+    mb, mY = isR.shape
     filledR = E0[:mb, :mY] & E1[:mb, :mY] & E2[:mb, 2:]
     filledL = E0[1:, :mY] & E2[:mb, 1 : mY + 1] & E1[:mb, 1 : mY + 1]
-    filled = np.where(isR, filledR, filledL)
-    del filledR, filledL, E, E0, E1, E2
+    return np.where(isR, filledR, filledL)
+
+
+def _free_cells(present: np.ndarray, isR: np.ndarray) -> np.ndarray:
+    """Per cell: whether its triangle has a vertex that is not in the structure."""
+    mb, mY = isR.shape
     freeR = ~present[:mb, :mY] | ~present[:mb, 2:] | ~present[1:, 1 : mY + 1]
     freeL = ~present[1:, :mY] | ~present[1:, 2:] | ~present[:mb, 1 : mY + 1]
-    free = np.where(isR, freeR, freeL)
-    del freeR, freeL
-    size = np.bincount(lab.ravel(), minlength=n)
-    face_filled = np.zeros(n, bool)
-    face_filled[lab[filled]] = True  # a filled triangle is a face of its own
-    bounded = ~outer & ~face_filled & (size > 0)
-    has_free = np.zeros(n, bool)
-    has_free[lab[free]] = True
-    holes = bounded & has_free
-    gaps = bounded & ~has_free
-    max_gap = int(size[gaps].max()) if gaps.any() else 0
-    rhombi = int((gaps & (size == 2)).sum())
-    return int(bounded.sum()), int(holes.sum()), int(gaps.sum()), max_gap, rhombi
+    return np.where(isR, freeR, freeL)

@@ -108,7 +108,19 @@ class _RangeMax:
 
 def _medial_points(polygon, bs: BoundarySamples, diameter: float):
     """Voronoi vertices of the samples, pruned of convex-corner branches."""
-    pts = bs.points
+    V = _voronoi_vertices(bs.points, diameter)
+    V, idx, is_foot = _with_feet(V, bs.points, diameter)
+    inside = shapely.contains_xy(polygon, V[:, 0], V[:, 1])
+    best_len, best_a, best_b, multi_ring = _farthest_feet(bs, idx, is_foot)
+    has, corner = _corner_arcs(bs, best_a, best_b, inside)
+    # feet on two rings always count; otherwise drop noise (no pair, one edge) and corner branches
+    drop = (~multi_ring) & ((best_len < 0) | (~has) | corner)
+    keepm = ~drop
+    return V[keepm], inside[keepm]
+
+
+def _voronoi_vertices(pts: np.ndarray, diameter: float) -> np.ndarray:
+    """The finite Voronoi vertices of the samples, one of each, in qhull's order."""
     vor = Voronoi(pts, qhull_options="Qbb Qc Qz")
     V = vor.vertices
     V = V[np.all(np.isfinite(V), axis=1)]
@@ -116,26 +128,36 @@ def _medial_points(polygon, bs: BoundarySamples, diameter: float):
     # query from a point nearly equidistant to n samples costs O(n): O(n^2) for them all)
     q = 1e-9 * diameter
     _, first = np.unique(np.round(V / q), axis=0, return_index=True)
-    V = V[np.sort(first)]
+    return V[np.sort(first)]
+
+
+def _with_feet(V: np.ndarray, pts: np.ndarray, diameter: float):
+    """(V, idx, is_foot): the Voronoi vertices off the boundary and within the diameter of it,
+    their up to 8 nearest samples and which of those are feet (at the nearest distance:
+    cocircular generators)."""
     tree = cKDTree(pts)
     k = min(8, len(pts))
     dist, idx = tree.query(V, k=k)
     rho = dist[:, 0]
     keep = (rho > 1e-12 * diameter) & (rho <= diameter)
     V, dist, idx, rho = V[keep], dist[keep], idx[keep], rho[keep]
-    inside = shapely.contains_xy(polygon, V[:, 0], V[:, 1])
-    # feet: all samples at the nearest distance (cocircular generators)
     tol = 1e-7 * rho[:, None] + 1e-12 * diameter
     is_foot = dist <= rho[:, None] + tol
-    n_edges = len(bs.turning)
-    # per foot: ring, edge, arc
+    return V, idx, is_foot
+
+
+def _farthest_feet(bs: BoundarySamples, idx: np.ndarray, is_foot: np.ndarray):
+    """Per Voronoi vertex, its two feet on one ring farthest apart along the boundary:
+    (the shorter arc's length between them or -1 when no such pair, foot a, foot b with the
+    shorter arc running forward from a to b, whether some feet lie on two rings)."""
+    m, k = is_foot.shape
     f_ring = bs.ring[idx]
     f_arc = bs.arc[idx]
     L = bs.ring_length[f_ring]  # (m, k)
-    best_len = np.full(len(V), -1.0)
-    best_a = np.zeros(len(V), np.int64)
-    best_b = np.zeros(len(V), np.int64)
-    multi_ring = np.zeros(len(V), bool)
+    best_len = np.full(m, -1.0)
+    best_a = np.zeros(m, np.int64)
+    best_b = np.zeros(m, np.int64)
+    multi_ring = np.zeros(m, bool)
     for i in range(k):
         for j in range(i + 1, k):
             ok = is_foot[:, i] & is_foot[:, j]
@@ -149,6 +171,15 @@ def _medial_points(polygon, bs: BoundarySamples, diameter: float):
             a_first = fwd <= L[:, i] - fwd
             best_a = np.where(better, np.where(a_first, idx[:, i], idx[:, j]), best_a)
             best_b = np.where(better, np.where(a_first, idx[:, j], idx[:, i]), best_b)
+    return best_len, best_a, best_b, multi_ring
+
+
+def _corner_arcs(bs: BoundarySamples, best_a: np.ndarray, best_b: np.ndarray,
+                 inside: np.ndarray):
+    """(has, corner) per Voronoi vertex: whether the arc from foot a to foot b holds a polygon
+    vertex, and whether one vertex of it, convex as seen from the Voronoi vertex's side,
+    accounts for CORNER_DOMINANCE of the arc's absolute turning."""
+    n_edges = len(bs.turning)
     # vertices strictly after a's edge start, up to and including b's edge start: edges (ea, eb]
     ea = bs.edge[best_a]
     eb = bs.edge[best_b]
@@ -176,8 +207,8 @@ def _medial_points(polygon, bs: BoundarySamples, diameter: float):
     hi = 2 * off + lb + 1
     has = nvert > 0
     total = np.where(has, cum_abs[np.where(has, hi, 0)] - cum_abs[np.where(has, lo, 0)], 0.0)
-    max_pos = np.zeros(len(V))
-    max_neg = np.zeros(len(V))
+    max_pos = np.zeros(len(best_a))
+    max_neg = np.zeros(len(best_a))
     if has.any():
         rmq_pos = _RangeMax(doubled_pos)
         rmq_neg = _RangeMax(-doubled_pos)
@@ -185,10 +216,7 @@ def _medial_points(polygon, bs: BoundarySamples, diameter: float):
         max_neg[has] = rmq_neg.query(lo[has], hi[has])
     convex_max = np.where(inside, max_pos, max_neg)
     corner = has & (convex_max > 0) & (convex_max >= CORNER_DOMINANCE * total)
-    # feet on two rings always count; otherwise drop noise (no pair, one edge) and corner branches
-    drop = (~multi_ring) & ((best_len < 0) | (~has) | corner)
-    keepm = ~drop
-    return V[keepm], inside[keepm]
+    return has, corner
 
 
 def local_feature_size(polygon, spacing: float):

@@ -16,7 +16,7 @@ from chainfold.sim.plans import strip_of_links
 from chainfold.sim.rig import SimRig
 from link_firmware.shell import LinkShell
 from link_firmware.sim import Fleet
-from test_firmware_fleet import MiniHost
+from support.fleet import MiniHost
 
 N = 401                                               # 400 turns: 20 chunks
 TURNS = [int(t) for t in strip_of_links(N).turns]

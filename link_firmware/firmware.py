@@ -134,8 +134,8 @@ class FirmwareConfig:
     angle_tol_deg: float = 1.0    # settled angle must be within this of the target
     boundary_events_on_fold: bool = False
     # plan nacks (missing_chunk, bad_crc) wait (node % 32) slots and are dropped when another
-    # link's identical nack is heard first: one lost chunk costs a few nacks, not one per link
-    # (0: at once, no listening)
+    # link's nack naming this link's first gap is heard first: one lost chunk costs a few
+    # nacks, not one per link (0: at once, no listening)
     nack_slot_s: float = 0.0002
     #: the key provisioned in the module (bus.secoc): with one, host commands count only with
     #: a valid, fresh AUTH frame; without, the session-bound rules alone (docs/security.md)
@@ -306,10 +306,10 @@ class Firmware:
         return f
 
     def _ack(self, out, fn: int, seq: int, session: int, reason: int = AckReason.none,
-             detail: int = 0) -> SendFrame:
+             detail: int = 0, run: int = 0) -> SendFrame:
         result = AckResult.ack if reason == AckReason.none else AckResult.nack
         f = self._send(out, "ACK", Function=int(fn), Result=int(result), Session=session,
-                       Seq=seq, Reason=int(reason), Detail=detail)
+                       Seq=seq, Reason=int(reason), Detail=detail, Run=run)
         if reason != AckReason.none:
             self.counters["nack_" + AckReason(reason).name] += 1
         return f
@@ -941,6 +941,34 @@ class Firmware:
         else:
             self._plan_nack(out, sess, AckReason.missing_chunk, dl.next)
 
+    #: missing_chunk nacks a link sends per PLAN_END at most, each naming a run of at most
+    #: RUN_MAX + 1 missing chunks (ACK.Detail, ACK.Run): the rest waits for the next round
+    MAX_RUN_NACKS = 16
+    RUN_MAX = 15
+
+    def _missing_runs(self, dl) -> list[tuple[int, int]]:
+        """The download's missing chunks from the first gap on, as ``(first, run)`` pairs
+        (chunks first..first+run), at most :attr:`MAX_RUN_NACKS` of them."""
+        buf, end = dl.buf, dl.n_ch
+        if end is None:  # no count yet: only the first gap is known
+            return [(dl.next, 0)]
+        runs: list[tuple[int, int]] = []
+        i = dl.next
+        while i < end and len(runs) < self.MAX_RUN_NACKS:
+            if i in buf:
+                i += 1
+                continue
+            j = i + 1
+            while j < end and j - i <= self.RUN_MAX and j not in buf:
+                j += 1
+            runs.append((i, j - i - 1))
+            i = j
+        return runs
+
+    def _nack_missing(self, out, sess: int, dl) -> None:
+        for first, run in self._missing_runs(dl):
+            self._ack(out, Fn.PLAN_END, 0, sess, AckReason.missing_chunk, first, run)
+
     def _finish_download(self, out) -> None:
         dl = self.dl
         if dl is None or not dl.complete() or dl.n is None or dl.crc is None:
@@ -1076,11 +1104,14 @@ class Firmware:
             self._ack(out, Fn.AUTH, 0, 0, AckReason.no_epoch)
 
     def _plan_nack(self, out, sess: int, reason: AckReason, detail: int) -> None:
-        """Nack a download, after this link's slot unless another link nacks the same first."""
+        """Nack a download, after this link's slot unless another link nacks our first gap."""
         slot = self.cfg.nack_slot_s * ((self._node or 0) % 32)
         if slot <= 0:
             self.nack_pending = None
-            self._ack(out, Fn.PLAN_END, 0, sess, reason, detail)
+            if reason == AckReason.missing_chunk and self.dl is not None:
+                self._nack_missing(out, sess, self.dl)
+            else:
+                self._ack(out, Fn.PLAN_END, 0, sess, reason, detail)
             return
         pend = self.nack_pending
         if pend is None:
@@ -1095,7 +1126,10 @@ class Firmware:
         assert pend is not None
         if s["Function"] == Fn.PLAN_END and s["Result"] == AckResult.nack and \
                 s["Session"] == pend.session and s["Reason"] == pend.reason and \
-                (pend.reason != AckReason.missing_chunk or s["Detail"] == pend.detail):
+                (pend.reason != AckReason.missing_chunk or
+                 s["Detail"] <= pend.detail <= s["Detail"] + s["Run"]):
+            # the other link names our first missing chunk: its nacks go on to name the
+            # gaps after it (each round resends at least every nacking link's first gap)
             self.nack_pending = None
             out.append(CancelTimer(Timer.nack))
             self._update_filters(out)
@@ -1114,7 +1148,7 @@ class Firmware:
             if dl is None or dl.session != pend.session or dl.complete():
                 self.counters["nack_dropped"] += 1  # the gap filled meanwhile
                 return
-            self._ack(out, Fn.PLAN_END, 0, pend.session, pend.reason, dl.next)
+            self._nack_missing(out, pend.session, dl)
         else:
             self._ack(out, Fn.PLAN_END, 0, pend.session, pend.reason, 0)
 

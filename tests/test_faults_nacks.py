@@ -1,8 +1,9 @@
 """Plan nacks under losses: one lost chunk costs a few nacks, not one per link.
 
 A link that misses a chunk waits its slot (``FirmwareConfig.nack_slot_s`` x (node % 32)),
-listening to the other links' acks meanwhile, and drops its nack when another link nacks the
-same (session, reason, first missing chunk) first; the host resends from that chunk either way.
+listening to the other links' acks meanwhile, and drops its nacks when another link's nack of
+the same session and reason names its first missing chunk first. A link sends one nack per run
+of missing chunks (Detail..Detail+Run); the host resends exactly the chunks named.
 """
 from bus.codec import default_codec, plan_frames
 from bus.protocol import FUNCTION_ID_MASK, AckReason, Fn, make_id
@@ -98,3 +99,65 @@ def test_one_nack_per_round_on_the_bus():
     # 10 % loss on 101 links: a handful of nacks, the fold completes
     r = simulate(strip_plan(25), faults="loss=0.1", seed=4)
     assert r["ok"] and r["frames_by_message"].get("ACK", 0) < 40
+
+
+# -- a nack per run of missing chunks (ACK.Detail .. Detail+Run) ------------------------------
+def download_without(lost, n_chunks_, node=30):
+    """A link of a plan of ``n_chunks_`` chunks that heard everything but chunks ``lost``."""
+    fw, _ = boot(node)
+    fs = plan_frames([1] * (20 * n_chunks_), 2)
+    out = []
+    for f in fs:
+        if f.arbitration_id not in {make_id(Fn.PLAN_CHUNK, k) for k in lost}:
+            out += fw.handle(FrameReceived(f.arbitration_id, f.data))
+    return fw, fs, out
+
+
+def runs_named(actions):
+    return [(d.signals["Detail"], d.signals["Run"]) for d in sent(actions) if d.name == "ACK"]
+
+
+def test_one_nack_per_run_of_missing_chunks():
+    fw, _fs, out = download_without({1, 3, 4, 5, 9}, 10)
+    assert runs_named(out) == []  # at its slot
+    out = fw.handle(TimerExpired("nack"))
+    assert runs_named(out) == [(1, 0), (3, 2), (9, 0)]
+    assert {d.signals["Reason"] for d in sent(out)} == {AckReason.missing_chunk}
+    assert listens(out) is False
+
+
+def test_runs_are_cut_at_sixteen_chunks_and_sixteen_nacks():
+    fw, _fs, _ = download_without(set(range(2, 40)), 45)
+    assert runs_named(fw.handle(TimerExpired("nack"))) == [(2, 15), (18, 15), (34, 5)]
+    # every other chunk missing: the first 16 gaps now, the rest next round
+    fw, _fs, out = download_without(set(range(1, 80, 2)), 80, node=32)  # slot 0: at once
+    assert runs_named(out) == [(k, 0) for k in range(1, 33, 2)]
+    assert len(runs_named(out)) == fw.MAX_RUN_NACKS
+
+
+def test_a_nack_whose_run_holds_our_first_gap_suppresses_ours():
+    for other, drops in ((nack(7, 2), False), (nack(7, 4), False), (nack(7, 3), True)):
+        fw, _fs, _ = download_without({3, 4, 8}, 10)
+        fw.handle(other)
+        assert (runs_named(fw.handle(TimerExpired("nack"))) == []) is drops
+    fw, _fs, _ = download_without({3, 4, 8}, 10)
+    arb, data = C.encode("ACK", {"Function": int(Fn.PLAN_END), "Result": 1, "Session": 2,
+                                 "Reason": int(AckReason.missing_chunk), "Detail": 1,
+                                 "Run": 2}, 7)
+    fw.handle(FrameReceived(arb, data))  # names chunks 1..3
+    assert fw.counters["nack_suppressed"] == 1
+    assert runs_named(fw.handle(TimerExpired("nack"))) == []
+
+
+def test_the_runs_are_those_still_missing_when_the_slot_comes():
+    fw, fs, _ = download_without({1, 3, 4, 5, 9}, 10)
+    fw.handle(FrameReceived(fs[1 + 4].arbitration_id, fs[1 + 4].data))  # chunk 4 came late
+    assert runs_named(fw.handle(TimerExpired("nack"))) == [(1, 0), (3, 0), (5, 0), (9, 0)]
+
+
+def test_every_gap_repaired_in_one_round_under_loss():
+    # 10 % loss on 501 links (25 chunks): the gaps of a round are all named, so the download
+    # needs no more PLAN_END rounds than there are losses of the repair itself
+    r = simulate(strip_plan(125), faults="loss=0.1", seed=5)
+    fm = r["frames_by_message"]
+    assert r["ok"] and fm["PLAN_END"] <= 4, fm

@@ -104,6 +104,23 @@ def test_missing_chunk_nacks_are_merged_and_resent():
     assert d.names(out) == ["PLAN_END"]
 
 
+def test_a_nack_names_a_run_and_exactly_the_named_chunks_are_resent():
+    plan = strip_plan(60)  # 241 links, 12 chunks
+    d = Driver(expect=Expectation.from_plan(plan))
+    d.start()
+    d.frame("CHAIN_REPORT", 241, Kind=int(ChainKind.enumerated), Session=0, Count=241, Crc=0)
+    d.t += 0.05  # past the hold-off of the first transmission
+    for k, run in ((2, 3), (9, 0), (11, 0)):  # link 5: chunks 2..5, 9 and 11 missing
+        d.frame("ACK", 5, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
+                Reason=int(AckReason.missing_chunk), Detail=k, Run=run)
+    d.frame("ACK", 40, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
+            Reason=int(AckReason.missing_chunk), Detail=3, Run=1)  # overlaps: merged
+    out = d.fire("nack")
+    assert [(f.name, f.node) for f in out] == [("PLAN_CHUNK", k) for k in (2, 3, 4, 5, 9, 11)] + [
+        ("PLAN_END", 0)]
+    assert d.core.counters["chunk_resends"] == 6
+
+
 def test_a_clean_fold_and_the_final_check():
     d = Driver()
     d.to_fold()

@@ -15,11 +15,12 @@ Phases (docs/host.md has the sequence diagrams):
 1. **enumerate**: NMT enumerate (broadcast); the tail's CHAIN_REPORT(enumerated, Count) says
    how many links the chain line counted. Fewer than the plan needs: halt. Retried on timeout.
 2. **download**: PLAN_BEGIN, PLAN_CHUNK x ceil((N-1)/20), PLAN_END (optionally paced in
-   windows for real interfaces). Links that miss a chunk nack it (missing_chunk, Detail = the
-   first missing index): the nacks of a short gathering window are merged and those chunks
-   are resent with a PLAN_END. bad_crc: everything again. No CHAIN_REPORT(plan_ready) with our
-   session, count and CRC within the timeout: PLAN_END again (the tail re-reports; links still
-   missing something nack). Bounded: then halt naming the link that nacked last, or the tail.
+   windows for real interfaces). Links that miss chunks nack them (missing_chunk, one nack
+   per run of missing chunks, Detail..Detail+Run): the nacks of a short gathering window are
+   merged and exactly those chunks are resent with a PLAN_END. bad_crc: everything again. No
+   CHAIN_REPORT(plan_ready) with our session, count and CRC within the timeout: PLAN_END again
+   (the tail re-reports; links still missing something nack). Bounded: then halt naming the
+   link that nacked last, or the tail.
 3. **fold**: NMT start; node 1 folds, every node k folds when it hears FOLD_DONE(k-1). The host
    listens and checks every FOLD_DONE against the plan (turn, measured angle within
    ``angle_tol_deg``, latch engaged exactly where the plan lands a tip on an existing vertex).
@@ -99,8 +100,6 @@ class HostConfig:
     plan_timeout_s: float = 0.5          # + the download's own bus time
     plan_retries: int = 24
     nack_gather_s: float = 0.005
-    resend_span: int = 8                 # a nack of chunk k resends k..k+span-1 (losses come
-                                         # in bursts; the nack names only the first gap)
     nack_holdoff_s: float = 0.02         # a nack of a chunk resent less than this ago answers
                                          # an older PLAN_END (late, reordered): wait, then resend
     chunk_window: int | None = 16        # pace the download: this many frames, then wait so
@@ -204,6 +203,7 @@ class HostCore:
         self._nacked: dict[int, int] = {}   # chunk -> a node that asked for it
         self._chunk_sent: dict[int, float] = {}  # chunk -> when it was last queued
         self._first_gap: dict[int, int] = {}     # node -> first missing chunk it nacked
+        self._round_gap: dict[int, int] = {}     # the same, in the round being gathered
         self._plan_progress = False              # a node's first gap moved on since the last
         self._plan_rounds = 0                    # resend (that round is not a failed retry)
         self._resend_all = False
@@ -475,12 +475,13 @@ class HostCore:
         self._last_nack_node = node
         if reason == AckReason.missing_chunk:
             k = s["Detail"]
-            if k < n_chunks(len(self.turns)):
-                self._nacked.setdefault(k, node)
-                if k > self._first_gap.get(node, -1):
-                    if node in self._first_gap:
-                        self._plan_progress = True
-                    self._first_gap[node] = k
+            nch = n_chunks(len(self.turns))
+            if k < nch:
+                # a nack names the run of chunks k..k+Run; a link sends one per run it misses
+                for j in range(k, min(nch, k + s.get("Run", 0) + 1)):
+                    self._nacked.setdefault(j, node)
+                if k < self._round_gap.get(node, nch):
+                    self._round_gap[node] = k
                 hold = self._chunk_sent.get(k, -1e9) + self.cfg.nack_holdoff_s
                 if hold > self.now and not self._resend_all:
                     # the chunk was just resent: this nack may answer an older PLAN_END
@@ -514,6 +515,11 @@ class HostCore:
     def _resend(self, out) -> None:
         self._gathering = False
         self._plan_rounds += 1
+        for node, k in self._round_gap.items():
+            if k > self._first_gap.get(node, k):
+                self._plan_progress = True
+            self._first_gap[node] = k
+        self._round_gap.clear()
         if self._plan_progress and self._plan_rounds <= 8 * (self.cfg.plan_retries + 1):
             # links are getting further (a first gap moved on): not a failed retry
             self._plan_progress = False
@@ -535,9 +541,7 @@ class HostCore:
             self.counters["plan_resend_all"] += 1
             self._chunk_sent = dict.fromkeys(range(len(frames) - 2), self.now)
         else:
-            nch = n_chunks(len(self.turns))
-            span = max(1, self.cfg.resend_span)
-            want = sorted({j for k in self._nacked for j in range(k, min(nch, k + span))})
+            want = sorted(self._nacked)
             frames = [self._plan_frames[1 + k] for k in want]
             self.counters["chunk_resends"] += len(frames)
             for k in want:

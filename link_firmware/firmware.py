@@ -1105,7 +1105,10 @@ class Firmware:
 
     def _plan_nack(self, out, sess: int, reason: AckReason, detail: int) -> None:
         """Nack a download, after this link's slot unless another link nacks our first gap."""
-        slot = self.cfg.nack_slot_s * ((self._node or 0) % 32)
+        # nodes 1..31 have a slot each; the rest wait behind them: with thousands of links,
+        # node % 32 alone set hundreds of links nacking in the same slot
+        k = self._node or 0
+        slot = self.cfg.nack_slot_s * (k if k < 32 else 32 + k % 32)
         if slot <= 0:
             self.nack_pending = None
             if reason == AckReason.missing_chunk and self.dl is not None:

@@ -1,6 +1,7 @@
 """Plan nacks under losses: one lost chunk costs a few nacks, not one per link.
 
-A link that misses a chunk waits its slot (``FirmwareConfig.nack_slot_s`` x (node % 32)),
+A link that misses a chunk waits its slot (``FirmwareConfig.nack_slot_s`` x node up to 31,
+x (32 + node % 32) beyond),
 listening to the other links' acks meanwhile, and drops its nacks when another link's nack of
 the same session and reason names its first missing chunk first. A link sends one nack per run
 of missing chunks (Detail..Detail+Run); the host resends exactly the chunks named.
@@ -83,9 +84,11 @@ def test_a_gap_filled_meanwhile_drops_the_nack():
     assert fw.counters["nack_dropped"] == 1
 
 
-def test_slot_zero_and_config_zero_nack_at_once():
-    _fw, _fs, out = missing_chunk_1(32)  # 32 % 32 = 0: the first slot
-    assert [d.signals["Detail"] for d in sent(out) if d.name == "ACK"] == [1]
+def test_nodes_beyond_31_wait_behind_the_first_31_and_config_zero_nacks_at_once():
+    for node, slots in ((1, 1), (31, 31), (32, 32), (33, 33), (64, 32), (10_000, 48)):
+        _fw, _fs, out = missing_chunk_1(node)
+        (t,) = [a for a in out if isinstance(a, SetTimer) and a.name == "nack"]
+        assert abs(t.after - slots * FirmwareConfig().nack_slot_s) < 1e-12, node
     _fw, _fs, out = missing_chunk_1(30, FirmwareConfig(nack_slot_s=0.0))
     assert [d.signals["Detail"] for d in sent(out) if d.name == "ACK"] == [1]
 
@@ -130,7 +133,8 @@ def test_runs_are_cut_at_sixteen_chunks_and_sixteen_nacks():
     fw, _fs, _ = download_without(set(range(2, 40)), 45)
     assert runs_named(fw.handle(TimerExpired("nack"))) == [(2, 15), (18, 15), (34, 5)]
     # every other chunk missing: the first 16 gaps now, the rest next round
-    fw, _fs, out = download_without(set(range(1, 80, 2)), 80, node=32)  # slot 0: at once
+    fw, _fs, _ = download_without(set(range(1, 80, 2)), 80)
+    out = fw.handle(TimerExpired("nack"))
     assert runs_named(out) == [(k, 0) for k in range(1, 33, 2)]
     assert len(runs_named(out)) == fw.MAX_RUN_NACKS
 

@@ -36,6 +36,7 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 sys.path.insert(0, ROOT)
 
 from chainfold.sim import simulate  # noqa: E402
+from chainfold.sim.outcome import classify  # noqa: E402
 
 # name -> how to make it (kept small: every worker builds its own, plans are cached)
 PLANS = {
@@ -127,27 +128,12 @@ def fault_spec(template: str, plan_name: str, seed: int) -> tuple[str, int]:
     return spec, target
 
 
-def classify(r: dict, plan) -> str:
-    import numpy as np
-    f = r["faults"]
-    if r["ok"]:
-        if r["outcome"] != "folded" or len(r["vertices"]) != plan.n_links + 1 or \
-                not np.allclose(r["vertices"], plan.vertices, atol=0.02 * plan.link_length):
-            return "wrong"
-        return "correct"
-    if r["outcome"] == "folded":
-        return "wrong"
-    if r["outcome"] != "halted" or f["moving_at_end"] != 0 or not r["reason"]:
-        return "wrong"
-    return "halted"
-
-
 def rogue_setup(plan_name: str, seed: int):
     """A setup hook: a rogue port sends 1..8 forged frames when a random link's FOLD_DONE
     goes on the wire (plus a random delay)."""
+    from bench.rogue import common_frame, send_on_a_fold_done
     from bus.codec import default_codec, plan_frames
-    from bus.frame import Frame
-    from bus.protocol import Fn, Latch, State, make_id
+    from bus.protocol import Latch
     plan, _region, x = get_plan(plan_name)
     n = plan.n_links
     rng = random.Random(f"rogue/{plan_name}/{seed}")
@@ -171,29 +157,9 @@ def rogue_setup(plan_name: str, seed: int):
             f = plan_frames([rng.randint(-2, 2) for _ in range(n - 1)], rng.choice([1, 2]))
             f = rng.choice(f[1:-1])
             frames.append((f.arbitration_id, f.data))
-        elif kind == "ESTOP":
-            frames.append(C.encode("ESTOP", dict(Reason=6, Session=0, Culprit=0), 0))
-        elif kind == "STATUS":
-            frames.append(C.encode("STATUS", dict(
-                State=int(State.folded), Session=1, Angle=60.0 * t, Latch=0, Contact=0,
-                Boundary=0, PlanOk=1, Turn=t, Seq=rng.randint(0, 255), FaultCode=0), k))
-        else:
-            spec = rng.choice(list(C.by_name.values()))
-            ln = rng.choice([i for i in range(9) if i != spec.length])
-            frames.append((make_id(spec.fn, rng.randint(0, n)), rng.randbytes(ln)))
-    when = make_id(Fn.FOLD_DONE, rng.randint(1, max(1, n - 1)))
-    delay = rng.uniform(0.0, 1.0)
-
-    def setup(ctx):
-        rogue = ctx.bus.attach("rogue")
-        fired = []
-
-        def tap(fr):
-            if not fired and fr.arbitration_id == when:
-                fired.append(1)
-                ctx.loop.call_later(delay, lambda: [rogue.send(Frame(a, d)) for a, d in frames])
-        ctx.bus.add_tap(tap)
-    return setup
+        else:  # ESTOP, STATUS, junk
+            frames.append(common_frame(C, rng, kind, k, t, n))
+    return send_on_a_fold_done(rng, n, frames)
 
 
 def one(job) -> dict:

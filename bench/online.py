@@ -245,9 +245,9 @@ def _online_rogue(x, n: int, seed: int):
     on the wire), against the chain of the fault-free online run."""
     import random
 
+    from bench.rogue import common_frame, send_on_a_fold_done
     from bus.codec import default_codec
-    from bus.frame import Frame
-    from bus.protocol import Fn, Latch, State, make_id
+    from bus.protocol import Latch
     rng = random.Random(f"online-rogue/{seed}")
     C = default_codec()
     frames = []
@@ -267,29 +267,9 @@ def _online_rogue(x, n: int, seed: int):
         elif kind == "PROBE_CMD":
             frames.append(C.encode("PROBE_CMD", dict(Session=1, Flags=2, Seq=rng.randint(0, 255),
                                                      Turn=2, Aim=150.0, Station=0.5), k))
-        elif kind == "ESTOP":
-            frames.append(C.encode("ESTOP", dict(Reason=6, Session=0, Culprit=0), 0))
-        elif kind == "STATUS":
-            frames.append(C.encode("STATUS", dict(
-                State=int(State.folded), Session=1, Angle=60.0 * t, Latch=0, Contact=0,
-                Boundary=0, PlanOk=1, Turn=t, Seq=rng.randint(0, 255), FaultCode=0), k))
-        else:
-            spec = rng.choice(list(C.by_name.values()))
-            ln = rng.choice([i for i in range(9) if i != spec.length])
-            frames.append((make_id(spec.fn, rng.randint(0, n)), rng.randbytes(ln)))
-    when = make_id(Fn.FOLD_DONE, rng.randint(1, max(1, n - 1)))
-    delay = rng.uniform(0.0, 1.0)
-
-    def setup(ctx):
-        rogue = ctx.bus.attach("rogue")
-        fired = []
-
-        def tap(fr):
-            if not fired and fr.arbitration_id == when:
-                fired.append(1)
-                ctx.loop.call_later(delay, lambda: [rogue.send(Frame(a, d)) for a, d in frames])
-        ctx.bus.add_tap(tap)
-    return setup
+        else:  # ESTOP, STATUS, junk
+            frames.append(common_frame(C, rng, kind, k, t, n))
+    return send_on_a_fold_done(rng, n, frames)
 
 
 def faults_part(a) -> list[dict]:

@@ -418,8 +418,10 @@ def network_lines(net: dict | None) -> list[str]:
     busy = max(segs, key=lambda s: s["load_max"])
     gws = net["gateways"]
     shown = ", ".join(str(g) for g in gws[:4]) + (", ..." if len(gws) > 4 else "")
-    lines = [f"  network: {net['segments']} segments of up to {net['nodes_max']} nodes, "
-             f"gateways at links {shown}; busiest segment {busy['segment']} "
+    k = net["segments"]
+    where = f"gateways at links {shown}" if gws else "no gateway"
+    lines = [f"  network: {k} segment{'s' if k != 1 else ''} of up to {net['nodes_max']} "
+             f"nodes, {where}; busiest segment {busy['segment']} "
              f"({busy['interface']}): load mean {100 * busy['load_mean']:.3f} %, max "
              f"{100 * busy['load_max']:.1f} %"]
     lat = net.get("latency") or {}

@@ -115,3 +115,15 @@ def test_segment_stats_in_constant_memory_agree_with_the_bus_stats():
         assert busiest(b)[0] == pytest.approx(busiest(a)[0], rel=1e-9)
         assert busiest(b)[1] == pytest.approx(busiest(a)[1], abs=1e-9)
         assert b.per_function() == a.per_function()
+
+
+def test_the_summary_names_a_single_segment_without_gateways():
+    from chainfold.cmd_run import network_lines
+    seg = {"segment": 0, "interface": "can0", "load_mean": 0.0002, "load_max": 0.07}
+    one = {"mode": "segmented", "segments": 1, "nodes_max": 687, "gateways": [],
+           "per_segment": [seg]}
+    assert network_lines(one)[0].startswith(
+        "  network: 1 segment of up to 687 nodes, no gateway; busiest segment 0 (can0)")
+    many = dict(one, segments=23, nodes_max=32, gateways=[31, 62, 93, 124, 155])
+    assert network_lines(many)[0].startswith(
+        "  network: 23 segments of up to 32 nodes, gateways at links 31, 62, 93, 124, ...;")

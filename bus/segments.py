@@ -59,23 +59,6 @@ class SegmentStats(BusStats):
         self._max = 0.0
         self._max_i = 0
 
-    def _busy(self, start: float, end: float) -> None:
-        if self.t0 is None:
-            self.t0 = start
-        w = self.window
-        self.busy_time += end - start
-        self.last_time = end
-        a = start - self.t0
-        b = end - self.t0
-        i = int(a // w)
-        while True:
-            edge = (i + 1) * w
-            self._add(i, (b if b <= edge else edge) - a)
-            if b <= edge:
-                return
-            a = edge
-            i += 1
-
     def _add(self, i: int, x: float) -> None:
         if i != self._cur:
             self._cur = i
@@ -97,12 +80,7 @@ class SegmentStats(BusStats):
 
 def busiest(st: BusStats) -> tuple[float, float]:
     """(load, start time) of the busiest window of a bus's statistics."""
-    if isinstance(st, SegmentStats):
-        return st.load_max(), st.load_max_at()
-    if not st.windows:
-        return 0.0, st.t0 or 0.0
-    i, v = max(st.windows.items(), key=lambda kv: (kv[1], -kv[0]))
-    return v / st.window, (st.t0 or 0.0) + i * st.window
+    return st.load_max(), st.load_max_at()
 
 
 class Network:

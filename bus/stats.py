@@ -34,15 +34,20 @@ class BusStats:
         a = start - self.t0
         b = end - self.t0
         i = int(a // w)
-        wins = self.windows
+        add = self._add
         while True:
             edge = (i + 1) * w
             if b <= edge:
-                wins[i] = wins.get(i, 0.0) + (b - a)
+                add(i, b - a)
                 return
-            wins[i] = wins.get(i, 0.0) + (edge - a)
+            add(i, edge - a)
             a = edge
             i += 1
+
+    def _add(self, i: int, x: float) -> None:
+        """``x`` seconds of busy time in window ``i`` (a subclass may keep less)."""
+        wins = self.windows
+        wins[i] = wins.get(i, 0.0) + x
 
     def load_series(self) -> list[tuple[float, float]]:
         """``[(window start time, load 0..1), ...]`` over every window since the first frame."""
@@ -60,6 +65,13 @@ class BusStats:
 
     def load_max(self) -> float:
         return max((v for v in self.windows.values()), default=0.0) / self.window
+
+    def load_max_at(self) -> float:
+        """The start time of the busiest window (the earliest of equals)."""
+        if not self.windows:
+            return self.t0 or 0.0
+        i, _v = max(self.windows.items(), key=lambda kv: (kv[1], -kv[0]))
+        return (self.t0 or 0.0) + i * self.window
 
     def per_function(self) -> Counter:
         """Frames per message name (function code in hex for codes not in the protocol)."""

@@ -362,7 +362,10 @@ def check_replay_args(args) -> None:
 
 
 def check_plan_args(args) -> None:
-    """``chainfold plan``: the outputs, before the planning."""
+    """``chainfold plan``: the lattice angle and the outputs, before the planning."""
+    a = args.angle
+    if a is not None and not (math.isfinite(a) and -360.0 <= a <= 360.0):
+        raise InputError(f"--angle {a:g}: must be a number of degrees in -360..360")
     if args.output:
         writable(args.output, "-o/--output")
     for flag in ("png", "svg"):

@@ -214,6 +214,9 @@ def _run(args) -> int:
     if summ.frames == 0 and summ.malformed == 0 and _has_content(args.log):
         raise _Fatal(f"{args.log}: no CAN frame in it: not a {src.fmt} log (--format to "
                      "say which)")
+    if summ.frames == 0 and summ.malformed:
+        raise _Fatal(f"{args.log}: no readable frame in it, only {summ.malformed} malformed "
+                     "line(s)")
     status = 0
     if not args.no_summary:
         _write_summary(summ, args.json, write)

@@ -298,3 +298,13 @@ def test_streams_in_bounded_memory(tmp_path):
     tracemalloc.stop()
     assert summ.frames == 10_000
     assert peak < 1_000_000, peak  # 10k frames held as Frame objects would be ~2 MB
+
+
+def test_cli_log_of_only_malformed_lines_is_an_error(tmp_path, capsys):
+    """Every line skipped leaves nothing: exit 2 naming the count, not an empty summary and 0."""
+    p = tmp_path / "bad.log"
+    p.write_text("".join(g + "\n" for g in GARBAGE))
+    assert cmd_replay.main([str(p)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].endswith(f"no readable frame in it, only {len(GARBAGE)} malformed line(s)")
+    assert len(err) == len(GARBAGE) + 1  # each skipped line named, then the one error

@@ -20,12 +20,14 @@ CASES = {
     "bus": ["bench/bus.py", "--nodes", "10", "--budget", "0.05"],
     "replay": ["bench/replay.py", "--frames", "2000", "--no-cantools"],
     "view": ["bench/view.py", "--sizes", "60", "--frames", "400", "--loads", "1"],
+    "enumeration": ["bench/enumeration.py", "--seeds", "1"],
+    "environment": ["bench/environment.py"],
     "guards": ["bench/guards.py", "--no-estimates", "--sim-sizes", "30", "120",
                "--plan-ls", "2", "1"],
 }
 
 
-SLOW = {"plan_holed", "guards", "view"}  # more than 5 s each
+SLOW = {"plan_holed", "guards", "view", "enumeration"}  # more than 5 s each
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n
@@ -44,6 +46,12 @@ def test_bench_runs(name):
         assert "exponent clean:" in out and "exponent loss:" in out, out
         assert "loss / clean wall at 61 links" in out and "not measured: links/s at 10^4" in out
         assert "failed:" not in out, out
+    if name == "enumeration":  # its four rows, one seed each, every one confirmed
+        rows = [ln for ln in r.stdout.splitlines() if ln.startswith("| ") and "links" in ln]
+        assert len(rows) == 4, r.stdout
+        assert all(ln.split("|")[2].strip() == "1" for ln in rows), r.stdout
+    if name == "environment":
+        assert "optional accelerators installed:" in r.stdout, r.stdout
     if name == "holes":
         totals = [ln for ln in r.stdout.splitlines() if "planned and verified" in ln]
         assert len(totals) == 2 and all(ln.endswith(" refused, 0 wrong") for ln in totals), r.stdout

@@ -112,6 +112,25 @@ def test_three_segments_fold_the_same_frames_as_one_bus():
     assert 0 < r["sim_time_s"] - flat["sim_time_s"] < 6 * 2 * 2 * hop
 
 
+def test_shared_downloads_per_segment_change_nothing_on_the_wires(tmp_path):
+    """The fleet shares the chunk state of the links of each segment (each segment hears a
+    chunk at its own time): the same log, byte for byte, and the same report as every link
+    taking every chunk alone; without it a segmented fold of N links costs N^2 / 20 chunk
+    calls."""
+    from chainfold.sim import public_report
+
+    def one(shared):
+        log = tmp_path / f"{shared}.log"
+        r = public_report(simulate(strip_plan(16), seed=2, layout=Layout(65, 11),
+                                   log=str(log), shared_chunks=shared))
+        for k in ("wall_time_s", "log"):
+            r.pop(k)
+        return log.read_bytes(), r
+    alone, shared = one(False), one(True)
+    assert alone[1]["ok"] and alone[1]["network"]["segments"] == 7
+    assert shared == alone
+
+
 def test_plan_download_goes_down_segment_by_segment_never_up(tmp_path):
     plan, _, log = run(16, 32, tmp_path)
     per = defaultdict(lambda: defaultdict(int))

@@ -72,11 +72,19 @@ class Fleet:
         self._chunk_turns = chunk_turns
         #: with shared chunks, the links that open the same download share its chunk state
         #: (ChunkStreams): an in-order chunk costs O(1), not O(links); ``_walkers`` are the
-        #: shells (by position) that get each chunk one by one, every other one rides a stream
-        # (a segmented network's segments hear each chunk at their own times: no sharing there)
-        self.streams = ChunkStreams(self._riding) \
-            if shared_chunks and share_downloads and network is None else None
-        self._walkers: dict[int, LinkShell] = {}
+        #: shells (by position) that get each chunk one by one, every other one rides a stream.
+        #: A segmented network's segments hear each chunk at their own times: one
+        #: ChunkStreams (and walkers) per segment, each fed by its segment's chunk port
+        groups = [(1, self.n)] if network is None else list(network.layout.segments)
+        sharing = shared_chunks and share_downloads
+        self._groups = groups
+        self._group_streams = [ChunkStreams(self._riding) for _ in groups] if sharing else []
+        self.streams = self._group_streams[0] if len(self._group_streams) == 1 else None
+        self._walker_groups: list[dict[int, LinkShell]] = [{} for _ in groups]
+        self._walkers = self._walker_groups[0]
+        self._group_of: list[int] = [0] * (self.n + 1)
+        for g, (a, b) in enumerate(groups):
+            self._group_of[a:b + 1] = [g] * (b - a + 1)
         self._at: dict[int, int] = {}
         self.shells: list[LinkShell] = []
         for i in range(1, self.n + 1):
@@ -85,13 +93,14 @@ class Fleet:
             def notify(ev, cell=cell):
                 cell[0](ev)
             hw = SimLink(i, self.world, self.sched, self.wiring, notify, params)
+            g = self._group_of[i]
             fw = Firmware(self.config, chunk_turns=chunk_turns, mac_memo=mac_memo,
-                          chunk_streams=self.streams)
+                          chunk_streams=self._group_streams[g] if sharing else None)
             sh = LinkShell(fw, hw, self.sched,
                            name=f"{prefix}{i}")
             cell[0] = sh.on_hw_event
             self.shells.append(sh)
-            self._walkers[i] = sh
+            self._walker_groups[g][i] = sh
             self._at[id(fw)] = i
         self.started = False
         #: PLAN_CHUNK frames reach all links through one shared port (one bus delivery per
@@ -129,7 +138,8 @@ class Fleet:
                 name = "fleet-chunks" if net is None else f"fleet-chunks{j}"
                 self._chunk_ports.append(bus.attach(
                     name, filters=[chunks],
-                    callback=functools.partial(self._on_shared_chunk, shells=shells)))
+                    callback=functools.partial(self._on_shared_chunk, shells=shells,
+                                               group=j)))
         for sh in self.shells:
             sh.power_on()
         return self
@@ -154,19 +164,20 @@ class Fleet:
         i = self._at.get(id(dl.owner))
         if i is None:
             return
+        walkers = self._walker_groups[self._group_of[i]]
         if riding:
-            self._walkers.pop(i, None)
+            walkers.pop(i, None)
         else:
-            self._walkers[i] = self.shells[i - 1]
+            walkers[i] = self.shells[i - 1]
 
-    def _on_shared_chunk(self, frame, shells=None) -> None:
+    def _on_shared_chunk(self, frame, shells=None, group: int = 0) -> None:
         shells = self.shells if shells is None else shells
         if len(frame.data) != 8 or frame.is_error or frame.is_remote or not frame.is_extended:
             for sh in shells:
                 sh.on_frame(frame)  # the generic path counts the bad frame at every link
             return
         ev = ChunkReceived(node_of(frame.arbitration_id), frame.data)  # one for all links
-        streams = self.streams
+        streams = self._group_streams[group] if self._group_streams else None
         if streams is not None:
             try:
                 turns = self._chunk_turns.turns(frame.data)
@@ -178,8 +189,8 @@ class Fleet:
                                                         turns):
                     for dl in list(c.riders):
                         dl.unshare()
-            walkers = self._walkers
-            order = self.shells if len(walkers) == self.n else \
+            walkers = self._walker_groups[group]
+            order = shells if len(walkers) == len(shells) else \
                 [walkers[i] for i in sorted(walkers)]
             for sh in order:
                 sh.on_chunk(ev)
@@ -276,8 +287,8 @@ class Fleet:
         c: Counter = Counter()
         for sh in self.shells:
             c.update(sh.fw.counters)
-        if self.streams is not None:
-            c.update(self.streams.pending_counts())
+        for streams in self._group_streams:
+            c.update(streams.pending_counts())
         return c
 
     def folded(self) -> int:

@@ -16,6 +16,7 @@ core never sees a re-entrant call.
 """
 from __future__ import annotations
 
+import functools
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -31,6 +32,7 @@ from .gateway import (
     PowerOff,
     Received,
     SetWake,
+    Side,
     Transmit,
     Transmitted,
     Wake,
@@ -96,7 +98,9 @@ class GatewayShell:
         self._wake: Any = None
         self._queue: deque = deque()
         self._busy = False
-        self._done = (self._done_up, self._done_down)
+        # per side (UP, DOWN): a controller's receive callback and its transmit completion
+        self._rx = tuple(functools.partial(self._on_frame, side) for side in (UP, DOWN))
+        self._done = tuple(functools.partial(self._on_done, side) for side in (UP, DOWN))
 
     # -- wiring -----------------------------------------------------------------------------
     def attach(self, bus_up: Any, bus_down: Any, node: int | None = None) -> None:
@@ -104,10 +108,10 @@ class GatewayShell:
         (``<name>.down``); both tagged with ``node`` (fault specs select the module by it)."""
         self.buses = [bus_up, bus_down]
         self.ports[UP] = bus_up.attach(self.name, filters=self._up_filters(),
-                                       callback=self._on_up, node=node)
+                                       callback=self._rx[UP], node=node)
         self.ports[DOWN] = bus_down.attach(f"{self.name}.down",
                                            filters=self.core.filters(DOWN),
-                                           callback=self._on_down, node=node)
+                                           callback=self._rx[DOWN], node=node)
         for p in self.ports:
             p.forwards = True
 
@@ -151,21 +155,15 @@ class GatewayShell:
                 port.close()
 
     # -- inputs -----------------------------------------------------------------------------
-    def _on_up(self, frame: Frame) -> None:
-        self._feed(Received(UP, frame, self.sched.time()))
+    def _on_frame(self, side: Side, frame: Frame) -> None:
+        self._feed(Received(side, frame, self.sched.time()))
 
-    def _on_down(self, frame: Frame) -> None:
-        self._feed(Received(DOWN, frame, self.sched.time()))
+    def _on_done(self, side: Side, ok: bool) -> None:
+        self._feed(Transmitted(side, ok, self.sched.time()))
 
     def _on_wake(self) -> None:
         self._wake = None
         self._feed(Wake(self.sched.time()))
-
-    def _done_up(self, ok: bool) -> None:
-        self._feed(Transmitted(UP, ok, self.sched.time()))
-
-    def _done_down(self, ok: bool) -> None:
-        self._feed(Transmitted(DOWN, ok, self.sched.time()))
 
     def _feed(self, ev) -> None:
         self._queue.append(ev)

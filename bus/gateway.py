@@ -91,6 +91,9 @@ class GatewayConfig:
     latency_s: float = 20e-6    # from the end of a frame on one wire to its mailbox on the other
     queue_len: int = 64         # frames waiting per side behind the mailboxes
     mailboxes: int = 3          # transmit mailboxes per controller
+    #: summary forwarding: of the FOLD_DONEs heard DOWN only the one of the segment's last
+    #: link goes UP (with those from beyond it); the segment's other links' stay there
+    summary: bool = False
 
     def hop_bound_s(self, bitrate: float) -> float:
         """A bound on one hop's delay while the queues hold no more than the mailboxes: the
@@ -169,9 +172,12 @@ _EPS = 1e-12
 class GatewayCore:
     """See the module docstring. ``handle(event) -> list[action]``."""
 
-    def __init__(self, config: GatewayConfig | None = None):
+    def __init__(self, config: GatewayConfig | None = None, down_links: int | None = None):
         self.cfg = config or GatewayConfig()
         self.node: int | None = None
+        #: links on the DOWN segment (the module's installation: how many follow it there);
+        #: summary forwarding needs it to know that segment's last link, ``node + down_links``
+        self.down_links = down_links
         self.dead = False
         self.counters: Counter = Counter()
         self._incoming: deque = deque()        # (ready at, to side, frame), in arrival order
@@ -224,6 +230,8 @@ class GatewayCore:
         """Where a data frame heard on ``side`` goes (None: nowhere), by its ID alone."""
         fn = function_of(arbitration_id)
         if side == DOWN:
+            if fn == _FOLD_DONE and self._summarised(arbitration_id):
+                return None
             return UP if fn in HOST_FUNCTIONS or fn in LINK_FUNCTIONS else None
         if fn == _ESTOP:
             return DOWN
@@ -236,6 +244,14 @@ class GatewayCore:
         if fn in LINK_FUNCTIONS and g is not None and node_of(arbitration_id) > g:
             return DOWN  # a frame with the ID of a link beyond: forged; its owner reports it
         return None
+
+    def _summarised(self, arbitration_id: int) -> bool:
+        """With summary forwarding: a FOLD_DONE of a link of the DOWN segment but its last
+        (the one between this gateway and the segment's last link), kept there."""
+        g, d = self.node, self.down_links
+        if not self.cfg.summary or g is None or d is None:
+            return False
+        return g < node_of(arbitration_id) < g + d
 
     def suspicious(self, side: Side, arbitration_id: int) -> bool:
         """A frame only a forger or a second host can send on this side."""
@@ -267,6 +283,8 @@ class GatewayCore:
         if to is None:
             if fn in HOST_FUNCTIONS:
                 c["kept_upstream"] += 1
+            elif side == DOWN:
+                c["summarised"] += 1
             return
         lat = self.cfg.latency_s
         if lat <= 0:
@@ -344,4 +362,5 @@ class GatewayCore:
                 "own_frames": self.local,
                 "dropped": {"up": self.dropped[0], "down": self.dropped[1]},
                 "queue_max": {"up": self.queue_max[0], "down": self.queue_max[1]},
+                "summarised": self.counters.get("summarised", 0),
                 "counters": dict(self.counters)}

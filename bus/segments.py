@@ -205,7 +205,8 @@ class Network:
         fwd = drop = own = 0
         qmax = 0
         dead = []
-        mis = 0
+        mis = kept = 0
+        summary = False
         for node, g in sorted(self.gateways.items()):
             c = g.core
             fwd += c.forwarded[0] + c.forwarded[1]
@@ -213,10 +214,15 @@ class Network:
             own += c.local
             qmax = max(qmax, *c.queue_max)
             mis += c.counters.get("suspicious", 0)
+            kept += c.counters.get("summarised", 0)
+            summary = summary or c.cfg.summary
             if c.dead:
                 dead.append(node)
-        return {"forwarded": fwd, "dropped": drop, "own_frames": own, "queue_max": qmax,
-                "suspicious": mis, "dead": dead}
+        out = {"forwarded": fwd, "dropped": drop, "own_frames": own, "queue_max": qmax,
+               "suspicious": mis, "dead": dead}
+        if summary:  # FOLD_DONEs a gateway kept on its DOWN segment (summary forwarding)
+            out["summarised"] = kept
+        return out
 
     def wire_frames(self) -> int:
         return sum(b.stats.frames for b in self.buses)

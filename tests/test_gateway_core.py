@@ -272,3 +272,47 @@ def test_a_dead_gateway_forwards_nothing_ever():
     assert c.handle(Received(UP, fr("ESTOP", 0), 1.2)) == []
     assert c.handle(LocalSent(fold_done(G), 1.3)) == []
     assert c.holding == 0 and c.dead
+
+
+# -- summary forwarding ----------------------------------------------------------------------
+def summary_core(node=G, down_links=31, summary=True):
+    c = GatewayCore(GatewayConfig(latency_s=0.0, summary=summary), down_links=down_links)
+    if node is not None:
+        c.handle(NodeAssigned(node, 0.0))
+    return c
+
+
+def test_summary_keeps_the_segments_fold_dones_but_its_last_links():
+    c = summary_core()                                     # segment below: links 32..62
+    up = []
+    for k in range(1, 200):
+        sent = tx(c.handle(Received(DOWN, fold_done(k), 1.0)))
+        if sent:
+            assert sent == [(UP, fold_done(k))]
+            up.append(k)
+            c.handle(Transmitted(UP, True, 1.0))
+    assert up == [*range(1, 32), *range(62, 200)]
+    assert c.counters["summarised"] == 30 and c.summary()["summarised"] == 30
+    # every other report of the segment still goes up: EMCY, STATUS, ACK, HEARTBEAT, ...
+    for fn in LINK_FUNCTIONS - {int(Fn.FOLD_DONE)}:
+        assert c.route(DOWN, make_id(fn, 40)) == UP
+    # the own link's FOLD_DONE goes both ways as ever (the next segment's trigger)
+    assert {s for s, _ in tx(c.handle(LocalSent(fold_done(G), 2.0)))} == {UP, DOWN}
+
+
+def test_summary_needs_its_segment_and_its_number_else_forwards_all():
+    for c in (summary_core(down_links=None), summary_core(node=None),
+              summary_core(summary=False)):
+        assert all(c.route(DOWN, make_id(Fn.FOLD_DONE, k)) == UP for k in range(1, 100))
+
+
+def test_summary_routing_over_random_ids():
+    rng = random.Random(9)
+    for _ in range(3000):
+        g = rng.randrange(1, 60000)
+        d = rng.randrange(1, 120)
+        c = summary_core(node=g, down_links=d)
+        fn = rng.choice(sorted(LINK_FUNCTIONS))
+        k = rng.choice([g, g + 1, g + d - 1, g + d, g + d + 1, rng.randrange(0, 65536)])
+        kept = fn == Fn.FOLD_DONE and g < k < g + d
+        assert c.route(DOWN, make_id(fn, k)) == (None if kept else UP), (g, d, fn, k)

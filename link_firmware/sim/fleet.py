@@ -152,7 +152,8 @@ class Fleet:
         if not lay.is_gateway(i):
             return net.bus_of(i)
         j = lay.segment_of(i)
-        gw = GatewayShell(GatewayCore(self.gateway_config), self.sched, name=sh.name)
+        gw = GatewayShell(GatewayCore(self.gateway_config, down_links=lay.links_on(j + 1)),
+                          self.sched, name=sh.name)
         gw.attach(net.buses[j], net.buses[j + 1], node=i)
         net.add_gateway(i, gw)
         self.gateways[i] = gw

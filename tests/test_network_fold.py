@@ -343,3 +343,62 @@ def test_a_fault_rule_acts_once_per_frame_not_once_per_segment(tmp_path):
         full += len(where) == 3
     assert lost > 0 and full > lost
     assert r["faults"]["injected_by_kind"]["loss"] >= lost
+
+
+# -- summary forwarding (docs/segments.md, "Summary forwarding") ---------------------------------
+SUMMARY = GatewayConfig(summary=True)
+
+
+def test_summary_forwarding_folds_with_the_very_frames_and_fewer_crossings(tmp_path):
+    """The chain sends the same frames; the gateways pass up only each segment's last link's
+    FOLD_DONE; the host counts the others folded (unchecked) and says so."""
+    plan, every, _ = run(16, 32, seed=2)
+    _, r, log = run(16, 32, tmp_path, seed=2, gateway=SUMMARY)
+    assert r["ok"] and r["world_ok"], r["reason"]
+    assert np.allclose(r["vertices"], plan.vertices, atol=1e-9)
+    # the host's segment carries 31 + 2 FOLD_DONEs instead of 65, nothing else changes
+    assert r["frames_by_message"] == {**every["frames_by_message"], "FOLD_DONE": 33}
+    assert r["frames"] == every["frames"] and r["sim_time_s"] == every["sim_time_s"]
+    # kept: FOLD_DONE 32..61 by gateway 31 (30), 63..64 by gateway 62 (2); the crossings of
+    # 32..61 are one hop each, 63..64 two: 30 + 2 * 2 copies fewer on the wires
+    gt = r["network"]["gateway_totals"]
+    assert gt["summarised"] == 32 and "summarised" not in every["network"]["gateway_totals"]
+    assert every["network"]["wire_frames"] - r["network"]["wire_frames"] == 30 + 2 * 2
+    assert r["host"]["counters"]["summarised"] == 32
+    assert r["reason"] == ("65 links folded as planned (32 of them reported by their "
+                           "segment's last link: summary forwarding)")
+    heard = {node_of(f.arbitration_id) for f in read_log(log)
+             if function_of(f.arbitration_id) == Fn.FOLD_DONE and f.channel == "can0"}
+    assert heard == {*range(1, 32), 62, 65}
+    # every FOLD_DONE is still on its own segment's interface of the log
+    on_wire = {node_of(f.arbitration_id) for f in read_log(log)
+               if function_of(f.arbitration_id) == Fn.FOLD_DONE}
+    assert on_wire == set(range(1, 66))
+
+
+@pytest.mark.parametrize("spec,culprit,cut_off,asked", [
+    ("node=31:gateway_dead@5", 31, [32, 65], [[1, True]]),
+    ("node=31:gateway_dead@40", 31, [32, 65], [[31, False], [1, True]]),
+    ("node=62:gateway_dead@40", 62, [63, 65], [[31, True], [32, True]]),
+])
+def test_summary_forwarding_still_names_a_dead_gateway_and_halts_safely(spec, culprit, cut_off,
+                                                                     asked):
+    _, r, _ = run(16, 32, faults=spec, gateway=SUMMARY)
+    assert not r["ok"] and r["outcome"] == "halted" and r["culprit"] == culprit
+    assert r["reason"].startswith(f"gateway link {culprit} does not answer: the gateway is "
+                                  f"dead and the chain is split there; links "
+                                  f"{cut_off[0]}..{cut_off[1]} are cut off behind it")
+    assert r["host"]["split"]["cause"] == "gateway_dead"
+    assert r["host"]["split"]["cut_off"] == cut_off and r["host"]["split"]["asked"] == asked
+    assert r["faults"]["moving_at_end"] == 0
+
+
+@pytest.mark.parametrize("spec", ["loss=0.03,seed=3", "node=40:reboot@38", "node=45:cut@44+3"])
+def test_summary_forwarding_recovers_by_following_a_stalled_segment(spec):
+    """A segment whose last link does not report in time, and has not started: the host
+    follows that segment link by link (status requests, direct commands) as on one bus."""
+    plan, r, _ = run(16, 32, faults=spec, gateway=SUMMARY)
+    assert r["ok"], r["reason"]
+    assert np.allclose(r["vertices"], plan.vertices, atol=1e-9)
+    c = r["host"]["counters"]
+    assert c["segments_drilled"] == 1 and c["summarised"] < 32

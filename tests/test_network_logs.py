@@ -105,3 +105,26 @@ def test_reinjecting_a_segmented_log_is_frame_identical(seg_log):
     res = reinject(str(log), plan_json=json.loads(pf.read_text()))
     assert res.identical, res.text()
     assert res.compared == r["log_frames"]
+
+
+def test_a_summary_forwarding_log_still_holds_every_frame_once(seg_log, tmp_path):
+    """The gateways forward summaries: the host's segment lacks most FOLD_DONEs, but every
+    one is on its own segment's interface, so replay counts what the chain sent and
+    --reconstruct gives the flat run's structure."""
+    from bus.gateway import GatewayConfig
+    from chainfold.replay import scan
+    _, pf, _, flat_log, _ = seg_log
+    plan = strip_plan(12)
+    log = tmp_path / "summary.log"
+    r = simulate(plan, log=str(log), layout=Layout(plan.n_links, 20), seed=4,
+                 gateway=GatewayConfig(summary=True))
+    assert r["ok"] and r["network"]["gateway_totals"]["summarised"] == 18 + 10
+    d = scan(str(log))[0].to_json(series=False)
+    fd = scan(str(flat_log))[0].to_json(series=False)
+    assert d["per_message"] == fd["per_message"] and d["frames"] == fd["frames"] == r["frames"]
+    a, b = tmp_path / "seg.json", tmp_path / "flat.json"
+    for src, out in ((log, a), (flat_log, b)):
+        assert cmd_replay.main([str(src), "--reconstruct", "--plan", str(pf), "-o", str(out),
+                                "--no-summary"]) == 0
+    ja, jb = json.loads(a.read_text()), json.loads(b.read_text())
+    assert ja["vertices"] == jb["vertices"] and ja["turns"] == jb["turns"]

@@ -127,6 +127,7 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
         # the host knows the network it is on: the gateways and a bound on a hop's delay
         cfg.gateways = rig.layout.gateways
         cfg.hop_s = gateway.hop_bound_s(cfg.bitrate) if cfg.gateways else 0.0
+        cfg.summary_reports = bool(gateway.summary and cfg.gateways)
         host = HostCore(expect, cfg)
         # the host's frames carry AUTH frames (bus.secoc), with the key the fleet's links hold
         shell = rig.attach_host(HostShell(host, rig.secure_bus()))

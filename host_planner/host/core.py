@@ -84,6 +84,7 @@ from .events import (
 from .expect import Expectation
 from .guard import Guard, Sweep, Want, own_id_text
 from .split import SplitSearch
+from .summary import ReportSpans
 from .timing import LinkParams, fold_time
 
 
@@ -137,6 +138,9 @@ class HostConfig:
     # a bound on one gateway hop's delay; a request to link k waits 2 * hops(k) * hop_s more
     gateways: tuple[int, ...] = ()
     hop_s: float = 0.0
+    # the gateways forward summaries (bus.gateway.GatewayConfig.summary): beyond segment 0
+    # only each segment's last link's FOLD_DONE reaches the host, and stands for its segment
+    summary_reports: bool = False
     locate_retries: int = 3              # status requests to each node asked where the split is
 
 
@@ -149,8 +153,12 @@ class Report:
     contact: int
     turn: int | None   # None when it came from STATUS (a rebooted link's plan turn is 0)
     seq: int
-    source: str        # "fold_done" | "status"
+    source: str        # "fold_done" | "status" | "summary" (its segment's last link folded)
     t: float
+
+    @property
+    def summarised(self) -> bool:
+        return self.source == "summary"
 
 
 @dataclass
@@ -219,6 +227,9 @@ class HostCore:
         self._probe: tuple[int, int, int] | None = None   # (node, seq, attempt)
         self.split: dict | None = None      # where the chain was found split (the report's)
         self._gw = tuple(sorted(self.cfg.gateways))
+        self._spans = ReportSpans(self._gw, self.n) if self.cfg.summary_reports and \
+            self._gw else None
+        self._drilled: set[int] = set()   # reporters whose segment the host follows link by link
         self.controller_state = "error_active"
         self.now = 0.0
 
@@ -591,8 +602,51 @@ class HostCore:
         if k > self.n:
             out.append(CancelTimer("fold"))
             return
+        s = self._reporter(k)
+        if s != k:  # the segment's last link's report stands for k: its whole span's time
+            c = self.cfg
+            self._deadline_for = s
+            self._timer(out, "fold", c.fold_factor * sum(self._expected_time(j) for j in
+                                                         range(k, s + 1))
+                        + c.fold_margin_s + self._rtt(s))
+            return
         self._deadline_for = k
         self._timer(out, "fold", self._deadline_after(k))
+
+    def _reporter(self, k: int) -> int:
+        """The link whose FOLD_DONE the host hears for link k (k itself unless the gateways
+        forward summaries and k's segment is not followed link by link)."""
+        if self._spans is None:
+            return k
+        s = self._spans.reporter(k)
+        return k if s in self._drilled else s
+
+    def _summarise(self, s: int) -> None:
+        """Reporter ``s`` folded: so did every link of its span (each folds on its
+        predecessor's FOLD_DONE); they count as folded, unchecked."""
+        if self._spans is None or s in self._drilled:
+            return
+        for j in self._spans.span(s):
+            if j not in self.reports:
+                self.reports[j] = Report(float("nan"), 0, 0, None, 0, "summary", self.now)
+                self.counters["summarised"] += 1
+                if j in self.pending:
+                    del self.pending[j]
+
+    def _drill(self, s: int, out) -> bool:
+        """Reporter ``s`` has not started while links of its span have not reported: follow
+        that segment link by link from now on (status requests, direct commands) as on one
+        bus. False when there is nothing to drill into."""
+        if self._spans is None or s in self._drilled or \
+                all(j in self.reports for j in self._spans.span(s)):
+            return False
+        self._drilled.add(s)
+        self.counters["segments_drilled"] += 1
+        self._arm_deadline(out)
+        k = self.nxt
+        if k <= self.n and k not in self.pending and k not in self.reports:
+            self._status_req(k, out)
+        return True
 
     def _pred_done(self, k: int) -> bool:
         return k == 1 or (k - 1) in self.reports
@@ -628,18 +682,19 @@ class HostCore:
         if not self._check_report(k, r, out):
             return
         self.reports[k] = r
+        self._summarise(k)
         self.need_cmd.discard(k)
         if k in self.pending:
             del self.pending[k]
             out.append(CancelTimer(f"q{k}"))
         if k > self.nxt:
-            # overtaken: ask the nodes before it that have not reported
+            # overtaken: ask the nodes before it that have not reported (a segment's last
+            # link's report stands for the links before it: nothing to ask there)
             for j in range(self.nxt, k):
                 if j not in self.reports and j not in self.pending:
                     self.counters["overtaken"] += 1
                     self._status_req(j, out)
-            return
-        if k == self.nxt:
+        if self.nxt in self.reports:
             self._advance(out)
 
     def _advance(self, out) -> None:
@@ -762,9 +817,12 @@ class HostCore:
                                    self.now), out)
             # its FOLD_DONE was lost for the host, so probably for its successor too: command
             # the successor now (if it did hear it and is moving, the command only takes over)
+            # (a successor whose report its segment's last link gives: that report, or the
+            # drill when it does not come, tells whether it started)
             j = k + 1
             if self.outcome is None and self._pending_outcome is None and j <= self.n and \
-                    j not in self.reports and j not in self.pending and self._pred_done(j):
+                    j not in self.reports and j not in self.pending and self._pred_done(j) \
+                    and self._reporter(j) == j:
                 self._fold_cmd(j, out)
         elif st in (State.moving, State.settling, State.latching):
             self.busy_waits[k] += 1
@@ -780,6 +838,7 @@ class HostCore:
                 self._fold_cmd(k, out)
             else:
                 self.need_cmd.add(k)
+                self._drill(k, out)  # a segment's last link waits: something before it
         elif st == State.estopped:
             self._halt(out, "estopped", f"link {k} is emergency-stopped (not by this host)", k)
         else:
@@ -799,6 +858,14 @@ class HostCore:
             return
         if k < 1:
             self.counters["foreign"] += 1
+            return
+        if k in self.reports and self.reports[k].summarised:
+            # its segment's last link already stood for it (a gateway that forwards all)
+            r = Report(s["Angle"], s["Latch"], s["Contact"], s["Turn"], s["Seq"],
+                       "fold_done", self.now)
+            if self._check_report(k, r, out):
+                self.reports[k] = r
+                self.counters["summarised"] -= 1
             return
         if k in self.reports:
             self.counters["dup_fold_done"] += 1
@@ -928,7 +995,7 @@ class HostCore:
     def reported_structure(self) -> dict:
         """The structure as the links reported it: node angles, latches, and the vertices
         those angles give (forward kinematics from the base pose)."""
-        ks = sorted(self.reports)
+        ks = sorted(k for k, r in self.reports.items() if not r.summarised)
         angles = [self.reports[k].angle for k in ks]
         latches = [k for k in ks if self.reports[k].latch == Latch.engaged]
         verts = self.x.fk(angles).tolist() if ks == list(range(1, len(ks) + 1)) else []
@@ -943,12 +1010,14 @@ class HostCore:
             if r is None:
                 bad.append(f"link {k}: no report")
                 continue
+            if r.summarised:
+                continue  # its segment's last link folded after it: no report of its own
             if abs(r.angle - 60.0 * x.node_turn(k)) > self.cfg.angle_tol_deg:
                 bad.append(f"link {k}: angle {r.angle:.2f} vs {60 * x.node_turn(k)}")
             if (r.latch == Latch.engaged) != x.contacts[k - 1]:
                 bad.append(f"link {k}: latch {_latch(r.latch)}, plan "
                            f"{'contact' if x.contacts[k - 1] else 'none'}")
-        if not bad and x.vertices is not None:
+        if not bad and x.vertices is not None and not self.counters.get("summarised"):
             import numpy as np
             # the lattice turns the reports imply, composed: the same chain as the plan?
             turns = [round(self.reports[k].angle / 60.0) for k in range(1, self.n + 1)]
@@ -971,6 +1040,9 @@ class HostCore:
 
     def _folded_outcome(self, out) -> None:
         why = f"{self.n} links folded as planned"
+        if self.counters.get("summarised"):
+            why += (f" ({self.counters['summarised']} of them reported by their segment's "
+                    f"last link: summary forwarding)")
         if self.guard.tainted:
             why += (f"; every link's state confirmed by STATUS afterwards "
                     f"({self.guard.heard_text()})")

@@ -248,15 +248,11 @@ def _warn_all(notes, prefix: str = "") -> None:
 
 def _run_online(args, views) -> int:
     """``--online``: the shape only under the links' sensors (chainfold.sim.online)."""
-    from chainfold.boundary import warn
     from chainfold.network_args import run_layout
     from chainfold.sim.online import ONLINE_LINKS, run_cli
     _guard_online(args)
     args.network_layout, notes = run_layout(args, args.links or ONLINE_LINKS)
     _warn_all(notes)
-    if args.segment_size not in (None, 0):  # docs/segments.md, "Not done"
-        warn("run", f"--online folds on one flat bus: --segment-size {args.segment_size} "
-                    f"is not applied to an online fold yet")
     return run_cli(args, InputError, load_region, summary_text, views)
 
 

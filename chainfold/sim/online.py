@@ -89,22 +89,38 @@ async def simulate_online_async(world_shape, base: Base, link_length: float, *, 
                                 log: str | None = None, config=None,
                                 timeout: float | None = None,
                                 power_on_s: float | None = None, setup=None,
-                                log_epoch: float | None = None, key: bytes | None = None) -> dict:
+                                log_epoch: float | None = None, key: bytes | None = None,
+                                layout: Any = None, gateway: Any = None,
+                                link_metres: float | None = None) -> dict:
     """Fleet + world (``world_shape`` under the sensors: a shapely geometry or a callable
     ``(x, y) -> bool``) + the online host, built from ``base`` and ``link_length`` only.
 
+    ``layout``: the network's segments and gateways (a :class:`bus.network.Layout` of
+    ``links``; None: one flat bus), ``gateway`` their :class:`bus.gateway.GatewayConfig`,
+    ``link_metres`` the modules' length for the report's cable figures, as offline. The
+    gateways forward every report: the online host commands every fold and waits for its
+    FOLD_DONE, so summary forwarding is refused.
+
     ``setup(ctx)`` (a :class:`~chainfold.sim.harness.SimContext`, ``expect`` None) runs once
     the chain has powered on, before the host starts (fault injection, a rogue node)."""
+    from bus.gateway import GatewayConfig
     from host_planner.host import HostShell
     from host_planner.host.online import OnlineHostConfig, OnlineHostCore
     from link_firmware.sim import World
-
+    gateway = gateway or GatewayConfig()
+    if gateway.summary:
+        raise ValueError("--online needs every FOLD_DONE at the host (it commands each fold): "
+                         "the gateways cannot forward summaries")
     world = World(links, link_length, (base.x, base.y), base.deg, target=world_shape)
     m = LinkParams()  # the links' data sheet: the simulated hardware's and the host's
     async with SimRig(links, world, seed=seed, bitrate=bitrate, faults=faults, log=log,
-                      shared_chunks=False, log_epoch=log_epoch, params=m, key=key) as rig:
+                      shared_chunks=False, log_epoch=log_epoch, params=m, key=key,
+                      layout=layout, gateway=gateway) as rig:
         cfg = config or OnlineHostConfig()
         cfg.model = m  # the host's link model: the hardware's own parameters (as offline)
+        # the host knows the network it is on: the gateways and a bound on a hop's delay
+        cfg.gateways = rig.layout.gateways
+        cfg.hop_s = gateway.hop_bound_s(float(rig.bitrate)) if cfg.gateways else 0.0
         host = OnlineHostCore(base, link_length, cfg)
         # the host's frames carry AUTH frames (bus.secoc), with the key the fleet's links hold
         shell = rig.attach_host(HostShell(host, rig.secure_bus(), name="online-host"))
@@ -120,6 +136,7 @@ async def simulate_online_async(world_shape, base: Base, link_length: float, *, 
             outcome.time = rig.loop.time()
         await rig.linger(outcome.ok)
         report = _online_report(rig, host, outcome)
+        report["network"] = rig.network_figures(link_metres)
     report.update(rig.log_fields())
     report["wall_time_s"] = rig.wall_time()
     return report
@@ -210,7 +227,8 @@ def run_online(polygon, link_length: float, *, links: int, base: Base | None = N
                seed: int = 0, faults: Any = None, log: str | None = None, offline: bool = True,
                stop: str = "frontier", reach: float = 1.0, realtime: bool = False,
                bitrate: int = 1_000_000, config=None, setup=None, world_shape=None,
-               log_epoch: float | None = None, key: bytes | None = None) -> dict:
+               log_epoch: float | None = None, key: bytes | None = None, layout: Any = None,
+               gateway: Any = None, link_metres: float | None = None) -> dict:
     """Fold ``polygon`` online from ``base`` (None: :func:`operator_base`), then compare with
     the offline walk from the same placement.
 
@@ -219,6 +237,8 @@ def run_online(polygon, link_length: float, *, links: int, base: Base | None = N
     ``stop`` and ``reach`` are set from the arguments); ``setup``: as
     :func:`simulate_online_async`'s. ``world_shape``: what lies under the sensors, when it is
     not ``polygon`` (a test that nothing of the shape the offline code sees reaches the host).
+    ``layout``, ``gateway``, ``link_metres``: the network, as :func:`simulate_online_async`'s
+    (the offline fold runs on segments of the same size).
     """
     from host_planner.errors import PlannerError
     from host_planner.host.online import OnlineHostConfig
@@ -232,7 +252,7 @@ def run_online(polygon, link_length: float, *, links: int, base: Base | None = N
     rep = simulate_online(polygon if world_shape is None else world_shape, base, link_length,
                           links=links, seed=seed, faults=faults, log=log, config=cfg,
                           realtime=realtime, bitrate=bitrate, setup=setup, log_epoch=log_epoch,
-                          key=key)
+                          key=key, layout=layout, gateway=gateway, link_metres=link_metres)
     # the comparison, computed beside the run from the same placement (never given to the host)
     try:
         m, off = offline_from_placement(polygon, base, link_length)
@@ -251,7 +271,8 @@ def run_online(polygon, link_length: float, *, links: int, base: Base | None = N
     if offline:
         from .harness import simulate
         plan = Plan.from_lattice_chain(off.chain, off.labels, m.frame)
-        o = simulate(plan, seed=seed, faults=faults, bitrate=bitrate, realtime=realtime, key=key)
+        o = simulate(plan, seed=seed, faults=faults, bitrate=bitrate, realtime=realtime, key=key,
+                     layout=layout, gateway=gateway)
         rep["offline_sim_time_s"] = o["sim_time_s"]
         rep["offline_ok"] = o["ok"]
         if o["sim_time_s"]:
@@ -282,6 +303,7 @@ def run_cli(args, InputError, load_region, summary_text, views=None) -> int:
     import sys
     from pathlib import Path
 
+    from bus.network import DEFAULT_LINK_METRES
     from host_planner.errors import PlannerError
     try:
         if args.plan:
@@ -317,7 +339,10 @@ def run_cli(args, InputError, load_region, summary_text, views=None) -> int:
                              links=links, log=args.log,
                              bitrate=int(getattr(args, "bitrate", None) or 1_000_000),
                              log_epoch=getattr(args, "log_epoch", None),
-                             key=getattr(args, "key", None))
+                             key=getattr(args, "key", None),
+                             layout=getattr(args, "network_layout", None),
+                             link_metres=getattr(args, "link_metres", None) or
+                             DEFAULT_LINK_METRES)
         except (PlannerError, OSError, ValueError) as e:
             raise InputError(str(e).splitlines()[0] if str(e) else type(e).__name__) from None
     except InputError as e:

@@ -45,6 +45,7 @@ of the offline host (:mod:`host_planner.host.guard`, docs/host.md).
 """
 from __future__ import annotations
 
+from bisect import bisect_left
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -130,6 +131,10 @@ class OnlineHostConfig:
     estop_repeats: int = 2
     estop_gap_s: float = 0.02
     estop_extra: int = 16            # re-ESTOPs after a halt when a link still reports motion
+    # the network (docs/segments.md): the gateway links in chain order (empty: one bus) and a
+    # bound on one hop's delay; a command to link k waits 2 * hops(k) * hop_s more
+    gateways: tuple[int, ...] = ()
+    hop_s: float = 0.0
 
 
 @dataclass
@@ -461,6 +466,9 @@ class OnlineHostCore:
     # commands: one out at a time, resent with the same seq until answered
     # ------------------------------------------------------------------------------------
     def _command(self, out, name: str, node: int, reply: Fn, timeout: float, **sig) -> None:
+        gw = self.cfg.gateways
+        if gw:  # the round trip through the gateways between the host and the node
+            timeout += 2.0 * bisect_left(gw, node) * self.cfg.hop_s
         self._cmd = _Command(name, node, self._next_seq(), reply, timeout, sig)
         self.guard.command(Fn[name], node, self._cmd.seq)
         self._attempt(out)

@@ -25,6 +25,7 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
+from bus.gateway import GatewayConfig
 from bus.network import DEFAULT_SEGMENT_SIZE, Layout
 from chainfold.sim import public_report, simulate
 from chainfold.sim.plans import strip_of_links
@@ -32,15 +33,19 @@ from chainfold.sim.plans import strip_of_links
 __all__ = ["network_row", "print_rows"]
 
 
-def network_row(plan, segment_size: int, seed: int = 0, target=None) -> dict:
-    """One fold of ``plan`` on segments of ``segment_size`` nodes (0: the flat bus)."""
+def network_row(plan, segment_size: int, seed: int = 0, target=None,
+                summary: bool = False) -> dict:
+    """One fold of ``plan`` on segments of ``segment_size`` nodes (0: the flat bus); with
+    ``summary`` the gateways forward summaries (each segment's last link's FOLD_DONE)."""
     layout = Layout(plan.n_links, segment_size) if segment_size else None
     t = time.perf_counter()
-    r = public_report(simulate(plan, seed=seed, target=target, layout=layout))
+    r = public_report(simulate(plan, seed=seed, target=target, layout=layout,
+                               gateway=GatewayConfig(summary=summary)))
     wall = time.perf_counter() - t
     net = r.get("network") or {}
     segs = net.get("per_segment") or []
-    row = {"links": r["links"], "segment_size": segment_size, "ok": bool(r["ok"]),
+    row = {"links": r["links"], "segment_size": segment_size, "summary": bool(
+               summary and segment_size), "ok": bool(r["ok"]),
            "segments": max(1, len(segs)), "frames": r["frames"],
            "wire_frames": net.get("wire_frames", r["frames"]), "wall_s": wall,
            "sim_s": r["sim_time_s"], "load_mean": r["bus_load_mean"],
@@ -75,7 +80,8 @@ def print_rows(rows: list[dict]) -> None:
     for r in rows:
         if r["segment_size"] == 0:
             flat_sim[r["links"]] = r["sim_s"]
-        net = "flat" if r["segment_size"] == 0 else f"{r['segments']}x{r['segment_size']}"
+        net = "flat" if r["segment_size"] == 0 else \
+            f"{r['segments']}x{r['segment_size']}{' sum' if r.get('summary') else ''}"
         extra = r["sim_s"] - flat_sim[r["links"]] if r["links"] in flat_sim else float("nan")
         b = r["busiest"]
         its = "" if b is None else f"{100 * b['load_mean']:.3f}%"
@@ -87,15 +93,23 @@ def print_rows(rows: list[dict]) -> None:
               f"{100 * r['load_max']:>6.1f}% {_ms(r['host_to_far_end'])} "
               f"{_ms(r['far_end_to_host'])}", flush=True)
     print("mean/max ms; load mean: the flat bus's, or the mean over segments of their means; "
-          "its max: the busiest 100 ms window of the busiest segment")
+          "its max: the busiest 100 ms window of the busiest segment; sum: the gateways "
+          "forward summaries")
 
 
-def run_rows(sizes, segment_sizes, seed: int = 0) -> list[dict]:
+def run_rows(sizes, segment_sizes, seed: int = 0, summary: str = "no",
+             flat: bool = True) -> list[dict]:
+    """Per size: the flat bus (``flat``), then each segment size with every report forwarded
+    (``summary`` "no" or "both") and with summaries ("yes" or "both")."""
+    modes = {"no": [False], "yes": [True], "both": [False, True]}[summary]
     rows = []
     for n in sizes:
         plan = strip_of_links(n)
-        for s in [0, *segment_sizes]:
-            rows.append(network_row(plan, s, seed))
+        if flat:
+            rows.append(network_row(plan, 0, seed))
+        for s in segment_sizes:
+            for m in modes:
+                rows.append(network_row(plan, s, seed, summary=m))
     return rows
 
 
@@ -104,15 +118,22 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 1000, 10000])
     ap.add_argument("--segment-size", type=int, nargs="+", default=[DEFAULT_SEGMENT_SIZE])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--summary", choices=("no", "yes", "both"), default="both",
+                    help="segmented rows with every report forwarded (no), with the gateways "
+                         "forwarding summaries (yes), or both (default)")
+    ap.add_argument("--no-flat", action="store_true", help="no flat row (the sizes where "
+                                                            "it was run before)")
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     args = ap.parse_args(argv)
-    rows = run_rows(args.sizes, args.segment_size, args.seed)
+    rows = run_rows(args.sizes, args.segment_size, args.seed, args.summary,
+                    flat=not args.no_flat)
     print_rows(rows)
+    flat = {r["links"]: r["frames"] for r in rows if r["segment_size"] == 0}
     same = all(r["ok"] for r in rows) and all(
-        r["frames"] == next(f["frames"] for f in rows if f["links"] == r["links"] and
-                            f["segment_size"] == 0) for r in rows)
+        r["frames"] == flat[r["links"]] for r in rows if r["links"] in flat)
     print("every fold folded, the chain sent the same frames on segments as on one bus"
-          if same else "MISSED: a fold failed, or the segments changed the frames sent")
+          if same else
+          "MISSED: a fold failed, or the segments changed the frames sent")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)

@@ -96,8 +96,9 @@ async def run_fleet(args, bus, out=sys.stdout, world=None) -> dict:
     world = world if world is not None else build_world(args)
     n = world.n_links if args.links is None else args.links
     # the rig builds the fleet on the given bus (the caller's to close) and closes it again
+    from chainfold.network_args import gateway_config
     async with SimRig(n, world, bus=bus, shared_chunks=bool(args.shared_chunks),
-                      key=getattr(args, "key", None)) as rig:
+                      key=getattr(args, "key", None), gateway=gateway_config(args)) as rig:
         rig.start()  # powered on (cold): the chain numbers itself
         return await _serve(args, bus, rig.fleet, world, n, out)
 

@@ -93,6 +93,7 @@ async def run_host(args, plan, bus, out=sys.stdout) -> dict:
     layout = channel_layout(args, expect.n_links, 1, fleet=False)
     cfg.gateways = layout.gateways
     cfg.hop_s = GatewayConfig().hop_bound_s(cfg.bitrate) if cfg.gateways else 0.0
+    cfg.summary_reports = bool(args.summary_reports and cfg.gateways)
     core = HostCore(expect, cfg)
     # the epoch: wall-clock seconds, above every epoch an earlier host opened (docs/security.md)
     shell = HostShell(core, SecureBus(bus, Authenticator(

@@ -206,7 +206,7 @@ def _checked_run(args) -> int:
 
 
 def _run(args, views) -> int:
-    from chainfold.network_args import run_layout
+    from chainfold.network_args import gateway_config, run_layout
     if getattr(args, "online", False):
         return _run_online(args, views)
     plan, region = get_plan(args, simulate=True)
@@ -226,7 +226,8 @@ def _run(args, views) -> int:
     kw = dict(seed=args.seed, log=args.log, faults=views.faults(faults), links=args.links,
               target=region, config=cfg, progress=progress, log_epoch=args.log_epoch,
               bitrate=int(getattr(args, "bitrate", None) or 1_000_000),  # -b: SimBus too
-              layout=layout, link_metres=_link_metres(args), key=args.key)
+              layout=layout, link_metres=_link_metres(args), key=args.key,
+              gateway=gateway_config(args))
     try:
         report = _fold(args, plan, kw)
     except KeyboardInterrupt:

@@ -29,7 +29,7 @@ from bus.protocol import DEFAULT_BITRATE
 from chainfold.boundary import InputError
 
 __all__ = ["add_network_arguments", "cable_notes", "channel_layout", "check_network_args",
-           "run_layout"]
+           "gateway_config", "run_layout"]
 
 
 def add_network_arguments(p: argparse.ArgumentParser, *, segments: bool = False) -> None:
@@ -46,6 +46,10 @@ def add_network_arguments(p: argparse.ArgumentParser, *, segments: bool = False)
                    help=f"length of one link module along the bus, metres (default "
                         f"{DEFAULT_LINK_METRES:g}): a segment's cable is its links times this, "
                         f"checked against the bit rate")
+    g.add_argument("--summary-reports", action="store_true",
+                   help="the gateways pass up only each segment's last link's FOLD_DONE (the "
+                        "host counts the links before it folded, unchecked); every other "
+                        "frame crosses as ever. Fleet and host must agree (docs/segments.md)")
     if segments:
         g.add_argument("--segments", type=int, default=None, metavar="K",
                        help="the chain's links split evenly over K segments (as the fleet's K "
@@ -67,9 +71,18 @@ def check_network_args(args) -> None:
             raise InputError(f"--segments {k}: must be at least 1")
         if size is not None or getattr(args, "flat", False):
             raise InputError("--segments and --segment-size/--flat: give one of them")
+    if getattr(args, "summary_reports", False) and (size == 0 or getattr(args, "flat", False)):
+        raise InputError("--summary-reports and a flat bus: summaries are what gateways "
+                         "forward; a flat bus has none")
     lm = getattr(args, "link_metres", None)
     if lm is not None and not (math.isfinite(lm) and lm > 0):
         raise InputError(f"--link-metres {lm:g}: must be a positive number of metres")
+
+
+def gateway_config(args):
+    """Every gateway's :class:`bus.gateway.GatewayConfig` (``--summary-reports``)."""
+    from bus.gateway import GatewayConfig
+    return GatewayConfig(summary=bool(getattr(args, "summary_reports", False)))
 
 
 def _size(args, default: int) -> int:

@@ -1,5 +1,6 @@
 """The network as configured (bus.network): segments and gateways, cable length against the
 bit rate; and the options of ``chainfold run`` that set it."""
+import json
 import random
 
 import pytest
@@ -85,6 +86,9 @@ def _run(capsys, *args):
     (["--segment-size", "110", "--link-metres", "0.5"], "segment 0 (109 links) is 54.5 m"),
     (["--faults", "node=12:gateway_dead@1"], "link 12 is not a gateway (the gateways are "
                                              "links 31, 62"),
+    (["--flat", "--summary-reports"], "--summary-reports and a flat bus: summaries are what "
+                                      "gateways forward"),
+    (["--online", "--summary-reports"], "--online needs every FOLD_DONE at the host"),
 ])
 def test_run_refuses_a_network_that_cannot_work_in_one_line(capsys, args, msg):
     rc, err = _run(capsys, *args)
@@ -127,3 +131,15 @@ def test_the_summary_names_a_single_segment_without_gateways():
     many = dict(one, segments=23, nodes_max=32, gateways=[31, 62, 93, 124, 155])
     assert network_lines(many)[0].startswith(
         "  network: 23 segments of up to 32 nodes, gateways at links 31, 62, 93, 124, ...;")
+
+
+def test_run_with_summary_reports_says_what_the_host_checked(tmp_path, capsys):
+    rep = tmp_path / "r.json"
+    assert main(["run", "disc", "-l", "4", "--summary-reports", "--report", str(rep)]) == 0
+    r = json.loads(rep.read_text())
+    n, kept = r["links"], r["network"]["gateway_totals"]["summarised"]
+    gw = r["network"]["gateways"]
+    assert kept == n - gw[0] - len(gw) > 0   # all but segment 0's, the gateways and the tail
+    assert r["reason"] == (f"{n} links folded as planned ({kept} of them reported by their "
+                           f"segment's last link: summary forwarding)")
+    assert r["frames_by_message"]["FOLD_DONE"] == n - kept

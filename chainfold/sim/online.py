@@ -304,6 +304,7 @@ def run_cli(args, InputError, load_region, summary_text, views=None) -> int:
     from pathlib import Path
 
     from bus.network import DEFAULT_LINK_METRES
+    from chainfold.network_args import gateway_config
     from host_planner.errors import PlannerError
     try:
         if args.plan:
@@ -341,6 +342,7 @@ def run_cli(args, InputError, load_region, summary_text, views=None) -> int:
                              log_epoch=getattr(args, "log_epoch", None),
                              key=getattr(args, "key", None),
                              layout=getattr(args, "network_layout", None),
+                             gateway=gateway_config(args),
                              link_metres=getattr(args, "link_metres", None) or
                              DEFAULT_LINK_METRES)
         except (PlannerError, OSError, ValueError) as e:

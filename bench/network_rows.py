@@ -3,17 +3,18 @@
     python bench/network_rows.py                       # strips of 10^2, 10^3, 10^4 links
     python bench/network_rows.py --sizes 100 1000 --segment-size 32 110 --json net.json
 
-For each size, one fold on the flat bus and one per segment size (32 nodes by default, what
-ISO 11898-2 transceivers guarantee; docs/segments.md): frames the chain sent and frames on all
-wires (the gateways' copies), wall time, simulated time and its growth over the flat bus, bus
-load of the flat bus / of each segment (the mean over segments of their mean load, the busiest
-segment's mean and its busiest 100 ms window), and the end-to-end latency from the end of a
-host broadcast on segment 0 to the end of its copy on the last segment, and back (mean, max).
+For each size, one fold on the flat bus and, per segment size (32 nodes by default, what
+ISO 11898-2 transceivers guarantee; docs/segments.md), one with the gateways forwarding every
+report and one forwarding summaries (``--summary``): frames the chain sent and frames on all
+wires (the gateways' copies), wall and CPU time, simulated time and its growth over the flat
+bus, bus load of the flat bus / of each segment (the mean over segments of their mean load,
+the busiest segment's mean and its busiest 100 ms window), and the end-to-end latency from the
+end of a host broadcast on segment 0 to the end of its copy on the last segment, and back.
 
 Cost: every report crosses every segment between its link and the host, so a segmented fold
 puts about N^2 / (2 S) frames on the wires for N links on segments of S nodes (10^4 links,
-S = 32: 1.6 million); the simulator pays per frame on a wire, which is why 10^5 links are
-not among the default sizes (about 1.6 x 10^8 frames).
+S = 32: 1.6 million; 10^5: 1.6 x 10^8); with summaries about N^2 / (2 S^2), plus the plan's
+N / 20 chunks on each of the N / S segments.
 """
 from __future__ import annotations
 
@@ -38,16 +39,17 @@ def network_row(plan, segment_size: int, seed: int = 0, target=None,
     """One fold of ``plan`` on segments of ``segment_size`` nodes (0: the flat bus); with
     ``summary`` the gateways forward summaries (each segment's last link's FOLD_DONE)."""
     layout = Layout(plan.n_links, segment_size) if segment_size else None
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     r = public_report(simulate(plan, seed=seed, target=target, layout=layout,
                                gateway=GatewayConfig(summary=summary)))
     wall = time.perf_counter() - t
+    cpu = time.process_time() - c
     net = r.get("network") or {}
     segs = net.get("per_segment") or []
     row = {"links": r["links"], "segment_size": segment_size, "summary": bool(
                summary and segment_size), "ok": bool(r["ok"]),
            "segments": max(1, len(segs)), "frames": r["frames"],
-           "wire_frames": net.get("wire_frames", r["frames"]), "wall_s": wall,
+           "wire_frames": net.get("wire_frames", r["frames"]), "wall_s": wall, "cpu_s": cpu,
            "sim_s": r["sim_time_s"], "load_mean": r["bus_load_mean"],
            "load_max": r["bus_load_max"], "busiest": None, "host_to_far_end": None,
            "far_end_to_host": None}
@@ -72,8 +74,9 @@ def _ms(d) -> str:
 def print_rows(rows: list[dict]) -> None:
     """The table: one line per fold, the flat one first at each size."""
     hdr = (f"{'links':>6} {'network':>10} {'ok':>3} {'frames':>7} {'on wires':>9} "
-           f"{'wall s':>7} {'sim s':>9} {'+sim ms':>8} {'load mean':>9} {'busiest':>7} "
-           f"{'its mean':>8} {'its max':>7} {'host->far ms':>15} {'far->host ms':>15}")
+           f"{'wall s':>7} {'cpu s':>7} {'sim s':>9} {'+sim ms':>8} {'load mean':>9} "
+           f"{'busiest':>7} {'its mean':>8} {'its max':>7} {'host->far ms':>15} "
+           f"{'far->host ms':>15}")
     print(hdr)
     print("-" * len(hdr))
     flat_sim: dict[int, float] = {}
@@ -86,7 +89,8 @@ def print_rows(rows: list[dict]) -> None:
         b = r["busiest"]
         its = "" if b is None else f"{100 * b['load_mean']:.3f}%"
         print(f"{r['links']:>6} {net:>10} {'yes' if r['ok'] else 'NO':>3} {r['frames']:>7} "
-              f"{r['wire_frames']:>9} {r['wall_s']:>7.2f} {r['sim_s']:>9.2f} "
+              f"{r['wire_frames']:>9} {r['wall_s']:>7.2f} {r.get('cpu_s', float('nan')):>7.2f} "
+              f"{r['sim_s']:>9.2f} "
               f"{1e3 * extra:>8.1f} {100 * r['load_mean']:>8.3f}% "
               f"{'-' if b is None else 'can' + str(b['segment']):>7} "
               f"{its:>8} "

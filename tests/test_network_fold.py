@@ -402,3 +402,14 @@ def test_summary_forwarding_recovers_by_following_a_stalled_segment(spec):
     assert np.allclose(r["vertices"], plan.vertices, atol=1e-9)
     c = r["host"]["counters"]
     assert c["segments_drilled"] == 1 and c["summarised"] < 32
+
+
+def test_summary_forwarding_with_a_chain_longer_than_the_plan():
+    """The plan's last link (65) is inside segment 2 (63..80) of an 80-link chain: no gateway
+    passes its FOLD_DONE up, so the host follows that last part link by link."""
+    plan = strip_plan(16)
+    r = simulate(plan, seed=1, links=80, layout=Layout(80, 32), gateway=SUMMARY)
+    assert r["ok"], r["reason"]
+    assert np.allclose(r["vertices"][:66], plan.vertices, atol=1e-9)
+    c = r["host"]["counters"]
+    assert c["summarised"] == 30 and "segments_drilled" not in c   # 32..61 by link 62

@@ -227,8 +227,9 @@ class HostCore:
         self._probe: tuple[int, int, int] | None = None   # (node, seq, attempt)
         self.split: dict | None = None      # where the chain was found split (the report's)
         self._gw = tuple(sorted(self.cfg.gateways))
-        self._spans = ReportSpans(self._gw, self.n) if self.cfg.summary_reports and \
-            self._gw else None
+        # (the plan's links: gateways beyond them have nothing to report for it)
+        self._spans = ReportSpans([g for g in self._gw if g < self.n], self.n) \
+            if self.cfg.summary_reports and self._gw else None
         self._drilled: set[int] = set()   # reporters whose segment the host follows link by link
         self.controller_state = "error_active"
         self.now = 0.0
@@ -593,6 +594,10 @@ class HostCore:
     def _begin_fold(self, out) -> None:
         self.phase = "fold"
         self.t_fold_start = self.now
+        if self._spans is not None and self.n not in self._gw and self.chain_count != self.n:
+            # the plan ends inside a segment of a longer chain: its last link's FOLD_DONE
+            # stays on that segment (it is not the segment's last), so follow it link by link
+            self._drilled.add(self.n)
         self._send(out, "NMT", 0, Command=int(NmtCommand.start), Session=self.session,
                    Param=0, Param2=0)
         self._arm_deadline(out)

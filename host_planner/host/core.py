@@ -626,7 +626,7 @@ class HostCore:
         s = self._spans.reporter(k)
         return k if s in self._drilled else s
 
-    def _summarise(self, s: int) -> None:
+    def _summarise(self, s: int, out) -> None:
         """Reporter ``s`` folded: so did every link of its span (each folds on its
         predecessor's FOLD_DONE); they count as folded, unchecked."""
         if self._spans is None or s in self._drilled:
@@ -637,6 +637,7 @@ class HostCore:
                 self.counters["summarised"] += 1
                 if j in self.pending:
                     del self.pending[j]
+                    out.append(CancelTimer(f"q{j}"))
 
     def _drill(self, s: int, out) -> bool:
         """Reporter ``s`` has not started while links of its span have not reported: follow
@@ -687,7 +688,7 @@ class HostCore:
         if not self._check_report(k, r, out):
             return
         self.reports[k] = r
-        self._summarise(k)
+        self._summarise(k, out)
         self.need_cmd.discard(k)
         if k in self.pending:
             del self.pending[k]

@@ -45,7 +45,10 @@ and a link that stays silent behind a gateway is not halted on at once: the host
 ESTOP (what it reaches stops), then finds where the chain is split
 (:class:`~host_planner.host.split.SplitSearch`: status requests to the gateways, by
 bisection) and halts naming the gateway that is dead or no longer forwards, and the links cut
-off behind it.
+off behind it. With ``HostConfig.summary_reports`` (the gateways forward summaries) the host
+hears each further segment's last link's FOLD_DONE only: it stands for the links before it
+(counted folded, unchecked; :mod:`~host_planner.host.summary`), one deadline covers the
+segment, and a segment whose last link has not started is followed link by link.
 """
 from __future__ import annotations
 

@@ -206,7 +206,7 @@ def _checked_run(args) -> int:
 
 
 def _run(args, views) -> int:
-    from chainfold.network_args import run_layout
+    from chainfold.network_args import gateway_config, run_layout
     if getattr(args, "online", False):
         return _run_online(args, views)
     plan, region = get_plan(args, simulate=True)
@@ -226,7 +226,8 @@ def _run(args, views) -> int:
     kw = dict(seed=args.seed, log=args.log, faults=views.faults(faults), links=args.links,
               target=region, config=cfg, progress=progress, log_epoch=args.log_epoch,
               bitrate=int(getattr(args, "bitrate", None) or 1_000_000),  # -b: SimBus too
-              layout=layout, link_metres=_link_metres(args), key=args.key)
+              layout=layout, link_metres=_link_metres(args), key=args.key,
+              gateway=gateway_config(args))
     try:
         report = _fold(args, plan, kw)
     except KeyboardInterrupt:
@@ -248,15 +249,11 @@ def _warn_all(notes, prefix: str = "") -> None:
 
 def _run_online(args, views) -> int:
     """``--online``: the shape only under the links' sensors (chainfold.sim.online)."""
-    from chainfold.boundary import warn
     from chainfold.network_args import run_layout
     from chainfold.sim.online import ONLINE_LINKS, run_cli
     _guard_online(args)
     args.network_layout, notes = run_layout(args, args.links or ONLINE_LINKS)
     _warn_all(notes)
-    if args.segment_size not in (None, 0):  # docs/segments.md, "Not done"
-        warn("run", f"--online folds on one flat bus: --segment-size {args.segment_size} "
-                    f"is not applied to an online fold yet")
     return run_cli(args, InputError, load_region, summary_text, views)
 
 

@@ -1,7 +1,8 @@
-"""The planner's coverage check (issue 17): every plan ``plan_shape`` returns covers the shape
-within the verifier's bound (``coverage_in``), and a shape no lattice offset covers is refused
-in one line naming the farthest uncovered point.  ``verify.farthest_uncovered`` is checked
-against brute force (shapely's exact distances to every link) and against the verifier."""
+"""The planner's coverage check (issue 17): every plan ``plan_shape`` returns covers the part of
+the shape at least 2 l wide within the verifier's bound (``coverage_in``), and a shape no
+lattice offset covers is refused in one line naming the farthest uncovered point.
+``verify.farthest_uncovered`` is checked against brute force (shapely's exact distances to
+every link, and to the shape's erosion) and against the verifier."""
 from __future__ import annotations
 
 import json
@@ -11,6 +12,7 @@ import pytest
 import shapely
 from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
+from shapely.geometry import Point, box
 
 from chainfold.cli import main
 from chainfold.hard_shapes import hard_shapes
@@ -24,11 +26,19 @@ from host_planner.verify.coverage import coverage_samples
 
 SHAPES = hard_shapes()
 SLIVER = SHAPES["sliver"]  # [[0, 0], [24, 0], [23, 2.2]]: r = 1.1, l = r/4 = 0.275
+# a disc with a bell of radius 1.1 on a stalk 0.3 wide and 6 long: at l = 1 the bell (2.2 l
+# wide) is a piece of the sub-lattice of at most 3 components, dropped, and left uncovered
+BELL = (Point(0, 0).buffer(6, 32).union(box(5.9, -0.15, 12, 0.15))
+        .union(Point(13, 0).buffer(1.1, 32)))
 
 
 def _brute(shape, l, V):
-    """coverage_in's samples and their distances (in l) from the links, by shapely."""
-    pts, _g = coverage_samples(shape, l, len(V) - 1)
+    """The samples coverage_in checks (those within l of the shape eroded by l, by shapely's
+    distance to a finer erosion) and their distances (in l) from the links, by shapely."""
+    pts, _g, _nb = coverage_samples(shape, l, len(V) - 1)
+    E = shape.buffer(-l, quad_segs=64)
+    if not E.is_empty:
+        pts = pts[shapely.distance(E, shapely.points(pts)) <= l * (1 + 1e-6)]
     links = shapely.linestrings(np.stack([V[:-1], V[1:]], axis=1))
     _i, d = shapely.STRtree(links).query_nearest(shapely.points(pts), return_distance=True,
                                                  all_matches=False)
@@ -107,28 +117,43 @@ def test_sliver_at_0_degrees_plans_a_covering_fold(tmp_path):
 
 
 def test_a_shape_no_offset_covers_is_refused_naming_the_point():
-    """With 4 offsets at 0 degrees only the turned lattice's offset 3 folds the sliver, and it
-    leaves the tip [0, 0] 3.027 l from the structure: refused, in one line, by that point."""
+    """The bell on its stalk, at 0 degrees: the walks that fold leave the bell's point
+    [13.75, -0.25] 6.639 l from the structure at best: refused, in one line, by that point."""
     with pytest.raises(UncoveredError) as e:
-        plan_shape(SLIVER, 0.275, 0.0, attempts=4)
+        plan_shape(BELL, 1.0, 0.0, attempts=8)
     msg = str(e.value)
     assert "\n" not in msg
-    assert msg.startswith("no lattice offset covers the shape: at best shape point [0, 0] is "
-                          "3.027 l from the structure (bound 3 l; 1 plan(s) folded at 4 lattice ")
+    assert msg.startswith("no lattice offset covers the shape: at best shape point [13.75, "
+                          "-0.25] is 6.639 l from the structure (bound 3 l; 2 plan(s) folded at "
+                          "8 lattice ")
     d, at = e.value.uncovered
-    assert at == [0.0, 0.0] and d == pytest.approx(3.0265, abs=1e-4)
+    assert at == [13.75, -0.25] and d == pytest.approx(6.639, abs=1e-3)
+
+
+def test_the_narrow_tip_of_the_sliver_is_not_checked():
+    """The sliver at 0 degrees, 4 offsets: the turned lattice's offset 3 leaves the 5.5-degree
+    tip [0, 0] 3.027 l from the structure (the check before: refused).  The tip is narrower
+    than 2 l for its last 20.0 l; the part 2 l wide is covered within 0.28 l: planned, and the
+    verifier reports the tip beside the check."""
+    res = plan_shape(SLIVER, 0.275, 0.0, attempts=4)
+    assert (res.turned, res.attempt) == (True, 3)
+    rep = verify_plan(res.plan, SLIVER)
+    assert rep.ok and rep.coverage_in == pytest.approx(0.28, abs=0.01)
+    assert rep.coverage_narrow == pytest.approx(3.0265, abs=1e-4)
+    assert rep.coverage_narrow_at == [0.0, 0.0]
 
 
 def test_cli_refusal_is_one_line_exit_2(tmp_path, monkeypatch, capsys):
     """docs/errors.md: a shape the planner cannot plan is exit 2, one line, no file written."""
-    monkeypatch.setattr(planner, "OFFSETS_KEPT", 4)
-    shape = tmp_path / "sliver.wkt"
-    shape.write_text("POLYGON ((0 0, 24 0, 23 2.2, 0 0))")
+    monkeypatch.setattr(planner, "OFFSETS_KEPT", 8)
+    shape = tmp_path / "bell.wkt"
+    shape.write_text(BELL.wkt)
     out = tmp_path / "s.json"
-    assert main(["plan", str(shape), "-l", "0.275", "--angle", "0", "-o", str(out)]) == 2
+    assert main(["plan", str(shape), "-l", "1", "--angle", "0", "-o", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "Traceback" not in err
-    assert "no lattice offset covers the shape: at best shape point [0, 0] is 3.027 l" in err
+    assert ("no lattice offset covers the shape: at best shape point [13.75, -0.25] is 6.639 l"
+            in err)
     assert not out.exists()
 
 

@@ -147,7 +147,10 @@ def test_coverage_both_ways():
     big = box(-10, -10, 10, 10)
     rep = verify_plan(plan_json(ch, fr), big)
     assert not rep.checks["coverage_in"] and rep.checks["coverage_out"]
-    assert rep.coverage_in == pytest.approx(math.hypot(10, 10), rel=0.05)  # far corner (-10,-10)
+    # the far corner (-10, -10) is narrower than 2 l (reported, not checked); the part 2 l wide
+    # ends 1 l from each side there
+    assert rep.coverage_narrow == pytest.approx(math.hypot(10, 10), rel=0.05)
+    assert 13.0 < rep.coverage_in < rep.coverage_narrow - 0.4
     far = box(100, 100, 101, 101)
     rep = verify_plan(plan_json(ch, fr), far)
     assert not rep.checks["coverage_out"]

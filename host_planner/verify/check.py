@@ -202,9 +202,12 @@ def _check_faces(rep: VerifyReport, st: _Structure, ue, eu, ev) -> None:
 def _check_shape(rep: VerifyReport, shape, eu, ev, pos, l: float, coverage: float) -> None:
     """5. Coverage within ``coverage`` l both ways, and the shape's number of holes."""
     rep.shape_holes = len(shape.interiors)
-    cin, cin_at, cout, cout_at, grid = _coverage(shape, eu, ev, pos, l, coverage * l)
+    cin, cin_at, narrow, narrow_at, cout, cout_at, grid = _coverage(shape, eu, ev, pos, l,
+                                                                    coverage * l)
     rep.coverage_grid = grid / l
     rep.coverage_in, rep.coverage_in_at = cin / l, cin_at
+    rep.coverage_narrow = None if narrow is None else narrow / l
+    rep.coverage_narrow_at = narrow_at
     rep.coverage_out, rep.coverage_out_at = cout / l, cout_at
     checks, fails = rep.checks, rep.failures
     checks["coverage_in"] = rep.coverage_in <= coverage

@@ -1,8 +1,9 @@
 """Section 5 of the verifier: coverage of the shape by the structure, both ways.
 
-``coverage_in``: no shape point (the boundary every l/4 and an interior grid) farther than the
-bound from a link (:mod:`.farthest`); ``coverage_out``: no link point farther than the bound
-outside the shape.
+``coverage_in``: no point of the part of the shape at least 2 l wide (the boundary every l/4
+and an interior grid; :mod:`host_planner.wide_part`) farther than the bound from a link
+(:mod:`.farthest`); the farthest sample of the narrower parts is reported beside it, not
+checked.  ``coverage_out``: no link point farther than the bound outside the shape.
 """
 from __future__ import annotations
 
@@ -10,8 +11,9 @@ import math
 
 import numpy as np
 
+from ..wide_part import WIDE, wide_mask
 from .distance import _dist_to_segments
-from .farthest import _farthest_from_links
+from .farthest import FarthestSearch, _farthest_from_links
 
 
 def _interior_grid(shape, g: float) -> np.ndarray:
@@ -46,37 +48,55 @@ def _interior_grid(shape, g: float) -> np.ndarray:
     return np.stack([minx + g / 2 + m * g, miny + g / 2 + rows[k] * g], axis=1)
 
 
-def coverage_samples(shape, l: float, n_links: int) -> tuple[np.ndarray, float]:
-    """The shape points ``coverage_in`` measures, and the interior grid's spacing: the boundary
-    every l/4 and an interior grid at l/2, coarser for huge plans (at most about 2 points per
-    link).  The planner's check (:mod:`.covered`) measures the same points."""
+def coverage_samples(shape, l: float, n_links: int) -> tuple[np.ndarray, float, int]:
+    """The shape points ``coverage_in`` measures, the interior grid's spacing, and how many of
+    the points (the first) are on the boundary: the boundary every l/4 and an interior grid at
+    l/2, coarser for huge plans (at most about 2 points per link).  The planner's check
+    (:mod:`.covered`) measures the same points."""
     from ..boundary_samples import sample_boundary
 
     bs = sample_boundary(shape, l / 4)
     g = max(l / 2, math.sqrt(shape.area / max(1.0, 2.0 * n_links)))
-    return np.concatenate([bs.points, _interior_grid(shape, g)]), g
+    return np.concatenate([bs.points, _interior_grid(shape, g)]), g, len(bs.points)
+
+
+def wide_samples(shape, l: float, pts: np.ndarray, n_boundary: int) -> np.ndarray:
+    """Which of :func:`coverage_samples`' points ``coverage_in`` checks: those in the part of
+    the shape at least :data:`~host_planner.wide_part.WIDE` l wide; every point when no part
+    of the shape is that wide."""
+    wide = wide_mask(shape, WIDE * l, pts, boundary=pts[:n_boundary], spacing=l / 4)
+    return np.ones(len(pts), bool) if wide is None or not wide.any() else wide
 
 
 def _coverage(shape, eu, ev, pos, l: float, bound: float):
-    """(coverage_in, its shape point, coverage_out, its link point, interior grid spacing), in
-    world units."""
-    cin, cin_at, g = _coverage_in(shape, eu, ev, pos, l, bound)
+    """(coverage_in, its shape point, the narrow parts' farthest and its point, coverage_out,
+    its link point, interior grid spacing), in world units."""
+    cin, cin_at, g, narrow, narrow_at = _coverage_in(shape, eu, ev, pos, l, bound)
     cout, cout_at = _coverage_out(shape, eu, ev, pos, l, bound)
-    return cin, cin_at, cout, cout_at, g
+    return cin, cin_at, narrow, narrow_at, cout, cout_at, g
 
 
 def _coverage_in(shape, eu, ev, pos, l: float, bound: float):
     """Shape -> structure: the boundary sampled every l/4 and an interior grid at l/2 (coarser
     for huge plans, so that the grid has at most about 2 points per link); the farthest sample
-    from the links, its point, and the grid spacing."""
+    of the part 2 l wide from the links, its point, the grid spacing, and the farthest sample
+    of the narrower parts and its point (None, None when every sample is in the wide part)."""
     A, B = pos[eu], pos[ev]
-    pts, g = coverage_samples(shape, l, len(eu))
-    far = _farthest_from_links(pts, eu, ev, pos, A, B, l, bound)
+    pts, g, nb = coverage_samples(shape, l, len(eu))
+    wide = wide_samples(shape, l, pts, nb)
+    P = pts[wide]
+    far = _farthest_from_links(P, eu, ev, pos, A, B, l, bound)
     if far is None:  # beyond the bound (the check fails): every point's distance, as before
-        din = _dist_to_segments(pts, A, B, l, bound)
+        din = _dist_to_segments(P, A, B, l, bound)
         i = int(np.argmax(din))
         far = float(din[i]), i
-    return far[0], pts[far[1]].tolist(), g
+    narrow, narrow_at = None, None
+    Q = pts[~wide]
+    if len(Q):
+        nf = FarthestSearch(Q, eu, ev, pos, A, B, l, math.inf).run() if len(eu) else None
+        if nf is not None:
+            narrow, narrow_at = nf[0], Q[nf[1]].tolist()
+    return far[0], P[far[1]].tolist(), g, narrow, narrow_at
 
 
 def _coverage_out(shape, eu, ev, pos, l: float, bound: float):

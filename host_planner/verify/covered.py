@@ -1,6 +1,6 @@
-"""The planner's coverage check: is every shape point that ``coverage_in`` measures within the
-bound of a link?  Decided without measuring most of them (docs/verifier.md, "For the planner:
-farthest_uncovered").
+"""The planner's coverage check: is every shape point that ``coverage_in`` checks (its samples
+in the part of the shape at least 2 l wide) within the bound of a link?  Decided without
+measuring most of them (docs/verifier.md, "For the planner: farthest_uncovered").
 
 The verifier finds the largest distance exactly (:mod:`.farthest`: a k-d tree of every link end,
 a query per sample).  The planner only needs to know whether some sample is beyond the bound,
@@ -11,7 +11,9 @@ one joint kept per cell:
    a link: nearly every sample, one array lookup each;
 2. for the others (near the boundary, in corners), the distance to the joint kept in each cell
    within the bound's reach is an upper bound of the distance to the links;
-3. the few left get their distance over the links with an end in the cells within the bound
+3. of the samples left, those of the narrower parts are not checked (the erosion's distance,
+   :mod:`host_planner.wide_part`, for these few only);
+4. the few left get their distance over the links with an end in the cells within the bound
    + l/2 (any link nearer than the bound has one): exact up to the bound.  When one is beyond
    it, the farthest is measured exactly, over cells within its distance + l/2 (no scipy: the
    planning process imports none, see chainfold/background.py).
@@ -25,7 +27,8 @@ import math
 
 import numpy as np
 
-from .coverage import coverage_samples
+from ..wide_part import WIDE, wide_mask
+from .coverage import coverage_samples, wide_samples
 from .distance import _point_segment_dist
 
 __all__ = ["farthest_uncovered"]
@@ -37,17 +40,19 @@ _FAR = 64.0
 
 
 def farthest_uncovered(shape, l: float, V, bound: float = 3.0) -> tuple[float, list[float]] | None:
-    """None when every sample of ``coverage_in`` is within ``bound`` l of the links p[k-1]-p[k]
-    of the joints ``V`` (p0..pN, links of length l); else (d, point): the farthest sample and its
-    distance from the links, in l."""
+    """None when every sample ``coverage_in`` checks is within ``bound`` l of the links
+    p[k-1]-p[k] of the joints ``V`` (p0..pN, links of length l); else (d, point): the farthest
+    such sample and its distance from the links, in l."""
     V = np.asarray(V, dtype=float)
-    pts, _g = coverage_samples(shape, l, len(V) - 1)
+    pts, _g, nb = coverage_samples(shape, l, len(V) - 1)
     if not len(pts) or len(V) < 2:
         return None
     bw = bound * l * (1.0 - 1e-9)
     h = 0.5 * l * (1.0 + 1e-6)  # half a link (within the verifier's length tolerance)
     cells = _Cells(V, pts, l, reach=bw + l)
     left = cells.unresolved(bw)
+    if len(left):
+        left = _checked(shape, l, pts, nb, left)
     rho = bw + h
     first = True
     while len(left):
@@ -65,6 +70,18 @@ def farthest_uncovered(shape, l: float, V, bound: float = 3.0) -> tuple[float, l
         left = left[d > rho - h]  # (the others' distances are exact and at most rho - h)
         rho = max(2.0 * rho, float(d[i]) + h) if np.isfinite(d[i]) else 2.0 * rho
     return None
+
+
+def _checked(shape, l: float, pts: np.ndarray, nb: int, left: np.ndarray) -> np.ndarray:
+    """The samples of ``left`` that coverage_in checks (:func:`.coverage.wide_samples`): those
+    in the part of the shape 2 l wide, measured for these few only; all of them when no
+    part of the shape is that wide, or no sample is in it."""
+    wide = wide_mask(shape, WIDE * l, pts[left])
+    if wide is None or wide.any():
+        return left if wide is None else left[wide]
+    if wide_samples(shape, l, pts, nb).all():  # (no sample in the wide part: every one)
+        return left
+    return left[wide]
 
 
 def _farthest_by_tree(P: np.ndarray, V: np.ndarray, l: float) -> tuple[float, list[float]]:

@@ -6,6 +6,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from ..wide_part import WIDE
+
 __all__ = ["VerifyReport"]
 
 
@@ -39,8 +41,11 @@ class VerifyReport:
     faces_classified: bool = True  # False: bounding box too large, every face counted as a hole
     filled_holes: int | None = None  # holes of the union of filled triangles
     shape_holes: int | None = None
-    coverage_in: float | None = None  # max distance shape point -> structure, units of l
-    coverage_in_at: list | None = None
+    coverage_in: float | None = None  # max distance shape point -> structure, units of l,
+    coverage_in_at: list | None = None  # over the part of the shape at least coverage_wide wide
+    coverage_wide: float = WIDE  # units of l
+    coverage_narrow: float | None = None  # the same over the narrower parts (not checked)
+    coverage_narrow_at: list | None = None
     coverage_out: float | None = None  # max distance of a link point outside the shape, units of l
     coverage_out_at: list | None = None
     coverage_bound: float = 3.0
@@ -75,8 +80,11 @@ class VerifyReport:
                      f"{self.final_nonrigid}")
         bound = f"(bound {self.coverage_bound:g} l)"
         if self.coverage_in is not None:
-            lines.append(f"  [{mark('coverage_in')}] max distance shape -> structure: "
-                         f"{self.coverage_in:.3f} l {bound}")
+            narrow = ("" if self.coverage_narrow is None else
+                      f"; where narrower: {self.coverage_narrow:.3f} l (not checked)")
+            lines.append(f"  [{mark('coverage_in')}] max distance shape -> structure where it "
+                         f"is {self.coverage_wide:g} l wide: {self.coverage_in:.3f} l {bound}"
+                         f"{narrow}")
             lines.append(f"  [{mark('coverage_out')}] max distance structure outside shape: "
                          f"{self.coverage_out:.3f} l {bound}")
         if self.holes is not None:

@@ -57,7 +57,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 import shapely.affinity
-from scipy.spatial import Voronoi, cKDTree
+from scipy.spatial import Delaunay, cKDTree
 from shapely.geometry.polygon import orient
 
 from .boundary_samples import BoundarySamples, sample_boundary
@@ -69,6 +69,7 @@ __all__ = ["FeatureSize", "estimate_feature_size", "local_feature_size", "min_wi
 CORNER_DOMINANCE = 0.6
 INITIAL_SAMPLES = 4000
 MAX_SAMPLES = 100_000
+JITTER = 1e-10  # of the diameter: how far the samples qhull triangulates are moved
 REFINE_FACTOR = 16.0  # final spacing <= r / REFINE_FACTOR (unless MAX_SAMPLES caps it)
 
 
@@ -120,9 +121,26 @@ def _medial_points(polygon, bs: BoundarySamples, diameter: float):
 
 
 def _voronoi_vertices(pts: np.ndarray, diameter: float) -> np.ndarray:
-    """The finite Voronoi vertices of the samples, one of each, in qhull's order."""
-    vor = Voronoi(pts, qhull_options="Qbb Qc Qz")
-    V = vor.vertices
+    """The finite Voronoi vertices of the samples, one of each: the circumcentres of their
+    Delaunay triangles.
+
+    qhull triangulates the samples moved by up to :data:`JITTER` of the diameter (the same
+    moves every time), and each triangle's circumcentre is then taken of the samples themselves.
+    Samples along straight edges are collinear and, on edges of one length, cocircular in fours,
+    qhull's worst case: a plain triangle's 4,000 samples took 2.5-3.5 s, a circle of 3,000
+    vertices 20 s; moved, 0.2-0.4 s.  Where the samples are in general position the moved ones
+    have the same triangles, so the same vertices; where they are not (four or more on one
+    circle) any triangulation gives the same circumcentres."""
+    rng = np.random.default_rng(0x5EED)
+    moved = pts + rng.uniform(-JITTER, JITTER, pts.shape) * diameter
+    tri = Delaunay(moved, qhull_options="Qbb Qc Qz Q12").simplices
+    a, b, c = pts[tri[:, 0]], pts[tri[:, 1]], pts[tri[:, 2]]
+    del tri
+    b, c = b - a, c - a
+    bb, cc = (b * b).sum(1), (c * c).sum(1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = 2.0 * (b[:, 0] * c[:, 1] - b[:, 1] * c[:, 0])
+        V = a + np.stack([(c[:, 1] * bb - b[:, 1] * cc) / d, (b[:, 0] * cc - c[:, 0] * bb) / d], 1)
     V = V[np.all(np.isfinite(V), axis=1)]
     # one of each (samples on a circle share their Voronoi vertices at its centre, and a k-d
     # query from a point nearly equidistant to n samples costs O(n): O(n^2) for them all)

@@ -116,3 +116,32 @@ def test_shape_far_from_the_origin_has_the_r_it_has_at_the_origin(far):
     assert np.abs(moved.lfs - near.lfs).max() < 1e-6 * near.r
     a, b = np.round(moved.medial - np.array([far, -far]), 3), np.round(near.medial, 3)
     assert (a[np.lexsort(a.T)] == b[np.lexsort(b.T)]).all()  # the same points (in another order)
+
+
+@pytest.mark.parametrize("name", ["triangle", "rotated bar", "star 7", "gear 12", "C"])
+def test_voronoi_vertices_are_those_of_the_samples_themselves(name):
+    """qhull triangulates the samples moved by 10^-10 of the diameter (straight edges are its
+    worst case, collinear and cocircular samples) and the vertices are the circumcentres of
+    the samples themselves: the Voronoi vertices of the unmoved samples, each within 10^-9 of
+    the diameter, on straight-edged shapes (degenerate) and curved ones."""
+    from scipy.spatial import Voronoi, cKDTree
+
+    from chainfold.hard_shapes import hard_shapes
+    from host_planner.feature_size import _voronoi_vertices, sample_boundary
+
+    poly = hard_shapes()[name]
+    pts = sample_boundary(poly, poly.length / 600).points
+    minx, miny, maxx, maxy = poly.bounds
+    diameter = float(np.hypot(maxx - minx, maxy - miny))
+    got = _voronoi_vertices(pts, diameter)
+    want = Voronoi(pts, qhull_options="Qbb Qc Qz").vertices
+    centre = np.array([(minx + maxx) / 2, (miny + maxy) / 2])
+
+    def near(V):  # the vertices within the diameter of the samples (the estimate's)
+        return V[np.hypot(*(V - centre).T) < diameter]
+
+    got, want = near(got), near(want)
+    tol = 1e-9 * diameter
+    assert cKDTree(got).query(want)[0].max() < tol
+    assert cKDTree(want).query(got)[0].max() < tol
+    assert len(got) > len(pts) / 4

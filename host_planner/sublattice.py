@@ -36,6 +36,7 @@ import numpy as np
 
 from .errors import LatticeError
 from .lattice import LatticeFrame
+from .wide_part import without_tips
 
 __all__ = [
     "FEATURE_OFFSETS",
@@ -205,14 +206,20 @@ def _column_runs(rings_local: list[np.ndarray], h: float, l: float):
 class ShapeMembership(Membership):
     """Membership answered from a polygon placed in a lattice frame (offline planning)."""
 
-    def __init__(self, polygon, frame: LatticeFrame):
+    def __init__(self, polygon, frame: LatticeFrame, trim: bool = True):
         self.polygon = polygon
         self.frame = frame
-        l = frame.link_length
-        rings = [np.asarray(polygon.exterior.coords)[:-1]]
-        rings += [np.asarray(r.coords)[:-1] for r in polygon.interiors]
-        rings_local = [frame.world_to_local(r) for r in rings]
-        c, lo, hi = _column_runs(rings_local, frame.h, l)
+        # the shape without the far ends of its sharp tips (None: nothing cut off)
+        self.trimmed = without_tips(polygon, frame.link_length) if trim else None
+        self._build(polygon if self.trimmed is None else self.trimmed)
+
+    def _build(self, region) -> None:
+        """The strips and zig-zags of the components with a feature point inside ``region``."""
+        l = self.frame.link_length
+        rings = [np.asarray(region.exterior.coords)[:-1]]
+        rings += [np.asarray(r.coords)[:-1] for r in region.interiors]
+        rings_local = [self.frame.world_to_local(r) for r in rings]
+        c, lo, hi = _column_runs(rings_local, self.frame.h, l)
         self.strips: list[Strip] = [
             Strip(int(a), int(b), int(d)) for a, b, d in zip(c, lo, hi, strict=False)
         ]
@@ -226,6 +233,7 @@ class ShapeMembership(Membership):
             self._by_col[s.c][0].append(s.lo)
             self._by_col[s.c][1].append(s.hi)
         self.zigzags: list[ZigZag] = self._find_zigzags()
+        self.__dict__.pop("_adj", None)
 
     # --- Membership -----------------------------------------------------------------------
     def contains(self, c: int, j: int) -> bool:
@@ -351,13 +359,17 @@ class ShapeMembership(Membership):
         at most :data:`STRAY_COMPONENTS` components beside a larger one are dropped first: the
         tips of spikes sharper than the estimate of r sees (it prunes every sharp corner), a
         feature point inside a sliver of a tip that the structure cannot reach; the verifier's
-        coverage check judges what is left."""
+        coverage check judges what is left.  When the shape without its tips falls apart (a
+        neck narrower than 2 l and longer than 3 l cut), the shape's own sub-lattice is
+        judged instead."""
         if not self.strips:
             raise LatticeError(self._empty_message())
         pieces = self.pieces()
-        if len(pieces) > 1 and all(
-            sum(self.strips[k].length for k in p) <= STRAY_COMPONENTS for p in pieces[1:]
-        ):
+        if self.trimmed is not None and len(pieces) > 1 and not self._strays(pieces):
+            self.trimmed = None
+            self._build(self.polygon)
+            return self.check()
+        if len(pieces) > 1 and self._strays(pieces):
             self._keep(pieces[0])
             pieces = pieces[:1]
         if len(pieces) > 1:
@@ -368,6 +380,10 @@ class ShapeMembership(Membership):
                 f"{', '.join(map(str, sizes[:6]))}{', ...' if len(sizes) > 6 else ''}): "
                 f"a part is too thin for this link length; use a smaller one"
             )
+
+    def _strays(self, pieces: list[list[int]]) -> bool:
+        """Are all pieces but the first (the largest) of at most STRAY_COMPONENTS components?"""
+        return all(sum(self.strips[k].length for k in p) <= STRAY_COMPONENTS for p in pieces[1:])
 
     def _keep(self, ids: list[int]) -> None:
         """Keep only the strips ``ids`` (one piece of the sub-lattice)."""

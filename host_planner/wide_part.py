@@ -15,13 +15,17 @@ holds the true one and no point of the wide part is missed.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import shapely
 
-__all__ = ["WIDE", "wide_mask"]
+__all__ = ["TIP_REACH", "WIDE", "wide_mask", "without_tips"]
 
 #: The width (in l) of the part of the shape a fold must cover within the bound.
 WIDE = 2.0
+#: How far (in l) beyond the wide part the sub-lattice goes into narrower parts.
+TIP_REACH = 1.5
 
 #: Cells a dense grid may have beyond the samples (else the cells are looked up sorted).
 _DENSE_EXTRA = 1 << 22
@@ -30,6 +34,27 @@ _DENSE_EXTRA = 1 << 22
 def eroded(shape, w: float):
     """The centres of the discs of diameter ``w`` inside ``shape`` (may be empty)."""
     return shape.buffer(-w / 2.0, quad_segs=16)
+
+
+@functools.lru_cache(maxsize=16)
+def without_tips(shape, l: float):
+    """``shape`` without its parts farther than :data:`TIP_REACH` l from its part
+    :data:`WIDE` l wide (the far end of a tip sharper than 47 degrees, a neck narrower than
+    2 l and longer than 3 l), or None when there are none, or cutting them off would leave
+    other than one polygon with the shape's holes.  The sub-lattice of what is left still has a
+    component in every disc of diameter 2 l inside the shape (its feature point is in the disc,
+    so in the wide part); the tip's thin runs of components, which the walk could not fold or
+    climbed round lap after lap, are gone."""
+    E = eroded(shape, WIDE * l)
+    if E.is_empty:
+        return None
+    near = E.buffer((WIDE / 2.0 + TIP_REACH) * l, quad_segs=16)
+    if shape.difference(near).area <= 1e-9 * shape.area:
+        return None
+    out = shape.intersection(near)
+    if out.geom_type != "Polygon" or len(out.interiors) != len(shape.interiors):
+        return None
+    return out
 
 
 def wide_mask(shape, w: float, pts: np.ndarray, boundary: np.ndarray | None = None,

@@ -45,11 +45,12 @@ def _brute(shape, l, V):
     return pts, d / l
 
 
-def _walk(poly, l, angle, offset):
+def _walk(poly, l, angle, offset, trim=True):
     """The plan of one walk, as the planner walks it at a lattice angle (+ 180: turned) and
-    offset (None: the walk refuses)."""
+    offset (None: the walk refuses); ``trim=False``: the sub-lattice of the whole shape, tips
+    included."""
     frame = list(lattice_offsets(make_frame(poly, l, angle), offset + 1))[offset]
-    m = ShapeMembership(poly, frame)
+    m = ShapeMembership(poly, frame, trim=trim)
     try:
         m.check()
         res = planner.plan_fold(m, frame)
@@ -131,16 +132,18 @@ def test_a_shape_no_offset_covers_is_refused_naming_the_point():
 
 
 def test_the_narrow_tip_of_the_sliver_is_not_checked():
-    """The sliver at 0 degrees, 4 offsets: the turned lattice's offset 3 leaves the 5.5-degree
-    tip [0, 0] 3.027 l from the structure (the check before: refused).  The tip is narrower
-    than 2 l for its last 20.0 l; the part 2 l wide is covered within 0.28 l: planned, and the
-    verifier reports the tip beside the check."""
-    res = plan_shape(SLIVER, 0.275, 0.0, attempts=4)
-    assert (res.turned, res.attempt) == (True, 3)
-    rep = verify_plan(res.plan, SLIVER)
+    """The sliver's whole sub-lattice at 0 degrees, the turned lattice's offset 3 (the plan the
+    planner returned before its check): the 5.5-degree tip [0, 0] is 3.027 l from the
+    structure.  The tip is narrower than 2 l for its last 20.0 l; the part 2 l wide is covered
+    within 0.28 l: the verifier passes it and reports the tip beside the check."""
+    plan = _walk(SLIVER, 0.275, 180.0, 3, trim=False)
+    rep = verify_plan(plan, SLIVER)
     assert rep.ok and rep.coverage_in == pytest.approx(0.28, abs=0.01)
     assert rep.coverage_narrow == pytest.approx(3.0265, abs=1e-4)
     assert rep.coverage_narrow_at == [0.0, 0.0]
+    assert farthest_uncovered(SLIVER, 0.275, plan.vertices) is None
+    assert farthest_uncovered(SLIVER, 0.275, plan.vertices, 0.2)[0] == pytest.approx(
+        rep.coverage_in, rel=1e-9)
 
 
 def test_cli_refusal_is_one_line_exit_2(tmp_path, monkeypatch, capsys):

@@ -177,10 +177,11 @@ def test_angle_tried_in_turn_when_none_is_given(monkeypatch):
 
 
 def test_a_kept_angle_gets_more_lattice_offsets():
-    """The sharp star at 135 degrees, l = r/8: none of the first 12 offsets folds (it was
-    refused), the 17th does; the angle is kept and the plan verifies."""
-    res, _rep = _verified(SHAPES["star 5 sharp"], 4.5 / 8, 135.0)
-    assert res.angle == 135.0 and not res.turned
+    """The fine gear at 15 degrees, l = r/8: none of the first 12 offsets folds (it was
+    refused), the 14th does; the angle is kept and the plan verifies.  (The sharp star at 135
+    degrees was the example here; without its spikes' far ends it folds at an earlier offset.)"""
+    res, _rep = _verified(SHAPES["gear 20 fine"], 0.867445 / 8, 15.0)
+    assert res.angle == 15.0 and not res.turned
     assert planner.OFFSETS <= res.attempt < planner.OFFSETS_KEPT
 
 
@@ -229,7 +230,7 @@ def test_spike_tips_stray_pieces_are_dropped():
     axis, does not see the spikes): they are dropped, and the verifier judges the coverage."""
     poly = SHAPES["star 5 sharp"]
     frame = list(lattice_offsets(make_frame(poly, 1.125, 0.0), 2))[1]
-    m = ShapeMembership(poly, frame)
+    m = ShapeMembership(poly, frame, trim=False)  # (the spikes' far ends kept)
     pieces = m.pieces()
     assert len(pieces) == 2 and len(pieces[1]) == 1
     n = m.n_components

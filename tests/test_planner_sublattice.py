@@ -104,9 +104,13 @@ def star_polygons(draw):
 @given(star_polygons(), st.floats(0, 360), st.floats(0.2, 1.5), st.booleans())
 def test_components_exact_against_brute_force(poly, angle, l, auto_origin):
     frame = make_frame(poly, l, angle) if auto_origin else LatticeFrame(l, angle, (0.123, -0.456))
-    m = ShapeMembership(poly, frame)
+    m = ShapeMembership(poly, frame, trim=False)
     got = set(map(tuple, m.components().tolist()))
     assert got == brute(poly, frame)
+    # without the far ends of its spikes (host_planner/wide_part.py): those of the cut polygon
+    cut = ShapeMembership(poly, frame)
+    if cut.trimmed is not None:
+        assert set(map(tuple, cut.components().tolist())) == brute(cut.trimmed, frame) <= got
     # strips are maximal runs; zig-zags are exactly the overlapping neighbour pairs
     for k, s in enumerate(m.strips):
         assert not m.contains(s.c, s.lo - 1) and not m.contains(s.c, s.hi + 1)

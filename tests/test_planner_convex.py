@@ -18,7 +18,8 @@ from chainfold.hard_shapes import hard_shapes
 from host_planner.planner import default_link_length, plan_shape
 from host_planner.sublattice import ShapeMembership, make_frame
 from host_planner.verify import verify_plan
-from host_planner.wide_part import TIP_REACH, WIDE, wide_mask, without_tips
+from host_planner.verify.wide import wide_mask
+from host_planner.wide_part import TIP_REACH, WIDE, without_tips
 
 SLIVER = hard_shapes()["sliver"]
 

@@ -11,9 +11,10 @@ import math
 
 import numpy as np
 
-from ..wide_part import WIDE, wide_mask
+from ..wide_part import WIDE
 from .distance import _dist_to_segments
 from .farthest import FarthestSearch, _farthest_from_links
+from .wide import wide_mask
 
 
 def _interior_grid(shape, g: float) -> np.ndarray:

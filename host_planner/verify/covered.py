@@ -27,9 +27,10 @@ import math
 
 import numpy as np
 
-from ..wide_part import WIDE, wide_mask
+from ..wide_part import WIDE
 from .coverage import coverage_samples, wide_samples
 from .distance import _point_segment_dist
+from .wide import wide_mask
 
 __all__ = ["farthest_uncovered"]
 

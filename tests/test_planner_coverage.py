@@ -33,12 +33,12 @@ BELL = (Point(0, 0).buffer(6, 32).union(box(5.9, -0.15, 12, 0.15))
 
 
 def _brute(shape, l, V):
-    """The samples coverage_in checks (those within l of the shape eroded by l, by shapely's
-    distance to a finer erosion) and their distances (in l) from the links, by shapely."""
+    """The samples coverage_in checks (those within 1.01 l of the shape eroded by l, by
+    shapely's distance to a finer erosion) and their distances (in l) from the links, by shapely."""
     pts, _g, _nb = coverage_samples(shape, l, len(V) - 1)
     E = shape.buffer(-l, quad_segs=64)
     if not E.is_empty:
-        pts = pts[shapely.distance(E, shapely.points(pts)) <= l * (1 + 1e-6)]
+        pts = pts[shapely.distance(E, shapely.points(pts)) <= l * 1.01]
     links = shapely.linestrings(np.stack([V[:-1], V[1:]], axis=1))
     _i, d = shapely.STRtree(links).query_nearest(shapely.points(pts), return_distance=True,
                                                  all_matches=False)
@@ -118,17 +118,18 @@ def test_sliver_at_0_degrees_plans_a_covering_fold(tmp_path):
 
 
 def test_a_shape_no_offset_covers_is_refused_naming_the_point():
-    """The bell on its stalk, at 0 degrees: the walks that fold leave the bell's point
-    [13.75, -0.25] 6.639 l from the structure at best: refused, in one line, by that point."""
+    """The bell on its stalk, at 0 degrees: the walks that fold leave the bell's far side
+    [14.1, -0.054] 6.978 l from the structure at best: refused, in one line, by that point."""
     with pytest.raises(UncoveredError) as e:
         plan_shape(BELL, 1.0, 0.0, attempts=8)
     msg = str(e.value)
     assert "\n" not in msg
-    assert msg.startswith("no lattice offset covers the shape: at best shape point [13.75, "
-                          "-0.25] is 6.639 l from the structure (bound 3 l; 2 plan(s) folded at "
-                          "8 lattice ")
+    assert msg.startswith("no lattice offset covers the shape: at best shape point [14.1, "
+                          "-0.05397] is 6.978 l from the structure (bound 3 l; 2 plan(s) folded "
+                          "at 8 lattice ")
     d, at = e.value.uncovered
-    assert at == [13.75, -0.25] and d == pytest.approx(6.639, abs=1e-3)
+    assert at == pytest.approx([14.0987, -0.05397], abs=1e-4)
+    assert d == pytest.approx(6.978, abs=1e-3)
 
 
 def test_the_narrow_tip_of_the_sliver_is_not_checked():
@@ -155,7 +156,7 @@ def test_cli_refusal_is_one_line_exit_2(tmp_path, monkeypatch, capsys):
     assert main(["plan", str(shape), "-l", "1", "--angle", "0", "-o", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "Traceback" not in err
-    assert ("no lattice offset covers the shape: at best shape point [13.75, -0.25] is 6.639 l"
+    assert ("no lattice offset covers the shape: at best shape point [14.1, -0.05397] is 6.978 l"
             in err)
     assert not out.exists()
 

@@ -594,7 +594,9 @@ def test_coverage_report_as_before(monkeypatch):
     ):
         cases.append((plan_json(ch, fr), poly))
     reps = [verify_plan(p, s).to_json() for p, s in cases]
-    monkeypatch.setattr(hv, "_farthest_from_links", lambda *a: None)
+    real = hv._farthest_from_links  # (the former search within the bound; the narrow parts' as is)
+    monkeypatch.setattr(hv, "_farthest_from_links",
+                        lambda *a: None if math.isfinite(a[7]) else real(*a))
     for (p, s), r in zip(cases, reps, strict=False):
         r2 = verify_plan(p, s).to_json()
         r.pop("timings"), r2.pop("timings")

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..wide_part import WIDE
 from .distance import _dist_to_segments
-from .farthest import FarthestSearch, _farthest_from_links
+from .farthest import _farthest_from_links
 from .wide import wide_mask
 
 
@@ -86,7 +86,8 @@ def _coverage_in(shape, eu, ev, pos, l: float, bound: float):
     pts, g, nb = coverage_samples(shape, l, len(eu))
     wide = wide_samples(shape, l, pts, nb)
     P = pts[wide]
-    far = _farthest_from_links(P, eu, ev, pos, A, B, l, bound)
+    shared: list = []  # (the narrow parts' search reuses the k-d tree of the link ends)
+    far = _farthest_from_links(P, eu, ev, pos, A, B, l, bound, shared)
     if far is None:  # beyond the bound (the check fails): every point's distance, as before
         din = _dist_to_segments(P, A, B, l, bound)
         i = int(np.argmax(din))
@@ -94,7 +95,7 @@ def _coverage_in(shape, eu, ev, pos, l: float, bound: float):
     narrow, narrow_at = None, None
     Q = pts[~wide]
     if len(Q):
-        nf = FarthestSearch(Q, eu, ev, pos, A, B, l, math.inf).run() if len(eu) else None
+        nf = _farthest_from_links(Q, eu, ev, pos, A, B, l, math.inf, shared)
         if nf is not None:
             narrow, narrow_at = nf[0], Q[nf[1]].tolist()
     return far[0], P[far[1]].tolist(), g, narrow, narrow_at

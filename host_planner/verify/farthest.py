@@ -2,6 +2,7 @@
 every point (docs/verifier.md, "The farthest sample")."""
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -15,12 +16,19 @@ _CHUNK = 1 << 17  # points per k-d query
 
 
 def _farthest_from_links(pts: np.ndarray, eu: np.ndarray, ev: np.ndarray, pos: np.ndarray,
-                         A: np.ndarray, B: np.ndarray, l: float,
-                         bound: float) -> tuple[float, int] | None:
-    """:meth:`FarthestSearch.run` of these points and links (None also when there are none)."""
+                         A: np.ndarray, B: np.ndarray, l: float, bound: float,
+                         shared: list | None = None) -> tuple[float, int] | None:
+    """:meth:`FarthestSearch.run` of these points and links (None also when there are none).
+    ``shared``: a list that keeps the first search made with it, whose k-d tree of the link
+    ends and tables a later call with the same list and links reuses."""
     if len(eu) == 0 or len(pts) == 0:
         return None
-    return FarthestSearch(pts, eu, ev, pos, A, B, l, bound).run()
+    if shared:
+        return shared[0].on(pts, bound).run()
+    search = FarthestSearch(pts, eu, ev, pos, A, B, l, bound)
+    if shared is not None:
+        shared.append(search)
+    return search.run()
 
 
 class FarthestSearch:
@@ -75,6 +83,13 @@ class FarthestSearch:
         self._table: np.ndarray | None = None  # per vertex its links, padded with its first
         self.L = -math.inf  # lower bound of d
         self.best, self.best_i = -math.inf, -1  # the best exact distance so far, and its point
+
+    def on(self, pts: np.ndarray, bound: float) -> FarthestSearch:
+        """The same links searched from other points (the k-d tree and tables shared)."""
+        other = copy.copy(self)
+        other.pts, other.n_pts, other.bound = pts, len(pts), bound
+        other.L, other.best, other.best_i = -math.inf, -math.inf, -1
+        return other
 
     # --- the links at vertices -----------------------------------------------------------------
     def links_at(self, verts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

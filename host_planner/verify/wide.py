@@ -9,6 +9,9 @@ from ..wide_part import eroded
 
 __all__ = ["wide_mask"]
 
+#: A point within (1 + SLACK) w/2 of the erosion counts (a polygon's vertex that turns by less
+#: than 16 degrees, a polygonised circle's, is not a corner of a narrow part).
+SLACK = 0.01
 #: Cells a dense grid may have beyond the samples (else the cells are looked up sorted).
 _DENSE_EXTRA = 1 << 22
 
@@ -16,7 +19,8 @@ _DENSE_EXTRA = 1 << 22
 def wide_mask(shape, w: float, pts: np.ndarray, boundary: np.ndarray | None = None,
               spacing: float | None = None) -> np.ndarray | None:
     """Per point of ``pts`` (points of ``shape``), whether it lies in the part of the shape at
-    least ``w`` wide; None when no part is (the erosion is empty).
+    least ``w`` wide (within (1 + :data:`SLACK`) w/2 of the erosion); None when no part is (the
+    erosion is empty).
 
     ``boundary``: samples of the shape's boundary at most ``spacing`` apart (every boundary
     point within spacing/2 of one).  With them, only the points near the boundary are measured:
@@ -31,7 +35,7 @@ def wide_mask(shape, w: float, pts: np.ndarray, boundary: np.ndarray | None = No
             else _near(pts, np.asarray(boundary, dtype=float), w / 2.0 + spacing / 2.0))
     if len(near):
         shapely.prepare(E)
-        out[near] = shapely.dwithin(E, shapely.points(pts[near]), w / 2.0 * (1.0 + 1e-9))
+        out[near] = shapely.dwithin(E, shapely.points(pts[near]), w / 2.0 * (1.0 + SLACK))
     return out
 
 

@@ -147,7 +147,10 @@ def test_coverage_both_ways():
     big = box(-10, -10, 10, 10)
     rep = verify_plan(plan_json(ch, fr), big)
     assert not rep.checks["coverage_in"] and rep.checks["coverage_out"]
-    assert rep.coverage_in == pytest.approx(math.hypot(10, 10), rel=0.05)  # far corner (-10,-10)
+    # the far corner (-10, -10) is narrower than 2 l (reported, not checked); the part 2 l wide
+    # ends 1 l from each side there
+    assert rep.coverage_narrow == pytest.approx(math.hypot(10, 10), rel=0.05)
+    assert 13.0 < rep.coverage_in < rep.coverage_narrow - 0.4
     far = box(100, 100, 101, 101)
     rep = verify_plan(plan_json(ch, fr), far)
     assert not rep.checks["coverage_out"]
@@ -591,7 +594,9 @@ def test_coverage_report_as_before(monkeypatch):
     ):
         cases.append((plan_json(ch, fr), poly))
     reps = [verify_plan(p, s).to_json() for p, s in cases]
-    monkeypatch.setattr(hv, "_farthest_from_links", lambda *a: None)
+    real = hv._farthest_from_links  # (the former search within the bound; the narrow parts' as is)
+    monkeypatch.setattr(hv, "_farthest_from_links",
+                        lambda *a: None if math.isfinite(a[7]) else real(*a))
     for (p, s), r in zip(cases, reps, strict=False):
         r2 = verify_plan(p, s).to_json()
         r.pop("timings"), r2.pop("timings")

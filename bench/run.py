@@ -14,7 +14,10 @@ temporary directory, deleted after the row, unless ``--log-dir``). Modes: ``clea
 folded online, ``chainfold run --online``).
 
 Per row: wall and CPU seconds of the fold (the plan's construction excluded, building the fleet
-included), links per wall second and per CPU second, peak RSS of the process, memory per
+included), links per wall second and per CPU second, the seconds the fold was runnable but
+waited for a core (``wait s``: the machine's load) and the seconds it was blocked (``blocked``:
+sleeping, I/O, page faults; wall = CPU + wait + blocked, from /proc/self/schedstat), peak RSS
+of the process, memory per
 emulated link (the growth of RSS from before the simulation to the moment the host starts, over
 the chain's links: firmware, shell, simulated hardware, the world's share, bus port and index,
 the host's expectation), frames per link, the busiest 100 ms of bus load, sim time against the
@@ -69,6 +72,19 @@ def peak_rss_bytes() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
+def sched_seconds() -> tuple[float, float] | None:
+    """(seconds on a CPU, seconds runnable but waiting for one) of this process so far, from
+    the kernel's scheduler statistics (None where /proc/self/schedstat does not exist). Wall
+    time minus both is what the process spent blocked: sleeping, or waiting on I/O or page
+    faults."""
+    try:
+        with open("/proc/self/schedstat") as f:
+            on_cpu, waiting = f.read().split()[:2]
+    except (OSError, ValueError):
+        return None
+    return int(on_cpu) / 1e9, int(waiting) / 1e9
+
+
 # -- one row, in its own process -------------------------------------------------------------
 def _online_case(n: int):
     """A disc whose online fold takes about ``n`` links: (polygon, l, chain links)."""
@@ -115,6 +131,7 @@ def child(spec: dict) -> dict:
         mem["chain"] = len(ctx.fleet)
 
     faults = spec.get("faults") if mode == "loss" else None
+    s0 = sched_seconds()
     t, c = time.perf_counter(), time.process_time()
     if mode == "online":
         r = simulate_online(poly, operator_base(poly, l), l, links=chain, seed=spec["seed"],
@@ -125,10 +142,16 @@ def child(spec: dict) -> dict:
                      setup=setup)
         bound = r["actuation_bound_s"]
     wall, cpu = time.perf_counter() - t, time.process_time() - c
+    s1 = sched_seconds()
+    # where wall time that is not CPU time went: waiting for a core (the machine's load), or
+    # blocked (sleeping, I/O, page faults: ours)
+    wait = s1[1] - s0[1] if s0 and s1 else float("nan")
+    blocked = wall - (s1[0] - s0[0]) - wait if s0 and s1 else float("nan")
     if tmp is not None:
         tmp.cleanup()
     return {"mode": mode, "plan": name, "links": r["links"], "chain": mem["chain"],
             "ok": bool(r["ok"]), "reason": r["reason"], "wall_s": wall, "cpu_s": cpu,
+            "wait_s": wait, "blocked_s": blocked,
             "links_per_s": r["links"] / wall, "rss_peak_mb": peak_rss_bytes() / 1e6,
             "per_link_kb": (mem["rss1"] - mem["rss0"]) / mem["chain"] / 1e3,
             "frames": r["frames"], "frames_per_link": r["frames_per_link"],
@@ -147,7 +170,8 @@ def run_row(spec: dict) -> dict:
 
 # -- the table -------------------------------------------------------------------------------
 HDR = (f"{'mode':>6} {'plan':>12} {'links':>7} {'ok':>3} {'wall s':>7} {'cpu s':>7} "
-       f"{'links/s':>8} {'/cpu s':>7} {'RSS MB':>7} {'KB/link':>7} {'fr/link':>7} {'load max':>8} "
+       f"{'links/s':>8} {'/cpu s':>7} {'wait s':>7} {'blocked':>7} {'RSS MB':>7} "
+       f"{'KB/link':>7} {'fr/link':>7} {'load max':>8} "
        f"{'sim/bound':>9}")
 
 
@@ -156,7 +180,8 @@ def row_text(r: dict) -> str:
         return f"{r['mode']:>6} {r['plan']:>12} {r['links']:>7}  failed: {r['error']}"
     return (f"{r['mode']:>6} {r['plan']:>12} {r['links']:>7} {'yes' if r['ok'] else 'NO':>3} "
             f"{r['wall_s']:>7.2f} {r['cpu_s']:>7.2f} {r['links_per_s']:>8.0f} "
-            f"{r['links'] / r['cpu_s']:>7.0f} "
+            f"{r['links'] / r['cpu_s']:>7.0f} {r.get('wait_s', math.nan):>7.2f} "
+            f"{r.get('blocked_s', math.nan):>7.2f} "
             f"{r['rss_peak_mb']:>7.0f} {r['per_link_kb']:>7.1f} {r['frames_per_link']:>7.3f} "
             f"{100 * r['load_max']:>7.1f}% {r['ratio']:>9.5f}")
 

@@ -63,3 +63,31 @@ def test_a_given_bus_stays_open_and_node_events_fire_at_bus_time():
     assert reboots == 1 and injected.get("reboot") == 1
     assert r.bitrate == 500_000
     assert bus.ports == [other]   # the fleet's ports are gone, the caller's bus and port stay
+
+
+def test_the_rig_leaves_its_fleet_out_of_the_collector_and_restores_it():
+    import gc
+    import weakref
+
+    before = gc.get_threshold()
+
+    class Node:  # cyclic garbage made during the fold
+        pass
+
+    async def main():
+        async with SimRig(5, World(5, 1.0)) as r:
+            during = gc.get_threshold()
+            await r.power_on()
+            frozen = gc.get_freeze_count()
+            a, b = Node(), Node()
+            a.other, b.other = b, a
+            ref = weakref.ref(a)
+            del a, b
+            gc.collect()  # a cycle made after the freeze is still collected
+            collected = ref() is None
+        return during, frozen, collected
+
+    during, frozen, collected = run_virtual(main())
+    assert during[0] >= 50_000 and during[1:] == before[1:]
+    assert frozen > 0 and collected
+    assert gc.get_threshold() == before and gc.get_freeze_count() == 0

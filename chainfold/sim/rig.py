@@ -35,6 +35,8 @@ from bus.network import Layout
 from bus.secoc import Authenticator, SecureBus, provisioned_key
 from link_spec import LinkParams
 
+from .collector import QuietCollector
+
 NODE_EVENTS = ("reboot", "stuck", "jam", "latch_fail", "sensor_lie", "gateway_dead")
 
 
@@ -79,14 +81,23 @@ class SimRig:
         self.wall0 = time.perf_counter()
         self._closers: list[Callable[[], Any]] = []
         self._log_count = 0
+        self._gc = QuietCollector()  # the fleet is left out of the collector's traversals
 
     # -- lifecycle --------------------------------------------------------------------------
     async def __aenter__(self) -> SimRig:
+        self.loop = asyncio.get_running_loop()
+        self.t0 = self.loop.time()
+        self._gc.__enter__()
+        try:
+            return self._build()
+        except BaseException:
+            self._gc.__exit__()
+            raise
+
+    def _build(self) -> SimRig:
         from bus.segments import EndToEnd, Network, sim_network
         from link_firmware.firmware import FirmwareConfig
         from link_firmware.sim import Fleet
-        self.loop = asyncio.get_running_loop()
-        self.t0 = self.loop.time()
         given = self.given_bus
         if given is None:
             self.network = sim_network(self.layout, bitrate=self.bitrate, seed=self.seed,
@@ -113,6 +124,7 @@ class SimRig:
         return self
 
     async def __aexit__(self, *exc) -> None:
+        self._gc.__exit__()
         if self.rec is not None:
             self.rec.close()
             self._log_count = self.rec.count
@@ -141,6 +153,7 @@ class SimRig:
         """Power the chain on now (cold: it enumerates itself along the chain line) and
         schedule the fault spec's node events; ``t0`` is now."""
         self.fleet.start()
+        self._gc.freeze()
         self.t0 = self.loop.time()
         if self.faults is not None and getattr(self.faults, "extra", None):
             schedule_node_events(self, self.faults.extra)
@@ -149,6 +162,7 @@ class SimRig:
         """Power the chain on and wait until it has numbered itself and the bus is quiet (the
         operator starts the host then); ``t0`` is that moment. Node events are scheduled."""
         self.fleet.start()
+        self._gc.freeze()  # the fleet is built and attached: nothing of it is garbage
         await asyncio.sleep(settle_s if settle_s is not None else 0.01 + 20e-6 * self.n)
         await self.network.wait_idle()
         self.t0 = self.loop.time()

@@ -1,18 +1,20 @@
 """Indexed acceptance-filter dispatch, shared by the simulated bus and the python-can adapter.
 
-Filters with a full mask go in a dict by exact ID; filters that fix the whole function code go
-in a dict by function code; others (accept-all, odd masks) in a short list. A frame is offered
+Filters with a full mask go in a dict by exact ID (the one port that takes an ID, or a bucket of
+them when several do); filters that fix the whole function code go in a dict by function code;
+others (accept-all, odd masks) in a short list. A frame is offered
 only to the ports in its ID bucket, its function bucket and that list, so delivery costs O(1)
 per interested receiver. A port matched by several of its filters receives the frame once.
 """
 from __future__ import annotations
 
 import asyncio
+from typing import Any
 
 from .port import FULL_MASK
 from .protocol import FUNCTION_ID_MASK, FUNCTION_MASK, FUNCTION_SHIFT
 
-_EMPTY: dict = {}
+_ACCEPT_ALL = ((0, 0),)
 
 
 class Dispatcher:
@@ -20,7 +22,7 @@ class Dispatcher:
     change filters cheaply even with 10^4 of them in one function bucket."""
 
     def __init__(self):
-        self.exact: dict[int, dict] = {}
+        self.exact: dict[int, Any] = {}  # ID -> its one port, or {id(port): port}
         self.by_fn: dict[int, dict] = {}
         self.general: dict = {}
         self._seq = 0
@@ -48,41 +50,71 @@ class Dispatcher:
             self.error(p, frame, e)
 
     def add(self, p) -> None:
-        keys: list[tuple[dict | None, int | None, object]] = []
-        for can_id, mask in (p.filters or [(0, 0)]):
+        filters = p.filters or _ACCEPT_ALL
+        exact, by_fn = self.exact, self.by_fn
+        for can_id, mask in filters:
             if mask == FULL_MASK:
-                b = self.exact.setdefault(can_id & mask, {})
-                b[id(p)] = (p, can_id & mask, mask)
-                keys.append((self.exact, can_id & mask, id(p)))
+                # most exact IDs have one receiver (a link's own frames): the port itself,
+                # no bucket; a second receiver makes it a bucket {id(port): port}
+                b = exact.get(can_id)
+                if b is None:
+                    exact[can_id] = p
+                elif isinstance(b, dict):
+                    b[id(p)] = p
+                elif b is not p:
+                    exact[can_id] = {id(b): b, id(p): p}
             elif mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
                 fn = (can_id >> FUNCTION_SHIFT) & FUNCTION_MASK
-                k = (id(p), can_id & mask, mask)
-                self.by_fn.setdefault(fn, {})[k] = (p, can_id & mask, mask)
-                keys.append((self.by_fn, fn, k))
+                b = by_fn.get(fn)
+                if b is None:
+                    b = by_fn[fn] = {}
+                b[(id(p), can_id & mask, mask)] = (p, can_id & mask, mask)
             else:
-                k = (id(p), can_id & mask, mask)
-                self.general[k] = (p, can_id & mask, mask)
-                keys.append((None, None, k))
-        p._dkeys = keys
+                self.general[(id(p), can_id & mask, mask)] = (p, can_id & mask, mask)
+        p._dfilters = filters  # what remove() takes out again (the filters as indexed)
 
     def remove(self, p) -> None:
-        for index, key, k in getattr(p, "_dkeys", ()):
-            if index is None:
-                self.general.pop(k, None)
+        exact, by_fn = self.exact, self.by_fn
+        for can_id, mask in getattr(p, "_dfilters", ()):
+            if mask == FULL_MASK:
+                b = exact.get(can_id)
+                if b is p:
+                    del exact[can_id]
+                elif isinstance(b, dict):
+                    b.pop(id(p), None)
+                    if not b:
+                        del exact[can_id]
                 continue
-            b = index.get(key)
-            if b is not None:
-                b.pop(k, None)
-                if not b:
-                    del index[key]
-        p._dkeys = []
+            k = (id(p), can_id & mask, mask)
+            if mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
+                fn = (can_id >> FUNCTION_SHIFT) & FUNCTION_MASK
+                b = by_fn.get(fn)
+                if b is not None:
+                    b.pop(k, None)
+                    if not b:
+                        del by_fn[fn]
+            else:
+                self.general.pop(k, None)
+        p._dfilters = ()
 
-    def _candidates(self, arb: int) -> tuple:
-        """(port, id, mask) of every filter that may accept ``arb``: the exact-ID bucket, the
-        function-code bucket, the general list (a snapshot: filters changed meanwhile apply
-        from the next frame)."""
-        fb = self.by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK, _EMPTY)
-        return (*self.exact.get(arb, _EMPTY).values(), *fb.values(), *self.general.values())
+    def exact_receivers(self, arb: int) -> list:
+        """The ports whose filters take exactly ``arb`` (full mask), in the order they came."""
+        b = self.exact.get(arb)
+        if b is None:
+            return []
+        return list(b.values()) if isinstance(b, dict) else [b]
+
+    def _candidates(self, arb: int) -> tuple[tuple, tuple]:
+        """The ports of the exact-ID bucket of ``arb`` (they accept it), and (port, id, mask)
+        of every other filter that may accept it: the function-code bucket, the general list
+        (a snapshot: filters changed meanwhile apply from the next frame)."""
+        b = self.exact.get(arb)
+        ex = () if b is None else tuple(b.values()) if isinstance(b, dict) else (b,)
+        fb = self.by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK)
+        gen = self.general
+        if fb is None:
+            return ex, tuple(gen.values()) if gen else ()
+        return ex, (*fb.values(), *gen.values())
 
     def receivers(self, arb: int, sender=None) -> list:
         """Online ports whose filters accept ``arb``, each once; the sender only if it asked
@@ -90,7 +122,12 @@ class Dispatcher:
         self._seq += 1
         seq = self._seq
         out = []
-        for p, cid, mask in self._candidates(arb):
+        ex, masked = self._candidates(arb)
+        for p in ex:
+            if p._seen != seq:
+                p._seen = seq
+                out.append(p)
+        for p, cid, mask in masked:
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
                 out.append(p)
@@ -104,7 +141,20 @@ class Dispatcher:
         self._seq += 1
         seq = self._seq
         n = 0
-        for p, cid, mask in self._candidates(arb):
+        ex, masked = self._candidates(arb)
+        for p in ex:
+            if p._seen != seq:
+                p._seen = seq
+                if p is not sender or p.receive_own:
+                    if p.online:
+                        try:
+                            p._deliver(frame)
+                        except Exception as e:
+                            self.error(p, frame, e)
+                        n += 1
+                    else:
+                        p.rx_missed += 1
+        for p, cid, mask in masked:
             if p._seen != seq and arb & mask == cid:
                 p._seen = seq
                 if p is not sender or p.receive_own:

@@ -32,7 +32,10 @@ def normalize_filters(filters: Filters) -> list[tuple[int, int]] | None:
         return None
     out = []
     for f in filters:
-        if isinstance(f, dict):
+        if type(f) is tuple and len(f) == 2 and type(f[0]) is int and type(f[1]) is int \
+                and 0 <= f[0] <= FULL_MASK and 0 <= f[1] <= FULL_MASK:
+            out.append(f)  # already normal: the caller's tuple, not a copy (10^5 links)
+        elif isinstance(f, dict):
             out.append((int(f["can_id"]) & FULL_MASK, int(f.get("can_mask", FULL_MASK)) &
                         FULL_MASK))
         else:
@@ -63,6 +66,9 @@ def as_frame(frame_or_tuple: Frame | tuple[int, bytes] | can.Message) -> Frame:
                  timestamp=m.timestamp, channel=None if m.channel is None else str(m.channel))
 
 
+_NO_FRAMES: tuple = ()
+
+
 class PortClosed(Exception):
     pass
 
@@ -91,7 +97,8 @@ class Port:
         self.rx_queue_size = rx_queue_size
         self.receive_own = receive_own
         self.receive_errors = receive_errors
-        self._rx: deque[Frame] = deque()
+        # the receive queue, made at the first frame queued (a callback port never has one)
+        self._rx: deque[Frame] | tuple = _NO_FRAMES
         self._waiter: asyncio.Future | None = None
         self.closed = False
         self.online = True
@@ -111,10 +118,13 @@ class Port:
         if cb is not None:
             cb(frame)
             return
-        if self.rx_queue_size is not None and len(self._rx) >= self.rx_queue_size:
+        rx = self._rx
+        if self.rx_queue_size is not None and len(rx) >= self.rx_queue_size:
             self.rx_overflow += 1
             return
-        self._rx.append(frame)
+        if type(rx) is not deque:
+            rx = self._rx = deque()
+        rx.append(frame)
         w = self._waiter
         if w is not None:
             self._waiter = None
@@ -122,13 +132,13 @@ class Port:
                 w.set_result(None)
 
     def recv_nowait(self) -> Frame | None:
-        return self._rx.popleft() if self._rx else None
+        return self._rx.popleft() if self._rx else None  # type: ignore[union-attr]
 
     async def recv(self, timeout: float | None = None) -> Frame | None:
         """Next frame, or None after ``timeout`` seconds (loop time). Several coroutines may
         wait on one port; each frame goes to one of them."""
         if self._rx:
-            return self._rx.popleft()
+            return self._rx.popleft()  # type: ignore[union-attr]
         if self.closed:
             raise PortClosed(self.name)
         loop = asyncio.get_running_loop()
@@ -146,7 +156,7 @@ class Port:
                 finally:
                     h.cancel()
             if self._rx:
-                return self._rx.popleft()
+                return self._rx.popleft()  # type: ignore[union-attr]
             if self.closed:
                 raise PortClosed(self.name)
             if deadline is not None and loop.time() >= deadline:

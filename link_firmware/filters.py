@@ -27,21 +27,30 @@ def link_filters(node: int | None, chunks: bool = True, nacks: bool = False) -> 
     number (docs/security.md). ``nacks``: also the other links' ACKs (while a plan nack of this
     link waits for its slot, to drop it if another link sends it first).
     """
-    f = [(int(Fn.ESTOP) << FUNCTION_SHIFT, FUNCTION_ID_MASK),
-         (int(Fn.NMT) << FUNCTION_SHIFT, FULL), (int(Fn.AUTH) << FUNCTION_SHIFT, FULL)]
     k = node
-    if k is not None:
-        def i(fn, n=0):
-            return (int(fn) << FUNCTION_SHIFT) | n
-        f += [(i(Fn.NMT, k), FULL), (i(Fn.AUTH, k), FULL), (i(Fn.FOLD_CMD, k), FULL),
-              (i(Fn.PROBE_CMD, k), FULL),
-              (i(Fn.STATUS_REQ), FULL), (i(Fn.STATUS_REQ, k), FULL),
-              (i(Fn.PLAN_BEGIN), FULL), (i(Fn.PLAN_END), FULL)]
-        if chunks:
-            f.append((i(Fn.PLAN_CHUNK), FUNCTION_ID_MASK))
-        if k >= 2:
-            f.append((i(Fn.FOLD_DONE, k - 1), FULL))
-        f += [(i(fn, k), FULL) for fn in LINK_FUNCTIONS]
-        if nacks:
-            f.append((i(Fn.ACK), FUNCTION_ID_MASK))
+    if k is None:
+        return _UNNUMBERED
+    f = [*_UNNUMBERED, (_i(Fn.NMT, k), FULL), (_i(Fn.AUTH, k), FULL), (_i(Fn.FOLD_CMD, k), FULL),
+         (_i(Fn.PROBE_CMD, k), FULL), _STATUS_REQ_ALL, (_i(Fn.STATUS_REQ, k), FULL),
+         _PLAN_BEGIN, _PLAN_END]
+    if chunks:
+        f.append(_CHUNKS)
+    if k >= 2:
+        f.append((_i(Fn.FOLD_DONE, k - 1), FULL))
+    f += [(_i(fn, k), FULL) for fn in LINK_FUNCTIONS]
+    if nacks:
+        f.append(_ACKS)
     return tuple(f)
+
+
+def _i(fn: int, n: int = 0) -> int:
+    return (int(fn) << FUNCTION_SHIFT) | n
+
+
+# the filters every link has: one tuple each, shared by the filters of 10^5 emulated links
+_UNNUMBERED = ((_i(Fn.ESTOP), FUNCTION_ID_MASK), (_i(Fn.NMT), FULL), (_i(Fn.AUTH), FULL))
+_STATUS_REQ_ALL = (_i(Fn.STATUS_REQ), FULL)
+_PLAN_BEGIN = (_i(Fn.PLAN_BEGIN), FULL)
+_PLAN_END = (_i(Fn.PLAN_END), FULL)
+_CHUNKS = (_i(Fn.PLAN_CHUNK), FUNCTION_ID_MASK)
+_ACKS = (_i(Fn.ACK), FUNCTION_ID_MASK)

@@ -171,6 +171,47 @@ def test_filters_exact_function_general_and_dedupe():
     assert host.pending() == 1  # the host accepts all but does not hear itself: only 0x42
 
 
+def test_an_exact_id_taken_by_one_then_several_ports_then_none():
+    # an exact ID's receivers in the order they attached, each once (a port with the same
+    # filter twice too), through every change of who takes it; gone once nobody does
+    arb = make_id(Fn.NMT, 0)
+    order = []
+
+    async def main():
+        bus = SimBus()
+        host = bus.attach("host")
+        d = bus.dispatcher
+
+        def port(name, twice=False):
+            return bus.attach(name, filters=[(arb, FULL)] * (2 if twice else 1),
+                              callback=lambda f, name=name: order.append(name))
+
+        async def send():
+            order.append("|")
+            host.send(Frame(arb, bytes(8)))
+            await bus.wait_idle()
+        a = port("a", twice=True)
+        await send()
+        b, c = port("b"), port("c")
+        await send()
+        b.set_filters([(make_id(Fn.NMT, 2), FULL)])
+        await send()
+        a.close()
+        await send()
+        c.set_filters([(arb, FULL), (make_id(Fn.NMT), FUNCTION_ID_MASK)])  # two filters match
+        await send()
+        c.close()
+        gone = arb not in d.exact and d.exact_receivers(arb) == []
+        b.set_filters([(arb, FULL)])
+        await send()
+        return gone, d.exact_receivers(make_id(Fn.NMT, 2)), [p.rx_count for p in (a, b, c)]
+
+    gone, nmt2, counts = run_virtual(main())
+    assert "".join(order) == "|a|abc|ac|c|c|b"
+    assert gone and nmt2 == []
+    assert counts == [3, 2, 4]
+
+
 def test_set_filters_and_queue_limits():
     async def main():
         bus = SimBus()
@@ -349,14 +390,16 @@ def test_refiltering_ten_thousand_ports_touches_only_their_own_entries():
         host.send(Frame(make_id(Fn.NMT, 77), bytes(8)))
         host.send(Frame(make_id(Fn.NMT, 0), bytes(8)))  # nobody listens to broadcast NMT now
         await bus.wait_idle()
-        return counts, big.scans, [k for k, p in enumerate(ports) if p.pending()], bus
-    counts, scans_after, heard, bus = run_virtual(main())
+        return counts, big.scans, [k for k, p in enumerate(ports) if p.pending()], bus, ports
+    counts, scans_after, heard, bus, ports = run_virtual(main())
     # each port out of the shared bucket and back in once; the broadcast bucket emptied
     assert counts == (n, n, 0, n, 0)
     assert scans_after == 0          # two NMT frames: the PLAN_CHUNK bucket never looked at
     assert make_id(Fn.NMT, 0) not in bus.dispatcher.exact
     assert heard == [76]
-    assert all(len(bus.dispatcher.exact[make_id(Fn.NMT, k + 1)]) == 1 for k in range(n))
+    # each own ID is taken by its one port
+    assert all(bus.dispatcher.exact_receivers(make_id(Fn.NMT, k + 1)) == [ports[k]]
+               for k in range(n))
 
 
 def test_fast_frame_bits_equals_bitwise_reference():

@@ -106,7 +106,7 @@ class SimBus:
         self.name = name
         self.rng = random.Random(seed)  # for simulation components that want a seeded RNG
         self.stats = BusStats(stats_window)
-        self.ports: list[SimPort] = []
+        self._ports: dict[int, SimPort] = {}  # id -> port, in the order they attached
         self.dispatcher = Dispatcher()
         self._pending: list = []  # heap of (id, seq, frame, port, fut, t_submit)
         self._seq = 0
@@ -129,11 +129,11 @@ class SimBus:
                node: int | None = None) -> SimPort:
         """A new port (node). ``filters`` as in :mod:`bus.port`; None = accept all.
         ``node`` tags the port with a node number (fault targeting)."""
-        p = SimPort(self, name or f"port{len(self.ports)}", filters=filters, callback=callback,
+        p = SimPort(self, name or f"port{len(self._ports)}", filters=filters, callback=callback,
                     rx_queue_size=rx_queue_size, receive_own=receive_own,
                     receive_errors=receive_errors, node=node)
         p.tx_queue_size = tx_queue_size
-        self.ports.append(p)
+        self._ports[id(p)] = p
         self._index(p)
         if self._loop is None:
             try:
@@ -142,15 +142,17 @@ class SimBus:
                 pass
         return p
 
+    @property
+    def ports(self) -> list[SimPort]:
+        """The ports attached, in the order they attached."""
+        return list(self._ports.values())
+
     def detach(self, port: SimPort) -> None:
         self._unindex(port)
-        try:
-            self.ports.remove(port)
-        except ValueError:
-            pass
+        self._ports.pop(id(port), None)  # O(1): 10^5 links detach at the end of a fold
 
     def port(self, name: str) -> SimPort | None:
-        for p in self.ports:
+        for p in self._ports.values():
             if p.name == name:
                 return p
         return None
@@ -271,7 +273,7 @@ class SimBus:
             err = Frame(CORRUPT_ERROR_CLASSES, CORRUPT_ERROR_DATA, is_error=True,
                         timestamp=now, channel=self.name, sender=None)
             self._tap(err)
-            for p in self.ports:
+            for p in tuple(self._ports.values()):
                 if p.receive_errors and p.online:
                     self.dispatcher.deliver(p, err)
             if fate.retransmit and port.online:

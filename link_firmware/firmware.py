@@ -35,10 +35,10 @@ Decisions (documented in docs/firmware.md):
 """
 from __future__ import annotations
 
-import dataclasses
+import functools
 from collections import Counter
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from bus.codec import DecodeError, default_codec
 from bus.protocol import (
@@ -148,6 +148,18 @@ def session_newer(new: int, old: int) -> bool:
         return True
     d = (new - old) % 15
     return 1 <= d <= 7
+
+
+@functools.lru_cache(maxsize=64)
+def _plan_frame(codec, fn: int, session: int, n: int, crc: int) -> tuple[int, bytes, Any]:
+    """The PLAN_BEGIN (``fn``) or PLAN_END frame of a plan, as the host encodes it: (ID, data,
+    decoded). A pure function of its arguments, computed once for every link that rebuilds it
+    (the decoded signals are shared: read-only)."""
+    if fn == Fn.PLAN_BEGIN:
+        arb, data = codec.encode("PLAN_BEGIN", {"Session": session, "NTurns": n, "Crc": crc}, 0)
+    else:
+        arb, data = codec.encode("PLAN_END", {"Session": session, "Count": n, "Crc": crc}, 0)
+    return arb, data, codec.decode(arb, data)
 
 
 def _angle_sig(a: float) -> float:
@@ -1026,12 +1038,15 @@ class Firmware:
         assert self.auth is not None
         verdicts: list[bool | None] = []
         waiting = []
+        candidates: list[Verified] = []
         for p in pairs:
-            if p.decoded is None and not self._rebuilt(p):
+            rebuilt = self._rebuilt(p)
+            if p.decoded is None and not rebuilt:
                 # an AUTH before anything of its plan (a controller sends the host's queued
                 # AUTH frames before its plan frames, by ID priority): kept for later
                 self._plan_sigs = [*self._plan_sigs, p][-4:]
-        for v in (w for p in pairs for w in self._rebuilt(p)):
+            candidates += rebuilt
+        for v in candidates:
             digest = self._digest_of(v.decoded)
             if digest is None:
                 waiting.append(v)
@@ -1066,12 +1081,8 @@ class Firmware:
         if self.plan_ok:
             known.append((self.session, self.plan_n, self.plan_crc))
         for sess, n, crc in known:
-            if v.fn == Fn.PLAN_BEGIN:
-                arb, data = self._enc("PLAN_BEGIN", {"Session": sess, "NTurns": n, "Crc": crc}, 0)
-            else:
-                arb, data = self._enc("PLAN_END", {"Session": sess, "Count": n, "Crc": crc}, 0)
-            out.append(dataclasses.replace(v, arbitration_id=arb, data=data,
-                                           decoded=self.codec.decode(arb, data)))
+            arb, data, decoded = _plan_frame(self.codec, v.fn, sess, n, crc)
+            out.append(Verified(arb, data, decoded, v.fv, v.tag, v.deferred, v.fn))
         return out
 
     #: no_epoch nacks a link sends in a row at most, then one per EPOCH_NACK_REFILL_S (a

@@ -49,6 +49,29 @@ from .firmware import Firmware
 _CHUNK_FN = int(Fn.PLAN_CHUNK)
 
 
+#: the last frame made into an event (its ID, data and timestamp, which a frame delivered by a
+#: bus never changes) and its event: a bus hands one frame object to all its receivers in
+#: turn, so the 10^4 links that hear a broadcast frame get one (immutable) event
+_last: list = [None, 0, b"", 0.0, None]
+
+
+def _event_of(frame: Frame) -> FrameReceived | ChunkReceived:
+    """The firmware's event of ``frame``: ``ChunkReceived`` for a well-formed PLAN_CHUNK
+    (10^4 links hear every chunk: recognised by its ID, no generic decode), else
+    ``FrameReceived``."""
+    last = _last
+    arb, data, ts = frame.arbitration_id, frame.data, frame.timestamp
+    if last[0] is frame and last[1] == arb and last[2] is data and last[3] == ts:
+        return last[4]
+    if (arb >> FUNCTION_SHIFT) == _CHUNK_FN and len(data) == 8 \
+            and not (frame.is_error or frame.is_remote) and frame.is_extended:
+        ev: FrameReceived | ChunkReceived = ChunkReceived(arb & NODE_MASK, data)
+    else:
+        ev = FrameReceived(arb, data, ts, frame=frame)
+    last[:] = frame, arb, data, ts, ev
+    return ev
+
+
 class LinkShell:
     """Drives one :class:`Firmware` with one hardware bundle (a
     :class:`link_firmware.hardware.LinkHardware`, e.g. :class:`link_firmware.sim.SimLink`).
@@ -134,13 +157,7 @@ class LinkShell:
         if self.offline:
             self.dropped_while_off += 1
             return
-        arb = frame.arbitration_id
-        if (arb >> FUNCTION_SHIFT) == _CHUNK_FN and len(frame.data) == 8 \
-                and not (frame.is_error or frame.is_remote) and frame.is_extended:
-            # 10^4 links hear every chunk: recognised by its ID, no generic decode
-            self._feed(ChunkReceived(arb & NODE_MASK, frame.data))
-        else:
-            self._feed(FrameReceived(arb, frame.data, frame.timestamp, frame=frame))
+        self._feed(_event_of(frame))
 
     def on_chunk(self, ev: ChunkReceived) -> None:
         """A well-formed PLAN_CHUNK (the fleet's shared chunk port gives every link the same

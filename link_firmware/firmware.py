@@ -176,6 +176,18 @@ class Firmware:
     link).
     """
 
+    # fixed attributes: 10^5 emulated links without an instance dict each
+    __slots__ = ("_chunks", "_dl", "_enc", "_epoch_nack", "_epoch_nack_credit", "_epoch_nack_t",
+                 "_hb_mode", "_node", "_own_chunk", "_own_pos", "_plan_sigs", "_streams", "aim",
+                 "angle", "auth", "boot_time", "boundary", "boundary_count", "cfg", "chain_in",
+                 "chain_out", "codec", "contact", "counters", "estop_latched", "estop_session",
+                 "expect_release", "fault_code", "filters", "first_number", "fold_seq",
+                 "fold_turn", "folded_session", "folded_turn", "hb_active_s", "hb_idle_s", "hw",
+                 "is_head", "is_tail", "last_cmd", "latch", "line_round", "nack_pending", "now",
+                 "op", "own_turn", "pending_pipeline", "plan_crc", "plan_digest", "plan_end_seen",
+                 "plan_n", "plan_ok", "probe", "ready_reported", "resume_state", "session",
+                 "state", "target")
+
     def __init__(self, config: FirmwareConfig | None = None, codec=None,
                  chunk_turns: ChunkTurns | None = None, mac_memo: dict | None = None,
                  chunk_streams: ChunkStreams | None = None):

@@ -19,7 +19,6 @@ firmware never sees a re-entrant call.
 """
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -82,6 +81,10 @@ class LinkShell:
 
     boot_time_s = 0.020  # a reboot keeps the link off the bus this long
 
+    __slots__ = ("_busy", "_queue", "_timers", "dropped_while_off", "filters_elsewhere", "fw",
+                 "hw", "name", "offline", "on_action", "port", "powered_off", "program_filters",
+                 "reboots", "sched", "sent")
+
     def __init__(self, firmware: Firmware, hw: Any, scheduler: Any, port: Any = None,
                  name: str | None = None):
         self.fw = firmware
@@ -90,7 +93,7 @@ class LinkShell:
         self.port = port
         self.name = name or f"link{getattr(hw, 'node', '')}"
         self._timers: dict[str, Any] = {}
-        self._queue: deque = deque()
+        self._queue: list = []  # events raised while actions execute (a few at most)
         self._busy = False
         self.offline = False  # rebooting: deaf and mute
         self.sent = 0
@@ -197,7 +200,7 @@ class LinkShell:
         self._busy = True
         try:
             while q:
-                ev = q.popleft()
+                ev = q.pop(0)
                 self._execute(self.fw.handle(ev))
         finally:
             self._busy = False

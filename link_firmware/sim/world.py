@@ -83,6 +83,10 @@ def segment_conflict(a, b, c, d, tol: float) -> str | None:
     bx, by = b
     cx, cy = c
     dx, dy = d
+    # apart by more than tol along x or y: no point of one is within tol of the other
+    if (max(ax, bx) + tol < min(cx, dx) or max(cx, dx) + tol < min(ax, bx) or
+            max(ay, by) + tol < min(cy, dy) or max(cy, dy) + tol < min(ay, by)):
+        return None
     shared = [(p, q) for p, q in ((0, 0), (0, 1), (1, 0), (1, 1))
               if math.hypot((a, b)[p][0] - (c, d)[q][0], (a, b)[p][1] - (c, d)[q][1]) <= tol]
     if len(shared) >= 2:
@@ -323,14 +327,15 @@ class World:
         tol = self.tol
         pos = self._pos
         for k in moved:
-            a, b = tuple(pos[k - 1]), tuple(pos[k])
+            # Python floats (the same values): numpy scalars' arithmetic is several times slower
+            a, b = pos[k - 1].tolist(), pos[k].tolist()
             cand: set[int] = set()
             for c in self._seg_cells(k):
                 cand |= self._sgrid.get(c, set())
             if k - 1 >= 1 and (k - 1) not in mset:
                 cand.add(k - 1)
             for o in sorted(cand - mset):
-                kind = segment_conflict(a, b, tuple(pos[o - 1]), tuple(pos[o]), tol)
+                kind = segment_conflict(a, b, pos[o - 1].tolist(), pos[o].tolist(), tol)
                 if kind is not None:
                     out.append(WorldFault(kind, k, o, f"link {k} vs link {o}"))
         # fold-back onto the previous moved link (inside the moved set, the first one only)
@@ -349,7 +354,8 @@ class World:
         """Index j of an existing vertex (not node's own base or tip) under node's tip."""
         if node > self.laid or node < 1:
             return None
-        x, y = self._pos[node]
+        pos = self._pos
+        x, y = pos[node].tolist()
         cx, cy = self._cell_of(x, y)
         best, bd = None, self.tol
         for i in (cx - 1, cx, cx + 1):
@@ -357,7 +363,8 @@ class World:
                 for v in self._vgrid.get((i, j), ()):
                     if v == node or v == node - 1:
                         continue
-                    d = math.hypot(self._pos[v][0] - x, self._pos[v][1] - y)
+                    vx, vy = pos[v].tolist()
+                    d = math.hypot(vx - x, vy - y)
                     if d <= bd:
                         best, bd = v, d
         return best

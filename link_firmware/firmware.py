@@ -170,28 +170,30 @@ def _angle_sig(a: float) -> float:
 class Firmware:
     """One link's firmware. ``handle(event) -> list[Action]``; see the module docstring.
 
-    ``chunk_turns``: the PLAN_CHUNK decoder, ``mac_memo``: the MACs computed (a fleet of
-    emulated links shares one of each); ``chunk_streams``: the chunk state of downloads that
-    a simulated fleet's links share (``link_firmware.download.ChunkStreams``; never on a real
-    link).
+    ``chunk_turns``: the PLAN_CHUNK decoder, ``mac_memo``: the MACs computed,
+    ``filter_memo``: the acceptance filters of each node number (a fleet of emulated links
+    shares one of each: the same tuples, not one copy per link); ``chunk_streams``: the chunk
+    state of downloads that a simulated fleet's links share
+    (``link_firmware.download.ChunkStreams``; never on a real link).
     """
 
     # fixed attributes: 10^5 emulated links without an instance dict each
     __slots__ = ("_chunks", "_dl", "_enc", "_epoch_nack", "_epoch_nack_credit", "_epoch_nack_t",
-                 "_hb_mode", "_node", "_own_chunk", "_own_pos", "_plan_sigs", "_streams", "aim",
-                 "angle", "auth", "boot_time", "boundary", "boundary_count", "cfg", "chain_in",
-                 "chain_out", "codec", "contact", "counters", "estop_latched", "estop_session",
-                 "expect_release", "fault_code", "filters", "first_number", "fold_seq",
-                 "fold_turn", "folded_session", "folded_turn", "hb_active_s", "hb_idle_s", "hw",
-                 "is_head", "is_tail", "last_cmd", "latch", "line_round", "nack_pending", "now",
-                 "op", "own_turn", "pending_pipeline", "plan_crc", "plan_digest", "plan_end_seen",
-                 "plan_n", "plan_ok", "probe", "ready_reported", "resume_state", "session",
-                 "state", "target")
+                 "_filter_memo", "_hb_mode", "_node", "_own_chunk", "_own_pos", "_plan_sigs",
+                 "_streams", "aim", "angle", "auth", "boot_time", "boundary", "boundary_count",
+                 "cfg", "chain_in", "chain_out", "codec", "contact", "counters", "estop_latched",
+                 "estop_session", "expect_release", "fault_code", "filters", "first_number",
+                 "fold_seq", "fold_turn", "folded_session", "folded_turn", "hb_active_s",
+                 "hb_idle_s", "hw", "is_head", "is_tail", "last_cmd", "latch", "line_round",
+                 "nack_pending", "now", "op", "own_turn", "pending_pipeline", "plan_crc",
+                 "plan_digest", "plan_end_seen", "plan_n", "plan_ok", "probe", "ready_reported",
+                 "resume_state", "session", "state", "target")
 
     def __init__(self, config: FirmwareConfig | None = None, codec=None,
                  chunk_turns: ChunkTurns | None = None, mac_memo: dict | None = None,
-                 chunk_streams: ChunkStreams | None = None):
+                 chunk_streams: ChunkStreams | None = None, filter_memo: dict | None = None):
         self.cfg = config or FirmwareConfig()
+        self._filter_memo = filter_memo
         self._streams = chunk_streams
         self._dl: PlanDownload | None = None
         self.codec = codec or default_codec()
@@ -244,8 +246,15 @@ class Firmware:
 
     def acceptance_filters(self) -> tuple:
         """The acceptance filters this link wants now (``link_filters``)."""
-        return link_filters(self._node, nacks=self.nack_pending is not None or
-                            self._epoch_nack)
+        nacks = self.nack_pending is not None or self._epoch_nack
+        memo = self._filter_memo
+        if memo is None:
+            return link_filters(self._node, nacks=nacks)
+        key = (self._node, nacks)
+        f = memo.get(key)
+        if f is None:
+            f = memo[key] = link_filters(self._node, nacks=nacks)
+        return f
 
     # ------------------------------------------------------------------------------------
     # volatile state (lost at a reboot)

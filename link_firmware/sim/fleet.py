@@ -69,6 +69,7 @@ class Fleet:
         self.params = params = params or LinkParams()
         chunk_turns = ChunkTurns()  # every link decodes the same chunks: once for all
         mac_memo: dict = {}         # and verifies the same broadcast AUTH frames
+        self._filter_memo: dict = {}  # and node k's filters are one tuple for fleet and link
         self._chunk_turns = chunk_turns
         #: with shared chunks, the links that open the same download share its chunk state
         #: (ChunkStreams): an in-order chunk costs O(1), not O(links); ``_walkers`` are the
@@ -86,7 +87,7 @@ class Fleet:
                 cell[0](ev)
             hw = SimLink(i, self.world, self.sched, self.wiring, notify, params)
             fw = Firmware(self.config, chunk_turns=chunk_turns, mac_memo=mac_memo,
-                          chunk_streams=self.streams)
+                          chunk_streams=self.streams, filter_memo=self._filter_memo)
             sh = LinkShell(fw, hw, self.sched,
                            name=f"{prefix}{i}")
             cell[0] = sh.on_hw_event
@@ -114,8 +115,8 @@ class Fleet:
             bus = self.bus if net is None else self._module_bus(i, sh)
             # pre-program the filters of the number the link will get, so the bus does not
             # re-index 10^4 ports at enumeration (the firmware reprograms them if it differs)
-            sh.attach(bus, filters=list(link_filters(i, chunks=not self.shared_chunks)),
-                      node=i)  # node tag: fault specs select links by number (node=5:cut, rx=5)
+            # node tag: fault specs select links by number (node=5:cut, rx=5)
+            sh.attach(bus, filters=self._filters_of(i), node=i)
             if self.shared_chunks:
                 sh.filters_elsewhere = frozenset([chunks])  # the shared port takes the chunks
         if self.shared_chunks:
@@ -133,6 +134,17 @@ class Fleet:
         for sh in self.shells:
             sh.power_on()
         return self
+
+    def _filters_of(self, i: int) -> list:
+        """The filters link ``i`` will program once numbered (the memo's tuples: the same
+        objects the firmware holds), without PLAN_CHUNK when the shared port takes those."""
+        full = self._filter_memo.get((i, False))
+        if full is None:
+            full = self._filter_memo[(i, False)] = link_filters(i)
+        if not self.shared_chunks:
+            return list(full)
+        chunks = (make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK)
+        return [f for f in full if f != chunks]
 
     def _module_bus(self, i: int, sh: LinkShell) -> Any:
         """What link ``i`` attaches to on the network: its segment's bus, or, for a gateway

@@ -22,7 +22,7 @@ class Dispatcher:
     change filters cheaply even with 10^4 of them in one function bucket."""
 
     def __init__(self):
-        self.exact: dict[int, Any] = {}  # ID -> its one port, or {id(port): port}
+        self.exact: dict[int, Any] = {}  # ID -> its one port, or {port: port}
         self.by_fn: dict[int, dict] = {}
         self.general: dict = {}
         self._seq = 0
@@ -55,22 +55,25 @@ class Dispatcher:
         for can_id, mask in filters:
             if mask == FULL_MASK:
                 # most exact IDs have one receiver (a link's own frames): the port itself,
-                # no bucket; a second receiver makes it a bucket {id(port): port}
+                # no bucket; a second receiver makes it a bucket {port: port} (ports hash
+                # by identity)
                 b = exact.get(can_id)
                 if b is None:
                     exact[can_id] = p
                 elif isinstance(b, dict):
-                    b[id(p)] = p
+                    b[p] = p
                 elif b is not p:
-                    exact[can_id] = {id(b): b, id(p): p}
+                    exact[can_id] = {b: b, p: p}
             elif mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
                 fn = (can_id >> FUNCTION_SHIFT) & FUNCTION_MASK
                 b = by_fn.get(fn)
                 if b is None:
                     b = by_fn[fn] = {}
-                b[(id(p), can_id & mask, mask)] = (p, can_id & mask, mask)
+                e = (p, can_id & mask, mask)  # its own key
+                b[e] = e
             else:
-                self.general[(id(p), can_id & mask, mask)] = (p, can_id & mask, mask)
+                e = (p, can_id & mask, mask)
+                self.general[e] = e
         p._dfilters = filters  # what remove() takes out again (the filters as indexed)
 
     def remove(self, p) -> None:
@@ -81,11 +84,11 @@ class Dispatcher:
                 if b is p:
                     del exact[can_id]
                 elif isinstance(b, dict):
-                    b.pop(id(p), None)
+                    b.pop(p, None)
                     if not b:
                         del exact[can_id]
                 continue
-            k = (id(p), can_id & mask, mask)
+            k = (p, can_id & mask, mask)
             if mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
                 fn = (can_id >> FUNCTION_SHIFT) & FUNCTION_MASK
                 b = by_fn.get(fn)

@@ -143,9 +143,11 @@ class World:
         self._latches: dict[int, int] = {}
         self._sensors: dict[int, Any] = {}
         self._vgrid: dict[tuple[int, int], set[int]] = {}
-        self._sgrid: dict[tuple[int, int], set[int]] = {}
+        # cell -> the links whose segment may touch it (a short list: a set of one takes 216
+        # bytes, and 10^5 links fill ~3 cells each)
+        self._sgrid: dict[tuple[int, int], list[int]] = {}
         self._vcell: dict[int, tuple[int, int]] = {}
-        self._scells: dict[int, list[tuple[int, int]]] = {}
+        self._scells: dict[int, tuple[tuple[int, int], tuple[int, int]]] = {}
         self._cell = self.link_length
         self._add_vertex(0)
         self._target_fn = self._make_target(target)
@@ -222,22 +224,40 @@ class World:
         if cell is not None:
             self._vgrid[cell].discard(j)
 
-    def _seg_cells(self, k: int) -> list[tuple[int, int]]:
-        (ax, ay), (bx, by) = self._pos[k - 1], self._pos[k]
+    def _seg_box(self, k: int) -> tuple[tuple[int, int], tuple[int, int]]:
+        """The first and the last grid cell (row-major) of link k's bounding box, widened by
+        the tolerance: the cells its segment may touch are those between (``_cells``)."""
+        pos = self._pos
+        (ax, ay), (bx, by) = pos[k - 1].tolist(), pos[k].tolist()
         t = self.tol
-        c0 = self._cell_of(min(ax, bx) - t, min(ay, by) - t)
-        c1 = self._cell_of(max(ax, bx) + t, max(ay, by) + t)
+        return (self._cell_of(min(ax, bx) - t, min(ay, by) - t),
+                self._cell_of(max(ax, bx) + t, max(ay, by) + t))
+
+    @staticmethod
+    def _cells(box: tuple[tuple[int, int], tuple[int, int]]) -> list[tuple[int, int]]:
+        c0, c1 = box
         return [(i, j) for i in range(c0[0], c1[0] + 1) for j in range(c0[1], c1[1] + 1)]
 
     def _add_segment(self, k: int) -> None:
-        cells = self._seg_cells(k)
-        for c in cells:
-            self._sgrid.setdefault(c, set()).add(k)
-        self._scells[k] = cells
+        box = self._seg_box(k)
+        grid = self._sgrid
+        for c in self._cells(box):
+            links = grid.get(c)
+            if links is None:
+                grid[c] = [k]
+            elif k not in links:
+                links.append(k)
+        self._scells[k] = box  # its two corner cells, not the list of cells (10^5 links)
 
     def _remove_segment(self, k: int) -> None:
-        for c in self._scells.pop(k, ()):
-            self._sgrid[c].discard(k)
+        box = self._scells.pop(k, None)
+        if box is None:
+            return
+        grid = self._sgrid
+        for c in self._cells(box):
+            links = grid[c]
+            if k in links:
+                links.remove(k)
 
     # -- state ----------------------------------------------------------------------------
     def in_spool(self, node: int) -> bool:
@@ -330,8 +350,8 @@ class World:
             # Python floats (the same values): numpy scalars' arithmetic is several times slower
             a, b = pos[k - 1].tolist(), pos[k].tolist()
             cand: set[int] = set()
-            for c in self._seg_cells(k):
-                cand |= self._sgrid.get(c, set())
+            for c in self._cells(self._seg_box(k)):
+                cand.update(self._sgrid.get(c, ()))
             if k - 1 >= 1 and (k - 1) not in mset:
                 cand.add(k - 1)
             for o in sorted(cand - mset):

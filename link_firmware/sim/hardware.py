@@ -185,6 +185,9 @@ class SimActuator:
     the world records the collision fault, and the actuator reports a stall.
     """
 
+    __slots__ = ("_angle", "_handles", "_jammed", "_profile", "_stalled", "boundary", "latch",
+                 "moves", "node", "notify", "params", "sched", "world")
+
     def __init__(self, node: int, world: World, scheduler: Scheduler, notify: Notify,
                  params: ActuatorParams | None = None):
         self.node = node
@@ -305,6 +308,9 @@ class SimActuator:
 class SimLatch:
     """Simulated tip latch of node ``node``. Fault injection: ``fail`` (never seats)."""
 
+    __slots__ = ("_contact", "_engaged", "_handle", "fail", "node", "notify", "params", "sched",
+                 "world")
+
     def __init__(self, node: int, world: World, scheduler: Scheduler, notify: Notify,
                  params: LatchParams | None = None, engaged: bool = False):
         self.node = node
@@ -367,6 +373,8 @@ class SimBoundarySensor:
 
     Fault injection: ``lie`` (None = truthful, True/False = stuck at that reading).
     """
+
+    __slots__ = ("_inside", "actuator", "lie", "node", "notify", "world")
 
     def __init__(self, node: int, world: World, notify: Notify,
                  actuator: SimActuator | None = None):
@@ -478,6 +486,8 @@ class SimChainLine:
 
 class SimLink:
     """All the simulated hardware of one link module, wired to a world and a chain wiring."""
+
+    __slots__ = ("actuator", "boundary", "latch", "line", "node", "notify", "params", "world")
 
     def __init__(self, node: int, world: World, scheduler: Scheduler, wiring: SimChainWiring,
                  notify: Notify, params: LinkParams | None = None):

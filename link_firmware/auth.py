@@ -171,6 +171,8 @@ class AuthReceiver:
                     break
                 if progress:
                     break
+        if not frames:  # no empty list kept per link (the AUTH lists keep their keys:
+            self._frames.pop(key, None)  # their order is the order of re-matching)
         return out
 
     def _check(self, arb, data, d, fv, tag):

@@ -91,3 +91,24 @@ def test_the_rig_leaves_its_fleet_out_of_the_collector_and_restores_it():
     assert during[0] >= 50_000 and during[1:] == before[1:]
     assert frozen > 0 and collected
     assert gc.get_threshold() == before and gc.get_freeze_count() == 0
+
+
+def test_overlapping_rigs_restore_the_collector_when_the_last_one_leaves():
+    import gc
+
+    before = gc.get_threshold()
+
+    async def main():
+        a = SimRig(3, World(3, 1.0))
+        b = SimRig(3, World(3, 1.0))
+        await a.__aenter__()
+        await b.__aenter__()
+        await a.power_on()
+        await a.__aexit__(None, None, None)  # the first one in leaves first
+        still = gc.get_threshold(), gc.get_freeze_count() > 0
+        await b.__aexit__(None, None, None)
+        return still
+
+    (during, frozen) = run_virtual(main())
+    assert during[0] >= 50_000 and frozen  # b still runs: still quiet
+    assert gc.get_threshold() == before and gc.get_freeze_count() == 0

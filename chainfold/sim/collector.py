@@ -7,9 +7,9 @@ as they are handled. With the collector's default thresholds its full collection
 whole fleet again and again, about a quarter of a fold's CPU time (docs/host.md, "Where the time
 goes"). While a :class:`QuietCollector` is entered the young generation is collected less often;
 :meth:`QuietCollector.freeze` (once the fleet is built) moves everything alive into the
-permanent generation, which no collection traverses. Leaving restores the thresholds and
-unfreezes, so the process collects as before. Cycles made during the fold (an exception's
-traceback, a cancelled task) are still collected.
+permanent generation, which no collection traverses. When the last rig inside one leaves,
+the thresholds are restored and everything is unfrozen: the process collects as before.
+Cycles made during the fold (an exception's traceback, a cancelled task) are still collected.
 
 Simulation only: the firmware, the host and the bus never touch the collector.
 """
@@ -21,26 +21,39 @@ import gc
 YOUNG_THRESHOLD = 50_000
 
 
+#: rigs inside a QuietCollector now, and the thresholds the first one found (rigs may
+#: overlap, e.g. two in one loop: the last one out restores)
+_active = 0
+_saved: tuple[int, ...] | None = None
+
+
 class QuietCollector:
     def __init__(self, young: int = YOUNG_THRESHOLD):
         self.young = young
-        self._saved: tuple[int, ...] | None = None
-        self.frozen = 0
+        self._entered = False
 
     def __enter__(self) -> QuietCollector:
-        self._saved = gc.get_threshold()
-        gc.set_threshold(max(self.young, self._saved[0]), *self._saved[1:])
+        global _active, _saved
+        if not self._entered:
+            self._entered = True
+            if _active == 0:
+                _saved = gc.get_threshold()
+                gc.set_threshold(max(self.young, _saved[0]), *_saved[1:])
+            _active += 1
         return self
 
     def freeze(self) -> None:
         """Everything alive now (the fleet, built) is left out of every later collection."""
         gc.freeze()
-        self.frozen = gc.get_freeze_count()
 
     def __exit__(self, *exc) -> None:
-        if self.frozen:
+        global _active, _saved
+        if not self._entered:
+            return
+        self._entered = False
+        _active -= 1
+        if _active == 0:
             gc.unfreeze()
-            self.frozen = 0
-        if self._saved is not None:
-            gc.set_threshold(*self._saved)
-            self._saved = None
+            if _saved is not None:
+                gc.set_threshold(*_saved)
+                _saved = None

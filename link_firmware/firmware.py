@@ -35,10 +35,10 @@ Decisions (documented in docs/firmware.md):
 """
 from __future__ import annotations
 
-import dataclasses
+import functools
 from collections import Counter
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from bus.codec import DecodeError, default_codec
 from bus.protocol import (
@@ -150,6 +150,18 @@ def session_newer(new: int, old: int) -> bool:
     return 1 <= d <= 7
 
 
+@functools.lru_cache(maxsize=64)
+def _plan_frame(codec, fn: int, session: int, n: int, crc: int) -> tuple[int, bytes, Any]:
+    """The PLAN_BEGIN (``fn``) or PLAN_END frame of a plan, as the host encodes it: (ID, data,
+    decoded). A pure function of its arguments, computed once for every link that rebuilds it
+    (the decoded signals are shared: read-only)."""
+    if fn == Fn.PLAN_BEGIN:
+        arb, data = codec.encode("PLAN_BEGIN", {"Session": session, "NTurns": n, "Crc": crc}, 0)
+    else:
+        arb, data = codec.encode("PLAN_END", {"Session": session, "Count": n, "Crc": crc}, 0)
+    return arb, data, codec.decode(arb, data)
+
+
 def _angle_sig(a: float) -> float:
     a = ((a + 180.0) % 360.0) - 180.0
     return max(-180.0, min(180.0, round(a, 2)))
@@ -158,16 +170,30 @@ def _angle_sig(a: float) -> float:
 class Firmware:
     """One link's firmware. ``handle(event) -> list[Action]``; see the module docstring.
 
-    ``chunk_turns``: the PLAN_CHUNK decoder, ``mac_memo``: the MACs computed (a fleet of
-    emulated links shares one of each); ``chunk_streams``: the chunk state of downloads that
-    a simulated fleet's links share (``link_firmware.download.ChunkStreams``; never on a real
-    link).
+    ``chunk_turns``: the PLAN_CHUNK decoder, ``mac_memo``: the MACs computed,
+    ``filter_memo``: the acceptance filters of each node number (a fleet of emulated links
+    shares one of each: the same tuples, not one copy per link); ``chunk_streams``: the chunk
+    state of downloads that a simulated fleet's links share
+    (``link_firmware.download.ChunkStreams``; never on a real link).
     """
+
+    # fixed attributes: 10^5 emulated links without an instance dict each
+    __slots__ = ("_chunks", "_dl", "_enc", "_epoch_nack", "_epoch_nack_credit", "_epoch_nack_t",
+                 "_filter_memo", "_hb_mode", "_node", "_own_chunk", "_own_pos", "_plan_sigs",
+                 "_streams", "aim", "angle", "auth", "boot_time", "boundary", "boundary_count",
+                 "cfg", "chain_in", "chain_out", "codec", "contact", "counters", "estop_latched",
+                 "estop_session", "expect_release", "fault_code", "filters", "first_number",
+                 "fold_seq", "fold_turn", "folded_session", "folded_turn", "hb_active_s",
+                 "hb_idle_s", "hw", "is_head", "is_tail", "last_cmd", "latch", "line_round",
+                 "nack_pending", "now", "op", "own_turn", "pending_pipeline", "plan_crc",
+                 "plan_digest", "plan_end_seen", "plan_n", "plan_ok", "probe", "ready_reported",
+                 "resume_state", "session", "state", "target")
 
     def __init__(self, config: FirmwareConfig | None = None, codec=None,
                  chunk_turns: ChunkTurns | None = None, mac_memo: dict | None = None,
-                 chunk_streams: ChunkStreams | None = None):
+                 chunk_streams: ChunkStreams | None = None, filter_memo: dict | None = None):
         self.cfg = config or FirmwareConfig()
+        self._filter_memo = filter_memo
         self._streams = chunk_streams
         self._dl: PlanDownload | None = None
         self.codec = codec or default_codec()
@@ -220,8 +246,15 @@ class Firmware:
 
     def acceptance_filters(self) -> tuple:
         """The acceptance filters this link wants now (``link_filters``)."""
-        return link_filters(self._node, nacks=self.nack_pending is not None or
-                            self._epoch_nack)
+        nacks = self.nack_pending is not None or self._epoch_nack
+        memo = self._filter_memo
+        if memo is None:
+            return link_filters(self._node, nacks=nacks)
+        key = (self._node, nacks)
+        f = memo.get(key)
+        if f is None:
+            f = memo[key] = link_filters(self._node, nacks=nacks)
+        return f
 
     # ------------------------------------------------------------------------------------
     # volatile state (lost at a reboot)
@@ -1026,12 +1059,15 @@ class Firmware:
         assert self.auth is not None
         verdicts: list[bool | None] = []
         waiting = []
+        candidates: list[Verified] = []
         for p in pairs:
-            if p.decoded is None and not self._rebuilt(p):
+            rebuilt = self._rebuilt(p)
+            if p.decoded is None and not rebuilt:
                 # an AUTH before anything of its plan (a controller sends the host's queued
                 # AUTH frames before its plan frames, by ID priority): kept for later
                 self._plan_sigs = [*self._plan_sigs, p][-4:]
-        for v in (w for p in pairs for w in self._rebuilt(p)):
+            candidates += rebuilt
+        for v in candidates:
             digest = self._digest_of(v.decoded)
             if digest is None:
                 waiting.append(v)
@@ -1066,12 +1102,8 @@ class Firmware:
         if self.plan_ok:
             known.append((self.session, self.plan_n, self.plan_crc))
         for sess, n, crc in known:
-            if v.fn == Fn.PLAN_BEGIN:
-                arb, data = self._enc("PLAN_BEGIN", {"Session": sess, "NTurns": n, "Crc": crc}, 0)
-            else:
-                arb, data = self._enc("PLAN_END", {"Session": sess, "Count": n, "Crc": crc}, 0)
-            out.append(dataclasses.replace(v, arbitration_id=arb, data=data,
-                                           decoded=self.codec.decode(arb, data)))
+            arb, data, decoded = _plan_frame(self.codec, v.fn, sess, n, crc)
+            out.append(Verified(arb, data, decoded, v.fv, v.tag, v.deferred, v.fn))
         return out
 
     #: no_epoch nacks a link sends in a row at most, then one per EPOCH_NACK_REFILL_S (a

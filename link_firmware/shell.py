@@ -19,7 +19,6 @@ firmware never sees a re-entrant call.
 """
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -49,6 +48,29 @@ from .firmware import Firmware
 _CHUNK_FN = int(Fn.PLAN_CHUNK)
 
 
+#: the last frame made into an event (its ID, data and timestamp, which a frame delivered by a
+#: bus never changes) and its event: a bus hands one frame object to all its receivers in
+#: turn, so the 10^4 links that hear a broadcast frame get one (immutable) event
+_last: list = [None, 0, b"", 0.0, None]
+
+
+def _event_of(frame: Frame) -> FrameReceived | ChunkReceived:
+    """The firmware's event of ``frame``: ``ChunkReceived`` for a well-formed PLAN_CHUNK
+    (10^4 links hear every chunk: recognised by its ID, no generic decode), else
+    ``FrameReceived``."""
+    last = _last
+    arb, data, ts = frame.arbitration_id, frame.data, frame.timestamp
+    if last[0] is frame and last[1] == arb and last[2] is data and last[3] == ts:
+        return last[4]
+    if (arb >> FUNCTION_SHIFT) == _CHUNK_FN and len(data) == 8 \
+            and not (frame.is_error or frame.is_remote) and frame.is_extended:
+        ev: FrameReceived | ChunkReceived = ChunkReceived(arb & NODE_MASK, data)
+    else:
+        ev = FrameReceived(arb, data, ts, frame=frame)
+    last[:] = frame, arb, data, ts, ev
+    return ev
+
+
 class LinkShell:
     """Drives one :class:`Firmware` with one hardware bundle (a
     :class:`link_firmware.hardware.LinkHardware`, e.g. :class:`link_firmware.sim.SimLink`).
@@ -59,6 +81,10 @@ class LinkShell:
 
     boot_time_s = 0.020  # a reboot keeps the link off the bus this long
 
+    __slots__ = ("_busy", "_queue", "_timers", "dropped_while_off", "filters_elsewhere", "fw",
+                 "hw", "name", "offline", "on_action", "port", "powered_off", "program_filters",
+                 "reboots", "sched", "sent")
+
     def __init__(self, firmware: Firmware, hw: Any, scheduler: Any, port: Any = None,
                  name: str | None = None):
         self.fw = firmware
@@ -67,7 +93,7 @@ class LinkShell:
         self.port = port
         self.name = name or f"link{getattr(hw, 'node', '')}"
         self._timers: dict[str, Any] = {}
-        self._queue: deque = deque()
+        self._queue: list = []  # events raised while actions execute (a few at most)
         self._busy = False
         self.offline = False  # rebooting: deaf and mute
         self.sent = 0
@@ -134,13 +160,7 @@ class LinkShell:
         if self.offline:
             self.dropped_while_off += 1
             return
-        arb = frame.arbitration_id
-        if (arb >> FUNCTION_SHIFT) == _CHUNK_FN and len(frame.data) == 8 \
-                and not (frame.is_error or frame.is_remote) and frame.is_extended:
-            # 10^4 links hear every chunk: recognised by its ID, no generic decode
-            self._feed(ChunkReceived(arb & NODE_MASK, frame.data))
-        else:
-            self._feed(FrameReceived(arb, frame.data, frame.timestamp, frame=frame))
+        self._feed(_event_of(frame))
 
     def on_chunk(self, ev: ChunkReceived) -> None:
         """A well-formed PLAN_CHUNK (the fleet's shared chunk port gives every link the same
@@ -180,7 +200,7 @@ class LinkShell:
         self._busy = True
         try:
             while q:
-                ev = q.popleft()
+                ev = q.pop(0)
                 self._execute(self.fw.handle(ev))
         finally:
             self._busy = False

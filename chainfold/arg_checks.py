@@ -250,8 +250,9 @@ def check_host_args(args) -> None:
         from bus.protocol import NODE_MASK
         if args.links is not None and args.links > NODE_MASK:
             raise InputError(f"--links {args.links}: node numbers are 1..{NODE_MASK}")
-    elif getattr(args, "links", None) is not None:
-        raise InputError("--links: applies to --recover (a fold has its plan's links)")
+    elif getattr(args, "links", None) is not None and not getattr(args, "online", False):
+        raise InputError("--links: applies to --recover and --online (a fold has its plan's "
+                         "links)")
     args.session = session(1 if args.session is None else args.session)
     args.wait = 10.0 if args.wait is None else args.wait
     if args.plan and args.shape:

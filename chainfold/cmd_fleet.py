@@ -4,6 +4,7 @@ its simulated hardware, in one simulated world, for a host elsewhere to fold.
     chainfold fleet --links 200 -i socketcan -c vcan0
     chainfold fleet --plan plan.json --shape default -i remote -c ws://127.0.0.1:54701/
     chainfold fleet --plan plan.json -i socketcan -c vcan0 -c vcan1 -c vcan2   # 3 segments
+    chainfold fleet --online --shape disc -l 0.75 --links 400 -i socketcan -c vcan0
 
 Several -c channels are the segments of a network in chain order (docs/segments.md): the links
 split evenly over them (or by --segment-size), the gateway links between them run here, each
@@ -11,7 +12,12 @@ with a controller on either channel; the host (chainfold host --segments K) is o
 The links learn their plan over CAN from the host (chainfold host, in another process or on
 another machine). --plan gives the world only its base pose (p0, the direction of link 1, the
 link length), --shape the region under the boundary sensors. A --plan file must pass the
-verifier's structural checks first (--no-verify skips them, loudly). The fleet runs in real time
+verifier's structural checks first (--no-verify skips them, loudly). With --online the
+world holds --shape under the sensors and the base at --base (default: the simulated
+operator's placement at the shape's lower left, printed for the host's operator), and no plan
+comes: the host (chainfold host --online) folds link by link from probe answers;
+--exit-when-done then exits once links have folded and the bus has been quiet for 5 s, or the
+chain halted. The fleet runs in real time
 until interrupted, until --duration has passed or, with --exit-when-done, until the chain has
 folded or halted; then it prints a summary and writes --report: the world's structure as it
 physically is (joint positions p0..pk in chain order, latch contacts, world faults, link
@@ -31,6 +37,10 @@ import time
 from pathlib import Path
 
 from chainfold.cmd_host import EXIT_BUS_LOST
+
+#: --online --exit-when-done: the bus this long quiet after folds means the host is done (its
+#: longest command, a probe swing out and back, is answered within about 2.5 s)
+ONLINE_QUIET_S = 5.0
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -61,6 +71,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="deliver plan chunks to all links through one port (faster downloads "
                         "for 10^4 links; per-link bus faults then hit all links' chunks)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress lines")
+    p.add_argument("--online", action="store_true",
+                   help="an online fold: no plan; --shape under the sensors, the base at "
+                        "--base (docs/online.md)")
+    p.add_argument("--base", metavar="X,Y[,DEG]", default=None,
+                   help="with --online: where the base stands and the direction of link 1 "
+                        "(default: the simulated operator's placement)")
     from bus.pcan import add_bus_arguments
     add_bus_arguments(p)
     from chainfold.network_args import add_network_arguments
@@ -75,6 +91,9 @@ def _load_shape(spec: str):
 
 
 def build_world(args):
+    if getattr(args, "online", False):
+        from chainfold.online_cli import fleet_world
+        return fleet_world(args)
     from chainfold.plan_check import load_plan
     from link_firmware.sim import World
     target = _load_shape(args.shape) if args.shape else None
@@ -119,7 +138,12 @@ async def _serve(args, bus, fleet, world, n: int, out) -> dict:
         print(f"fleet: {n} links, link length {world.link_length:g}, base {world.p0} "
               f"dir {world.direction_deg:g} deg, bus {getattr(bus, 'name', bus)}", file=out,
               flush=True)
+        if getattr(args, "online", False):
+            p0 = world.p0
+            print(f"  online: give the host --base {p0[0]:.6g},{p0[1]:.6g},"
+                  f"{world.direction_deg:.6g} -l {world.link_length:g}", file=out, flush=True)
     last = None
+    quiet = (bus.stats.frames, loop.time())  # online: the last time a frame was heard
     while not stop.is_set():
         try:
             await asyncio.wait_for(stop.wait(), 0.25 if args.exit_when_done else 1.0)
@@ -133,7 +157,15 @@ async def _serve(args, bus, fleet, world, n: int, out) -> dict:
         last = line
         if args.duration is not None and loop.time() - t0 >= args.duration:
             break
-        if args.exit_when_done:
+        if args.exit_when_done and getattr(args, "online", False):
+            heard = bus.stats.frames
+            if heard != quiet[0]:
+                quiet = (heard, loop.time())
+            halted = st.get("fault", 0) + st.get("estopped", 0)
+            if halted or (fleet.folded() and loop.time() - quiet[1] >= ONLINE_QUIET_S):
+                await asyncio.sleep(0.5)  # let the last frames out
+                break
+        elif args.exit_when_done:
             planned = [sh.fw for sh in fleet if sh.fw.plan_ok and
                        (sh.fw.own_turn is not None or sh.fw.node == 1)]
             halted = st.get("fault", 0) + st.get("estopped", 0)
@@ -174,6 +206,13 @@ def _run(args) -> int:
     from chainfold.network_args import check_network_args
 
     check_fleet_args(args)
+    if args.online:
+        from chainfold.online_cli import check_fleet_online_args
+        check_fleet_online_args(args)
+    elif args.base is not None:
+        from chainfold.boundary import InputError
+        raise InputError("--base: places the base of an online fold (--online); a plan "
+                         "carries its own base pose")
     check_network_args(args)  # flags, numbers, output paths: before the bus opens
     from chainfold.keys import resolve_key
     resolve_key(args)

@@ -4,12 +4,17 @@ another process, or real link modules).
     chainfold host --plan plan.json -i socketcan -c vcan0
     chainfold host disc -l 0.5 -i remote -c ws://127.0.0.1:54701/ --report host.json
     chainfold host --plan plan.json -i socketcan -c vcan0 --segments 3   # a segmented network
+    chainfold host --online -l 0.75 --base -2.7,-2.6 -i socketcan -c vcan0   # no plan, no shape
 
 It enumerates the chain, downloads the plan, starts the fold and supervises it (docs/host.md),
 in real time. On a segmented network (a fleet on several channels) the host is on the first
 segment and --segments K (or --segment-size) tells it where the gateways are: its timeouts
 grow per gateway crossed, and a gateway that dies is found and named (docs/segments.md).
 A --plan file must pass the verifier's structural checks before anything moves.
+With --online there is no plan and no shape: the host gets the base's placement (--base), the
+links' length (-l) and the chain's length from the chain (--links, if given, is checked against
+it), and decides every fold from the links' probe answers (docs/online.md); the fleet holds the
+shape (chainfold fleet --online --shape).
 The report has the host's view: ok, outcome, reason, links, the structure as the links reported
 it over CAN (reported: node angles, latched nodes, the vertices those angles give), the frames
 this process heard on the bus, sim_time_s (here: the real duration), actuation_bound_s, bitrate
@@ -65,7 +70,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "asked, the stopped ones cleared with the key; nothing moves)")
     p.add_argument("--links", type=int, default=None,
                    help="with --recover: the chain's link count (links that do not answer "
-                        "are named; default: 1 .. the highest node that answers)")
+                        "are named; default: 1 .. the highest node that answers); with "
+                        "--online: the chain's length as the operator knows it (a chain "
+                        "reporting another halts)")
+    p.add_argument("--online", action="store_true",
+                   help="fold online: no plan, no shape; every fold decided from the links' "
+                        "probe answers (docs/online.md); needs -l and --base")
+    p.add_argument("--base", metavar="X,Y[,DEG]", default=None,
+                   help="with --online: where the operator put the base and the direction of "
+                        "link 1 in degrees (default -30)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     from bus.pcan import add_bus_arguments
     add_bus_arguments(p)
@@ -210,10 +223,18 @@ def _run(args) -> int:
     if len(channels_of(args)) > 1:
         raise InputError("-c given more than once: the host runs on the first segment alone "
                          "(one -c); tell it the network with --segments K or --segment-size")
+    if args.online:
+        from chainfold.online_cli import check_host_online_args
+        check_host_online_args(args)
+    elif args.base is not None:
+        raise InputError("--base: places the base of an online fold (--online); a plan "
+                         "carries its own base pose")
     from chainfold.keys import resolve_key
     resolve_key(args)
     if args.recover:
         return _recover(args)
+    if args.online:
+        return _online(args)
     plan, _region = get_plan(args, command="host")
     channel_layout(args, plan.n_links, 1, fleet=False)  # a layout that cannot be: refused
     from bus.pcan import from_namespace
@@ -235,6 +256,35 @@ def _run(args) -> int:
         return 2
     if args.plan and args.no_verify:
         report["plan_verified"] = False
+    if args.report:
+        Path(args.report).write_text(json.dumps(report, indent=1) + "\n")
+    if report["bus_lost"]:
+        return EXIT_BUS_LOST
+    return 0 if report["ok"] else 1
+
+
+def _online(args) -> int:
+    from bus.pcan import from_namespace
+    from chainfold.keys import warn_demo_key
+    from chainfold.online_cli import run_online_host
+
+    async def main():
+        try:
+            bus = from_namespace(args)
+        except OSError as e:  # bus.pcan.BusOpenError: one line already
+            print(f"chainfold host: error: {e}", file=sys.stderr)
+            return None
+        warn_demo_key(args, "host")
+        try:
+            return await run_online_host(args, bus)
+        finally:
+            bus.close()
+    return _write_report(args, asyncio.run(main()))
+
+
+def _write_report(args, report) -> int:
+    if report is None:
+        return 2
     if args.report:
         Path(args.report).write_text(json.dumps(report, indent=1) + "\n")
     if report["bus_lost"]:

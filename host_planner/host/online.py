@@ -114,6 +114,9 @@ class OnlineHostConfig:
     stop: str = "frontier"           # the walk's stopping rule (host_planner.online)
     reach: float = 1.0               # the walk's speculative probes: within reach * l
     lazy: bool = True                # fold only as far as the next probe needs
+    # the chain's length as the operator knows it (chainfold host --online --links): a chain
+    # that reports another length halts before anything moves (None: take the chain's word)
+    links: int | None = None
     # after the last FOLD_DONE, "folded" only after this long without a contradicting report
     # (None: 16 frame times at the bit rate)
     settle_after_s: float | None = None
@@ -312,11 +315,22 @@ class OnlineHostCore:
             self._halt(out, *self._early_fault, "link_fault")
             return
         if self.chain_count is not None:  # the chain reported its length at power-on
+            if not self._length_ok(out):
+                return
             self.phase = "fold"
             self._advance(out)
             return
         self.phase = "enumerate"
         out.append(SetTimer("enum", self.now + self.cfg.enum_timeout_s))
+
+    def _length_ok(self, out) -> bool:
+        """The chain's own count against the operator's (``links``): halt on a mismatch."""
+        want = self.cfg.links
+        if want is None or self.chain_count == want:
+            return True
+        self._halt(out, f"the chain reports {self.chain_count} links, not the {want} it was "
+                   f"said to have (--links)", 0, "chain_length")
+        return False
 
     def _on_enum_timer(self, out) -> None:
         if self.phase != "enumerate":
@@ -333,6 +347,8 @@ class OnlineHostCore:
         if int(s["Kind"]) != ChainKind.enumerated:
             return
         self.chain_count = int(s["Count"])
+        if self.phase != "init" and not self._length_ok(out):
+            return
         if self.phase == "enumerate":
             out.append(CancelTimer("enum"))
             self.phase = "fold"

@@ -201,6 +201,9 @@ FLAG_NO_PIPELINE = 0x1
 FLAG_RETRY = 0x2
 FLAG_PROBE_RETURN = 0x1
 FLAG_PROBE_AIM = 0x2  # PROBE_CMD: swing to Aim, read the sensor strip at Station (docs/online.md)
+#: PROBE_CMD with aim: stay swung at Aim after the reading (the free link held above the folded
+#: layer; its next probe or its fold starts from there) instead of swinging back
+FLAG_PROBE_HOLD = 0x4
 
 #: (message, signal) -> enum of its value table, for every signal that has one.
 VALUE_TABLES: dict[tuple[str, str], type[IntEnum]] = {

@@ -202,6 +202,15 @@ class ReleaseLatch(Action):
 
 
 @dataclass(frozen=True, slots=True)
+class SwingAbove(Action):
+    """Swing the free link, lifted above the folded layer (it touches nothing of the
+    structure), to ``angle_deg`` and hold it there: a station probe that stays at its aim.
+    The firmware times the swing; the next ``SetActuatorTarget`` starts from this angle."""
+
+    angle_deg: float
+
+
+@dataclass(frozen=True, slots=True)
 class ReadBoundaryAt(Action):
     """Read the boundary sensor strip at ``station`` (link lengths from the hinge) with the
     joint at ``aim_deg``; the hardware answers with ``BoundaryRead``."""

@@ -25,7 +25,8 @@ Decisions (documented in docs/firmware.md):
   of the first FOLD_CMD / PROBE_CMD it accepts.
 * PROBE_CMD swings to a candidate turn and reports the boundary sensor there; with ``Flags.aim``
   (a station probe, online folding) it swings to ``Aim``, reads the sensor strip at ``Station``
-  and swings back, and the state stays the rest state.
+  and swings back (with ``Flags.hold`` it stays at ``Aim``, lifted above the folded layer, and
+  its next probe or fold starts from there), and the state stays the rest state.
 * Sessions are 1..15 in serial-number order: a new plan session is accepted only if it is
   "newer" than the one held ((new - old) mod 15 in 1..7) or if the link holds none;
   an older one is rejected (nack stale_session) so replays of earlier sessions do nothing.
@@ -43,6 +44,7 @@ from typing import ClassVar
 from bus.codec import DecodeError, default_codec
 from bus.protocol import (
     FLAG_PROBE_AIM,
+    FLAG_PROBE_HOLD,
     FLAG_PROBE_RETURN,
     FUNCTION_SHIFT,
     ID_MASK,
@@ -91,6 +93,7 @@ from .events import (
     SetActuatorTarget,
     SetChainLineOut,
     SetTimer,
+    SwingAbove,
     TimerExpired,
 )
 from .filters import LINK_FUNCTIONS, link_filters
@@ -1357,7 +1360,8 @@ class Firmware:
             return
         self._accept_cmd(fn, sess, seq, out)
         if aim:
-            self._start_aim(seq, int(s["Turn"]), float(s["Aim"]), float(s["Station"]), out)
+            self._start_aim(seq, int(s["Turn"]), float(s["Aim"]), float(s["Station"]),
+                            bool(int(s["Flags"]) & FLAG_PROBE_HOLD), out)
             return
         self.probe = ProbeSwing(seq, s["Turn"], bool(s["Flags"] & FLAG_PROBE_RETURN),
                                 self.angle, st)
@@ -1392,13 +1396,21 @@ class Firmware:
             self._start_fold(self.own_turn, 0, out)
         self.pending_pipeline = False
 
-    def _start_aim(self, seq: int, turn: int, aim: float, station: float, out) -> None:
-        """A station probe: the swing out to ``aim`` and back, then the strip's reading."""
+    def _start_aim(self, seq: int, turn: int, aim: float, station: float, hold: bool,
+                   out) -> None:
+        """A station probe: the swing out to ``aim`` and back, then the strip's reading; with
+        ``hold`` the swing out only: the link stays at ``aim``, lifted above the folded layer
+        (``SwingAbove``), and its next probe or fold starts from there."""
         a = self.hw.params.actuator
         swing = a.move_time(abs(aim - self.angle))
         self.aim = AimProbe(seq, turn, aim, station)
         self.counters["station_probes"] += 1
-        out.append(SetTimer(Timer.probe_aim, 2 * swing + a.settle_time_s))
+        if hold:
+            lim = a.range_deg
+            self.angle = min(max(aim, -lim), lim)  # where the joint is from now on
+            out.append(SwingAbove(self.angle))
+            self.counters["station_probes_held"] += 1
+        out.append(SetTimer(Timer.probe_aim, (1 if hold else 2) * swing + a.settle_time_s))
 
     def _cancel_aim(self, out) -> None:
         out.append(CancelTimer(Timer.probe_aim))

@@ -55,6 +55,10 @@ class Actuator(Protocol):
     def hold(self) -> None:
         """Brake: stop where the joint is now and hold it (no further events)."""
 
+    def swing_above(self, angle_deg: float) -> None:
+        """Swing the free link, lifted above the folded layer, to ``angle_deg`` and hold it
+        (no events: the firmware times the swing); the next move starts from there."""
+
     def reboot(self) -> None:
         """Power loss of the driver: the brake holds the joint where it is."""
 

@@ -42,6 +42,7 @@ from .events import (
     SetActuatorTarget,
     SetChainLineOut,
     SetTimer,
+    SwingAbove,
     TimerExpired,
 )
 from .firmware import Firmware
@@ -217,6 +218,8 @@ class LinkShell:
                 self.hw.line.set_out(a.value)
             elif t is ReadBoundaryAt:
                 self.hw.boundary.read_at(a.aim_deg, a.station)  # answers BoundaryRead
+            elif t is SwingAbove:
+                self.hw.actuator.swing_above(a.angle_deg)
             elif t is SetAcceptanceFilters:
                 # re-indexing a port is costly on a bus of 10^4 ports: only when it changes
                 # (the fleet pre-programs the filters of the number a link will get)

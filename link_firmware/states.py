@@ -204,7 +204,8 @@ class ProbeSwing:
 @dataclass(slots=True)
 class AimProbe:
     """A station probe in progress (PROBE_CMD Flags.aim): the free link swings to ``aim_deg``,
-    reads its sensor strip at ``station`` and swings back; the state stays the rest state."""
+    reads its sensor strip at ``station`` and swings back (or, ``Flags.hold``, stays there);
+    the state stays the rest state."""
 
     seq: int
     turn: int

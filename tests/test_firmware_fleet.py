@@ -7,7 +7,16 @@ import numpy as np
 import pytest
 import shapely
 
-from bus.protocol import ChainKind, FaultCode, Latch, NmtCommand, ProbeOutcome, State
+from bus.protocol import (
+    FLAG_PROBE_AIM,
+    FLAG_PROBE_HOLD,
+    ChainKind,
+    FaultCode,
+    Latch,
+    NmtCommand,
+    ProbeOutcome,
+    State,
+)
 from link_firmware.sim import World, turns_to_angles
 from link_spec import move_time
 from support.fleet import on_fleet
@@ -149,6 +158,33 @@ def test_probe_reads_boundary_sensor():
         assert abs(fleet.world.joint_angle(2)) < 1e-9  # returned
         assert fleet.firmware(2).state == State.idle
         assert host.frames("BOUNDARY_EVENT", 2)
+    on_fleet(3, body, target=region)
+
+
+def test_held_station_probe_leaves_the_world_alone_and_the_fold_starts_from_the_aim():
+    """PROBE_CMD aim + hold over the folded link 1: the free link 2 swings lifted (nothing
+    collides, the world's joint stays straight), and its fold to -60 runs the 120 degrees
+    from the held +60."""
+    region = shapely.box(-0.2, -0.2, 1.2, 1.2)
+
+    async def body(bus, host, fleet):
+        loop = asyncio.get_running_loop()
+        host.send("FOLD_CMD", 1, Session=2, Seq=1, Turn=0)
+        await host.wait(lambda: host.frames("FOLD_DONE", 1), 5.0)
+        host.send("PROBE_CMD", 2, Session=2, Seq=2, Turn=1, Aim=60.0, Station=0.3,
+                  Flags=FLAG_PROBE_AIM | FLAG_PROBE_HOLD)
+        await host.wait(lambda: host.frames("PROBE_RESULT", 2), 5.0)
+        (r,) = (d.signals for d in host.frames("PROBE_RESULT", 2))
+        assert r["Boundary"] == 1 and r["Angle"] == 60.0  # (1.15, 0.26): inside the box
+        assert fleet.world.joint_angle(2) == 0.0 and fleet.world.faults == []
+        t0 = loop.time()
+        host.send("FOLD_CMD", 2, Session=2, Seq=3, Turn=-1)
+        await host.wait(lambda: host.frames("FOLD_DONE", 2), 5.0)
+        took = loop.time() - t0
+        want = move_time(120.0, 180, 720) + 0.05
+        assert want <= took <= want + 0.01
+        assert abs(fleet.world.joint_angle(2) + 60.0) < 1e-9 and fleet.world.faults == []
+        assert np.allclose(fleet.structure().vertices[2], (1.5, -math.sqrt(3) / 2), atol=1e-9)
     on_fleet(3, body, target=region)
 
 

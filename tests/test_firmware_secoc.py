@@ -28,6 +28,7 @@ from link_firmware.events import (
     RequestReboot,
     SetActuatorTarget,
     SetTimer,
+    SwingAbove,
     TimerExpired,
 )
 from link_firmware.testing import (
@@ -297,7 +298,8 @@ def test_estop_cancels_a_station_probe_in_flight(key):
 # ------------------------------------------------------------------------------------------
 # property: a rogue's frames, mixed into the host's, change nothing the link does
 # ------------------------------------------------------------------------------------------
-MOTION = (SetActuatorTarget, ReleaseLatch, RequestReboot, EngageLatch, ReadBoundaryAt)
+MOTION = (SetActuatorTarget, ReleaseLatch, RequestReboot, EngageLatch, ReadBoundaryAt,
+          SwingAbove)
 
 
 def _script(h):

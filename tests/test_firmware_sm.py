@@ -5,6 +5,7 @@ from bus.codec import default_codec, plan_crc, plan_frames
 from bus.frame import Frame
 from bus.protocol import (
     FLAG_PROBE_AIM,
+    FLAG_PROBE_HOLD,
     AckReason,
     ChainKind,
     FaultCode,
@@ -36,8 +37,10 @@ from link_firmware.events import (
     ReleaseLatch,
     RequestReboot,
     SetAcceptanceFilters,
+    SetActuatorTarget,
     SetChainLineOut,
     SetTimer,
+    SwingAbove,
     TimerExpired,
 )
 from link_firmware.firmware import Firmware, link_filters, session_newer
@@ -794,6 +797,43 @@ def test_station_probe_swing_is_timed_from_the_limits_given_at_boot():
     (t,) = of(fw.handle(aim_cmd(3, aim=60.0)), SetTimer)
     assert t.after == pytest.approx(2 * slow.actuator.move_time(60.0) + 0.2)
     assert t.after == pytest.approx(2 * (60 / 90 + 90 / 180) + 0.2)
+
+
+def test_held_station_probe_swings_one_way_and_the_next_motion_starts_from_its_aim():
+    """Flags.hold: the free link swings out to the aim only (lifted above the folded layer:
+    SwingAbove) and stays; the next probe swings from there, the fold too (its deadline says
+    so), and a repeat of the command swings nothing."""
+    a = LinkParams().actuator
+    fw, _ = boot(3)
+    out = fw.handle(frame("PROBE_CMD", 3, Session=1, Seq=9, Turn=-2, Aim=-150.0,
+                          Station=0.5774, Flags=FLAG_PROBE_AIM | FLAG_PROBE_HOLD))
+    assert names(out) == ["ACK"] and of(out, SwingAbove) == [SwingAbove(-150.0)]
+    (t,) = of(out, SetTimer)
+    assert t.name == "probe_aim" and t.after == pytest.approx(a.move_time(150.0) + 0.05)
+    assert fw.angle == -150.0 and not moves(out)          # no move in the lattice plane
+    assert fw.handle(TimerExpired("probe_aim")) == [ReadBoundaryAt(-150.0, 0.5774)]
+    (r,) = sent(fw.handle(BoundaryRead(False)))
+    assert r.signals["Angle"] == -150.0 and fw.state == State.idle
+    # the next held probe, 90 degrees on: timed from -150, not from straight
+    out = fw.handle(frame("PROBE_CMD", 3, Session=1, Seq=10, Turn=-1, Aim=-60.0,
+                          Station=0.5774, Flags=FLAG_PROBE_AIM | FLAG_PROBE_HOLD))
+    (t,) = of(out, SetTimer)
+    assert t.after == pytest.approx(a.move_time(90.0) + 0.05)
+    assert of(out, SwingAbove) == [SwingAbove(-60.0)]
+    fw.handle(TimerExpired("probe_aim"))
+    fw.handle(BoundaryRead(True))
+    again = fw.handle(frame("PROBE_CMD", 3, Session=1, Seq=10, Turn=-1, Aim=-60.0,
+                            Station=0.5774, Flags=FLAG_PROBE_AIM | FLAG_PROBE_HOLD))
+    assert names(again) == ["ACK", "PROBE_RESULT"] and not of(again, SwingAbove)
+    # the fold to +60 moves 120 degrees from the held aim: its motion deadline says so
+    out = fw.handle(fold_cmd(3, seq=11, turn=1))
+    assert of(out, SetActuatorTarget) == [SetActuatorTarget(60.0)]
+    (t,) = [x for x in of(out, SetTimer) if x.name == "motion"]
+    assert t.after == pytest.approx(1.5 * a.move_time(120.0) + 0.05 + 0.25)
+    # without hold the link swings back: no SwingAbove, two swings timed
+    fw, _ = boot(3)
+    out = fw.handle(aim_cmd(3, aim=-60.0))
+    assert not of(out, SwingAbove) and fw.angle == 0.0
 
 
 def test_station_probe_busy_refusals_and_late_readings():

@@ -5,7 +5,16 @@ hands them out), so every frame the core sends can be asserted exactly.
 """
 import pytest
 
-from bus.protocol import FLAG_PROBE_AIM, AckReason, ChainKind, EstopReason, FaultCode, Fn, Latch
+from bus.protocol import (
+    FLAG_PROBE_AIM,
+    FLAG_PROBE_HOLD,
+    AckReason,
+    ChainKind,
+    EstopReason,
+    FaultCode,
+    Fn,
+    Latch,
+)
 from host_planner.fold import FoldError
 from host_planner.host.online import OnlineHostConfig, OnlineHostCore
 from host_planner.host.timing import fold_time
@@ -112,15 +121,18 @@ def test_a_whole_fold_questions_probes_and_answers():
     assert sorted(a.feature for a in aims) == [0, 1, 2]
     assert [a.station for a in aims] == sorted(a.station for a in aims)  # nearest first
     seen = []
+    held = 0.0                          # link 5 starts straight; each probe holds its aim
     for i, a in enumerate(aims):
         assert p.name == "PROBE_CMD" and p.node == 5
         s = p.signals
-        assert s["Flags"] == FLAG_PROBE_AIM and s["Turn"] == max(-2, min(2, round(a.aim_deg / 60)))
+        assert s["Flags"] == FLAG_PROBE_AIM | FLAG_PROBE_HOLD
+        assert s["Turn"] == max(-2, min(2, round(a.aim_deg / 60)))
         assert s["Aim"] == pytest.approx(round(a.aim_deg, 2), abs=0.006)
         assert s["Station"] == pytest.approx(round(a.station, 4), abs=6e-5)
-        swing = M.actuator.move_time(abs(a.aim_deg))
+        swing = M.actuator.move_time(round(a.aim_deg, 2) - held)  # one way, from the last aim
         assert d.timers["cmd"] == pytest.approx(
-            d.t + 1.5 * (2 * swing + M.actuator.settle_time_s) + 0.1)
+            d.t + 1.5 * (swing + M.actuator.settle_time_s) + 0.1)
+        held = round(a.aim_deg, 2)
         seen.append(a.feature)
         inside = i == 1                 # the second-nearest feature point is inside
         out = d.frame("PROBE_RESULT", 5, Session=1, Seq=s["Seq"], Outcome=0, Contact=0,
@@ -131,7 +143,12 @@ def test_a_whole_fold_questions_probes_and_answers():
     # in at the first point inside: the third is never probed; the answer is dated: 5 laid
     assert seen == [a.feature for a in aims[:2]]
     assert walk.answers == [(3, 1, True, 5)]
-    assert fold_until_probe(d, only(out, "FOLD_CMD")) is None
+    f = only(out, "FOLD_CMD")
+    assert f.node == 5  # its fold starts where its last probe held it: the deadline says so
+    t5, c5 = turns_and_contacts(CHAIN)[4]
+    assert d.timers["cmd"] == pytest.approx(d.t + 1.5 * fold_time(t5, c5, M, held) + 0.1)
+    assert fold_time(t5, c5, M, held) != fold_time(t5, c5, M)
+    assert fold_until_probe(d, f) is None
     # "folded" once the bus has stayed quiet of contradictions for 16 frame times
     assert d.outcome is None and d.timers["settle"] == pytest.approx(d.t + 16 * 160e-6)
     assert d.fire("settle") == []

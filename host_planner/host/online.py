@@ -52,6 +52,7 @@ from typing import Protocol
 from bus.codec import DecodeError, default_codec
 from bus.protocol import (
     FLAG_PROBE_AIM,
+    FLAG_PROBE_HOLD,
     FUNCTION_SHIFT,
     MAX_NODE,
     AckReason,
@@ -203,6 +204,7 @@ class OnlineHostCore:
         self._estops_left = 0
         self._sweep: Sweep | None = None
         self._sweeps = 0
+        self._held: tuple[int, float] = (0, 0.0)  # (node, angle) of the free link held swung
 
     # ------------------------------------------------------------------------------------
     # entry point
@@ -539,7 +541,14 @@ class OnlineHostCore:
         contact = tuple(ch[k]) in self._seen_before(k)
         self._fold = (k, turn, contact)
         self._command(out, "FOLD_CMD", k, Fn.FOLD_DONE,
-                      self._deadline(fold_time(turn, contact, self.model)), Turn=turn, Flags=0)
+                      self._deadline(fold_time(turn, contact, self.model, self._held_at(k))),
+                      Turn=turn, Flags=0)
+
+    def _held_at(self, node: int) -> float:
+        """Where node's joint is before its next motion: swung to its last probe's aim (the
+        probes hold), else straight."""
+        k, angle = self._held
+        return angle if k == node else 0.0
 
     def _seen_before(self, k: int) -> dict:
         """Vertices p0..p(k-2) (each with its first index): node k's tip lands on one of them
@@ -598,11 +607,15 @@ class OnlineHostCore:
         p = self._probe
         a = p.aims[p.next]
         act = self.model.actuator
-        swing = act.move_time(abs(a.aim_deg))  # out from straight, and back
-        self._command(out, "PROBE_CMD", p.at + 1, Fn.PROBE_RESULT,
-                      self._deadline(2 * swing + act.settle_time_s),
-                      Turn=max(-2, min(2, round(a.aim_deg / 60.0))), Flags=FLAG_PROBE_AIM,
-                      Aim=round(a.aim_deg, 2), Station=min(6.5535, round(a.station, 4)))
+        node = p.at + 1
+        aim = round(a.aim_deg, 2)
+        swing = act.move_time(aim - self._held_at(node))  # from where the last probe held it
+        self._held = (node, aim)  # the link stays there (a resend swings it nowhere else)
+        self._command(out, "PROBE_CMD", node, Fn.PROBE_RESULT,
+                      self._deadline(swing + act.settle_time_s),
+                      Turn=max(-2, min(2, round(a.aim_deg / 60.0))),
+                      Flags=FLAG_PROBE_AIM | FLAG_PROBE_HOLD,
+                      Aim=aim, Station=min(6.5535, round(a.station, 4)))
 
     def _on_probe_result(self, node: int, s: dict, out) -> None:
         p = self._probe

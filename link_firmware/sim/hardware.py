@@ -255,6 +255,17 @@ class SimActuator:
         self._cancel()
         self._freeze(self.encoder())
 
+    def swing_above(self, angle_deg: float) -> None:
+        """The free link, lifted above the folded layer, swung to ``angle_deg`` and held: a
+        station probe that stays at its aim (the firmware times the swing). Nothing of the
+        world moves (the link is not in the lattice plane until it folds); the next
+        :meth:`set_target` starts from this angle. A link that cannot move stays put."""
+        if self.moving or self._jammed or not self.world.can_move(self.node) or \
+                (self.latch is not None and self.latch.engaged):
+            return
+        lim = self.params.range_deg
+        self._angle = min(max(float(angle_deg), -lim), lim)
+
     def jam(self, jammed: bool = True) -> None:
         """Fault injection: the joint sticks where it is (a stalled gearbox)."""
         if jammed and self.moving:

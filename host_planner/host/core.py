@@ -82,8 +82,9 @@ from .events import (
     TimerFired,
 )
 from .expect import Expectation
-from .guard import Guard, Sweep, Want, own_id_text
+from .guard import Guard, Want, own_id_text
 from .split import SplitSearch
+from .sweep import Confirmed, Stop, SweepDriver
 from .timing import LinkParams, fold_time
 
 
@@ -212,8 +213,7 @@ class HostCore:
         self._pending_outcome: Outcome | None = None
         self._deadline_for: int | None = None
         self.guard = Guard(self.cfg.echo_window_s)
-        self._sweep: Sweep | None = None
-        self._sweeps = 0
+        self._sweep = SweepDriver(self.cfg, self.counters)
         self._split: SplitSearch | None = None
         self._split_args: tuple = ()
         self._probe: tuple[int, int, int] | None = None   # (node, seq, attempt)
@@ -980,50 +980,33 @@ class HostCore:
     # phase 5 (after foreign host frames only): every link's state once more
     # ------------------------------------------------------------------------------------
     def _begin_sweep(self, out) -> None:
-        self._sweeps += 1
-        if self._sweeps > self.cfg.verify_rounds:
-            self._halt(out, "forged", f"the bus keeps carrying host frames this host did not "
-                       f"send; the structure cannot be confirmed ({self.guard.heard_text()})",
-                       0, EstopReason.deviation)
-            return
         x = self.x
-        self.phase = "verify"
-        self._sweep = Sweep([Want(60.0 * x.node_turn(k), x.contacts[k - 1],
-                                  x.contact_vertex[k - 1]) for k in range(1, self.n + 1)],
-                            self._next_seq(), self.session, self.cfg.angle_tol_deg)
-        self.counters["verify_sweeps"] += 1
-        self._send(out, "STATUS_REQ", 0, Session=self.session, Seq=self._sweep.seq)
-        self._timer(out, "verify", self._sweep_timeout(self.n))
-
-    def _sweep_timeout(self, answers: int) -> float:
-        return self.cfg.status_timeout_s + 2 * answers * 160.0 / self.cfg.bitrate + \
-            self._rtt(self.n)
+        self._sweep_do(self._sweep.begin(
+            lambda: [Want(60.0 * x.node_turn(k), x.contacts[k - 1], x.contact_vertex[k - 1])
+                     for k in range(1, self.n + 1)],
+            self._next_seq, self.session, self.guard.heard_text(), self._rtt(self.n)), out)
 
     def _on_sweep_status(self, k: int, s: dict, out) -> None:
-        sw = self._sweep
-        if k not in sw.missing:
-            return
-        bad = sw.check(k, s)
-        if bad is not None:
-            self._halt(out, "verify", f"{bad} (its state after the fold; "
-                       f"{self.guard.heard_text()})", k, EstopReason.deviation)
-        elif not sw.missing:
-            out.append(CancelTimer("verify"))
-            self._folded_outcome(out)
+        self._sweep_do(self._sweep.on_status(k, s, self.guard.heard_text()), out)
 
     def _on_sweep_timer(self, out) -> None:
-        sw = self._sweep
-        sw.rounds += 1
-        if sw.rounds > self.cfg.status_retries:
-            k = min(sw.missing)
-            self._halt(out, "silent", f"link {k} is silent: no answer to {sw.rounds} status "
-                       f"requests after the fold ({len(sw.missing)} links did not answer)", k,
-                       EstopReason.timeout)
+        self._sweep_do(self._sweep.on_timer(), out)
+
+    def _sweep_do(self, step, out) -> None:
+        """What the sweep (:mod:`.sweep`) says to do, as this core's frames and halts."""
+        if step is None:
             return
-        self.counters["status_retries"] += 1
-        for k in sorted(sw.missing):
-            self._send(out, "STATUS_REQ", k, Session=self.session, Seq=sw.seq)
-        self._timer(out, "verify", self._sweep_timeout(len(sw.missing)))
+        if isinstance(step, Stop):
+            self._halt(out, step.cause, step.reason, step.culprit,
+                       EstopReason.timeout if step.cause == "silent" else EstopReason.deviation)
+        elif isinstance(step, Confirmed):
+            out.append(CancelTimer("verify"))
+            self._folded_outcome(out)
+        else:
+            self.phase = "verify"
+            for k in step.nodes:
+                self._send(out, "STATUS_REQ", k, Session=self.session, Seq=step.seq)
+            self._timer(out, "verify", step.after)
 
     # ------------------------------------------------------------------------------------
     # a silent link on a segmented network: where is the chain split?

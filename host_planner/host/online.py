@@ -86,7 +86,8 @@ from .events import (
     Start,
     TimerFired,
 )
-from .guard import HOST_FUNCTIONS, Guard, Sweep, Want, own_id_text
+from .guard import HOST_FUNCTIONS, Guard, Want, own_id_text
+from .sweep import Confirmed, Stop, SweepDriver
 from .timing import LinkParams, fold_time
 
 
@@ -202,8 +203,7 @@ class OnlineHostCore:
         self._pending_outcome: Outcome | None = None
         self._estop_args = (int(EstopReason.host_abort), 0)
         self._estops_left = 0
-        self._sweep: Sweep | None = None
-        self._sweeps = 0
+        self._sweep = SweepDriver(cfg, self.counters, source="the walk's chain")
         self._held: tuple[int, float] = (0, 0.0)  # (node, angle) of the free link held swung
 
     # ------------------------------------------------------------------------------------
@@ -434,46 +434,32 @@ class OnlineHostCore:
         self._finish(out, Outcome(True, "folded", why, 0, "", self.now))
 
     def _begin_sweep(self, out) -> None:
-        self._sweeps += 1
-        if self._sweeps > self.cfg.verify_rounds:
-            self._halt(out, f"the bus keeps carrying host frames this host did not send; the "
-                       f"structure cannot be confirmed ({self.guard.heard_text()})", 0, "forged")
-            return
         n = len(self.chain) - 1
-        self.phase = "verify"
-        self._sweep = Sweep([self._want[k] for k in range(1, n + 1)], self._next_seq(),
-                            self.session, self.cfg.angle_tol_deg, "the walk's chain")
-        self.counters["verify_sweeps"] += 1
-        self._send(out, "STATUS_REQ", 0, Session=self.session, Seq=self._sweep.seq)
-        out.append(SetTimer("verify", self.now + self._sweep_timeout(n)))
-
-    def _sweep_timeout(self, answers: int) -> float:
-        return self.cfg.status_timeout_s + 2 * answers * 160.0 / self.cfg.bitrate
+        self._sweep_do(self._sweep.begin(lambda: [self._want[k] for k in range(1, n + 1)],
+                                         self._next_seq, self.session,
+                                         self.guard.heard_text()), out)
 
     def _on_status(self, k: int, s: dict, out) -> None:
-        sw = self._sweep
-        if self.phase != "verify" or s["Seq"] != sw.seq or k not in sw.missing:
-            return
-        bad = sw.check(k, s)
-        if bad is not None:
-            self._halt(out, f"{bad} (its state after the fold; {self.guard.heard_text()})", k,
-                       "verify")
-        elif not sw.missing:
-            out.append(CancelTimer("verify"))
-            self._folded_outcome(out)
+        if self.phase == "verify" and s["Seq"] == self._sweep.seq:
+            self._sweep_do(self._sweep.on_status(k, s, self.guard.heard_text()), out)
 
     def _on_sweep_timer(self, out) -> None:
-        sw = self._sweep
-        sw.rounds += 1
-        if sw.rounds > self.cfg.status_retries:
-            k = min(sw.missing)
-            self._halt(out, f"link {k} is silent: no answer to {sw.rounds} status requests "
-                       f"after the fold ({len(sw.missing)} links did not answer)", k, "silent")
+        self._sweep_do(self._sweep.on_timer(), out)
+
+    def _sweep_do(self, step, out) -> None:
+        """What the sweep (:mod:`.sweep`) says to do, as this core's frames and halts."""
+        if step is None:
             return
-        self.counters["status_retries"] += 1
-        for k in sorted(sw.missing):
-            self._send(out, "STATUS_REQ", k, Session=self.session, Seq=sw.seq)
-        out.append(SetTimer("verify", self.now + self._sweep_timeout(len(sw.missing))))
+        if isinstance(step, Stop):
+            self._halt(out, step.reason, step.culprit, step.cause)
+        elif isinstance(step, Confirmed):
+            out.append(CancelTimer("verify"))
+            self._folded_outcome(out)
+        else:
+            self.phase = "verify"
+            for k in step.nodes:
+                self._send(out, "STATUS_REQ", k, Session=self.session, Seq=step.seq)
+            out.append(SetTimer("verify", self.now + step.after))
 
     # ------------------------------------------------------------------------------------
     # commands: one out at a time, resent with the same seq until answered

@@ -103,11 +103,11 @@ def fleet_world(args):
 def _config(args, bus, model):
     """The online host's settings for a real interface (real time, frames in batches)."""
     from host_planner.host import OnlineHostConfig
-    # enumeration asked again every 0.5 s until --wait has elapsed
-    retries = max(1, int(args.wait / 0.5))
-    return OnlineHostConfig(session=args.session, model=model, bitrate=float(bus.bitrate),
-                            enum_timeout_s=0.5, retries=max(16, retries),
-                            timeout_margin_s=0.3, settle_after_s=0.05, links=args.links)
+    cfg = OnlineHostConfig(session=args.session, model=model, bitrate=float(bus.bitrate),
+                           timeout_margin_s=0.3, settle_after_s=0.05, links=args.links)
+    # enumeration asked again (at most cfg.retries times) until --wait has elapsed
+    cfg.enum_timeout_s = max(0.5, args.wait / cfg.retries)
+    return cfg
 
 
 async def run_online_host(args, bus, out=sys.stdout) -> dict:

@@ -143,7 +143,8 @@ async def _serve(args, bus, fleet, world, n: int, out) -> dict:
             print(f"  online: give the host --base {p0[0]:.6g},{p0[1]:.6g},"
                   f"{world.direction_deg:.6g} -l {world.link_length:g}", file=out, flush=True)
     last = None
-    quiet = (bus.stats.frames, loop.time())  # online: the last time a frame was heard
+    online = getattr(args, "online", False)
+    quiet = (bus.stats.frames if online else 0, loop.time())  # online: the last frame heard
     while not stop.is_set():
         try:
             await asyncio.wait_for(stop.wait(), 0.25 if args.exit_when_done else 1.0)
@@ -157,7 +158,7 @@ async def _serve(args, bus, fleet, world, n: int, out) -> dict:
         last = line
         if args.duration is not None and loop.time() - t0 >= args.duration:
             break
-        if args.exit_when_done and getattr(args, "online", False):
+        if args.exit_when_done and online:
             heard = bus.stats.frames
             if heard != quiet[0]:
                 quiet = (heard, loop.time())

@@ -39,6 +39,7 @@ FLEET_ONLINE_REFUSES = {
     "plan": ("--plan", "an online fold has no plan: place the base with --base"),
     "no_verify": ("--no-verify", "there is no --plan to check in an online fold"),
     "shared_chunks": ("--shared-chunks", "an online fold downloads no plan chunks"),
+    "segment_size": ("--segment-size", "an online fold runs on one bus segment (for now)"),
 }
 
 
@@ -80,6 +81,10 @@ def check_fleet_online_args(args) -> None:
                          "host never sees it)")
     if args.link_length is None:
         raise InputError("--online needs -l/--link-length: the links' length")
+    from bus.pcan import channels_of
+    if len(channels_of(args)) > 1:
+        raise InputError("-c given more than once: an online fold runs on one bus segment "
+                         "(for now)")
     args.base_pose = None if args.base is None else _base(args)
 
 

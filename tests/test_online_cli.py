@@ -46,6 +46,8 @@ REFUSED = [
      "--shared-chunks"),
     (["fleet", "--online", "--shape", "disc", "-l", "0.6", "--base", "x,1"], "must be numbers"),
     (["fleet", "--shape", "disc", "--base", BASE], "--base: places the base of an online"),
+    (["fleet", "--online", "--shape", "disc", "-l", "0.6", "-i", "virtual", "-c", "a", "-c", "b"],
+     "an online fold runs on one bus segment"),
 ]
 
 

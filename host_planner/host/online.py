@@ -53,6 +53,7 @@ from typing import Protocol
 from bus.codec import DecodeError, default_codec
 from bus.protocol import (
     FLAG_PROBE_AIM,
+    FLAG_PROBE_HOLD,
     FUNCTION_SHIFT,
     MAX_NODE,
     AckReason,
@@ -86,7 +87,8 @@ from .events import (
     Start,
     TimerFired,
 )
-from .guard import HOST_FUNCTIONS, Guard, Sweep, Want, own_id_text
+from .guard import HOST_FUNCTIONS, Guard, Want, own_id_text
+from .sweep import Confirmed, Stop, SweepDriver
 from .timing import LinkParams, fold_time
 
 
@@ -115,6 +117,9 @@ class OnlineHostConfig:
     stop: str = "frontier"           # the walk's stopping rule (host_planner.online)
     reach: float = 1.0               # the walk's speculative probes: within reach * l
     lazy: bool = True                # fold only as far as the next probe needs
+    # the chain's length as the operator knows it (chainfold host --online --links): a chain
+    # that reports another length halts before anything moves (None: take the chain's word)
+    links: int | None = None
     # after the last FOLD_DONE, "folded" only after this long without a contradicting report
     # (None: 16 frame times at the bit rate)
     settle_after_s: float | None = None
@@ -203,8 +208,8 @@ class OnlineHostCore:
         self._pending_outcome: Outcome | None = None
         self._estop_args = (int(EstopReason.host_abort), 0)
         self._estops_left = 0
-        self._sweep: Sweep | None = None
-        self._sweeps = 0
+        self._sweep = SweepDriver(cfg, self.counters, source="the walk's chain")
+        self._held: tuple[int, float] = (0, 0.0)  # (node, angle) of the free link held swung
 
     # ------------------------------------------------------------------------------------
     # entry point
@@ -317,11 +322,22 @@ class OnlineHostCore:
             self._halt(out, *self._early_fault, "link_fault")
             return
         if self.chain_count is not None:  # the chain reported its length at power-on
+            if not self._length_ok(out):
+                return
             self.phase = "fold"
             self._advance(out)
             return
         self.phase = "enumerate"
         out.append(SetTimer("enum", self.now + self.cfg.enum_timeout_s))
+
+    def _length_ok(self, out) -> bool:
+        """The chain's own count against the operator's (``links``): halt on a mismatch."""
+        want = self.cfg.links
+        if want is None or self.chain_count == want:
+            return True
+        self._halt(out, f"the chain reports {self.chain_count} links, not the {want} it was "
+                   f"said to have (--links)", 0, "chain_length")
+        return False
 
     def _on_enum_timer(self, out) -> None:
         if self.phase != "enumerate":
@@ -338,6 +354,8 @@ class OnlineHostCore:
         if int(s["Kind"]) != ChainKind.enumerated:
             return
         self.chain_count = int(s["Count"])
+        if self.phase != "init" and not self._length_ok(out):
+            return
         if self.phase == "enumerate":
             out.append(CancelTimer("enum"))
             self.phase = "fold"
@@ -421,46 +439,32 @@ class OnlineHostCore:
         self._finish(out, Outcome(True, "folded", why, 0, "", self.now))
 
     def _begin_sweep(self, out) -> None:
-        self._sweeps += 1
-        if self._sweeps > self.cfg.verify_rounds:
-            self._halt(out, f"the bus keeps carrying host frames this host did not send; the "
-                       f"structure cannot be confirmed ({self.guard.heard_text()})", 0, "forged")
-            return
         n = len(self.chain) - 1
-        self.phase = "verify"
-        self._sweep = Sweep([self._want[k] for k in range(1, n + 1)], self._next_seq(),
-                            self.session, self.cfg.angle_tol_deg, "the walk's chain")
-        self.counters["verify_sweeps"] += 1
-        self._send(out, "STATUS_REQ", 0, Session=self.session, Seq=self._sweep.seq)
-        out.append(SetTimer("verify", self.now + self._sweep_timeout(n)))
-
-    def _sweep_timeout(self, answers: int) -> float:
-        return self.cfg.status_timeout_s + 2 * answers * 160.0 / self.cfg.bitrate
+        self._sweep_do(self._sweep.begin(lambda: [self._want[k] for k in range(1, n + 1)],
+                                         self._next_seq, self.session,
+                                         self.guard.heard_text()), out)
 
     def _on_status(self, k: int, s: dict, out) -> None:
-        sw = self._sweep
-        if self.phase != "verify" or s["Seq"] != sw.seq or k not in sw.missing:
-            return
-        bad = sw.check(k, s)
-        if bad is not None:
-            self._halt(out, f"{bad} (its state after the fold; {self.guard.heard_text()})", k,
-                       "verify")
-        elif not sw.missing:
-            out.append(CancelTimer("verify"))
-            self._folded_outcome(out)
+        if self.phase == "verify" and s["Seq"] == self._sweep.seq:
+            self._sweep_do(self._sweep.on_status(k, s, self.guard.heard_text()), out)
 
     def _on_sweep_timer(self, out) -> None:
-        sw = self._sweep
-        sw.rounds += 1
-        if sw.rounds > self.cfg.status_retries:
-            k = min(sw.missing)
-            self._halt(out, f"link {k} is silent: no answer to {sw.rounds} status requests "
-                       f"after the fold ({len(sw.missing)} links did not answer)", k, "silent")
+        self._sweep_do(self._sweep.on_timer(), out)
+
+    def _sweep_do(self, step, out) -> None:
+        """What the sweep (:mod:`.sweep`) says to do, as this core's frames and halts."""
+        if step is None:
             return
-        self.counters["status_retries"] += 1
-        for k in sorted(sw.missing):
-            self._send(out, "STATUS_REQ", k, Session=self.session, Seq=sw.seq)
-        out.append(SetTimer("verify", self.now + self._sweep_timeout(len(sw.missing))))
+        if isinstance(step, Stop):
+            self._halt(out, step.reason, step.culprit, step.cause)
+        elif isinstance(step, Confirmed):
+            out.append(CancelTimer("verify"))
+            self._folded_outcome(out)
+        else:
+            self.phase = "verify"
+            for k in step.nodes:
+                self._send(out, "STATUS_REQ", k, Session=self.session, Seq=step.seq)
+            out.append(SetTimer("verify", self.now + step.after))
 
     # ------------------------------------------------------------------------------------
     # commands: one out at a time, resent with the same seq until answered
@@ -531,7 +535,14 @@ class OnlineHostCore:
         contact = tuple(ch[k]) in self._seen_before(k)
         self._fold = (k, turn, contact)
         self._command(out, "FOLD_CMD", k, Fn.FOLD_DONE,
-                      self._deadline(fold_time(turn, contact, self.model)), Turn=turn, Flags=0)
+                      self._deadline(fold_time(turn, contact, self.model, self._held_at(k))),
+                      Turn=turn, Flags=0)
+
+    def _held_at(self, node: int) -> float:
+        """Where node's joint is before its next motion: swung to its last probe's aim (the
+        probes hold), else straight."""
+        k, angle = self._held
+        return angle if k == node else 0.0
 
     def _seen_before(self, k: int) -> dict:
         """Vertices p0..p(k-2) (each with its first index): node k's tip lands on one of them
@@ -590,11 +601,15 @@ class OnlineHostCore:
         p = self._probe
         a = p.aims[p.next]
         act = self.model.actuator
-        swing = act.move_time(abs(a.aim_deg))  # out from straight, and back
-        self._command(out, "PROBE_CMD", p.at + 1, Fn.PROBE_RESULT,
-                      self._deadline(2 * swing + act.settle_time_s),
-                      Turn=max(-2, min(2, round(a.aim_deg / 60.0))), Flags=FLAG_PROBE_AIM,
-                      Aim=round(a.aim_deg, 2), Station=min(6.5535, round(a.station, 4)))
+        node = p.at + 1
+        aim = round(a.aim_deg, 2)
+        swing = act.move_time(aim - self._held_at(node))  # from where the last probe held it
+        self._held = (node, aim)  # the link stays there (a resend swings it nowhere else)
+        self._command(out, "PROBE_CMD", node, Fn.PROBE_RESULT,
+                      self._deadline(swing + act.settle_time_s),
+                      Turn=max(-2, min(2, round(a.aim_deg / 60.0))),
+                      Flags=FLAG_PROBE_AIM | FLAG_PROBE_HOLD,
+                      Aim=aim, Station=min(6.5535, round(a.station, 4)))
 
     def _on_probe_result(self, node: int, s: dict, out) -> None:
         p = self._probe

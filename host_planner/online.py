@@ -273,7 +273,8 @@ class OnlineFolder:
     def __init__(self, frame: LatticeFrame | None = None, *, stop: str = "frontier",
                  max_links: int | None = None, lap_deg: float | None = None,
                  reach: float = 1.0, speculate: str = "always", check_placement: bool = True,
-                 tail: bool = True, tail_limit: int = 400, tail_frontier: int = 4):
+                 tail: bool = True, tail_limit: int = 400, tail_frontier: int = 4,
+                 find_pipes: bool = True):
         if stop not in ("frontier", "lap"):
             raise ValueError(f"stop must be 'frontier' or 'lap', not {stop!r}")
         if speculate not in ("always", "end"):
@@ -301,6 +302,12 @@ class OnlineFolder:
         self._tail_spent = False
         self.m = ProbeMembership(self._ask)
         self.w = Walk(self.m, max_links=max_links)
+        # cut a pipe where the walk meets a column again above a gap it folded below
+        # (_pipe_rule, docs/online.md "Holes"); pid -> (column, lowest row it may reach, top)
+        self.find_pipes = bool(find_pipes)
+        self._reach_rows: dict[int, tuple[int, int, int]] = {}
+        # pid -> (column, lo, hi, mouth) of each pipe cut, its rows as the sensors ended it
+        self._found: dict[int, tuple[int, int, int, int]] = {}
         self._dropped: set[tuple[int, int]] = set()  # pipe rows left open, out of the count
         self.questions = 0
         self.speculative = 0
@@ -406,6 +413,8 @@ class OnlineFolder:
         r = self.m.known.get((int(c), int(j)))
         if r is None:
             raise RuntimeError(f"internal: the walk resumed without an answer for ({c}, {j})")
+        if self.find_pipes:
+            self._pipe_rule(int(c), int(j), r)
         return r
 
     def _main(self) -> OnlineResult:
@@ -441,6 +450,8 @@ class OnlineFolder:
         while True:
             if len(w.dropped) != len(self._dropped):
                 self._forget_dropped()
+            if self._reach_rows and len(self._reach_rows) > len(w.pipes):
+                self._check_holes_kept()
             # lap bookkeeping: turning of the chain since the last fold or discovery
             if len(w.folded) + m.n_in != n_fold:
                 n_fold = len(w.folded) + m.n_in
@@ -495,6 +506,7 @@ class OnlineFolder:
             "questions_with_link_ahead": self.ahead_questions,
             "clockwise_tails": self.tails,
             "clockwise_hops": self.cw_hops,
+            "pipes_found": [list(p) for p in self.pipes_found],
         }
         return OnlineResult(chain=list(w.chain), labels=list(w.labels), stats=stats)
 
@@ -550,6 +562,96 @@ class OnlineFolder:
                 if not any(m.known.get(x) and x not in self._dropped
                            for x in ((b, k - 1), (b, k + 1), (b - 1, k), (b + 1, k))):
                     m.frontier.discard(nb)
+
+    def _pipe_rule(self, c: int, j: int, inside: bool) -> None:
+        """A pipe found online, decided on each answer before the walk reads it.
+
+        A row of a pipe's reach sensed in joins the pipe (``Walk.pipe_cells``: the walk climbs
+        beside it instead of folding it); one sensed out ends the pipe there (the rows below
+        it leave the pipe's reach untouched).  Otherwise a component ``(c, j)`` sensed in
+        starts a pipe (mouth at the top) when the walk meets column c from the east again
+        above a gap it folded below: ``(c, j + 1)`` out (the mouth), ``(c + 1, j)`` folded
+        (the wall the walk climbs down), ``(c - 1, j)`` not folded (the strip that fills the
+        pipe on the way out), and the highest row ``g < j`` of column c sensed out has the
+        row below it folded: the gap is closed below by the structure, so the region beyond
+        the column's top strip is a hole or a bay of the shape the walk has gone round."""
+        w, m = self.w, self.m
+        for pid, (pc, lo, hi) in list(self._reach_rows.items()):
+            if pc != c or not lo <= j <= hi or pid not in w.pipes:
+                continue
+            if inside:
+                if (c, j) not in w.folded:
+                    w.pipe_cells[(c, j)] = pid
+                return
+            # the pipe ends above j: the rows from j down leave it (none is folded or cut yet:
+            # the walk climbs down beside the pipe from its top)
+            for k in range(lo, j + 1):
+                if w.pipe_cells.get((c, k)) == pid:
+                    del w.pipe_cells[(c, k)]
+            self._reach_rows[pid] = (c, j + 1, hi)
+            w.pipes[pid] = self._found[pid] = (c, j + 1, hi, +1)
+            return
+        if not inside or (c, j) in w.folded or (c, j) in w.pipe_cells:
+            return
+        known = m.known
+        if known.get((c, j + 1)) or (c + 1, j) not in w.folded:
+            return
+        if (c - 1, j) in w.folded or known.get((c - 1, j)) is False:
+            return
+        gaps = [k for (x, k), v in known.items() if x == c and k < j and v is False]
+        if not gaps:
+            return
+        g = max(gaps)  # the gap: sensed out, the column folded below it, the strip beside in
+        if (c, g - 1) not in w.folded or not known.get((c - 1, g)):
+            return
+        lo = g + 1
+        for qc, qlo, qhi, _m in w.pipes.values():
+            if abs(qc - c) <= 1 and qlo <= j + 1 and lo <= qhi + 1:
+                return  # one pipe's wall would be another pipe
+        if self._ctx is None or not self._open_to_outside(
+                {A(c, g), A(c, g + 1), B(c, g - 1), B(c, g)}, *self._ctx[:2]):
+            return  # the gap is shut in already (a hole the walk went round through a pipe)
+        pid = max(w.pipes, default=-1) + 1
+        w.pipes[pid] = (c, lo, j, +1)
+        self._reach_rows[pid] = (c, lo, j)
+        for k in range(lo, j + 1):
+            if known.get((c, k)) and (c, k) not in w.folded:
+                w.pipe_cells[(c, k)] = pid
+        self._found[pid] = (c, lo, j, +1)
+
+    @property
+    def pipes_found(self) -> list[tuple[int, int, int, int]]:
+        """The pipes the walk cut, (column, lowest row, top row, mouth +1), in order."""
+        return list(self._found.values())
+
+    def _check_holes_kept(self) -> None:
+        """A pipe found online is filled: the hole it led into must still be a hole of the
+        structure (the climb round a small hole can cover it, and the verifier would refuse
+        the plan); else halt, naming the pipe."""
+        w = self.w
+        for pid, (c, lo, hi) in list(self._reach_rows.items()):
+            if pid in w.pipes:
+                continue
+            del self._reach_rows[pid]
+            if not _face_holds_vertex(w, [(A(c, lo - 1), B(c, lo - 2), B(c, lo - 1)),
+                                          (A(c, lo - 1), B(c, lo - 1), A(c, lo))]):
+                raise FoldError(
+                    f"the climb round the hole reached through the pipe in column {c} (rows "
+                    f"{lo}..{hi}) covered it: the structure would not keep the shape's hole "
+                    f"(halted after {len(w.chain) - 1} links; try a smaller link length)")
+
+    def _open_to_outside(self, corners: set, tip: Vertex, prev: Vertex) -> bool:
+        """Is one of ``corners`` on the structure's outer boundary (a lap from the tip)?"""
+        w = self.w
+        u, p = tip, prev
+        first = w.next_boundary(u, p)
+        for _ in range(4 * len(w.adj) + 8):
+            if u in corners:
+                return True
+            u, p = w.next_boundary(u, p), u
+            if u == tip and w.next_boundary(u, p) == first:
+                break
+        return False
 
     def _shut_out(self) -> None:
         """Raise :class:`ShutOutError`: the walk went round without progress."""
@@ -638,6 +740,30 @@ class OnlineFolder:
                             f"{self._at} vertices folded")
         if laid:
             self._ahead = None
+
+
+def _face_holds_vertex(w: Walk, start: list, limit: int = 20000) -> bool:
+    """Does the face of the structure round the lattice triangles ``start`` (flooded across
+    the lattice edges the chain has not laid) hold a lattice vertex off the structure, as a
+    hole does for the verifier (a face holding none is a gap), within ``limit`` triangles?"""
+    seen = {tuple(sorted(t)) for t in start}
+    todo = list(seen)
+    while todo:
+        t = todo.pop()
+        if any(v not in w.adj for v in t):
+            return True
+        for k in range(3):
+            a, b, o = t[k], t[(k + 1) % 3], t[(k + 2) % 3]
+            if w.is_used(a, b):
+                continue
+            d = (a[0] + b[0] - o[0], a[1] + b[1] - o[1])
+            n = tuple(sorted((a, b, d)))
+            if n not in seen:
+                if len(seen) >= limit:
+                    return False
+                seen.add(n)
+                todo.append(n)
+    return False
 
 
 class _Assumed(Membership):
@@ -730,7 +856,8 @@ def sensing_index(frame: LatticeFrame, c: int, j: int, chain: Sequence, folded: 
 
 def fold_online(sense: Callable[[float, float], bool], frame: LatticeFrame, *,
                 stop: str = "frontier", max_links: int | None = None, lazy: bool = True,
-                reach: float = 1.0, tail: bool = True) -> tuple[OnlineResult, list]:
+                reach: float = 1.0, tail: bool = True,
+                find_pipes: bool = True) -> tuple[OnlineResult, list]:
     """Fold online in process from the base of ``frame`` (:meth:`Base.frame`): ``sense(x, y)``
     is the boundary sensor at a world point.
 
@@ -738,7 +865,8 @@ def fold_online(sense: Callable[[float, float], bool], frame: LatticeFrame, *,
     Returns the result and the probe log ``[(c, j, feature index, distance from tip / l,
     inside), ...]``; raises FoldError (PlacementError) as the walk does.
     """
-    folder = OnlineFolder(frame, stop=stop, max_links=max_links, reach=reach, tail=tail)
+    folder = OnlineFolder(frame, stop=stop, max_links=max_links, reach=reach, tail=tail,
+                          find_pipes=find_pipes)
     log: list = []
     folded = 1
     while True:

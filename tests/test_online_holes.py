@@ -1,9 +1,8 @@
 """Shapes with holes folded online in process: a ring whose hole the walk folds round, round
-holes it cannot reach, where it halts cleanly (ShutOutError) instead of climbing on, and the
-walk given its pipes (OnlineFolder.add_pipe), which folds them.
-
-The pipes here come from the offline planner (host_planner.pipes, from the shape): the online
-walk does not find them yet.  Everything else the walk learns by probe."""
+holes whose pipe the walk finds by probe (OnlineFolder._pipe_rule), a hole it would cover and
+halts on, holes it cannot reach, where it halts cleanly (ShutOutError) instead of climbing
+on, and the walk given the offline planner's pipes (OnlineFolder.add_pipe), which folds them.
+Everything else the walk learns by probe."""
 import pytest
 import shapely
 from shapely.geometry import Point, box
@@ -54,12 +53,13 @@ def test_square_ring_folds_online_and_verifies():
 
 
 def test_round_hole_halts_when_shut_out():
-    """Round the annulus's hole the structure closes before the components beside the hole
-    are folded: the walk halts after going round without progress, naming what is left, not
-    after its step bound (thousands of climbing steps)."""
+    """Not finding pipes (find_pipes off), round the annulus's hole the structure closes
+    before the components beside the hole are folded: the walk halts after going round
+    without progress, naming what is left, not after its step bound (thousands of climbing
+    steps).  With the pipe rule on the same fold succeeds (below)."""
     fr = _frame(ANNULUS, 0.5)
     with pytest.raises(ShutOutError) as ei:
-        fold_online(_sense(ANNULUS), fr)
+        fold_online(_sense(ANNULUS), fr, find_pipes=False)
     e = ei.value
     assert isinstance(e, FoldError)
     msg = str(e)
@@ -92,7 +92,7 @@ def _offline_pipes(poly, fr, m):
 
 
 def _fold_with_pipes(poly, fr, pipes):
-    folder = OnlineFolder(fr)
+    folder = OnlineFolder(fr, find_pipes=False)  # the offline planner's pipes only
     for p in pipes:
         folder.add_pipe(*p)
     sense, log, folded = _sense(poly), [], 1
@@ -142,16 +142,46 @@ def test_add_pipe_refuses_rows_folded_or_cut():
     assert not folder.w.pair  # its question about the strip beside is beyond reach l
 
 
-@pytest.mark.parametrize("shape", ["annulus", "POLYGON ((0 0, 6 0, 6 6, 0 6, 0 0), "
-                                              "(2 2, 4 2, 4 4, 2 4, 2 2))"])
-def test_cli_refuses_online_holes_in_one_line(shape, capsys):
-    """The walk does not find its pipes: `chainfold run --online` refuses any shape with a
-    hole before a link moves, in one line, exit 2 (a square ring that the walk happens to
-    fold round included: nothing tells the host beforehand)."""
+def test_the_walk_finds_the_pipe_of_a_round_hole_by_probe():
+    """No pipe given: the walk meets the annulus's column again above the gap it folded
+    below, cuts the pipe there, climbs down beside it into the hole, folds round it and fills
+    the pipe on its way out; the plan passes the verifier (the hole kept), no probe beyond l."""
+    fr = _frame(ANNULUS, 0.5)
+    res, _log = fold_online(_sense(ANNULUS), fr)
+    assert len(res.stats["pipes_found"]) == 1
+    c, lo, hi, mouth = res.stats["pipes_found"][0]
+    assert mouth == 1 and lo <= hi
+    m = ShapeMembership(ANNULUS, fr)
+    assert res.stats["components"] >= m.n_components - (hi - lo + 1)  # open pipe rows at most
+    assert all(m.contains(c, k) for k in range(lo, hi + 1))  # the pipe's rows are in
+    assert res.stats["probe_reach_violations"] == 0
+    plan = Plan.from_lattice_chain(res.chain, res.labels, fr)
+    rep = verify_plan(plan, shape=ANNULUS)
+    assert rep.ok and rep.holes == 1
+
+
+def test_a_hole_the_climb_would_cover_halts_naming_the_pipe():
+    """holed(0) at l = 0.8: the hole is a column wide; the climb round it covers it, which the
+    verifier refuses.  The walk halts when the pipe is filled, naming it, with no plan."""
+    from chainfold.holed_shapes import holed
+
+    poly = holed(0)
+    with pytest.raises(FoldError, match=r"pipe in column \d+ .* covered it") as ei:
+        fold_online(_sense(poly), _frame(poly, 0.8))
+    assert "\n" not in str(ei.value)
+
+
+def test_cli_runs_online_on_a_shape_with_a_hole(tmp_path, capsys):
+    """`chainfold run --online` no longer refuses holes: the square ring (the walk goes round
+    its hole) folds over the simulated bus and the report says so."""
+    import json
+
     from chainfold import cli
 
-    rc = cli.main(["run", shape, "--online", "-l", "0.5", "--links", "900"])
-    err = capsys.readouterr().err.strip()
-    assert rc == 2
-    assert len(err.splitlines()) == 1
-    assert "does not fold shapes with holes yet" in err and "Traceback" not in err
+    rep = tmp_path / "r.json"
+    rc = cli.main(["run", "POLYGON ((0 0, 6 0, 6 6, 0 6, 0 0), (2 2, 4 2, 4 4, 2 4, 2 2))",
+                   "--online", "-l", "0.5", "--links", "900", "--report", str(rep)])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    got = json.loads(rep.read_text())
+    assert got["ok"] and got["online"]

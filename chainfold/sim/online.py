@@ -308,9 +308,6 @@ def run_cli(args, InputError, load_region, summary_text, views=None) -> int:
             raise InputError(str(e)) from None
         try:
             region = load_region(args.shape or "default")
-            if len(region.interiors):
-                raise InputError(f"{args.shape}: --online does not fold shapes with holes yet "
-                                 f"(docs/online.md, 'Not done yet'); fold it offline")
             if base is None:
                 base = operator_base(region, args.l)
             rep = run_online(region, args.l, base=base, seed=args.seed, faults=args.faults,

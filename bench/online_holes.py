@@ -1,0 +1,94 @@
+"""Benchmark of shapes with holes folded online (issue 20): the walk finds its pipes by probe.
+
+    python bench/online_holes.py                 # named() and holed(0..21) at l = 0.8
+    python bench/online_holes.py --seeds 40 -l 0.8
+
+In process (the sensors read the shape; no bus), from the simulated operator's placement
+(``operator_base``).  Per shape: how the online walk ends (folded and verified, or its halt),
+its links, the pipes it found, probes beyond the free link's reach l; against the offline
+walk from the same placement with the offline planner's first pipe set that folds there
+(``offline``: its links, or ``-`` when none of its pipe choices folds from this placement).
+Every online plan is checked by the verifier against the shape (a plan it refuses counts as
+**wrong**: must be 0).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+import shapely
+
+from chainfold.holed_shapes import holed, named
+from chainfold.sim.online import operator_base
+from host_planner.fold import FoldError, fold_components
+from host_planner.online import fold_online
+from host_planner.pipes import pipe_choices
+from host_planner.plan import Plan
+from host_planner.sublattice import ShapeMembership
+from host_planner.verify import verify_plan
+
+
+def offline_links(poly, fr) -> int | None:
+    m = ShapeMembership(poly, fr)
+    try:
+        choices = list(pipe_choices(poly, m, fr, limit=6))
+    except Exception:
+        return None
+    for pipes in choices:
+        try:
+            w = fold_components(m, (0, 0, m.run_end(0, 0, +1)), m.n_components, pipes=pipes)
+        except FoldError:
+            continue
+        return len(w.chain) - 1
+    return None
+
+
+def one(name: str, poly, l: float) -> dict:
+    fr = operator_base(poly, l).frame(l)
+    shapely.prepare(poly)
+    t = time.perf_counter()
+    row = {"shape": name, "holes": len(poly.interiors), "offline": offline_links(poly, fr)}
+    try:
+        res, _log = fold_online(lambda x, y: bool(shapely.contains_xy(poly, x, y)), fr)
+    except FoldError as e:
+        row.update(outcome="halted", why=str(e).splitlines()[0][:90])
+    else:
+        ok = verify_plan(Plan.from_lattice_chain(res.chain, res.labels, fr), shape=poly).ok
+        row.update(outcome="folded" if ok else "WRONG", links=res.stats["links"],
+                   pipes=len(res.stats["pipes_found"]),
+                   beyond=res.stats["probe_reach_violations"])
+    row["s"] = time.perf_counter() - t
+    return row
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-l", type=float, default=0.8)
+    ap.add_argument("--seeds", type=int, default=22)
+    a = ap.parse_args()
+    shapes = list(named().items()) + [(f"holed({s})", holed(s)) for s in range(a.seeds)]
+    print("| shape | holes | outcome | online links | offline links | extra | pipes | "
+          "probes > l | s |\n|---|---|---|---|---|---|---|---|---|", flush=True)
+    tally: dict[str, int] = {}
+    for name, poly in shapes:
+        r = one(name, poly, a.l)
+        tally[r["outcome"]] = tally.get(r["outcome"], 0) + 1
+        off = r["offline"]
+        if r["outcome"] == "halted":
+            print(f"| {name} | {r['holes']} | halted: {r['why']} | - | {off or '-'} | - | - | - "
+                  f"| {r['s']:.1f} |", flush=True)
+            continue
+        extra = f"{r['links'] - off:+d} ({100 * (r['links'] - off) / off:.1f} %)" if off else "-"
+        print(f"| {name} | {r['holes']} | {r['outcome']} | {r['links']:,} | "
+              f"{off if off is None else f'{off:,}'} | {extra} | {r['pipes']} | {r['beyond']} "
+              f"| {r['s']:.1f} |", flush=True)
+    print(f"\nl = {a.l}: {len(shapes)} shapes, " + ", ".join(f"{k} {v}" for k, v in
+                                                         sorted(tally.items())))
+
+
+if __name__ == "__main__":
+    main()

@@ -59,7 +59,7 @@ def one(name: str, poly, l: float) -> dict:
     else:
         ok = verify_plan(Plan.from_lattice_chain(res.chain, res.labels, fr), shape=poly).ok
         row.update(outcome="folded" if ok else "WRONG", links=res.stats["links"],
-                   pipes=len(res.stats["pipes_found"]),
+                   pipes=len(res.stats.get("pipes_found", [])),
                    beyond=res.stats["probe_reach_violations"])
     row["s"] = time.perf_counter() - t
     return row

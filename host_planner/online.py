@@ -308,6 +308,7 @@ class OnlineFolder:
         self._reach_rows: dict[int, tuple[int, int, int]] = {}
         # pid -> (column, lo, hi, mouth) of each pipe cut, its rows as the sensors ended it
         self._found: dict[int, tuple[int, int, int, int]] = {}
+        self.released = 0  # pipes released: no gap below them after all
         self._dropped: set[tuple[int, int]] = set()  # pipe rows left open, out of the count
         self.questions = 0
         self.speculative = 0
@@ -506,8 +507,10 @@ class OnlineFolder:
             "questions_with_link_ahead": self.ahead_questions,
             "clockwise_tails": self.tails,
             "clockwise_hops": self.cw_hops,
-            "pipes_found": [list(p) for p in self.pipes_found],
         }
+        if self._found or self.released:  # (the stats of a fold without holes as they were)
+            stats["pipes_found"] = [list(p) for p in self.pipes_found]
+            stats["pipes_released"] = self.released
         return OnlineResult(chain=list(w.chain), labels=list(w.labels), stats=stats)
 
     def _tail_step(self, tip: Vertex, prev: Vertex) -> tuple[Vertex, Vertex] | None:
@@ -577,12 +580,34 @@ class OnlineFolder:
         the column's top strip is a hole or a bay of the shape the walk has gone round."""
         w, m = self.w, self.m
         for pid, (pc, lo, hi) in list(self._reach_rows.items()):
-            if pc != c or not lo <= j <= hi or pid not in w.pipes:
+            if pc != c or pid not in w.pipes:
+                continue
+            if not lo - 1 <= j <= hi:
                 continue
             if inside:
-                if (c, j) not in w.folded:
-                    w.pipe_cells[(c, j)] = pid
+                if j >= lo and (c, j) not in w.folded and w.pipe_cells.get((c, j + 1)) == pid:
+                    k = j  # the pipe grows down from its top, and on through rows sensed before
+                    while k >= lo and m.known.get((c, k)) and (c, k) not in w.folded:
+                        w.pipe_cells[(c, k)] = pid
+                        k -= 1
+                elif j >= lo:
+                    # a row in below rows not sensed yet (reached from below, round the hole):
+                    # the pipe cannot reach it, it ends above
+                    self._reach_rows[pid] = (c, j + 1, hi)
+                    w.pipes[pid] = self._found[pid] = (c, j + 1, hi, +1)
+                    return
+                lo = self._reach_rows[pid][1]
+                if m.known.get((c, lo - 1)) and all(w.pipe_cells.get((c, k)) == pid
+                                                    for k in range(lo, hi + 1)):
+                    # no gap below the pipe after all (the column is one strip down to its
+                    # folded part): release it, the walk folds the column as it finds it
+                    for k in range(lo, hi + 1):
+                        del w.pipe_cells[(c, k)]
+                    del w.pipes[pid], self._reach_rows[pid], self._found[pid]
+                    self.released += 1
                 return
+            if j < lo:
+                continue
             # the pipe ends above j: the rows from j down leave it (none is folded or cut yet:
             # the walk climbs down beside the pipe from its top)
             for k in range(lo, j + 1):
@@ -598,11 +623,8 @@ class OnlineFolder:
             return
         if (c - 1, j) in w.folded or known.get((c - 1, j)) is False:
             return
-        gaps = [k for (x, k), v in known.items() if x == c and k < j and v is False]
-        if not gaps:
-            return
-        g = max(gaps)  # the gap: sensed out, the column folded below it, the strip beside in
-        if (c, g - 1) not in w.folded or not known.get((c - 1, g)):
+        g = self._gap_below(c, j)
+        if g is None:
             return
         lo = g + 1
         for qc, qlo, qhi, _m in w.pipes.values():
@@ -614,10 +636,38 @@ class OnlineFolder:
         pid = max(w.pipes, default=-1) + 1
         w.pipes[pid] = (c, lo, j, +1)
         self._reach_rows[pid] = (c, lo, j)
-        for k in range(lo, j + 1):
-            if known.get((c, k)) and (c, k) not in w.folded:
-                w.pipe_cells[(c, k)] = pid
+        k = j
+        while k >= lo and known.get((c, k)) and (c, k) not in w.folded:
+            w.pipe_cells[(c, k)] = pid  # the rows down from the top sensed in already
+            k -= 1
         self._found[pid] = (c, lo, j, +1)
+
+    def _gap_below(self, c: int, j: int) -> int | None:
+        """The gap in column c below row j that a pipe from row j would lead into: the
+        highest row sensed out, with the row below it folded and the strip west of it (which
+        fills the pipe) sensed in; else, when the wall (column c + 1) has such a gap itself,
+        folded from its gap up to row j, the lowest row column c's gap may start at (the
+        pipe's rows are then found by the sensors on the way down).  None: no gap known."""
+        w, known = self.w, self.m.known
+        below = [k for (x, k) in w.folded if x == c and k < j]
+        if not below:
+            return None
+        f = max(below)  # the column's folded part below
+        gaps = [k for (x, k), v in known.items() if x == c and f < k < j and v is False]
+        if gaps:
+            g = max(gaps)
+            return g if g == f + 1 and known.get((c - 1, g)) else None
+        if all(known.get((c, k)) for k in range(f + 1, j)):
+            return None
+        wall = [k for (x, k), v in known.items() if x == c + 1 and f < k < j and v is False]
+        if not wall:
+            return None
+        gw = max(wall)
+        if any((c + 1, k) not in w.folded for k in range(gw + 1, j + 1)):
+            return None
+        if not any((c + 1, k) in w.folded for k in range(gw - 1, f - 1, -1)):
+            return None
+        return f + 1
 
     @property
     def pipes_found(self) -> list[tuple[int, int, int, int]]:

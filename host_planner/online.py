@@ -619,8 +619,8 @@ class OnlineFolder:
         if not inside or (c, j) in w.folded or (c, j) in w.pipe_cells:
             return
         known = m.known
-        if known.get((c, j + 1)) or (c + 1, j) not in w.folded:
-            return
+        if known.get((c, j + 1)) or (c + 1, j) not in w.folded or (c + 1, j - 1) not in w.folded:
+            return  # (the wall folded along two rows at least: the walk climbs down beside it)
         if (c - 1, j) in w.folded or known.get((c - 1, j)) is False:
             return
         g = self._gap_below(c, j)

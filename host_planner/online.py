@@ -137,9 +137,10 @@ class PlacementError(FoldError):
 class ShutOutError(FoldError):
     """The walk went round its structure without folding or sensing anything new while
     components sensed in are left, or neighbours unsensed: they lie where the climb round the
-    outside of the structure cannot reach (inside a hole of the shape, which the online walk
-    does not fold yet, or a bay the structure shut).  The walk's climb is determined by the
-    structure and what was sensed, so with neither changing it would only go round again.
+    outside of the structure cannot reach (inside a hole of the shape whose pipe the walk did
+    not find, :meth:`OnlineFolder._pipe_rule`, or a bay the structure shut).  The walk's
+    climb is determined by the structure and what was sensed, so with neither changing it
+    would only go round again.
     ``left``: the components sensed in and not folded; ``unsensed``: the neighbours never
     sensed."""
 
@@ -356,8 +357,9 @@ class OnlineFolder:
         the offline walk's pipes, registered in ``Walk.pipes`` / ``Walk.pipe_cells``; the
         walk does not fold a stacked part together with the strip beside it (``Walk.pair``,
         on in offline walks with pipes): that pattern asks about the strip beside from 1.53 l
-        away, beyond a probe's reach.  Only rows not folded yet can be cut; the walk itself
-        does not find pipes yet (docs/online.md, "Not done yet")."""
+        away, beyond a probe's reach.  Only rows not folded yet can be cut.  The walk finds
+        pipes itself (``find_pipes``, :meth:`_pipe_rule`); this is for a pipe given from
+        outside (tests, comparisons with the offline planner's pipes)."""
         w = self.w
         c, lo, hi, mouth = int(c), int(lo), int(hi), int(mouth)
         if lo > hi or mouth not in (-1, 1):
@@ -718,8 +720,8 @@ class OnlineFolder:
         raise ShutOutError(
             f"the online walk went round its structure ({SHUT_OUT_DEG:.0f} degrees) after "
             f"{len(w.chain) - 1} links without folding or sensing anything new, with "
-            f"{' and '.join(what)} out of its reach: a hole in the shape, which the online "
-            f"walk does not fold yet, or a part the structure shut off", left, unsensed)
+            f"{' and '.join(what)} out of its reach: a hole in the shape whose pipe the "
+            f"online walk did not find, or a part the structure shut off", left, unsensed)
 
     def _in_reach(self, c: int, j: int) -> bool:
         """Are the feature points of (c, j) within the free link's reach from the tip?"""

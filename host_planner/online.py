@@ -44,6 +44,11 @@ The walk does not know how many components there are; it stops by itself (``stop
 folded and the unsensed neighbours are clearly nearer behind the tip, the walk climbs clockwise
 to them (:mod:`host_planner.online_tail`).  See docs/online.md.
 
+**Holes.**  Nobody tells the walk where the holes are: :meth:`OnlineFolder._pipe_rule` cuts
+a hole's pipe (Section VI; mouth at the top) where the walk meets a column again from the east
+above a gap it folded below, grows it as the sensors find its rows on the climb down beside
+it, and releases it when no gap turns out to be there (docs/online.md, "Shapes with holes").
+
 This module is pure (no I/O, no asyncio) and knows nothing of shapes: it imports neither
 shapely nor the planner's shape-side modules (a test checks its imports).  The host runtime,
 :class:`host_planner.host.online.OnlineHostCore`, uses the walk through two calls only:

@@ -185,3 +185,28 @@ def test_cli_runs_online_on_a_shape_with_a_hole(tmp_path, capsys):
     assert rc == 0, err
     got = json.loads(rep.read_text())
     assert got["ok"] and got["online"]
+
+
+SMALL_RING = Point(0, 0).buffer(3.2, 64).difference(Point(0, 0).buffer(1.3, 32))
+
+
+def test_pipe_found_over_the_bus_keeps_the_fault_guarantee():
+    """The small annulus over the simulated CAN bus, its pipe found by probe: the same chain
+    as in process, also with 30 % of the PROBE_RESULTs and 10 % of the FOLD_DONEs and ACKs
+    lost (retried, never guessed); a stuck link halts the fold cleanly, naming the link."""
+    from chainfold.sim.online import run_online
+
+    l = 0.45
+    fr = _frame(SMALL_RING, l)
+    res, _log = fold_online(_sense(SMALL_RING), fr)
+    assert res.stats["pipes_found"], "the ring needs a pipe"
+    lossy = run_online(SMALL_RING, l, links=700, seed=3, offline=False,
+                       faults="loss=0.3/fn=PROBE_RESULT,loss=0.1/fn=FOLD_DONE|ACK")
+    assert lossy["ok"] and lossy["world_ok"], lossy["reason"]
+    assert lossy["faults"]["probe_retries"] > 0
+    assert [tuple(v) for v in lossy["_chain"]] == [tuple(v) for v in res.chain]
+    assert verify_plan(Plan.from_lattice_chain(lossy["_chain"], None, fr), shape=SMALL_RING).ok
+    stuck = run_online(SMALL_RING, l, links=700, seed=3, offline=False,
+                       faults="node=300:stuck@FOLD_DONE:299")
+    assert not stuck["ok"] and stuck["outcome"] != "folded"
+    assert "300" in stuck["reason"] and "\n" not in stuck["reason"]

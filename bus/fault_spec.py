@@ -36,8 +36,10 @@ __all__ = [
 #: node events beyond the bus's own (cut, bus_off) that the simulation harness applies
 #: (``chainfold.sim.harness.NODE_EVENTS``; the tests keep the two lists equal)
 HARDWARE_EVENTS = ("reboot", "stuck", "jam", "latch_fail", "sensor_lie", "gateway_dead")
-#: the most values one range ``a-b`` may hold
-MAX_RANGE = 1 << 16
+#: the most values one range ``a-b`` may hold: every node number of the longest chain
+MAX_RANGE = MAX_NODE + 1
+#: the values a node or port range may span (an ID range's IDs are checked one by one)
+_SPAN = {"node": (0, MAX_NODE), "port": (1, MAX_NODE)}
 #: fields (after the value) each effect takes, and whether it takes ``rx=``
 EFFECTS = {"loss": (1, True), "rxloss": (1, True), "burst": (2, True), "dup": (1, False),
            "reorder": (2, False), "delay": (3, True), "jitter": (1, True), "corrupt": (2, False)}
@@ -45,6 +47,7 @@ SELECTORS = ("fn", "node", "id", "sender", "rx")
 _UNITS = (("us", 1e-6), ("ms", 1e-3), ("s", 1.0))
 _RANGE = re.compile(r"(\d+)\s*-\s*(\d+)")
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*")
+_LINK_PORT = re.compile(r"(?:link)?(\d+)")
 
 
 class _Bad(Exception):
@@ -127,8 +130,14 @@ def _values(s: str, kind: str, label: str = "node") -> list:
             a, b = int(m.group(1)), int(m.group(2))
             if a > b:
                 raise _Bad(f"empty range {part!r} ({a} > {b})")
+            span = _SPAN.get(kind)
+            if span is not None and not span[0] <= a <= b <= span[1]:
+                raise _Bad(f"node range {part!r} out of range {span[0]}..{span[1]}")
             if b - a + 1 > MAX_RANGE:
                 raise _Bad(f"range {part!r} holds more than {MAX_RANGE} values")
+            out.extend(range(a, b + 1) if span is not None else ())
+            if span is not None:
+                continue  # every value checked by its bounds
             vals: list = list(range(a, b + 1))
         elif kind == "fn":
             vals = [_fn_code(part)]
@@ -332,8 +341,14 @@ def parse_fault_spec(spec: str | None, seed: int | None = None, max_hold: float 
 def _port_ok(name: str, links: int, ports: Collection[str]) -> bool:
     if name in ports or name == "*":
         return True
-    m = re.fullmatch(r"(?:link)?(\d+)", name)
+    m = _LINK_PORT.fullmatch(name)
     return m is not None and 1 <= int(m.group(1)) <= links
+
+
+def _first(values: Collection | None, bad) -> Any:
+    """The first value (in text order, as ``str``) for which ``bad(v)``; None: none."""
+    found = [v for v in values or () if bad(v)]
+    return min(found, key=str) if found else None
 
 
 def check_fault_layer(layer: FaultLayer, *, links: int,
@@ -350,18 +365,19 @@ def check_fault_layer(layer: FaultLayer, *, links: int,
     for r in layer.rules:
         src = r.source or r.kind
         m = r.match
-        for v in sorted(m.nodes or (), key=str):
-            if not isinstance(v, int) or not 0 <= v <= links:
-                fail(src, f"node={v}: IDs carry node 0 (host, broadcast) or 1..{links} ({where})")
-        for v in sorted(m.ids or (), key=str):
-            if not isinstance(v, int) or v & NODE_MASK > links:
-                fail(src, f"id={v} is for no node of this chain ({where})")
-        for v in sorted(m.senders or ()):
-            if not _port_ok(v, links, ports):
-                fail(src, f"sender={v}: no such port ({where}, besides: {', '.join(ports)})")
-        for v in sorted(r.rx or ()):
-            if not _port_ok(v, links, ports):
-                fail(src, f"rx={v}: no such port ({where}, besides: {', '.join(ports)})")
+        # the first bad value in text order; O(values), not a sort: a range may name 10^6
+        bad = _first(m.nodes, lambda v: not isinstance(v, int) or not 0 <= v <= links)
+        if bad is not None:
+            fail(src, f"node={bad}: IDs carry node 0 (host, broadcast) or 1..{links} ({where})")
+        bad = _first(m.ids, lambda v: not isinstance(v, int) or v & NODE_MASK > links)
+        if bad is not None:
+            fail(src, f"id={bad} is for no node of this chain ({where})")
+        bad = _first(m.senders, lambda v: not _port_ok(v, links, ports))
+        if bad is not None:
+            fail(src, f"sender={bad}: no such port ({where}, besides: {', '.join(ports)})")
+        bad = _first(r.rx, lambda v: not _port_ok(v, links, ports))
+        if bad is not None:
+            fail(src, f"rx={bad}: no such port ({where}, besides: {', '.join(ports)})")
         if r.p == 0:
             warnings.append(f"fault item {src!r} has probability 0: it injects nothing")
     for ev in [*layer.events, *layer.extra]:

@@ -24,7 +24,7 @@ from bus.fault_spec import (
     parse_fault_spec,
 )
 from bus.frame import Frame
-from bus.protocol import Fn, function_of, make_id
+from bus.protocol import MAX_NODE, Fn, function_of, make_id
 from bus.simbus import SimBus
 
 N_EXAMPLES = int(os.environ.get("FAULT_FUZZ_EXAMPLES", "150"))
@@ -85,7 +85,9 @@ def test_every_form_of_the_grammar_parses_to_exact_values():
     ("loss=0.1/node=9-2", "empty range '9-2' (9 > 2)"),
     ("loss=0.1/id=0x99990001", "not a 29-bit arbitration ID"),
     ("loss=0.1/id=0x12300001", "function code 0x123 is no message"),
-    ("loss=0.1/id=x", "id 'x' is not a number"), ("loss=0.1/id=0-70000", "more than 65536"),
+    ("loss=0.1/id=x", "id 'x' is not a number"), ("loss=0.1/id=0-2000000", "more than 1048576"),
+    ("loss=0.1/node=1000-1048576", "node range '1000-1048576' out of range 0..1048575"),
+    ("rxloss=0.1/rx=0-9", "node range '0-9' out of range 1..1048575"),
     ("loss=0.1/sender=a b", "'a b' is no port name or node number"),
     ("loss=0.1/fn=ACK/fn=NMT", "selector fn= given twice"),
     ("reorder=0.1/rx=3", "rx= applies to loss, rxloss, burst, delay and jitter, not reorder"),
@@ -122,6 +124,22 @@ def test_rules_that_can_never_match_a_chain_of_9(spec, needle):
     assert str(e.value) == f"fault item {spec!r} can never match anything: " \
         f"{str(e.value).split(': ', 1)[1]}" and needle in str(e.value)
     assert check_fault_layer(layer, links=10, ports=("host", "nobody")) == []
+
+
+def test_ranges_reach_every_node_of_the_longest_chain():
+    # chains go to MAX_NODE links (20-bit node numbers): a range past node 65,536 is a
+    # range like any other, one past MAX_NODE a one-line refusal (test_refusals_name_the_item)
+    layer = parse_fault_spec("loss=0.1/node=69990-70010,rxloss=0.2/rx=65000-70000|link3,"
+                             "node=70000-70002:reboot@FOLD_DONE:69999")
+    assert layer.rules[0].match.nodes == set(range(69990, 70011))
+    assert layer.rules[1].rx == {str(k) for k in range(65000, 70001)} | {"link3"}
+    assert [e.node for e in layer.extra] == ["70000", "70001", "70002"]
+    assert check_fault_layer(layer, links=70010) == []
+    with pytest.raises(FaultSpecError, match=r"node=70010: IDs carry node 0 .* 1\.\.70009"):
+        check_fault_layer(layer, links=70009)
+    whole = parse_fault_spec(f"loss=0.1/node=0-{MAX_NODE}")
+    assert len(whole.rules[0].match.nodes) == MAX_NODE + 1
+    assert check_fault_layer(whole, links=MAX_NODE) == []
 
 
 def test_the_harness_applies_exactly_the_hardware_events():

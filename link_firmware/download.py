@@ -56,7 +56,8 @@ class _Chunks:
     SHA-256 run, the held chunk, the out-of-order buffer). Links that started the same download
     at the same point and hear the same chunks share one (:class:`ChunkStreams`)."""
 
-    __slots__ = ("buf", "counts", "held", "next", "own_at", "pool", "riders", "run", "sha")
+    __slots__ = ("buf", "counts", "held", "next", "own_at", "plans", "pool", "riders", "run",
+                 "sha")
 
     def __init__(self, secure: bool, pool: ChunkStreams | None = None):
         self.next = 0                      # the next chunk index expected in order
@@ -67,6 +68,9 @@ class _Chunks:
         self.pool = pool                   # shared: the pool that hands it out, else None
         self.riders: dict[PlanDownload, int] = {}             # rider -> its own chunk
         self.own_at: dict[int, dict[PlanDownload, int]] = {}   # chunk -> {rider: position}
+        #: (count, CRC) -> riders that know the plan so (None, None: not yet): the riders of
+        #: an implicit download learn it from PLAN_END one by one
+        self.plans: Counter = Counter()
         #: what each rider's firmware would have counted (dup_chunk, chunk_out_of_order, ...):
         #: added to its counters when it leaves
         self.counts: Counter = Counter()
@@ -158,8 +162,11 @@ class PlanDownload:
 
     def set_plan(self, n: int | None, crc: int | None) -> None:
         """The plan's length and CRC (from PLAN_BEGIN, or PLAN_END when BEGIN was lost)."""
-        if getattr(self, "c", None) is not None and (n, crc) != (self.n, self.crc):
-            self.unshare()   # the riders of a stream agree on the plan
+        c = getattr(self, "c", None)
+        if c is not None and c.pool is not None and (n, crc) != (self.n, self.crc):
+            # the chunk state does not depend on the plan's length: the stream only shares
+            # chunks while its riders agree on it (ChunkStreams.deliver)
+            c.pool.replan(c, (self.n, self.crc), (n, crc))
         self.n = n
         self.crc = crc
         self.n_ch = None if n is None else (n + TURNS_PER_CHUNK - 1) // TURNS_PER_CHUNK
@@ -222,11 +229,16 @@ class ChunkStreams:
 
     Every link hears every PLAN_CHUNK and runs the same CRC over the same chunks: N links x
     N/20 chunks of identical work. The links that open the same download (session, count, CRC,
-    authentication) before any chunk came share one chunk state, and :meth:`in_order` advances
-    it once for all of them, keeping each one's own turn code; a link that has to do anything
-    else with it (a chunk out of order, a reset, the last chunk, a reboot) first takes a
-    private copy (:meth:`PlanDownload.unshare`), so every link still does exactly what it would
-    do alone. ``listener(download, riding)`` hears every link that joins or leaves.
+    authentication) before any chunk came share one chunk state, and :meth:`deliver` advances
+    it once for all of them, keeping each one's own turn code. A download whose PLAN_BEGIN was
+    lost is opened by its first chunk, count and CRC unknown: the fleet opens those first
+    (``Firmware.open_download_for``), so that they share one state too, and its riders go on
+    sharing it after each has learnt count and CRC from PLAN_END (the state does not depend on
+    them; chunks are shared only while the riders agree, :meth:`replan`). A link that has to
+    do anything else with it (the chunk that completes the download, a reset, a reboot, a
+    plan other than the others') first takes a private copy (:meth:`PlanDownload.unshare`),
+    so every link still does exactly what it would do alone. ``listener(download, riding)``
+    hears every link that joins or leaves.
     """
 
     def __init__(self, listener=None):
@@ -241,6 +253,7 @@ class ChunkStreams:
             c = self.open[key] = _Chunks(secure, self)
         chunk, pos = own
         c.riders[dl] = chunk
+        c.plans[(dl.n, dl.crc)] += 1
         self.live[c] = None
         if chunk >= 0:
             c.own_at.setdefault(chunk, {})[dl] = pos
@@ -250,6 +263,7 @@ class ChunkStreams:
 
     def leave(self, c: _Chunks, dl: PlanDownload) -> None:
         chunk = c.riders.pop(dl, -1)
+        self.replan(c, (dl.n, dl.crc), None)
         at = c.own_at.get(chunk)
         if at is not None:
             at.pop(dl, None)   # O(1): N links leave at the end of a download
@@ -261,6 +275,17 @@ class ChunkStreams:
         if self.listener is not None:
             self.listener(dl, False)
 
+    @staticmethod
+    def replan(c: _Chunks, old: tuple, new: tuple | None) -> None:
+        """A rider of ``c`` learnt the plan as ``new`` (None: it left)."""
+        left = c.plans[old] - 1
+        if left > 0:
+            c.plans[old] = left
+        else:
+            del c.plans[old]
+        if new is not None:
+            c.plans[new] += 1
+
     def streams(self) -> list[_Chunks]:
         """Every chunk state that links ride now (a link that joins a download later than the
         others rides a state of its own: theirs has moved on)."""
@@ -270,15 +295,16 @@ class ChunkStreams:
         """Chunk ``index`` of ``session`` (its turn codes ``turns``) for every rider of ``c``:
         what each rider's firmware would do with it alone (``Firmware._on_chunk``: the next
         chunk in order, one out of order buffered, a duplicate or one beyond the plan
-        counted), done once, as long as no action follows (it does not complete the
-        download). False (nothing done) otherwise: the caller gives it to each link."""
-        if not c.riders:
+        counted; the plan's length may be unknown yet: its PLAN_BEGIN was lost), done once,
+        as long as no action follows (it does not complete the download) and the riders
+        agree on the plan. False (nothing done) otherwise: the caller gives it to each link."""
+        if not c.riders or len(c.plans) != 1:
             return False
-        dl = next(iter(c.riders))   # the riders agree on session and plan (join's key)
+        dl = next(iter(c.riders))   # the riders agree on session (join's key) and plan
         n_ch = dl.n_ch
-        if dl.session != session or n_ch is None or dl.crc is None:
+        if dl.session != session:
             return False
-        if index >= n_ch:
+        if n_ch is not None and index >= n_ch:
             c.counts["chunk_out_of_range"] += 1
             return True
         if index < c.next or index in c.buf:
@@ -295,7 +321,7 @@ class ChunkStreams:
         nxt = index + 1
         while nxt in c.buf:
             nxt += 1
-        if nxt >= n_ch:
+        if n_ch is not None and dl.crc is not None and nxt >= n_ch:
             return False  # it completes the download: every link checks and acts on its own
         self._own(c, index, turns)
         c.take(turns)

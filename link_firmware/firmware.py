@@ -899,17 +899,34 @@ class Firmware:
         PLAN_BEGIN was lost), or None when the chunk is not for a download (counted)."""
         if dl is not None and dl.session == sess:
             return dl
-        if self.plan_ok and sess == self.session:
-            self.counters["dup_chunk"] += 1
-            return None
-        if sess == 0 or self.state not in PLAN_STATES:
-            self.counters["plan_busy" if sess else "bad_chunk"] += 1
-            return None
-        if self.session != 0 and sess != self.session and not session_newer(sess, self.session):
-            self.counters["stale_session"] += 1
+        refused = self._refuses_chunk(sess)
+        if refused is not None:
+            self.counters[refused] += 1
             return None
         # PLAN_BEGIN lost: an implicit download; PLAN_END will give count and CRC
         return self._new_download(sess, None, None)
+
+    def _refuses_chunk(self, sess: int) -> str | None:
+        """Why a chunk of session ``sess`` opens no download here (the counter), or None."""
+        if self.plan_ok and sess == self.session:
+            return "dup_chunk"
+        if sess == 0 or self.state not in PLAN_STATES:
+            return "plan_busy" if sess else "bad_chunk"
+        if self.session != 0 and sess != self.session and not session_newer(sess, self.session):
+            return "stale_session"
+        return None
+
+    def open_download_for(self, sess: int) -> bool:
+        """Open the implicit download that a chunk of session ``sess`` would open (its
+        PLAN_BEGIN was lost), without taking the chunk: what ``_on_chunk`` does first, so that
+        a simulated fleet can let the links that open the same download share its chunk state
+        (``ChunkStreams``) before it hands them the chunk. False: the chunk would open none."""
+        dl = self._dl
+        if self._node is None or (dl is not None and dl.session == sess) or \
+                self._refuses_chunk(sess) is not None:
+            return False
+        self._new_download(sess, None, None)
+        return True
 
     def _f_plan_end(self, node, s, out, authentic: bool = False) -> None:
         """PLAN_END (with a key: ``authentic`` once its AUTH verified against the digest)."""

@@ -123,6 +123,9 @@ class LinkShell:
             self.hw.line.set_out(None)
         self.offline = True
         self.powered_off = True
+        unshare = getattr(self.fw, "unshare_download", None)
+        if unshare is not None:
+            unshare()  # dead: a fleet must not go on feeding its download
 
     def _rebooted(self, reason: int) -> None:
         if self.powered_off:

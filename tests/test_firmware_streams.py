@@ -14,6 +14,7 @@ from bus.simbus import SimBus
 from chainfold.sim import public_report, simulate
 from chainfold.sim.plans import strip_of_links
 from chainfold.sim.rig import SimRig
+from link_firmware.firmware import Firmware
 from link_firmware.shell import LinkShell
 from link_firmware.sim import Fleet
 from support.fleet import MiniHost
@@ -23,9 +24,10 @@ TURNS = [int(t) for t in strip_of_links(N).turns]
 
 
 def _download(share: bool, *, drop: int | None = None, reboot: int | None = None,
-              fold: bool = False):
+              fold: bool = False, begin: bool = True):
     """Enumerate, download (chunk ``drop`` left out of the first pass, link ``reboot``
-    rebooted during it), optionally fold; what every link holds, and the host's frames."""
+    rebooted during it, no PLAN_BEGIN unless ``begin``), optionally fold; what every link
+    holds, and the host's frames."""
     async def main():
         bus = SimBus()
         host = MiniHost(bus)
@@ -35,7 +37,7 @@ def _download(share: bool, *, drop: int | None = None, reboot: int | None = None
         loop = asyncio.get_running_loop()
         if reboot is not None:  # the 7th chunk is on the wire 1 ms after the plan's start
             loop.call_at(loop.time() + 0.001, fleet.reboot, reboot)
-        for f in frames:
+        for f in frames[0 if begin else 1:]:
             if drop is None or f.arbitration_id != frames[1 + drop].arbitration_id:
                 host.port.send(f)
         await asyncio.sleep(1.0)
@@ -73,12 +75,38 @@ def test_every_link_keeps_its_own_turn_and_chunks_cost_one_update(monkeypatch):
     assert streams.streams() == []      # every link left its stream with the plan held
 
 
-@pytest.mark.parametrize("drop, reboot", [(7, None), (None, 150), (3, 9)])
-def test_a_lost_chunk_or_a_reboot_during_the_download_changes_nothing(drop, reboot):
+def test_downloads_opened_by_a_chunk_share_it_and_ride_on_through_plan_end(monkeypatch):
+    # PLAN_BEGIN lost: each link opens its download from the first chunk it hears, count and
+    # CRC unknown; the fleet opens them all before that chunk, so they share every chunk,
+    # and PLAN_END (count and CRC at last) completes each link's download on its own
+    calls = [0]
+    on_chunk = LinkShell.on_chunk
+
+    def counted(self, ev):
+        calls[0] += 1
+        on_chunk(self, ev)
+    monkeypatch.setattr(LinkShell, "on_chunk", counted)
+    alone = _download(False, begin=False, fold=True)[:2]
+    assert calls[0] == N * 20
+    calls[0] = 0
+    shared, sent, streams = _download(True, begin=False, fold=True)
+    assert calls[0] == 0                # not one chunk given to a link on its own
+    assert (shared, sent) == alone
+    assert [own for _, own, *_ in shared] == [None, *TURNS]
+    assert {st for st, *_ in shared} == {State.folded}
+    assert all(dict(c)["downloads"] == 1 and "dup_plan" not in dict(c) for *_, c, _ in shared)
+    assert streams.streams() == []
+
+
+@pytest.mark.parametrize("drop, reboot, begin", [(7, None, True), (None, 150, True),
+                                                 (3, 9, True), (5, None, False),
+                                                 (None, 40, False)])
+def test_a_lost_chunk_or_a_reboot_during_the_download_changes_nothing(drop, reboot, begin):
     # the links leave their shared state where one alone would do something else: the gap
-    # after a lost chunk (out of order, buffered, nacked), a reboot; the end is the same
-    alone = _download(False, drop=drop, reboot=reboot)[:2]
-    shared = _download(True, drop=drop, reboot=reboot)[:2]
+    # after a lost chunk (out of order, buffered, nacked), a reboot; the end is the same,
+    # PLAN_BEGIN heard or lost
+    alone = _download(False, drop=drop, reboot=reboot, begin=begin)[:2]
+    shared = _download(True, drop=drop, reboot=reboot, begin=begin)[:2]
     assert shared == alone
     links, _ = shared
     assert all(ok for _, _, ok, *_ in links)
@@ -113,6 +141,35 @@ def test_faults_that_hit_every_receiver_alike_keep_the_shared_chunk_port(tmp_pat
                         ("node=5:cut@1.0+0.5", False), ("node=5:reboot@1.0", True), ("", True)):
         rig = SimRig(2001, None, faults=each or None)
         assert rig.shared_chunks is share, each
+
+
+def test_whole_runs_with_plan_begin_lost_are_the_same_shared_or_alone(tmp_path, monkeypatch):
+    # every frame fault that hits all receivers alike, and PLAN_BEGIN always lost: every
+    # download is opened by a chunk; shared, one chunk (the one that completes a download)
+    # reaches each link on its own, the rest are shared through loss, duplicates, reordering,
+    # delay, corruption, bursts and the repair rounds
+    spec = ("loss=1/fn=PLAN_BEGIN,loss=0.1,dup=0.05,reorder=0.05:2,delay=1ms:2ms:0.3,"
+            "corrupt=0.05,burst=0.02:3")
+    calls, opened = [0], [0]
+    on_chunk, open_for = LinkShell.on_chunk, Firmware.open_download_for
+
+    def counted(self, ev):
+        calls[0] += 1
+        on_chunk(self, ev)
+
+    def opens(self, sess):
+        done = open_for(self, sess)
+        opened[0] += done
+        return done
+    monkeypatch.setattr(LinkShell, "on_chunk", counted)
+    monkeypatch.setattr(Firmware, "open_download_for", opens)
+    alone = _run(spec, False, tmp_path)
+    assert calls[0] == 0 and opened[0] == 0   # each link's own port: no shared chunk events
+    shared = _run(spec, True, tmp_path)
+    assert shared == alone and alone[1]["ok"]
+    assert alone[1]["faults"]["injected_by_kind"]["loss"] > 10
+    assert opened[0] == N                     # every link's download opened by a chunk
+    assert calls[0] == N                      # 20 chunks and their resends: all shared but one
 
 
 def test_a_link_that_joins_late_rides_alone_and_the_others_go_on():

@@ -172,10 +172,15 @@ class Fleet:
                 turns = self._chunk_turns.turns(frame.data)
             except DecodeError:
                 turns = None
+            # a chunk that opens a download (its PLAN_BEGIN was lost) opens it for every link
+            # that would, before the chunk: those downloads start together and share a state
+            sess = frame.data[0] & 0xF
+            for sh in list(self._walkers.values()):
+                if not sh.offline:
+                    sh.fw.open_download_for(sess)
             for c in streams.streams():
                 # what every rider would do with it alone, once; anything else: each alone
-                if turns is None or not streams.deliver(c, ev.chunk, frame.data[0] & 0xF,
-                                                        turns):
+                if turns is None or not streams.deliver(c, ev.chunk, sess, turns):
                     for dl in list(c.riders):
                         dl.unshare()
             walkers = self._walkers

@@ -150,6 +150,10 @@ def session_newer(new: int, old: int) -> bool:
     return 1 <= d <= 7
 
 
+#: what ``link_filters(node, nacks=True)`` adds to ``link_filters(node)``
+_NACK_FILTERS = link_filters(1, nacks=True)[len(link_filters(1)):]
+
+
 def _angle_sig(a: float) -> float:
     a = ((a + 180.0) % 360.0) - 180.0
     return max(-180.0, min(180.0, round(a, 2)))
@@ -170,6 +174,7 @@ class Firmware:
         self.cfg = config or FirmwareConfig()
         self._streams = chunk_streams
         self._dl: PlanDownload | None = None
+        self._filters_of: tuple = (None, ())     # (node, link_filters(node)): built once
         self.codec = codec or default_codec()
         self._enc = self.codec.encode
         self._chunks = chunk_turns if chunk_turns is not None else ChunkTurns()
@@ -220,8 +225,15 @@ class Firmware:
 
     def acceptance_filters(self) -> tuple:
         """The acceptance filters this link wants now (``link_filters``)."""
-        return link_filters(self._node, nacks=self.nack_pending is not None or
-                            self._epoch_nack)
+        node = self._node
+        base = self._filters_of
+        if base[0] != node or not base[1]:
+            base = self._filters_of = (node, link_filters(node))
+        if node is not None and (self.nack_pending is not None or self._epoch_nack):
+            # link_filters(node, nacks=True): a plan or epoch nack waiting for its slot
+            # listens to the other links' ACKs; every link does so once per repair round
+            return base[1] + _NACK_FILTERS
+        return base[1]
 
     # ------------------------------------------------------------------------------------
     # volatile state (lost at a reboot)
@@ -963,8 +975,10 @@ class Firmware:
             self._plan_nack(out, sess, AckReason.missing_chunk, dl.next)
 
     #: missing_chunk nacks a link sends per PLAN_END at most, each naming a run of at most
-    #: RUN_MAX + 1 missing chunks (ACK.Detail, ACK.Run): the rest waits for the next round
-    MAX_RUN_NACKS = 16
+    #: RUN_MAX + 1 missing chunks (ACK.Detail, ACK.Run): the rest waits for the next round.
+    #: 64 (7 ms of a 1 Mbit/s bus) name every gap of a 10^4-link plan (500 chunks) under 10 %
+    #: loss in one round; 16 took four rounds there, each one PLAN_END for every link
+    MAX_RUN_NACKS = 64
     RUN_MAX = 15
 
     def _missing_runs(self, dl) -> list[tuple[int, int]]:

@@ -7,7 +7,7 @@ the same session and reason names its first missing chunk first. A link sends on
 of missing chunks (Detail..Detail+Run); the host resends exactly the chunks named.
 """
 from bus.codec import default_codec, plan_frames
-from bus.protocol import FUNCTION_ID_MASK, AckReason, Fn, make_id
+from bus.protocol import FUNCTION_ID_MASK, MAX_NODE, AckReason, Fn, make_id
 from chainfold.sim import simulate
 from chainfold.sim.plans import strip_plan
 from link_firmware.events import (
@@ -17,6 +17,7 @@ from link_firmware.events import (
     SetTimer,
     TimerExpired,
 )
+from link_firmware.filters import link_filters
 from link_firmware.firmware import FirmwareConfig
 from link_firmware.testing import boot, frame, sent
 
@@ -45,16 +46,26 @@ def listens(actions):
     return ACK_ALL in fl[-1].filters if fl else None
 
 
+def programmed(actions):
+    return [a.filters for a in actions if isinstance(a, SetAcceptanceFilters)]
+
+
 def test_nack_waits_its_slot_listening():
     fw, _fs, out = missing_chunk_1(30)
     assert [d.name for d in sent(out)] == []
     (t,) = [a for a in out if isinstance(a, SetTimer) and a.name == "nack"]
     assert abs(t.after - 30 * FirmwareConfig().nack_slot_s) < 1e-12
-    assert listens(out) is True
+    assert listens(out) is True and programmed(out) == [link_filters(30, nacks=True)]
     out = fw.handle(TimerExpired("nack"))
     (a,) = sent(out)
     assert a.name == "ACK" and a.signals["Reason"] == AckReason.missing_chunk
     assert a.signals["Detail"] == 1 and listens(out) is False
+    assert programmed(out) == [link_filters(30)]
+    # other numbers, up to the last: their own filters, nacks on and off
+    for node in (2, 31, 32, 70_000, MAX_NODE):
+        fw, _fs, out = missing_chunk_1(node)
+        assert programmed(out)[-1] == link_filters(node, nacks=True)
+        assert programmed(fw.handle(TimerExpired("nack"))) == [link_filters(node)]
 
 
 def test_an_identical_nack_of_another_link_suppresses_ours():
@@ -129,14 +140,14 @@ def test_one_nack_per_run_of_missing_chunks():
     assert listens(out) is False
 
 
-def test_runs_are_cut_at_sixteen_chunks_and_sixteen_nacks():
+def test_runs_are_cut_at_sixteen_chunks_and_sixty_four_nacks():
     fw, _fs, _ = download_without(set(range(2, 40)), 45)
     assert runs_named(fw.handle(TimerExpired("nack"))) == [(2, 15), (18, 15), (34, 5)]
-    # every other chunk missing: the first 16 gaps now, the rest next round
-    fw, _fs, _ = download_without(set(range(1, 80, 2)), 80)
+    # every other chunk missing: the first 64 gaps now, the rest next round
+    fw, _fs, _ = download_without(set(range(1, 300, 2)), 300)
     out = fw.handle(TimerExpired("nack"))
-    assert runs_named(out) == [(k, 0) for k in range(1, 33, 2)]
-    assert len(runs_named(out)) == fw.MAX_RUN_NACKS
+    assert runs_named(out) == [(k, 0) for k in range(1, 129, 2)]
+    assert len(runs_named(out)) == fw.MAX_RUN_NACKS == 64
 
 
 def test_a_nack_whose_run_holds_our_first_gap_suppresses_ours():

@@ -228,25 +228,37 @@ class Plan:
         return cls(l, V, lv, turns, frame, None if r is None else float(r), labels, meta, fmt)
 
     def save(self, path: str | Path) -> None:
-        """Write the plan as compact JSON (:meth:`to_json_bytes`)."""
-        Path(path).write_bytes(self.to_json_bytes() + b"\n")
+        """Write the plan as compact JSON (:meth:`to_json_bytes`, and a newline), piece by
+        piece: the document is never whole in memory."""
+        with open(path, "wb") as f:
+            for part in self._json_parts():
+                f.write(part)
+            f.write(b"\n")
 
     def to_json_bytes(self) -> bytes:
         """The JSON object of :meth:`to_json` as compact UTF-8 text, by msgspec (a dependency):
         the same document as ``json.dumps`` writes (floats by their shortest repr), without the
-        lists of lists.  Each array is encoded a piece of :data:`_ROWS` rows at a time, as
-        tuples from one flat ``tolist`` (only the piece's Python objects exist at once), and
-        goes into the document as raw JSON; the cyclic garbage collector is paused meanwhile (a
-        big plan's millions of new objects would otherwise set off collections that rescan
-        everything alive)."""
+        lists of lists."""
+        return b"".join(self._json_parts())
+
+    def _json_parts(self):
+        """The compact JSON text of :meth:`to_json`, in pieces.  Each array is encoded
+        :data:`_ROWS` rows at a time from one flat ``tolist`` (only the piece's Python objects
+        exist at once); the cyclic garbage collector is paused meanwhile (a big plan's millions
+        of new objects would otherwise set off collections that rescan everything alive)."""
         import msgspec
 
-        d = self.to_json(arrays=True)
+        enc = msgspec.json.Encoder()
         with _gc_paused():
-            for key, value in d.items():
+            sep = b"{"
+            for key, value in self.to_json(arrays=True).items():
+                yield sep + enc.encode(key) + b":"
+                sep = b","
                 if isinstance(value, np.ndarray):
-                    d[key] = msgspec.Raw(_array_json(value))
-            return msgspec.json.encode(d)
+                    yield from _array_parts(value, enc)
+                else:
+                    yield enc.encode(value)
+            yield b"}"
 
     @classmethod
     def load(cls, path: str | Path) -> Plan:
@@ -286,23 +298,50 @@ def _gc_paused():
             gc.enable()
 
 
-_ROWS = 1 << 16  # rows of an array encoded at a time (Plan.to_json_bytes)
+_ROWS = 1 << 16  # rows of an array encoded at a time (Plan._json_parts)
 
 
-def _array_json(a: np.ndarray) -> bytes:
-    """JSON text of a 1-D array or of the rows of a 2-column array (lists of two numbers)."""
-    import msgspec
-
-    enc = msgspec.json.Encoder()
-    pieces = []
+def _array_parts(a: np.ndarray, enc):
+    """JSON text of a 1-D array, or of the rows of a 2-column array (lists of two numbers),
+    in pieces of :data:`_ROWS` rows."""
+    yield b"["
     for s0 in range(0, len(a), _ROWS):
+        if s0:
+            yield b","
         flat = a[s0 : s0 + _ROWS].ravel().tolist()
-        if a.ndim == 2:
+        if a.ndim == 2 and a.dtype.kind == "f":
             it = iter(flat)
             flat = list(zip(it, it, strict=True))
-        pieces.append(enc.encode(flat)[1:-1])  # without its brackets
+            yield enc.encode(flat)[1:-1]  # without its brackets
+        elif a.ndim == 2:
+            yield _pairs(enc.encode(flat)[1:-1])
+        else:
+            yield enc.encode(flat)[1:-1]
         del flat
-    return b"[" + b",".join(pieces) + b"]"
+    yield b"]"
+
+
+_ROW_SEP = np.frombuffer(b"],[", dtype=np.uint8)
+
+
+def _pairs(text: bytes) -> bytes:
+    """``x0,y0,x1,y1,...,xn,yn`` -> ``[x0,y0],[x1,y1],...,[xn,yn]``, on the bytes (a number's
+    text has no comma: every second comma becomes ``],[``); for integers, where building the
+    pairs as tuples would cost more than encoding them."""
+    buf = np.frombuffer(text, dtype=np.uint8)
+    sep = np.flatnonzero(buf == ord(","))[1::2]  # the commas between rows
+    grow = np.zeros(len(buf), dtype=np.int64)
+    grow[sep[sep + 1 < len(buf)] + 1] = 2  # each of them becomes three bytes
+    at = np.cumsum(grow)
+    at += np.arange(1, len(buf) + 1)
+    out = np.empty(len(buf) + 2 * len(sep) + 2, dtype=np.uint8)
+    out[at] = buf
+    out[0] = ord("[")
+    out[-1] = ord("]")
+    where = at[sep]
+    for j in range(3):
+        out[where + j] = _ROW_SEP[j]
+    return out.tobytes()
 
 
 def checked_chain(link_length: Any, vertices: Any) -> tuple[float, np.ndarray]:

@@ -111,6 +111,20 @@ def test_save_writes_what_json_would(tmp_path_factory, l, angle, ox, oy):
     assert text.endswith(b"}\n") and b" " not in text.split(b'"labels"')[0]
     assert json.loads(text) == json.loads(json.dumps(p.to_json()))
     assert Plan.load(path) == p
+    assert text == p.to_json_bytes() + b"\n"  # written piece by piece, the same bytes
+
+
+@pytest.mark.parametrize("rows", [0, 1, 2, 3, 1000, (1 << 16) + 5])
+def test_integer_rows_are_written_as_json_writes_them(rows):
+    """Integer pairs are cut out of one flat list's text on the bytes (host_planner.plan._pairs):
+    exactly the text of json.dumps, pieces of 2^16 rows joined."""
+    import msgspec
+
+    from host_planner.plan import _array_parts
+    a = np.random.default_rng(rows).integers(-(1 << 40), 1 << 40, size=(rows, 2))
+    a[: rows // 2] //= 1 << 30  # short numbers and long ones, negative ones
+    got = b"".join(_array_parts(a, msgspec.json.Encoder()))
+    assert got == json.dumps(a.tolist(), separators=(",", ":")).encode()
 
 
 # --------------------------------------------------------------------------------------------

@@ -79,9 +79,12 @@ class _Chunks:
         return self.next == 0 and self.held is None and not self.buf and not self.counts
 
     def copy(self) -> _Chunks:
-        c = _Chunks(False)
+        """A private copy of the chunk state (no riders: what a shared state keeps for them
+        is not made, 10^4 links take one each when their download completes)."""
+        c = _Chunks.__new__(_Chunks)
         c.next, c.run, c.held, c.buf = self.next, self.run, self.held, dict(self.buf)
         c.sha = None if self.sha is None else self.sha.copy()
+        c.pool = None
         return c
 
     def take(self, turns: bytes) -> None:

@@ -928,6 +928,18 @@ class Firmware:
             return "stale_session"
         return None
 
+    def count_dup_chunk(self, sess: int) -> bool:
+        """A chunk of session ``sess`` for a link that holds that session's plan and has no
+        download: all ``_on_chunk`` would do is count it (``dup_chunk``); done, True. A
+        simulated fleet asks this of each link first (the copies of a resent chunk reach
+        10^4 links after their download is complete), as cheap as a counter. False: any
+        other case, for ``handle``."""
+        if self._dl is not None or not self.plan_ok or sess != self.session or \
+                self._node is None:
+            return False
+        self.counters["dup_chunk"] += 1
+        return True
+
     def open_download_for(self, sess: int) -> bool:
         """Open the implicit download that a chunk of session ``sess`` would open (its
         PLAN_BEGIN was lost), without taking the chunk: what ``_on_chunk`` does first, so that
@@ -1127,7 +1139,7 @@ class Firmware:
             self.counters["epoch_nack_held"] += 1
             return
         self._epoch_nack = True
-        out.append(SetTimer(Timer.epoch_nack, self.cfg.nack_slot_s * ((self._node or 0) % 32)))
+        out.append(SetTimer(Timer.epoch_nack, self._nack_slot()))
         self._update_filters(out)
 
     def _other_epoch_nack(self, s: dict, out) -> None:
@@ -1149,12 +1161,17 @@ class Firmware:
             self._epoch_nack_credit -= 1.0
             self._ack(out, Fn.AUTH, 0, 0, AckReason.no_epoch)
 
+    def _nack_slot(self) -> float:
+        """How long this link waits before a nack that other links may send first (plan nacks,
+        no_epoch): nodes 1..31 have a slot each, the rest wait behind them in 32 slots (with
+        thousands of links, node % 32 alone set hundreds nacking in node 1's slot, and node 32
+        before node 1)."""
+        k = self._node or 0
+        return self.cfg.nack_slot_s * (k if k < 32 else 32 + k % 32)
+
     def _plan_nack(self, out, sess: int, reason: AckReason, detail: int) -> None:
         """Nack a download, after this link's slot unless another link nacks our first gap."""
-        # nodes 1..31 have a slot each; the rest wait behind them: with thousands of links,
-        # node % 32 alone set hundreds of links nacking in the same slot
-        k = self._node or 0
-        slot = self.cfg.nack_slot_s * (k if k < 32 else 32 + k % 32)
+        slot = self._nack_slot()
         if slot <= 0:
             self.nack_pending = None
             if reason == AckReason.missing_chunk and self.dl is not None:
@@ -1183,6 +1200,14 @@ class Firmware:
             out.append(CancelTimer(Timer.nack))
             self._update_filters(out)
             self.counters["nack_suppressed"] += 1
+        elif s["Function"] == Fn.PLAN_END and s["Result"] == AckResult.nack and \
+                s["Session"] == pend.session and s["Reason"] == pend.reason:
+            # another link's nacks of this round, not naming our first gap (yet, or the one
+            # that did was lost here): its burst holds the bus; wait our slot after it, so
+            # that ours follow only if none of its names our gap (a link's 64 nacks take
+            # 8 ms, longer than 40 slots: all those links' nacks were queued behind it)
+            out.append(SetTimer(Timer.nack, self._nack_slot()))
+            self.counters["nack_deferred"] += 1
         else:
             self.counters["link_traffic"] += 1
 

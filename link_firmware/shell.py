@@ -145,6 +145,11 @@ class LinkShell:
         else:
             self._feed(FrameReceived(arb, frame.data, frame.timestamp, frame=frame))
 
+    @property
+    def busy(self) -> bool:
+        """Executing actions: an event now is queued, handled after them."""
+        return self._busy
+
     def on_chunk(self, ev: ChunkReceived) -> None:
         """A well-formed PLAN_CHUNK (the fleet's shared chunk port gives every link the same
         event)."""

@@ -187,7 +187,9 @@ class Fleet:
             order = self.shells if len(walkers) == self.n else \
                 [walkers[i] for i in sorted(walkers)]
             for sh in order:
-                sh.on_chunk(ev)
+                # a link that holds this plan only counts it: without an event and a call
+                if sh.offline or sh.busy or not sh.fw.count_dup_chunk(sess):
+                    sh.on_chunk(ev)
             return
         for sh in shells:
             sh.on_chunk(ev)

@@ -96,9 +96,10 @@ def test_missing_chunk_nacks_are_merged_and_resent():
     d.frame("ACK", 20, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
             Reason=int(AckReason.missing_chunk), Detail=2)
     out = d.fire("nack")
-    assert [(f.name, f.node) for f in out] == [("PLAN_CHUNK", 1), ("PLAN_CHUNK", 2),
-                                               ("PLAN_END", 0)]
-    assert d.core.counters["chunk_resends"] == 2
+    # 2 of 3 chunks missed: each goes out twice, all of them, then all again
+    assert [(f.name, f.node) for f in out] == [("PLAN_CHUNK", 1), ("PLAN_CHUNK", 2)] * 2 + [
+        ("PLAN_END", 0)]
+    assert d.core.counters["chunk_resends"] == 4
     # no answer at all: PLAN_END again (the tail re-reports, links still missing nack)
     out = d.fire("plan")
     assert d.names(out) == ["PLAN_END"]
@@ -116,9 +117,50 @@ def test_a_nack_names_a_run_and_exactly_the_named_chunks_are_resent():
     d.frame("ACK", 40, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
             Reason=int(AckReason.missing_chunk), Detail=3, Run=1)  # overlaps: merged
     out = d.fire("nack")
-    assert [(f.name, f.node) for f in out] == [("PLAN_CHUNK", k) for k in (2, 3, 4, 5, 9, 11)] + [
-        ("PLAN_END", 0)]
-    assert d.core.counters["chunk_resends"] == 6
+    while "plan_tx" in d.timers:  # paced: 16 frames at a time
+        out += d.fire("plan_tx")
+    assert [(f.name, f.node) for f in out] == [("PLAN_CHUNK", k) for k in (2, 3, 4, 5, 9, 11)] * 3 \
+        + [("PLAN_END", 0)]
+    assert d.core.counters["chunk_resends"] == 18  # half of them lost: three copies each
+
+
+def _downloaded(config, x):
+    """A host that has sent the whole plan of ``x`` once."""
+    d = Driver(config, expect=x)
+    d.start()
+    d.frame("CHAIN_REPORT", x.n_links, Kind=int(ChainKind.enumerated), Session=0,
+            Count=x.n_links, Crc=0)
+    while "plan_tx" in d.timers:
+        d.fire("plan_tx")
+    return d
+
+
+def _resend_round(d, missing, run=0):
+    """Link 1 nacks the chunks ``missing`` (one nack each); the frames of the resend."""
+    d.t += 0.05  # past the hold-off of the last transmission
+    for k in missing:
+        d.frame("ACK", 1, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
+                Reason=int(AckReason.missing_chunk), Detail=k, Run=run)
+    out = d.fire("nack")
+    while "plan_tx" in d.timers:  # paced: 16 frames at a time
+        out += d.fire("plan_tx")
+    assert out[-1].name == "PLAN_END"
+    return [f.node for f in out[:-1]]
+
+
+@pytest.mark.parametrize("config, step, first, second", [
+    (None, 12, 2, 1),   # 42 of 500 lost (8 %): twice (42 x 0.084^2 = 0.3 expected to miss again)
+    (None, 5, 3, 1),    # 100 lost (20 %): three times (0.8), the most
+    (None, 100, 1, 1),  # 5 lost (1 %): once (0.05)
+    (HostConfig(resend_copies=1), 12, 1, 1),  # copies switched off
+])
+def test_a_resend_sends_as_many_copies_as_the_loss_seen_needs(config, step, first, second):
+    x = Expectation.from_plan(strip_plan(2500))  # 10,001 links, 500 chunks
+    d = _downloaded(config, x)
+    lost = list(range(3, 500, step))
+    assert _resend_round(d, lost) == lost * first
+    # of those, one missed again (every copy of it): the loss per copy is 1/len ** (1/copies)
+    assert _resend_round(d, [lost[1]]) == [lost[1]] * second
 
 
 def test_a_clean_fold_and_the_final_check():

@@ -102,6 +102,8 @@ class HostConfig:
     nack_gather_s: float = 0.005
     nack_holdoff_s: float = 0.02         # a nack of a chunk resent less than this ago answers
                                          # an older PLAN_END (late, reordered): wait, then resend
+    resend_copies: int = 3               # a nacked chunk is resent up to this many times in a
+                                         # round: as many as the loss seen needs (_copies)
     chunk_window: int | None = 16        # pace the download: this many frames, then wait so
     plan_max_load: float = 0.25          # that it fills at most this share of the bus
     chunk_gap_s: float | None = None     # (None: from plan_max_load and the bitrate)
@@ -207,6 +209,7 @@ class HostCore:
         self._plan_progress = False              # a node's first gap moved on since the last
         self._plan_rounds = 0                    # resend (that round is not a failed retry)
         self._resend_all = False
+        self._pass = (0, 1)                      # (chunks, copies of each) of the last pass
         self._last_nack_node = 0
         self._estops_left = 0
         self._pending_outcome: Outcome | None = None
@@ -441,6 +444,7 @@ class HostCore:
         self.phase = "download"
         self._plan_tries = 1
         self._chunk_sent = dict.fromkeys(range(len(self._plan_frames) - 2), self.now)
+        self._pass = (len(self._plan_frames) - 2, 1)
         self._queue_frames(list(self._plan_frames), out)
         self._timer(out, "plan", self.cfg.plan_timeout_s + 2 * self._download_time()
                     + self._rtt(self.n))
@@ -540,9 +544,14 @@ class HostCore:
             frames = list(self._plan_frames)
             self.counters["plan_resend_all"] += 1
             self._chunk_sent = dict.fromkeys(range(len(frames) - 2), self.now)
+            self._pass = (len(frames) - 2, 1)
         else:
             want = sorted(self._nacked)
-            frames = [self._plan_frames[1 + k] for k in want]
+            copies = self._copies(len(want))
+            # all of them, then all again: a burst that loses one copy spares the next
+            frames = [self._plan_frames[1 + k] for k in want] * copies
+            if want:
+                self._pass = (len(want), copies)
             self.counters["chunk_resends"] += len(frames)
             for k in want:
                 self._chunk_sent[k] = self.now
@@ -552,6 +561,20 @@ class HostCore:
         self._queue_frames(frames, out)
         self._timer(out, "plan", self.cfg.plan_timeout_s + 2 * self._download_time()
                     + self._rtt(self.n))
+
+    def _copies(self, missed: int) -> int:
+        """How many times to send each of ``missed`` nacked chunks: the fewest (at most
+        ``resend_copies``) with which, at the loss rate the last pass saw (the share of its
+        chunks nacked, per copy), less than half a chunk is expected to go missing again: a
+        few more chunk frames instead of more rounds, each a PLAN_END every link handles."""
+        sent, each = self._pass
+        if missed <= 0 or sent <= 0:
+            return 1
+        p = min(0.5, (min(missed, sent) / sent) ** (1.0 / each))
+        c = 1
+        while c < self.cfg.resend_copies and missed * p ** c > 0.5:
+            c += 1
+        return c
 
     def _on_plan_ready(self, s: dict, out) -> None:
         if self.phase != "download":

@@ -169,10 +169,11 @@ def test_whole_runs_with_plan_begin_lost_are_the_same_shared_or_alone(tmp_path, 
     assert shared == alone and alone[1]["ok"]
     assert alone[1]["faults"]["injected_by_kind"]["loss"] > 10
     assert opened[0] == N                     # every link's download opened by a chunk
-    # the chunk that completes the downloads, and its copies after it (a resent chunk goes
-    # out up to 3 times), reach each link on its own; the 20 chunks and every other resend
-    # are shared (alone: every link handles each of them)
-    assert N <= calls[0] <= 3 * N
+    # the chunk that completes the downloads, and the few that come while a complete one
+    # waits for its authenticated PLAN_END, reach each link on its own; the other chunks and
+    # resends are shared (alone: every link handles every one of them)
+    sent = alone[1]["host"]["counters"]["tx_plan"]   # chunks, PLAN_BEGINs and PLAN_ENDs
+    assert N <= calls[0] <= 5 * N and sent > 25
 
 
 def test_a_link_that_joins_late_rides_alone_and_the_others_go_on():

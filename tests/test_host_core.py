@@ -96,10 +96,9 @@ def test_missing_chunk_nacks_are_merged_and_resent():
     d.frame("ACK", 20, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
             Reason=int(AckReason.missing_chunk), Detail=2)
     out = d.fire("nack")
-    # 2 of 3 chunks missed: each goes out twice, all of them, then all again
-    assert [(f.name, f.node) for f in out] == [("PLAN_CHUNK", 1), ("PLAN_CHUNK", 2)] * 2 + [
-        ("PLAN_END", 0)]
-    assert d.core.counters["chunk_resends"] == 4
+    assert [(f.name, f.node) for f in out] == [("PLAN_CHUNK", 1), ("PLAN_CHUNK", 2),
+                                               ("PLAN_END", 0)]
+    assert d.core.counters["chunk_resends"] == 2
     # no answer at all: PLAN_END again (the tail re-reports, links still missing nack)
     out = d.fire("plan")
     assert d.names(out) == ["PLAN_END"]
@@ -119,9 +118,9 @@ def test_a_nack_names_a_run_and_exactly_the_named_chunks_are_resent():
     out = d.fire("nack")
     while "plan_tx" in d.timers:  # paced: 16 frames at a time
         out += d.fire("plan_tx")
-    assert [(f.name, f.node) for f in out] == [("PLAN_CHUNK", k) for k in (2, 3, 4, 5, 9, 11)] * 3 \
-        + [("PLAN_END", 0)]
-    assert d.core.counters["chunk_resends"] == 18  # half of them lost: three copies each
+    assert [(f.name, f.node) for f in out] == [("PLAN_CHUNK", k) for k in (2, 3, 4, 5, 9, 11)] + [
+        ("PLAN_END", 0)]
+    assert d.core.counters["chunk_resends"] == 6
 
 
 def _downloaded(config, x):
@@ -148,11 +147,14 @@ def _resend_round(d, missing, run=0):
     return [f.node for f in out[:-1]]
 
 
+COPIES = HostConfig(resend_copies=3)
+
+
 @pytest.mark.parametrize("config, step, first, second", [
-    (None, 12, 2, 1),   # 42 of 500 lost (8 %): twice (42 x 0.084^2 = 0.3 expected to miss again)
-    (None, 5, 3, 1),    # 100 lost (20 %): three times (0.8), the most
-    (None, 100, 1, 1),  # 5 lost (1 %): once (0.05)
-    (HostConfig(resend_copies=1), 12, 1, 1),  # copies switched off
+    (COPIES, 12, 2, 1),   # 42 of 500 lost (8 %): twice (42 x 0.084^2 = 0.3 expected to miss again)
+    (COPIES, 5, 3, 1),    # 100 lost (20 %): three times (0.8), the most
+    (COPIES, 100, 1, 1),  # 5 lost (1 %): once (0.05)
+    (None, 12, 1, 1),     # by default once
 ])
 def test_a_resend_sends_as_many_copies_as_the_loss_seen_needs(config, step, first, second):
     x = Expectation.from_plan(strip_plan(2500))  # 10,001 links, 500 chunks

@@ -102,8 +102,9 @@ class HostConfig:
     nack_gather_s: float = 0.005
     nack_holdoff_s: float = 0.02         # a nack of a chunk resent less than this ago answers
                                          # an older PLAN_END (late, reordered): wait, then resend
-    resend_copies: int = 3               # a nacked chunk is resent up to this many times in a
-                                         # round: as many as the loss seen needs (_copies)
+    resend_copies: int = 1               # a nacked chunk is resent up to this many times in a
+                                         # round: as many as the loss seen needs (_copies);
+                                         # 1: once (docs/host.md, "Under loss")
     chunk_window: int | None = 16        # pace the download: this many frames, then wait so
     plan_max_load: float = 0.25          # that it fills at most this share of the bus
     chunk_gap_s: float | None = None     # (None: from plan_max_load and the bitrate)

@@ -1139,7 +1139,10 @@ class Firmware:
             self.counters["epoch_nack_held"] += 1
             return
         self._epoch_nack = True
-        out.append(SetTimer(Timer.epoch_nack, self._nack_slot()))
+        # node % 32, not the plan nacks' slot (_nack_slot): here the others' nacks are meant
+        # to be heard at once by many links, so that the host's adapter sends open_session
+        # again several times over the first slots (docs/firmware.md)
+        out.append(SetTimer(Timer.epoch_nack, self.cfg.nack_slot_s * ((self._node or 0) % 32)))
         self._update_filters(out)
 
     def _other_epoch_nack(self, s: dict, out) -> None:
@@ -1162,10 +1165,9 @@ class Firmware:
             self._ack(out, Fn.AUTH, 0, 0, AckReason.no_epoch)
 
     def _nack_slot(self) -> float:
-        """How long this link waits before a nack that other links may send first (plan nacks,
-        no_epoch): nodes 1..31 have a slot each, the rest wait behind them in 32 slots (with
-        thousands of links, node % 32 alone set hundreds nacking in node 1's slot, and node 32
-        before node 1)."""
+        """How long this link waits before a plan nack that other links may send first: nodes
+        1..31 have a slot each, the rest wait behind them in 32 slots (with thousands of
+        links, node % 32 alone set hundreds nacking in node 1's slot)."""
         k = self._node or 0
         return self.cfg.nack_slot_s * (k if k < 32 else 32 + k % 32)
 

@@ -428,20 +428,26 @@ def test_a_link_without_the_epoch_keeps_asking_at_the_pace_of_the_hosts_resends(
     assert fw.counters["nack_no_epoch"] == 16 + 1 + 30
 
 
-@pytest.mark.parametrize("node, slot", [(1, 1), (31, 31), (32, 32), (33, 33), (64, 32),
-                                        (95, 63), (70_000, 48)])
-def test_the_no_epoch_nack_waits_the_slot_a_plan_nack_waits(node, slot):
-    # one rule for both: nodes 1..31 a slot each, the rest behind them (32 + node % 32); node
-    # 32 nacked at once, before node 1, when the epoch nack's slot was node % 32
+@pytest.mark.parametrize("node, plan_slot, epoch_slot", [
+    (1, 1, 1), (31, 31, 31), (32, 32, 0), (33, 33, 1), (64, 32, 0), (95, 63, 31),
+    (70_000, 48, 16)])
+def test_plan_nacks_and_no_epoch_nacks_wait_their_own_slots(node, plan_slot, epoch_slot):
+    # plan nacks: nodes 1..31 a slot each, the rest behind them (32 + node % 32), so that
+    # node 1's nacks silence thousands of links; no_epoch nacks: node % 32, many links asking
+    # early (one rule for both left 9 links asking instead of 40+ in
+    # test_faults_auth_loss.py, and enumeration under rxloss=0.1 needed a retry in 3 of 7 seeds
+    # instead of 1 of 5, tests/test_enumeration_runs.py: the host reopens per nack heard)
+    slot = FirmwareConfig().nack_slot_s
     bcast = nmt(host(), NmtCommand.start)[3]        # an AUTH, and no epoch here
     fw, _ = boot(node, key=KEY)
     (t,) = [a for a in fw.handle(bcast) if isinstance(a, SetTimer) and a.name == "epoch_nack"]
-    assert t.after == pytest.approx(slot * FirmwareConfig().nack_slot_s)
+    assert t.after == pytest.approx(epoch_slot * slot)
     plain, _ = boot(node)                           # no key: its plan nack's slot
     missing = plan_frames([1] * 60, 2)              # 3 chunks; the second one lost
     out = [a for f in missing if f.arbitration_id != missing[2].arbitration_id
            for a in plain.handle(FrameReceived(f.arbitration_id, f.data))]
-    assert [a.after for a in out if isinstance(a, SetTimer) and a.name == "nack"] == [t.after]
+    assert [a.after for a in out if isinstance(a, SetTimer) and a.name == "nack"] == \
+        [pytest.approx(plan_slot * slot)]
 
 
 def test_a_link_that_lost_open_session_asks_for_it_once_per_slot():
@@ -451,7 +457,7 @@ def test_a_link_that_lost_open_session_asks_for_it_once_per_slot():
     out = feed(fw, evs[2:])                         # the open_session pair was lost here
     assert not moves(out) and fw.auth.epoch == 0
     (t,) = [a for a in out if isinstance(a, SetTimer) and a.name == "epoch_nack"]
-    assert t.after == pytest.approx(5 * 0.0002)     # its slot, as for plan nacks
+    assert t.after == pytest.approx(5 * 0.0002)     # its slot: node % 32
     (n,) = sent(fw.handle(TimerExpired("epoch_nack")))
     assert n.name == "ACK" and n.signals["Function"] == Fn.AUTH
     assert n.signals["Reason"] == AckReason.no_epoch and n.signals["Result"] == 1

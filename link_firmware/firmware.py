@@ -935,17 +935,46 @@ class Firmware:
         PLAN_BEGIN was lost), or None when the chunk is not for a download (counted)."""
         if dl is not None and dl.session == sess:
             return dl
-        if self.plan_ok and sess == self.session:
-            self.counters["dup_chunk"] += 1
-            return None
-        if sess == 0 or self.state not in PLAN_STATES:
-            self.counters["plan_busy" if sess else "bad_chunk"] += 1
-            return None
-        if self.session != 0 and sess != self.session and not session_newer(sess, self.session):
-            self.counters["stale_session"] += 1
+        refused = self._refuses_chunk(sess)
+        if refused is not None:
+            self.counters[refused] += 1
             return None
         # PLAN_BEGIN lost: an implicit download; PLAN_END will give count and CRC
         return self._new_download(sess, None, None)
+
+    def _refuses_chunk(self, sess: int) -> str | None:
+        """Why a chunk of session ``sess`` opens no download here (the counter), or None."""
+        if self.plan_ok and sess == self.session:
+            return "dup_chunk"
+        if sess == 0 or self.state not in PLAN_STATES:
+            return "plan_busy" if sess else "bad_chunk"
+        if self.session != 0 and sess != self.session and not session_newer(sess, self.session):
+            return "stale_session"
+        return None
+
+    def count_dup_chunk(self, sess: int) -> bool:
+        """A chunk of session ``sess`` for a link that holds that session's plan and has no
+        download: all ``_on_chunk`` would do is count it (``dup_chunk``); done, True. A
+        simulated fleet asks this of each link first (the copies of a resent chunk reach
+        10^4 links after their download is complete), as cheap as a counter. False: any
+        other case, for ``handle``."""
+        if self._dl is not None or not self.plan_ok or sess != self.session or \
+                self._node is None:
+            return False
+        self.counters["dup_chunk"] += 1
+        return True
+
+    def open_download_for(self, sess: int) -> bool:
+        """Open the implicit download that a chunk of session ``sess`` would open (its
+        PLAN_BEGIN was lost), without taking the chunk: what ``_on_chunk`` does first, so that
+        a simulated fleet can let the links that open the same download share its chunk state
+        (``ChunkStreams``) before it hands them the chunk. False: the chunk would open none."""
+        dl = self._dl
+        if self._node is None or (dl is not None and dl.session == sess) or \
+                self._refuses_chunk(sess) is not None:
+            return False
+        self._new_download(sess, None, None)
+        return True
 
     def _f_plan_end(self, node, s, out, authentic: bool = False) -> None:
         """PLAN_END (with a key: ``authentic`` once its AUTH verified against the digest)."""
@@ -982,8 +1011,10 @@ class Firmware:
             self._plan_nack(out, sess, AckReason.missing_chunk, dl.next)
 
     #: missing_chunk nacks a link sends per PLAN_END at most, each naming a run of at most
-    #: RUN_MAX + 1 missing chunks (ACK.Detail, ACK.Run): the rest waits for the next round
-    MAX_RUN_NACKS = 16
+    #: RUN_MAX + 1 missing chunks (ACK.Detail, ACK.Run): the rest waits for the next round.
+    #: 64 (7 ms of a 1 Mbit/s bus) name every gap of a 10^4-link plan (500 chunks) under 10 %
+    #: loss in one round; 16 took four rounds there, each one PLAN_END for every link
+    MAX_RUN_NACKS = 64
     RUN_MAX = 15
 
     def _missing_runs(self, dl) -> list[tuple[int, int]]:
@@ -1131,6 +1162,9 @@ class Firmware:
             self.counters["epoch_nack_held"] += 1
             return
         self._epoch_nack = True
+        # node % 32, not the plan nacks' slot (_nack_slot): here the others' nacks are meant
+        # to be heard at once by many links, so that the host's adapter sends open_session
+        # again several times over the first slots (docs/firmware.md)
         out.append(SetTimer(Timer.epoch_nack, self.cfg.nack_slot_s * ((self._node or 0) % 32)))
         self._update_filters(out)
 
@@ -1153,12 +1187,16 @@ class Firmware:
             self._epoch_nack_credit -= 1.0
             self._ack(out, Fn.AUTH, 0, 0, AckReason.no_epoch)
 
+    def _nack_slot(self) -> float:
+        """How long this link waits before a plan nack that other links may send first: nodes
+        1..31 have a slot each, the rest wait behind them in 32 slots (with thousands of
+        links, node % 32 alone set hundreds nacking in node 1's slot)."""
+        k = self._node or 0
+        return self.cfg.nack_slot_s * (k if k < 32 else 32 + k % 32)
+
     def _plan_nack(self, out, sess: int, reason: AckReason, detail: int) -> None:
         """Nack a download, after this link's slot unless another link nacks our first gap."""
-        # nodes 1..31 have a slot each; the rest wait behind them: with thousands of links,
-        # node % 32 alone set hundreds of links nacking in the same slot
-        k = self._node or 0
-        slot = self.cfg.nack_slot_s * (k if k < 32 else 32 + k % 32)
+        slot = self._nack_slot()
         if slot <= 0:
             self.nack_pending = None
             if reason == AckReason.missing_chunk and self.dl is not None:
@@ -1187,6 +1225,14 @@ class Firmware:
             out.append(CancelTimer(Timer.nack))
             self._update_filters(out)
             self.counters["nack_suppressed"] += 1
+        elif s["Function"] == Fn.PLAN_END and s["Result"] == AckResult.nack and \
+                s["Session"] == pend.session and s["Reason"] == pend.reason:
+            # another link's nacks of this round, not naming our first gap (yet, or the one
+            # that did was lost here): its burst holds the bus; wait our slot after it, so
+            # that ours follow only if none of its names our gap (a link's 64 nacks take
+            # 8 ms, longer than 40 slots: all those links' nacks were queued behind it)
+            out.append(SetTimer(Timer.nack, self._nack_slot()))
+            self.counters["nack_deferred"] += 1
         else:
             self.counters["link_traffic"] += 1
 

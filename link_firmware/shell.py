@@ -150,6 +150,9 @@ class LinkShell:
             self.hw.line.set_out(None)
         self.offline = True
         self.powered_off = True
+        unshare = getattr(self.fw, "unshare_download", None)
+        if unshare is not None:
+            unshare()  # dead: a fleet must not go on feeding its download
 
     def _rebooted(self, reason: int) -> None:
         if self.powered_off:
@@ -162,6 +165,11 @@ class LinkShell:
             self.dropped_while_off += 1
             return
         self._feed(_event_of(frame))
+
+    @property
+    def busy(self) -> bool:
+        """Executing actions: an event now is queued, handled after them."""
+        return self._busy
 
     def on_chunk(self, ev: ChunkReceived) -> None:
         """A well-formed PLAN_CHUNK (the fleet's shared chunk port gives every link the same

@@ -116,9 +116,53 @@ def test_a_nack_names_a_run_and_exactly_the_named_chunks_are_resent():
     d.frame("ACK", 40, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
             Reason=int(AckReason.missing_chunk), Detail=3, Run=1)  # overlaps: merged
     out = d.fire("nack")
+    while "plan_tx" in d.timers:  # paced: 16 frames at a time
+        out += d.fire("plan_tx")
     assert [(f.name, f.node) for f in out] == [("PLAN_CHUNK", k) for k in (2, 3, 4, 5, 9, 11)] + [
         ("PLAN_END", 0)]
     assert d.core.counters["chunk_resends"] == 6
+
+
+def _downloaded(config, x):
+    """A host that has sent the whole plan of ``x`` once."""
+    d = Driver(config, expect=x)
+    d.start()
+    d.frame("CHAIN_REPORT", x.n_links, Kind=int(ChainKind.enumerated), Session=0,
+            Count=x.n_links, Crc=0)
+    while "plan_tx" in d.timers:
+        d.fire("plan_tx")
+    return d
+
+
+def _resend_round(d, missing, run=0):
+    """Link 1 nacks the chunks ``missing`` (one nack each); the frames of the resend."""
+    d.t += 0.05  # past the hold-off of the last transmission
+    for k in missing:
+        d.frame("ACK", 1, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
+                Reason=int(AckReason.missing_chunk), Detail=k, Run=run)
+    out = d.fire("nack")
+    while "plan_tx" in d.timers:  # paced: 16 frames at a time
+        out += d.fire("plan_tx")
+    assert out[-1].name == "PLAN_END"
+    return [f.node for f in out[:-1]]
+
+
+COPIES = HostConfig(resend_copies=3)
+
+
+@pytest.mark.parametrize("config, step, first, second", [
+    (COPIES, 12, 2, 1),   # 42 of 500 lost (8 %): twice (42 x 0.084^2 = 0.3 expected to miss again)
+    (COPIES, 5, 3, 1),    # 100 lost (20 %): three times (0.8), the most
+    (COPIES, 100, 1, 1),  # 5 lost (1 %): once (0.05)
+    (None, 12, 1, 1),     # by default once
+])
+def test_a_resend_sends_as_many_copies_as_the_loss_seen_needs(config, step, first, second):
+    x = Expectation.from_plan(strip_plan(2500))  # 10,001 links, 500 chunks
+    d = _downloaded(config, x)
+    lost = list(range(3, 500, step))
+    assert _resend_round(d, lost) == lost * first
+    # of those, one missed again (every copy of it): the loss per copy is 1/len ** (1/copies)
+    assert _resend_round(d, [lost[1]]) == [lost[1]] * second
 
 
 def test_a_clean_fold_and_the_final_check():

@@ -197,17 +197,24 @@ class Fleet:
                 turns = self._chunk_turns.turns(frame.data)
             except DecodeError:
                 turns = None
+            # a chunk that opens a download (its PLAN_BEGIN was lost) opens it for every link
+            # that would, before the chunk: those downloads start together and share a state
+            sess = frame.data[0] & 0xF
+            for sh in list(self._walkers.values()):
+                if not sh.offline:
+                    sh.fw.open_download_for(sess)
             for c in streams.streams():
                 # what every rider would do with it alone, once; anything else: each alone
-                if turns is None or not streams.deliver(c, ev.chunk, frame.data[0] & 0xF,
-                                                        turns):
+                if turns is None or not streams.deliver(c, ev.chunk, sess, turns):
                     for dl in list(c.riders):
                         dl.unshare()
             walkers = self._walker_groups[group]
             order = shells if len(walkers) == len(shells) else \
                 [walkers[i] for i in sorted(walkers)]
             for sh in order:
-                sh.on_chunk(ev)
+                # a link that holds this plan only counts it: without an event and a call
+                if sh.offline or sh.busy or not sh.fw.count_dup_chunk(sess):
+                    sh.on_chunk(ev)
             return
         for sh in shells:
             sh.on_chunk(ev)

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 
 from .errors import PlannerError
 from .lattice import DIRECTION_OF, DIRECTIONS, LatticeFrame, Vertex
+from .pockets import in_pocket, outer_side, wedge_link
 
 __all__ = ["FoldError", "FoldResult", "Walk", "climb_step", "fold_components", "plan_fold"]
 
@@ -144,6 +145,7 @@ class Walk:
         # connector links (always laid by step); the planner measures how far outside they go
         self.outside_links: list[int] = []
         self.slits = 0  # slits whose mouth the walk linked across (_pocket_ahead)
+        self.walled_in = 0  # junctions that left their bottom edge out (_foot_walled_in)
 
     # --- membership ---------------------------------------------------------------------------
     def inside(self, c: int, j: int) -> bool:
@@ -509,8 +511,34 @@ def junction(
         # the walk goes on from where it came up
         w.step(u0, "connector")
         return u0, before
+    out = _foot_walled_in(w, f(B(x, a - 1)), f(A(x, a)))
+    if out is not None:
+        return out
     S(A(x, a))
     return f(A(x, a)), f(B(x - 1, a - 1))
+
+
+def _foot_walled_in(w: Walk, b: Vertex, foot: Vertex):
+    """The far line has come down to B(a-1) = ``b``, which was on the structure already (a
+    climbing apex, nothing pending): would the last link, the strip's bottom edge to the
+    zig-zag's ``foot``, be laid inside a pocket (:mod:`host_planner.pockets`)?
+
+    That happens where the strip's end touches a climbing layer that went round a gap of the
+    sub-lattice beside it: the far line, reaching the layer, walls the gap in, and the walk,
+    going on from the foot, would go round the gap and stand walled in ('climbing stuck': the
+    fine gear at r/4, 15 and 105 degrees).  Then the bottom edge stays out (the gap, one face of
+    the structure) and the walk goes on from ``b`` round the outside.  Returns (tip, previous
+    boundary vertex), or None to lay the bottom edge as usual.
+    """
+    if w.pending is not None:
+        return None  # b is new: the bottom edge fixes it
+    if not in_pocket(w, wedge_link(w, b, foot), b):
+        return None
+    p = outer_side(w, b)
+    if p is None:
+        return None
+    w.walled_in += 1
+    return b, p
 
 
 def _junction_rows(w: Walk, rotated: bool, x: int, k: int, zl: str, sl: str) -> int:

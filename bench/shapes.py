@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import math
 import os
 import statistics
 import sys
@@ -54,6 +55,53 @@ def case(job: tuple) -> dict:
     return out
 
 
+def run_cases(jobs: list[tuple], workers: int) -> list[dict]:
+    """:func:`case` for every job, in ``workers`` processes (forked: the shapes and imports are
+    shared), the slowest first (the shapes with the most components, by l); a progress line
+    every 5 % of the cases, with the failures so far and an estimate of the time left.  Rows
+    come back in the jobs' order."""
+    order = sorted(range(len(jobs)), key=lambda i: -jobs[i][3] / jobs[i][2])
+    todo = [jobs[i] for i in order]
+    out: list[dict | None] = [None] * len(jobs)
+    t0 = time.perf_counter()
+    every = max(1, len(jobs) // 20)
+    fails = 0
+
+    def tick(n: int) -> None:
+        if n % every == 0 or n == len(jobs):
+            dt = time.perf_counter() - t0
+            left = dt / n * (len(jobs) - n)
+            print(f"  {n}/{len(jobs)} cases, {fails} failed, {dt:.0f} s, about {left:.0f} s left",
+                  flush=True)
+
+    if workers > 1:
+        import multiprocessing
+
+        with multiprocessing.get_context("fork").Pool(workers) as pool:
+            for n, (i, row) in enumerate(pool.imap_unordered(_indexed, enumerate(todo)), 1):
+                out[order[i]] = row
+                fails += not row["ok"]
+                tick(n)
+    else:
+        for n, job in enumerate(todo, 1):
+            row = case(job)
+            out[order[n - 1]] = row
+            fails += not row["ok"]
+            tick(n)
+    return [r for r in out if r is not None]
+
+
+def _indexed(item: tuple[int, tuple]) -> tuple[int, dict]:
+    return item[0], case(item[1])
+
+
+def _load() -> str:
+    try:
+        return " ".join(f"{x:.1f}" for x in os.getloadavg())
+    except OSError:
+        return "?"
+
+
 def feature_sizes(names: dict[str, str]) -> dict[str, float | str]:
     """r per shape (or the one-line refusal of the estimate)."""
     from chainfold.hard_shapes import hard_shapes
@@ -70,30 +118,58 @@ def feature_sizes(names: dict[str, str]) -> dict[str, float | str]:
     return out
 
 
+#: How the sweep names a failure, by the words of its one-line reason (first match).
+REASONS = (("climbing stuck", "climbing stuck"),
+           ("reached unfolded", "a configuration no pattern folds"),
+           ("climbing layer reaches", "climbing past 3 l at every offset"),
+           ("covers the shape", "shape not covered within 3 l"),
+           ("falls apart", "sub-lattice falls apart"),
+           ("no r:", "no feature size"),
+           ("verify:", "verifier"))
+
+
+def reason(why: str) -> str:
+    return next((name for words, name in REASONS if words in why), "other")
+
+
+def percentiles(xs: list[float]) -> str:
+    """'median p90 p99 max' of ``xs`` (nearest rank), or dashes."""
+    if not xs:
+        return f"{'-':>6} {'-':>5} {'-':>5} {'-':>5}"
+    ys = sorted(xs)
+    at = [ys[min(len(ys) - 1, math.ceil(q * len(ys)) - 1)] for q in (0.9, 0.99)]
+    return f"{statistics.median(ys):6.2f} {at[0]:5.2f} {at[1]:5.2f} {ys[-1]:5.2f}"
+
+
 def summary(rows: list[dict]) -> None:
+    """Per family and l, then for all: cases, failures (refused or not verified), plans reaching
+    more than 2.5 l outside the shape (the issue's bound), reach percentiles (in l), the worst
+    case; then the failures by reason and every failure with its one-line reason."""
     by = collections.defaultdict(list)
     for d in rows:
         by[(d["family"], d["k"])].append(d)
-    print(f"\n{'family':8} {'l':>5} {'cases':>5} {'failed':>6} {'rate':>6} "
-          f"{'reach out: median':>17} "
-          f"{'max':>5}  worst")
-    for (fam, k), ds in sorted(by.items()):
-        fails = [d for d in ds if not d["ok"]]
+    print(f"\n{'family':8} {'l':>5} {'cases':>5} {'failed':>6} {'rate':>6} {'>2.5l':>5}  "
+          f"reach out: median   p90   p99   max  worst")
+
+    def line(name: str, k: str, ds: list[dict]) -> None:
+        fails = sum(not d["ok"] for d in ds)
         reach = [d["reach_out"] for d in ds if d.get("reach_out") is not None]
-        med = f"{statistics.median(reach):.2f}" if reach else "-"
-        mx = max(reach) if reach else None
-        worst = max((d for d in ds if d.get("reach_out") is not None), key=lambda d: d["reach_out"],
-                    default=None)
+        over = sum(x > 2.5 for x in reach)
+        worst = max((d for d in ds if d.get("reach_out") is not None),
+                    key=lambda d: d["reach_out"], default=None)
         w = f"{worst['shape']} at {worst['angle']:g} deg" if worst else "-"
-        print(f"{fam:8} {'r/' + str(k):>5} {len(ds):5d} {len(fails):6d} "
-              f"{len(fails) / len(ds):6.1%} "
-              f"{med:>17} {mx if mx is None else f'{mx:.2f}':>5}  {w}")
+        print(f"{name:8} {k:>5} {len(ds):5d} {fails:6d} {fails / max(len(ds), 1):6.1%} {over:5d}"
+              f"  {'':>11}{percentiles(reach)}  {w}")
+
+    for (fam, k), ds in sorted(by.items()):
+        line(fam, f"r/{k}", ds)
+    line("all", "", rows)
     fails = [d for d in rows if not d["ok"]]
-    reach = [d["reach_out"] for d in rows if d.get("reach_out") is not None]
-    print(f"{'all':8} {'':>5} {len(rows):5d} {len(fails):6d} {len(fails) / max(len(rows), 1):6.1%} "
-          f"{statistics.median(reach) if reach else 0:17.2f} {max(reach, default=0):5.2f}")
-    over = [d for d in rows if (d.get("reach_out") or 0) > 2.5]
-    print(f"cases reaching more than 2.5 l outside: {len(over)}")
+    reasons = collections.Counter(reason(d["why"]) for d in fails)
+    print("failed by reason: " + (", ".join(f"{n} {r}" for r, n in reasons.most_common())
+                                  or "none"))
+    shapes = collections.Counter(d["shape"] for d in fails)
+    print("failed by shape: " + (", ".join(f"{s} {n}" for s, n in shapes.most_common()) or "none"))
     for d in fails:
         print(f"  FAIL {d['shape']:14} r/{d['k']} {d['angle']:6.1f} deg: {d['why'][:150]}")
 
@@ -143,7 +219,7 @@ def main(argv=None) -> int:
     ap.add_argument("--family", action="append", help="only these families (default: all)")
     ap.add_argument("--angles", type=int, default=36, help="angles over [0, 180) (default 36)")
     ap.add_argument("--ratios", default="4,8", help="l = r/k for these k (default 4,8)")
-    ap.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
+    ap.add_argument("-j", "--jobs", type=int, default=1, help="worker processes (default 1)")
     ap.add_argument("--json", metavar="FILE", help="write every case as JSON")
     ap.add_argument("--smooth", type=int, metavar="N",
                     help="instead: a disc, the built-ins and N random blobs at 5 angles")
@@ -158,6 +234,7 @@ def main(argv=None) -> int:
     rs = feature_sizes(names)
     told = (f"{n} {r:.3g}" if isinstance(r, float) else f"{n}: {r}" for n, r in rs.items())
     print(f"feature sizes ({time.perf_counter() - t0:.1f} s): " + ", ".join(told))
+    load0 = _load()
     ks = [int(x) for x in a.ratios.split(",")]
     angles = [180.0 * i / a.angles for i in range(a.angles)]
     jobs, rows = [], []
@@ -170,17 +247,9 @@ def main(argv=None) -> int:
                 continue
             jobs += [(fam, name, r, k, ang) for ang in angles]
     t0 = time.perf_counter()
-    if a.jobs > 1:
-        import multiprocessing
-
-        with multiprocessing.get_context("fork").Pool(a.jobs) as pool:
-            rows += pool.map(case, jobs, chunksize=4)
-    else:
-        for n, job in enumerate(jobs):
-            rows.append(case(job))
-            if n % 50 == 49:
-                print(f"  {n + 1}/{len(jobs)} cases, {time.perf_counter() - t0:.0f} s", flush=True)
-    print(f"{len(jobs)} plans in {time.perf_counter() - t0:.0f} s")
+    rows += run_cases(jobs, a.jobs)
+    print(f"{len(jobs)} plans in {time.perf_counter() - t0:.0f} s ({a.jobs} worker(s), load "
+          f"average before and after: {load0} / {_load()})")
     summary(rows)
     if a.json:
         with open(a.json, "w") as f:

@@ -110,8 +110,13 @@ class Walk:
     """State of one fold: the chain, which edges are used, which vertices are rigid."""
 
     def __init__(self, membership, max_links: int | None = None, pair: bool = False,
-                 batch: bool = False, pair_past: bool = False):
+                 batch: bool = False, pair_past: bool = False, pair_on: int = 0):
         self.m = membership
+        # a junction whose neighbour ends below the strip's top goes on folding both together
+        # (_paired_on, offline walks only): 0 never, 1 when the strip ends no later than the
+        # neighbour, 2 always (lower climbing, but more walks end at a dead end: the planner
+        # walks 2 first, then 1 at the same offset)
+        self.pair_on = pair_on
         # fold a stacked part that runs on past a hole together with the strip beginning beside
         # it (_paired_past): a last resort of the planner's, which tries every offset and pipe
         # choice without it first (where it is not needed it can lead the walk astray later:
@@ -492,6 +497,16 @@ def junction(
                 S((xl, 2 * k + 2))
             k += 1
             continue
+        if w.pair_on and w.batch and _pair_on_fits(w, f, unf, x - 1, k + 1):
+            # the neighbour ends here but goes on unfolded beside the strip: fold both on
+            # together (without it the strip would end at row k, and every junction east of it
+            # too: a staircase whose parts above are folded a lap later, climbed over twice)
+            S((xl, 2 * k))
+            S((xr, 2 * k + 1))
+            S((xl, 2 * k + 2))
+            k = _paired_on(w, f, unf, x - 1, k + 1, mark, (_slabel(f, x - 1, k + 1), sl, zl))
+            w.patterns["paired"] += 1
+            break
         if k == a:
             end = _one_row(w, f, x, a, sl)
             mark(x, a)
@@ -539,6 +554,69 @@ def _foot_walled_in(w: Walk, b: Vertex, foot: Vertex):
         return None
     w.walled_in += 1
     return b, p
+
+
+def _pair_on_fits(w: Walk, f: Callable, unf: Callable, x: int, k: int) -> bool:
+    """Can row k of column x (N, folded up to row k-1, unfolded above) be folded together with
+    row k of column x+1 (S) beside it (:func:`_paired_on`)?  The tip is at A(x+1, k), pending:
+    the zig-zag's last point of a junction up S's west side, whose row k-1 comes next.  Asks
+    about N two rows ahead of the tip: for offline walks only."""
+    if w.pipe_cells or w.tip != f(A(x + 1, k)) or w.pending != w.tip:
+        return False
+    if f(B(x + 1, k - 1)) in w.adj or not _pair_row_free(w, f, unf, x, k):
+        return False
+    # S must not go on beyond N's end: N's last row, paired, would leave a pocket beside S's
+    # next row, and left unfolded it would have its bottom edge laid, which no pattern reaching
+    # it from the side expects
+    if w.pair_on > 1:
+        return True
+    j = k + 1
+    while unf(x + 1, j):
+        if not unf(x, j):
+            return False
+        j += 1
+    return True
+
+
+def _pair_row_free(w: Walk, f: Callable, unf: Callable, x: int, k: int) -> bool:
+    """:func:`_paired_on`'s row k: N's row k-1 is folded (A_N(k), B_N(k-1) rigid), both go on
+    at row k, the four points the row lays are new (so no edge is laid twice), and, when N
+    ends at row k while S goes on, the row is left to S alone: N's top would leave a pocket
+    one point wide beside S's next row."""
+    if f(A(x, k)) not in w.rigid or f(B(x, k - 1)) not in w.rigid:
+        return False
+    if any(f(p) in w.adj for p in (B(x, k), A(x, k + 1), A(x + 1, k + 1), B(x + 1, k))):
+        return False
+    if not (unf(x, k) and unf(x + 1, k)):
+        return False
+    if w.pair_on > 1:
+        return True
+    return unf(x, k + 1) or not w.inside(*_real(f, x + 1, k + 1))
+
+
+def _paired_on(w: Walk, f: Callable, unf: Callable, x: int, k: int, mark: Callable, labels) -> int:
+    """A junction up the west side of column x+1 (S) whose neighbour, column x (N), is folded
+    only up to row k-1 and goes on unfolded beside S: N's and S's rows are folded together from
+    row k up, as :func:`_paired_rows` folds them (N's east-line verticals stay out: one unbraced
+    rhombus per row), while :func:`_pair_row_free`.  The tip is at A(x+1, k), S's row k-1 just
+    laid; returns the last row c, the tip at B(x+1, c) pending (the junction comes down S's far
+    line from there and fixes it).  After a previous helper's paired rows (planner2's stash)."""
+    ln, ls, lz = labels
+    step = w.step
+    while True:
+        step(f(B(x, k)), lz)
+        step(f(A(x, k)), ln)
+        step(f(A(x, k + 1)), ln)
+        step(f(B(x, k)), ln)
+        mark(x, k)
+        step(f(A(x + 1, k + 1)), lz)
+        step(f(A(x + 1, k)), ls)
+        step(f(B(x + 1, k)), ls)
+        mark(x + 1, k)
+        if not _pair_row_free(w, f, unf, x, k + 1):
+            return k
+        step(f(A(x + 1, k + 1)), ls)
+        k += 1
 
 
 def _junction_rows(w: Walk, rotated: bool, x: int, k: int, zl: str, sl: str) -> int:
@@ -1019,6 +1097,7 @@ def fold_components(
     pipes=(),
     batch: bool = True,
     pair_past: bool = False,
+    pair_on: int = 0,
 ) -> Walk:
     """Run the walk from strip ``start = (c, lo, hi)`` until ``total`` components are folded.
 
@@ -1033,6 +1112,7 @@ def fold_components(
         pair=bool(pipes),
         batch=batch,
         pair_past=pair_past and bool(pipes),
+        pair_on=pair_on,
     )
     for c, plo, phi, *mouth in pipes:
         pid = len(w.pipes)
@@ -1231,6 +1311,7 @@ def plan_fold(
     max_links: int | None = None,
     pipes=(),
     pair_past: bool = False,
+    pair_on: int = 0,
 ) -> FoldResult:
     """Plan the fold of the sub-lattice given by ``membership`` (Algorithm 1); ``pair_past``:
     see :attr:`Walk.pair_past`."""
@@ -1239,7 +1320,8 @@ def plan_fold(
     start = _start_strip(membership)
     total = int(membership.n_components)
     w = fold_components(
-        membership, start, total, max_links=max_links, pipes=pipes, pair_past=pair_past
+        membership, start, total, max_links=max_links, pipes=pipes, pair_past=pair_past,
+        pair_on=pair_on,
     )
     stats = {
         "links": len(w.chain) - 1,

@@ -341,7 +341,7 @@ class _OffsetSearch:
     def attempt(self, membership, frame, k: int, i: int, pipes, past: bool):
         """One walk and the checks of its plan: the PlanningResult, or None (failure kept)."""
         try:
-            res = plan_fold(membership, frame, pipes=pipes, pair_past=past)
+            res = self.walk(membership, frame, pipes, past)
         except FoldError as e:
             self.fail(str(e))
             if getattr(e, "pair_past_chances", 0):
@@ -370,6 +370,17 @@ class _OffsetSearch:
             got.reach = reach
             self.fallback = (reach, got)
         return None
+
+    @staticmethod
+    def walk(membership, frame, pipes, past: bool) -> FoldResult:
+        """The walk at one offset: first with every junction going on beside a neighbour that
+        ends below the strip's top (:attr:`host_planner.fold.Walk.pair_on` 2: a concavity is
+        climbed about once instead of a lap per staircase of strips), and when that walk meets
+        a dead end, with the pairs that cannot meet one (1)."""
+        try:
+            return plan_fold(membership, frame, pipes=pipes, pair_past=past, pair_on=2)
+        except FoldError:
+            return plan_fold(membership, frame, pipes=pipes, pair_past=past, pair_on=1)
 
     def check(self, plan: Plan, res: FoldResult) -> str | None:
         """Why the plan is dropped, or None.  How far the climbing reaches out (a walk that

@@ -117,6 +117,7 @@ class Walk:
         # neighbour, 2 always (lower climbing, but more walks end at a dead end: the planner
         # walks 2 first, then 1 at the same offset)
         self.pair_on = pair_on
+        self.pair_beyond = 0  # pairs that only pair_on 2 folds (none: 1 would walk the same)
         # fold a stacked part that runs on past a hole together with the strip beginning beside
         # it (_paired_past): a last resort of the planner's, which tries every offset and pipe
         # choice without it first (where it is not needed it can lead the walk astray later:
@@ -568,12 +569,11 @@ def _pair_on_fits(w: Walk, f: Callable, unf: Callable, x: int, k: int) -> bool:
     # S must not go on beyond N's end: N's last row, paired, would leave a pocket beside S's
     # next row, and left unfolded it would have its bottom edge laid, which no pattern reaching
     # it from the side expects
-    if w.pair_on > 1:
-        return True
     j = k + 1
     while unf(x + 1, j):
         if not unf(x, j):
-            return False
+            w.pair_beyond += 1  # (only pair_on 2 pairs here)
+            return w.pair_on > 1
         j += 1
     return True
 
@@ -589,9 +589,10 @@ def _pair_row_free(w: Walk, f: Callable, unf: Callable, x: int, k: int) -> bool:
         return False
     if not (unf(x, k) and unf(x + 1, k)):
         return False
-    if w.pair_on > 1:
+    if unf(x, k + 1) or not w.inside(*_real(f, x + 1, k + 1)):
         return True
-    return unf(x, k + 1) or not w.inside(*_real(f, x + 1, k + 1))
+    w.pair_beyond += 1
+    return w.pair_on > 1
 
 
 def _paired_on(w: Walk, f: Callable, unf: Callable, x: int, k: int, mark: Callable, labels) -> int:
@@ -1135,6 +1136,7 @@ def fold_components(
             tip, prev = climb_step(w, tip, prev)
     except FoldError as e:
         e.pair_past_chances = w.pair_past_chances  # for the planner: would pair_past change it?
+        e.pair_beyond = w.pair_beyond  # would pair_on 1 change it?
         raise
     return w
 

@@ -376,10 +376,12 @@ class _OffsetSearch:
         """The walk at one offset: first with every junction going on beside a neighbour that
         ends below the strip's top (:attr:`host_planner.fold.Walk.pair_on` 2: a concavity is
         climbed about once instead of a lap per staircase of strips), and when that walk meets
-        a dead end, with the pairs that cannot meet one (1)."""
+        a dead end after a pair that 1 leaves out, with the pairs that cannot meet one (1)."""
         try:
             return plan_fold(membership, frame, pipes=pipes, pair_past=past, pair_on=2)
-        except FoldError:
+        except FoldError as e:
+            if not getattr(e, "pair_beyond", 0):
+                raise  # no pair that 1 leaves out: the walk with 1 is the same walk
             return plan_fold(membership, frame, pipes=pipes, pair_past=past, pair_on=1)
 
     def check(self, plan: Plan, res: FoldResult) -> str | None:

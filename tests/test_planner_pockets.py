@@ -63,3 +63,64 @@ def test_fine_gear_walks_that_got_stuck_fold_and_verify(angle, offset):
     rep = verify_plan(Plan.from_lattice_chain(w.chain, w.labels, frame), GEAR)
     assert rep.ok, rep.failures
     assert rep.coverage_out <= 2.5 and rep.max_nonrigid <= 1
+
+
+# --------------------------------------------------------------------------------------------
+# junctions that fold on beside a neighbour ending below them (fold._paired_on)
+
+
+def _walk(poly, l, angle, offset, pair_on):
+    frame = list(lattice_offsets(make_frame(poly, l, angle), offset + 1))[offset]
+    m = ShapeMembership(poly, frame)
+    m.check()
+    w = fold_components(m, _start_strip(m), m.n_components, pair_on=pair_on)
+    return w, Plan.from_lattice_chain(w.chain, w.labels, frame)
+
+
+def test_paired_junctions_climb_a_comb_once():
+    """The deep comb at 75 degrees, l = r/4: its teeth cross the lattice lines at 15 degrees
+    from square, so each strip of a tooth starts a little higher than the one before.  The
+    junctions folded only the rows shared with the folded neighbour, a staircase cut off at one
+    row, and the teeth's upper parts were folded laps later: the climbing reached 3.31 l out
+    (beyond the verifier's 3 l).  Folding on beside the neighbour, 1.37 l."""
+    poly = hard_shapes()["comb deep"]
+    w0, plan0 = _walk(poly, 0.2, 75.0, 0, pair_on=0)
+    w2, plan2 = _walk(poly, 0.2, 75.0, 0, pair_on=2)
+    assert w0.patterns["paired"] == 0 < w2.patterns["paired"]
+    rep0, rep2 = verify_plan(plan0, poly), verify_plan(plan2, poly)
+    assert not rep0.ok and rep0.coverage_out > 3.0  # the piled-up laps
+    assert rep2.ok, rep2.failures
+    assert rep2.coverage_out <= 1.5 and rep2.max_nonrigid <= 1
+    assert w2.counts["climb"] < w0.counts["climb"] / 2
+
+
+@pytest.mark.parametrize("pair_on", [1, 2])
+def test_paired_walks_on_random_combs_are_what_the_verifier_accepts(pair_on):
+    """Random combs at random angles and offsets, walked pairing as the planner does: a walk
+    that completes is rigid after every link with at most one nonrigid vertex, lays no lattice
+    edge twice and covers the shape within 3 l both ways; one that does not is a one-line
+    FoldError.  Enough of them pair and complete for the check to mean something."""
+    import random
+
+    from chainfold.hard_shapes import comb
+    from host_planner.errors import LatticeError
+    from host_planner.fold import FoldError
+
+    rng = random.Random(4)
+    done = paired = 0
+    for _ in range(16):
+        tooth, gap = rng.uniform(1.2, 2.4), rng.uniform(1.2, 2.4)
+        poly = comb(teeth=rng.randint(3, 4), tooth=tooth, gap=gap, depth=rng.uniform(4, 8))
+        l = min(tooth, gap) / 2 / rng.choice([4, 6])
+        try:
+            w, plan = _walk(poly, l, rng.uniform(0, 180), rng.randrange(3), pair_on)
+        except (FoldError, LatticeError) as e:
+            assert "\n" not in str(e)
+            continue
+        done += 1
+        paired += w.patterns["paired"] > 0
+        rep = verify_plan(plan, poly)
+        assert rep.checks["rigid_steps"] and rep.checks["rigid_final"], rep.failures
+        assert rep.max_nonrigid <= 1 and rep.checks["simple"] and rep.checks["lattice"]
+        assert rep.coverage_in <= 3.0 and rep.coverage_out <= 3.0, rep.failures
+    assert done >= 6 and paired >= 4

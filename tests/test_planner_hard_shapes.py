@@ -38,27 +38,35 @@ def _verified(poly, l, angle=None):
 # --------------------------------------------------------------------------------------------
 # a lean sample of bench/shapes.py's sweep (l = r/4 and r/8, r as the CLI estimates it): cases
 # that were refusals before the slit fix ('climbing stuck'), the stray-piece rule (stars) and
-# the narrowest-width r (triangle)
+# the narrowest-width r (triangle); the deep comb at 75 and 135 degrees, whose climbing piled up
+# (refused at 75, 3.31 l at every offset; 2.44 l at 135) before junctions folded on beside a
+# neighbour ending below them (fold._paired_on).  Every one within the issue's 2.5 l (the
+# sample reached 2.2-2.5 l before, 1.35-1.6 l since)
 
 SAMPLE = [("comb 6x8", 1.0000888860730544, 4, 70.0), ("comb deep", 0.8000088295835861, 4, 80.0),
           ("comb wide gaps", 1.0000622435056339, 4, 75.0), ("E", 1.5000109413567522, 4, 80.0),
           ("rotated bar", 1.5000009331326525, 4, 10.0), ("star 7", 5.999999999999998, 4, 30.0),
-          ("triangle", 4.33, 8, 15.0)]
+          ("triangle", 4.33, 8, 15.0), ("comb deep", 0.8000088295835861, 4, 75.0),
+          ("comb deep", 0.8000088295835861, 4, 135.0)]
 
 
 @pytest.mark.parametrize("name, r, k, angle", SAMPLE)
 def test_sample_of_the_sweep_folds_within_the_bounds(name, r, k, angle):
     res, rep = _verified(SHAPES[name], r / k, angle)
     assert res.angle == angle  # given: kept
-    assert rep.coverage_out <= 3.0 and rep.coverage_in <= 3.0
+    assert rep.coverage_out <= REACH_WANTED and rep.coverage_in <= 3.0
 
 
 def test_climbing_reach_is_kept_to_the_wanted_bound_where_an_offset_allows():
-    """A plan whose climbing reaches beyond 2.5 l is dropped for another offset that stays
-    within it (the first offset of the comb at 45 degrees reached 2.97 l)."""
-    res, rep = _verified(SHAPES["comb 6x8"], 0.25, 45.0)
+    """A plan whose climbing reaches beyond 2.5 l is dropped for one that stays within it: the
+    M at 10 degrees, l = r/4, reaches 2.74-2.85 l at the offsets tried, the same lattice turned
+    by 180 degrees (the same lines, the angle kept) 2.5 l or less at its first.  (The comb at
+    45 degrees, this test's case before, no longer climbs that far at any offset.)"""
+    res, rep = _verified(SHAPES["M"], 0.4, 10.0)
     assert rep.coverage_out <= REACH_WANTED
-    assert res.attempt > 0 and any("climbing layer reaches" in f for f in res.failures)
+    assert "a climbing layer reaches 2.85 l outside the shape (wanted 2.5 l)" in res.failures
+    assert res.failures[-1] == "lattice not turned: the climbing reaches 2.74 l outside"
+    assert res.turned and res.angle == 10.0 and res.plan.lattice.angle_deg == 190.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -184,10 +192,19 @@ def test_a_kept_angle_gets_more_lattice_offsets():
     assert planner.OFFSETS <= res.attempt < planner.OFFSETS_KEPT
 
 
-def test_the_lattice_turned_by_180_degrees_keeps_the_angle():
-    """The E at 115 degrees, l = r/8: no offset folds with the walk starting at the
-    left-downmost strip; the same lattice turned by 180 degrees (the same lines) starts it at
-    the other end, and folds."""
+def test_the_lattice_turned_by_180_degrees_keeps_the_angle(monkeypatch):
+    """When no offset folds with the walk starting at the left-downmost strip, the same lattice
+    turned by 180 degrees (the same lines) starts it at the other end.  The E at 115 degrees,
+    l = r/8, was such a case until junctions folded on beside their neighbour (it now folds
+    unturned), so the unturned search is made to fail here."""
+    real = planner._OffsetSearch.run
+
+    def unturned_fails(search):
+        if search.base.angle_deg == 115.0:
+            raise FoldError("the fold walk failed at 36 lattice offsets (last: x); try another")
+        return real(search)
+
+    monkeypatch.setattr(planner._OffsetSearch, "run", unturned_fails)
     res, _rep = _verified(SHAPES["E"], 0.1875, 115.0)
     assert res.turned and res.angle == 115.0 and res.plan.lattice.angle_deg == 295.0
     assert res.failures[0].startswith("lattice not turned: the fold walk failed")

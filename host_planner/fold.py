@@ -113,9 +113,10 @@ class Walk:
                  batch: bool = False, pair_past: bool = False, pair_on: int = 0):
         self.m = membership
         # a junction whose neighbour ends below the strip's top goes on folding both together
-        # (_paired_on, offline walks only): 0 never, 1 when the strip ends no later than the
-        # neighbour, 2 always (lower climbing, but more walks end at a dead end: the planner
-        # walks 2 first, then 1 at the same offset)
+        # (_paired_on): 0 never, 1 when the strip ends no later than the neighbour, 2 always
+        # (lower climbing, but more walks meet a dead end: the planner walks 2 first, then 1
+        # at the same offset).  It asks about the neighbour two rows ahead of the tip, so the
+        # online walk, whose questions are probes from the tip, leaves it at 0.
         self.pair_on = pair_on
         self.pair_beyond = 0  # pairs that only pair_on 2 folds (none: 1 would walk the same)
         # fold a stacked part that runs on past a hole together with the strip beginning beside
@@ -498,7 +499,7 @@ def junction(
                 S((xl, 2 * k + 2))
             k += 1
             continue
-        if w.pair_on and w.batch and _pair_on_fits(w, f, unf, x - 1, k + 1):
+        if w.pair_on and _pair_on_fits(w, f, unf, x - 1, k + 1):
             # the neighbour ends here but goes on unfolded beside the strip: fold both on
             # together (without it the strip would end at row k, and every junction east of it
             # too: a staircase whose parts above are folded a lap later, climbed over twice)
@@ -561,7 +562,7 @@ def _pair_on_fits(w: Walk, f: Callable, unf: Callable, x: int, k: int) -> bool:
     """Can row k of column x (N, folded up to row k-1, unfolded above) be folded together with
     row k of column x+1 (S) beside it (:func:`_paired_on`)?  The tip is at A(x+1, k), pending:
     the zig-zag's last point of a junction up S's west side, whose row k-1 comes next.  Asks
-    about N two rows ahead of the tip: for offline walks only."""
+    about N two rows ahead of the tip (offline walks: :attr:`Walk.pair_on`)."""
     if w.pipe_cells or w.tip != f(A(x + 1, k)) or w.pending != w.tip:
         return False
     if f(B(x + 1, k - 1)) in w.adj or not _pair_row_free(w, f, unf, x, k):

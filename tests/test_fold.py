@@ -199,12 +199,22 @@ def test_junction_rows_in_bulk_lay_the_same_chain(seed, amp, angle, lf, holes):
         reject()
     m = res.membership
     pipes = [tuple(p) for p in res.plan.meta.get("pipes") or []]
+    planned = [tuple(v) for v in res.plan.lattice_vertices.tolist()]
+    # the planner walks pairing everywhere first, then only where it cannot meet a dead end
+    # (planner._OffsetSearch.walk): the walk whose chain is the plan's
+    pair_on = 1
+    try:
+        w2 = fold_components(m, _start_strip(m), int(m.n_components), pipes=pipes, pair_on=2)
+        pair_on = 2 if w2.chain == planned else 1
+    except FoldError:
+        pass
     walks = [
-        fold_components(m, _start_strip(m), int(m.n_components), pipes=pipes, batch=b)
+        fold_components(m, _start_strip(m), int(m.n_components), pipes=pipes, batch=b,
+                        pair_on=pair_on)
         for b in (True, False)
     ]
     assert walks[0].batch and not walks[1].batch
     assert walks[0].chain == walks[1].chain
     assert walks[0].labels == walks[1].labels
     assert walks[0].patterns == walks[1].patterns
-    assert walks[0].chain == [tuple(v) for v in res.plan.lattice_vertices.tolist()]
+    assert walks[0].chain == planned

@@ -20,6 +20,8 @@ CASES = {
     "bus": ["bench/bus.py", "--nodes", "10", "--budget", "0.05"],
     "replay": ["bench/replay.py", "--frames", "2000", "--no-cantools"],
     "view": ["bench/view.py", "--sizes", "60", "--frames", "400", "--loads", "1"],
+    # the hard shapes' sweep through its process pool: 2 shapes x 2 angles at r/4
+    "shapes": ["bench/shapes.py", "--family", "star", "--angles", "2", "--ratios", "4", "-j", "2"],
     "guards": ["bench/guards.py", "--no-estimates", "--sim-sizes", "30", "120",
                "--plan-ls", "2", "1"],
 }
@@ -44,6 +46,11 @@ def test_bench_runs(name):
         assert "exponent clean:" in out and "exponent loss:" in out, out
         assert "loss / clean wall at 61 links" in out and "not measured: links/s at 10^4" in out
         assert "failed:" not in out, out
+    if name == "shapes":  # every case came back from the pool, each summed once
+        out = r.stdout
+        assert "4 plans in " in out and "4/4 cases" in out, out
+        assert "\nall                4      0   0.0%     0" in out, out
+        assert "failed by reason: none" in out, out
     if name == "holes":
         totals = [ln for ln in r.stdout.splitlines() if "planned and verified" in ln]
         assert len(totals) == 2 and all(ln.endswith(" refused, 0 wrong") for ln in totals), r.stdout

@@ -80,7 +80,7 @@ def _run(capsys, *args):
     (["--flat", "--segment-size", "8"], "--flat and --segment-size 8: choose one"),
     (["--link-metres", "0"], "--link-metres 0: must be a positive number of metres"),
     (["--link-metres", "nan"], "--link-metres nan: must be a positive number of metres"),
-    (["--flat", "--link-metres", "0.1"], "the flat bus is 56.3 m of cable at 0.1 m per link: "
+    (["--flat", "--link-metres", "0.1"], "the flat bus is 53.2 m of cable at 0.1 m per link: "
                                         "1 Mbit/s allows at most 40 m"),
     (["--segment-size", "110", "--link-metres", "0.5"], "segment 0 (109 links) is 54.5 m"),
     (["--faults", "node=12:gateway_dead@1"], "link 12 is not a gateway (the gateways are "

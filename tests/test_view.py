@@ -27,7 +27,7 @@ FAULTS = "loss=0.05,dup=0.03,corrupt=0.02,node=40:reboot@30,node=90:stuck"
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """A clean and a faulted seeded run of the disc (161 links), with logs, reports, pages."""
+    """A clean and a faulted seeded run of the disc (145 links), with logs, reports, pages."""
     d = tmp_path_factory.mktemp("view")
     plan = d / "disc.json"
     assert cli.main(["plan", "disc", "-l", "3", "-o", str(plan)]) == 0
@@ -67,7 +67,7 @@ def test_the_view_is_the_replays_reconstruction(runs, tmp_path):
     assert np.array_equal(V, structure.vertices)  # bit for bit
     rep = runs["clean"]["report"]
     assert np.allclose(V, rep["vertices"], atol=1e-3 * structure.link_length)
-    assert head["links"]["m"] == head["links"]["n_structure"] == rep["links"] == 161
+    assert head["links"]["m"] == head["links"]["n_structure"] == rep["links"] == 145
     # a segmented network's log: the gateways' copies are in the log, not in the frame table
     assert head["log"]["frames"] + head["log"]["copies"] == rep["log_frames"] == \
         len(log.read_text().splitlines())
@@ -321,7 +321,7 @@ def test_a_segmented_run_records_every_segments_injected_faults(runs, tmp_path):
     log = tmp_path / "seg.log"
     r = simulate(plan, seed=3, faults=rec.layer(FAULTS, seed=3), log=str(log),
                  layout=Layout(plan.n_links, 32))
-    assert r["network"]["segments"] == 6
+    assert r["network"]["segments"] == 5
     kinds = [k for _t, k in rec.events]
     assert {k: kinds.count(k) for k in set(kinds)} == r["faults"]["injected_by_kind"]
     view = build_view(str(log), plan=plan, report=r, injected=rec.in_log_clock)

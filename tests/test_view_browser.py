@@ -97,15 +97,15 @@ def test_seeded_run_plays_to_the_end_and_draws_the_runs_structure(browser, runs,
     vp = opened(browser, run["html"])
     vp.evaluate("chainfoldView.seek(0)")
     st = vp.state()
-    assert st["links"]["drawn"] == 0 and st["links"]["states"]["waiting"] == 161
+    assert st["links"]["drawn"] == 0 and st["links"]["states"]["waiting"] == 145
     st = vp.play_to_end()
     assert st["time"] == st["duration"] and not st["playing"]
     n = st["links"]["n_structure"]
-    assert n == run["report"]["links"] == 161 and st["links"]["drawn"] == 161
+    assert n == run["report"]["links"] == 145 and st["links"]["drawn"] == 145
     drawn = np.array(st["structure"])
     assert np.array_equal(drawn, structure.vertices)  # what replay --reconstruct rebuilt
     assert np.allclose(drawn, run["report"]["vertices"], atol=1e-3 * structure.link_length)
-    assert st["links"]["states"]["latched"] + st["links"]["states"]["folded"] == 161
+    assert st["links"]["states"]["latched"] + st["links"]["states"]["folded"] == 145
     nlog = len(run["log"].read_text().splitlines())
     once = len(_once(run["log"]))  # a segmented network's log: the gateways' copies left out
     assert nlog == run["report"]["log_frames"] > once

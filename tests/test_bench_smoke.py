@@ -22,6 +22,8 @@ CASES = {
     "view": ["bench/view.py", "--sizes", "60", "--frames", "400", "--loads", "1"],
     "enumeration": ["bench/enumeration.py", "--seeds", "1"],
     "environment": ["bench/environment.py"],
+    # the hard shapes' sweep through its process pool: 2 shapes x 2 angles at r/4
+    "shapes": ["bench/shapes.py", "--family", "star", "--angles", "2", "--ratios", "4", "-j", "2"],
     "guards": ["bench/guards.py", "--no-estimates", "--sim-sizes", "30", "120",
                "--plan-ls", "2", "1"],
 }
@@ -52,6 +54,11 @@ def test_bench_runs(name):
         assert all(ln.split("|")[2].strip() == "1" for ln in rows), r.stdout
     if name == "environment":
         assert "optional accelerators installed:" in r.stdout, r.stdout
+    if name == "shapes":  # every case came back from the pool, each summed once
+        out = r.stdout
+        assert "4 plans in " in out and "4/4 cases" in out, out
+        assert "\nall                4      0   0.0%     0" in out, out
+        assert "failed by reason: none" in out, out
     if name == "holes":
         totals = [ln for ln in r.stdout.splitlines() if "planned and verified" in ln]
         assert len(totals) == 2 and all(ln.endswith(" refused, 0 wrong") for ln in totals), r.stdout

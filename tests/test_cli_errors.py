@@ -12,7 +12,7 @@ from chainfold.cli import main
         (["fleet", "--links", "-3"], "--links -3: must be at least 1"),
         (["fleet", "--links", "3"], "cannot open the CAN bus"),
         (["host", "--plan", "/nonexistent/plan.json"], "cannot read plan"),
-        (["plan", "default", "--angle", "nan"], "lattice angle must be a finite number"),
+        (["plan", "default", "--angle", "nan"], "--angle nan: must be a number of degrees"),
         (["plan", "default", "-l", "0"], "link length must be a positive number"),
     ],
 )

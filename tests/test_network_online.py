@@ -1,12 +1,13 @@
 """An online fold (``run --online``) on the segmented network, as offline: the same walk and
 the same frames as on one bus, each segment its own interface of the log, its load and the
-latency in the report."""
+latency in the report; a gateway that dies mid-fold is named as offline."""
 import json
 
 from shapely.geometry import Point
 
 from bus.logs import read_log
 from bus.network import Layout
+from bus.protocol import Fn, function_of, node_of
 from chainfold import cli
 from chainfold.sim.online import run_online
 
@@ -52,3 +53,34 @@ def test_chainfold_run_online_is_segmented_by_default(tmp_path, capsys):
     assert cli.main(["run", "disc", "-l", "4", "--online", "--links", "120", "--seed", "1",
                      "--flat", "--report", str(rep)]) == 0
     assert json.loads(rep.read_text())["network"]["mode"] == "flat"
+
+
+def test_a_gateway_dead_mid_fold_halts_naming_it_and_nothing_moves_after_the_estop(tmp_path,
+                                                                                   capsys):
+    """Gateway 31 dies at t = 60 s, when the fold is at link 56 (beyond it): the host hears
+    nothing more, stops what it reaches, asks gateway 31 (silent) and link 1 (answers) and
+    names the dead gateway, with the offline host's words and report."""
+    rep, log = tmp_path / "r.json", tmp_path / "on.log"
+    assert cli.main(["run", "disc", "-l", "4", "--online", "--links", "120", "--seed", "1",
+                     "--faults", "node=31:gateway_dead@60", "--report", str(rep),
+                     "--log", str(log)]) == 1
+    reason = ("gateway link 31 does not answer: the gateway is dead and the chain is split "
+              "there; links 32..120 are cut off behind it (the ESTOP cannot reach them); link "
+              "56 did not answer FOLD_CMD after 16 retries")
+    assert f"halted: {reason}" in capsys.readouterr().out
+    r = json.loads(rep.read_text())
+    assert not r["ok"] and r["outcome"] == "halted" and r["culprit"] == 31
+    assert r["reason"] == reason
+    assert r["host"]["split"] == {"cause": "gateway_dead", "culprit": 31, "cut_off": [32, 120],
+                                  "asked": [[31, False], [1, True]]}
+    assert r["network"]["gateway_totals"]["dead"] == [31]
+    assert r["links"] == 55 and r["faults"]["moving_at_end"] == 0
+    frames = list(read_log(log))
+    first = next(i for i, f in enumerate(frames) if function_of(f.arbitration_id) == Fn.ESTOP)
+    after = [(f.channel, Fn(function_of(f.arbitration_id)).name, node_of(f.arbitration_id))
+             for f in frames[first:]]
+    # after the first ESTOP: the search and the halt's ESTOPs on the host's segment, and no
+    # command, no FOLD_DONE, no probe from anyone
+    assert after == [("can0", "ESTOP", 0)] + [("can0", "STATUS_REQ", 31)] * 3 + [
+        ("can0", "STATUS_REQ", 1), ("can0", "STATUS", 1), ("can0", "ESTOP", 0),
+        ("can0", "ESTOP", 0)]

@@ -210,6 +210,9 @@ def _online_report(rig, host, outcome) -> dict:
         "walk": dict(host.result.stats) if host.result is not None else {},
         "lattice": frame.to_json(),
         "base": [host.base.x, host.base.y, host.base.deg],
+        # where the chain was found split, as offline's report.host.split (a silent link
+        # behind a gateway: docs/segments.md, "A gateway dies")
+        **({"host": {"split": host.split}} if host.split is not None else {}),
         "_chain": chain,
         "_structure": structure,
     }

@@ -42,6 +42,13 @@ link that did not hold its fold, a chain too short, a walk that fails, a host fr
 did not send, a link that answers a command this host never sent: an ESTOP (repeated) and a
 ``halted`` outcome naming the link and the cause. The checks against forged frames are those
 of the offline host (:mod:`host_planner.host.guard`, docs/host.md).
+
+On a segmented network (``gateways``, ``hop_s``: docs/segments.md) a command's deadline grows
+by two hop bounds per gateway before its link, and a link that stays silent behind a gateway
+(or a gateway itself) is handled as offline: one ESTOP (what the host still reaches stops),
+then status requests to the gateways by bisection
+(:class:`~host_planner.host.split.SplitSearch`, ``locate_retries`` each), then the halt naming
+the gateway that is dead or no longer forwards and the links cut off behind it (``split``).
 """
 from __future__ import annotations
 
@@ -88,6 +95,7 @@ from .events import (
     TimerFired,
 )
 from .guard import HOST_FUNCTIONS, Guard, Want, own_id_text
+from .split import SplitSearch
 from .sweep import Confirmed, Stop, SweepDriver
 from .timing import LinkParams, fold_time
 
@@ -140,6 +148,7 @@ class OnlineHostConfig:
     # bound on one hop's delay; a command to link k waits 2 * hops(k) * hop_s more
     gateways: tuple[int, ...] = ()
     hop_s: float = 0.0
+    locate_retries: int = 3          # status requests to each node asked where the split is
 
 
 @dataclass
@@ -210,6 +219,11 @@ class OnlineHostCore:
         self._estops_left = 0
         self._sweep = SweepDriver(cfg, self.counters, source="the walk's chain")
         self._held: tuple[int, float] = (0, 0.0)  # (node, angle) of the free link held swung
+        self._gw = tuple(sorted(cfg.gateways))
+        self._split: SplitSearch | None = None
+        self._split_args: tuple = ()
+        self._asking: tuple[int, int] | None = None  # (node, attempt) asked where the split is
+        self.split: dict | None = None   # where the chain was found split (the report's)
 
     # ------------------------------------------------------------------------------------
     # entry point
@@ -260,7 +274,7 @@ class OnlineHostCore:
         """ESTOP (``estop_repeats`` times, ``estop_gap_s`` apart), then ``halted``."""
         if self.outcome is not None or self._pending_outcome is not None:
             return
-        out += [CancelTimer(n) for n in ("cmd", "busy", "enum", "settle", "verify")]
+        out += [CancelTimer(n) for n in ("cmd", "busy", "enum", "settle", "verify", "locate")]
         self._cmd = None
         self.phase = "halting"
         estop = EstopReason.link_fault if self.emcy else EstopReason.host_abort
@@ -299,7 +313,8 @@ class OnlineHostCore:
         self.counters["bus_lost"] += 1
         if self.outcome is not None:
             return
-        out += [CancelTimer(n) for n in ("cmd", "busy", "enum", "settle", "verify", "estop")]
+        out += [CancelTimer(n) for n in ("cmd", "busy", "enum", "settle", "verify", "estop",
+                                         "locate")]
         oc = self._pending_outcome
         if oc is not None:
             oc.reason = f"{oc.reason}; then {reason}"
@@ -470,18 +485,20 @@ class OnlineHostCore:
     # commands: one out at a time, resent with the same seq until answered
     # ------------------------------------------------------------------------------------
     def _command(self, out, name: str, node: int, reply: Fn, timeout: float, **sig) -> None:
-        gw = self.cfg.gateways
-        if gw:  # the round trip through the gateways between the host and the node
-            timeout += 2.0 * bisect_left(gw, node) * self.cfg.hop_s
+        timeout += self._rtt(node)  # through the gateways between the host and the node
         self._cmd = _Command(name, node, self._next_seq(), reply, timeout, sig)
         self.guard.command(Fn[name], node, self._cmd.seq)
         self._attempt(out)
 
+    def _rtt(self, node: int) -> float:
+        """The round trip's extra time to ``node`` through the gateways before it."""
+        return 2.0 * bisect_left(self._gw, node) * self.cfg.hop_s if self._gw else 0.0
+
     def _attempt(self, out) -> None:
         c = self._cmd
         if c.sent > self.cfg.retries:
-            self._halt(out, f"link {c.node} did not answer {c.name} after {self.cfg.retries} "
-                       f"retries", c.node, "silent")
+            why = f"did not answer {c.name} after {self.cfg.retries} retries"
+            self._silent(c.node, out, f"link {c.node} {why}", why)
             return
         if c.sent:
             self.counters["retries_" + c.name] += 1
@@ -520,6 +537,79 @@ class OnlineHostCore:
         else:
             self._on_probe_result(c.node, s, out)
         self._advance(out)
+
+    # ------------------------------------------------------------------------------------
+    # a silent link on a segmented network: where is the chain split? (as offline)
+    # ------------------------------------------------------------------------------------
+    def _silent(self, k: int, out, reason: str, why: str) -> None:
+        """Link ``k`` stays silent: halt; behind a gateway (or a gateway itself) first stop
+        what can be reached (one ESTOP), then find the split by status requests
+        (:class:`~host_planner.host.split.SplitSearch`, docs/segments.md, "A gateway dies")."""
+        n = self.chain_count or self.cfg.links or k
+        search = SplitSearch(k, self._gw, max(n, k), why) if self._gw else None
+        if search is None or not search.needed or self.cfg.locate_retries < 1:
+            self._halt(out, reason, k, "silent")
+            return
+        self.counters["split_searches"] += 1
+        self._split = search
+        self._split_args = (reason, k)
+        out += [CancelTimer(n) for n in ("cmd", "busy", "settle", "verify")]
+        self._cmd = None
+        self.phase = "locate"
+        estop = EstopReason.link_fault if self.emcy else EstopReason.host_abort
+        self._estop_args = (int(estop), max(0, min(MAX_NODE, k)))
+        self._send(out, "ESTOP", 0, Reason=self._estop_args[0], Session=self.session,
+                   Culprit=self._estop_args[1])
+        self._locate_next(out)
+
+    def _locate_next(self, out) -> None:
+        node = self._split.probe()
+        if node is None:
+            self._split_verdict(out)
+            return
+        self._asking = (node, 1)
+        self._ask_status(node, out)
+
+    def _ask_status(self, node: int, out) -> None:
+        self.counters["split_probes"] += 1
+        self._send(out, "STATUS_REQ", node, Session=self.session, Seq=self._next_seq())
+        out.append(SetTimer("locate", self.now + self.cfg.status_timeout_s + self._rtt(node)))
+
+    def _on_locate_timer(self, out) -> None:
+        if self.phase != "locate" or self._asking is None:
+            return
+        node, attempt = self._asking
+        if attempt < self.cfg.locate_retries:
+            self._asking = (node, attempt + 1)
+            self._ask_status(node, out)
+            return
+        self._asking = None
+        self._split.answer(node, False)
+        self._locate_next(out)
+
+    def _locate_frame(self, fn: int, node: int, arb: int, data: bytes, out) -> None:
+        """While the split is looked for: the asked node's STATUS answers; a link that reports
+        motion missed the ESTOP (stop it again); the rest waits for the verdict."""
+        if fn == Fn.STATUS and self._asking is not None and node == self._asking[0]:
+            self._asking = None
+            out.append(CancelTimer("locate"))
+            self._split.answer(node, True)
+            self._locate_next(out)
+        elif fn in self._MOTION:
+            self._after_halt(arb, data, out)
+        else:
+            self.counters["heard_while_locating"] += 1
+
+    def _split_verdict(self, out) -> None:
+        v = self._split.verdict()
+        reason, k = self._split_args
+        self.split = {"cause": v.cause, "culprit": v.culprit,
+                      "cut_off": list(v.cut_off) if v.cut_off else None,
+                      "asked": [[node, ok] for node, ok in self._split.asked]}
+        if v.cause == "silent":  # the link itself (or the host's own segment)
+            self._halt(out, f"{reason} ({v.text})" if v.text else reason, k, "silent")
+            return
+        self._halt(out, v.text, v.culprit, v.cause)
 
     # ------------------------------------------------------------------------------------
     # folding
@@ -640,6 +730,8 @@ class OnlineHostCore:
             self._final_check(out)
         elif name == "verify" and self.phase == "verify":
             self._on_sweep_timer(out)
+        elif name == "locate":
+            self._on_locate_timer(out)
 
     def _on_frame(self, arb: int, data: bytes, out) -> None:
         try:
@@ -657,6 +749,9 @@ class OnlineHostCore:
                 self.counters["host_frames_echoed"] += 1
             else:
                 self._foreign(what, node if fn != Fn.PLAN_CHUNK else 0, out)
+            return
+        if self.phase == "locate":
+            self._locate_frame(fn, node, arb, data, out)
             return
         if self.phase != "init":
             moved = self.guard.motion_report(d, fold_done_commanded=True)

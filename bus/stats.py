@@ -58,10 +58,13 @@ class BusStats:
                 for i in range(last + 1)]
 
     def load_mean(self, now: float | None = None) -> float:
+        """Busy time over the span from the first frame to ``now`` (the last frame's end), and
+        over one window at least: a few frames close together never show a mean above the
+        busiest window's load."""
         if self.t0 is None:
             return 0.0
         span = (now if now is not None else self.last_time) - self.t0
-        return self.busy_time / span if span > 0 else 0.0
+        return self.busy_time / max(span, self.window) if span > 0 else 0.0
 
     def load_max(self) -> float:
         return max((v for v in self.windows.values()), default=0.0) / self.window

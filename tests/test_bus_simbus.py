@@ -504,3 +504,17 @@ def test_pipelined_chain_of_1000_nodes_timing_and_load():
     # the last frame ends after n-1 hops of 10 ms plus every frame's own time on the wire
     assert last.timestamp == pytest.approx((n - 1) * 0.010 + st.busy_time, rel=1e-9)
     assert 0.010 < st.load_mean() < 0.02 and fb < 130
+
+
+def test_a_few_frames_close_together_never_show_a_mean_above_the_busiest_window():
+    """A segment that carried 3 frames in 0.4 ms: the mean is over one window at least (it was
+    busy / 0.4 ms: 59 % against a busiest 100 ms window of 0.24 %)."""
+    from bus.stats import BusStats
+
+    st = BusStats(window=0.1)
+    for k in range(3):
+        st._busy(1.0 + k * 1.5e-4, 1.0 + k * 1.5e-4 + 8e-5)
+    assert st.load_max() == pytest.approx(2.4e-3)
+    assert st.load_mean() == pytest.approx(st.load_max())  # 2.4e-4 s busy over one window
+    st._busy(2.0, 2.0 + 8e-5)  # a span longer than a window: busy time over the span
+    assert st.load_mean() == pytest.approx(3.2e-4 / (2.0 + 8e-5 - 1.0))

@@ -238,6 +238,25 @@ def _run(args) -> int:
         return _online(args)
     plan, _region = get_plan(args, command="host")
     channel_layout(args, plan.n_links, 1, fleet=False)  # a layout that cannot be: refused
+    report = _on_bus(args, lambda bus: run_host(args, plan, bus))
+    if report is not None and args.plan and args.no_verify:
+        report["plan_verified"] = False
+    return _write_report(args, report)
+
+
+def _online(args) -> int:
+    from chainfold.online_cli import run_online_host
+    return _write_report(args, _on_bus(args, lambda bus: run_online_host(args, bus)))
+
+
+def _recover(args) -> int:
+    from chainfold.host_recover import run_recover
+    return _write_report(args, _on_bus(args, lambda bus: run_recover(args, bus)))
+
+
+def _on_bus(args, job):
+    """Open the bus (a one-line error and None when it cannot be), warn of the demo key, run
+    ``await job(bus)`` and close the bus: the host's report, or None."""
     from bus.pcan import from_namespace
     from chainfold.keys import warn_demo_key
 
@@ -249,67 +268,14 @@ def _run(args) -> int:
             return None
         warn_demo_key(args, "host")  # every input checked, the bus open
         try:
-            return await run_host(args, plan, bus)
+            return await job(bus)
         finally:
             bus.close()
-    report = asyncio.run(main())
-    if report is None:
-        return 2
-    if args.plan and args.no_verify:
-        report["plan_verified"] = False
-    if args.report:
-        Path(args.report).write_text(json.dumps(report, indent=1) + "\n")
-    if report["bus_lost"]:
-        return EXIT_BUS_LOST
-    return 0 if report["ok"] else 1
-
-
-def _online(args) -> int:
-    from bus.pcan import from_namespace
-    from chainfold.keys import warn_demo_key
-    from chainfold.online_cli import run_online_host
-
-    async def main():
-        try:
-            bus = from_namespace(args)
-        except OSError as e:  # bus.pcan.BusOpenError: one line already
-            print(f"chainfold host: error: {e}", file=sys.stderr)
-            return None
-        warn_demo_key(args, "host")
-        try:
-            return await run_online_host(args, bus)
-        finally:
-            bus.close()
-    return _write_report(args, asyncio.run(main()))
+    return asyncio.run(main())
 
 
 def _write_report(args, report) -> int:
-    if report is None:
-        return 2
-    if args.report:
-        Path(args.report).write_text(json.dumps(report, indent=1) + "\n")
-    if report["bus_lost"]:
-        return EXIT_BUS_LOST
-    return 0 if report["ok"] else 1
-
-
-def _recover(args) -> int:
-    from bus.pcan import from_namespace
-    from chainfold.host_recover import run_recover
-    from chainfold.keys import warn_demo_key
-
-    async def main():
-        try:
-            bus = from_namespace(args)
-        except OSError as e:  # bus.pcan.BusOpenError: one line already
-            print(f"chainfold host: error: {e}", file=sys.stderr)
-            return None
-        warn_demo_key(args, "host")
-        try:
-            return await run_recover(args, bus)
-        finally:
-            bus.close()
-    report = asyncio.run(main())
+    """Exit status of a run: 2 when the bus did not open, the report written if asked."""
     if report is None:
         return 2
     if args.report:

@@ -603,22 +603,7 @@ def _paired_on(w: Walk, f: Callable, unf: Callable, x: int, k: int, mark: Callab
     rhombus per row), while :func:`_pair_row_free`.  The tip is at A(x+1, k), S's row k-1 just
     laid; returns the last row c, the tip at B(x+1, c) pending (the junction comes down S's far
     line from there and fixes it).  After a previous helper's paired rows (planner2's stash)."""
-    ln, ls, lz = labels
-    step = w.step
-    while True:
-        step(f(B(x, k)), lz)
-        step(f(A(x, k)), ln)
-        step(f(A(x, k + 1)), ln)
-        step(f(B(x, k)), ln)
-        mark(x, k)
-        step(f(A(x + 1, k + 1)), lz)
-        step(f(A(x + 1, k)), ls)
-        step(f(B(x + 1, k)), ls)
-        mark(x + 1, k)
-        if not _pair_row_free(w, f, unf, x, k + 1):
-            return k
-        step(f(A(x + 1, k + 1)), ls)
-        k += 1
+    return _pair_rows(w, f, x, k, mark, labels, lambda j: _pair_row_free(w, f, unf, x, j))
 
 
 def _junction_rows(w: Walk, rotated: bool, x: int, k: int, zl: str, sl: str) -> int:
@@ -804,6 +789,12 @@ def _paired_rows(
 ) -> int:
     """:func:`paired_part`'s rows from row k up, the tip at A(x+1, k) with S's foot fixed: N's
     row k, then S's row k, while both go on; returns the last row (the tip at B(x+1, k))."""
+    return _pair_rows(w, f, x, k, mark, labels, lambda j: unf(x, j) and unf(x + 1, j))
+
+
+def _pair_rows(w: Walk, f: Callable, x: int, k: int, mark: Callable, labels, goes_on) -> int:
+    """N's row k, then S's row k, from row k up while ``goes_on(next row)``; returns the last
+    row laid, the tip at B(x+1, k): the rows of :func:`_paired_rows` and :func:`_paired_on`."""
     ln, ls, lz = labels
     step = w.step
     while True:
@@ -816,11 +807,10 @@ def _paired_rows(
         step(f(A(x + 1, k)), ls)
         step(f(B(x + 1, k)), ls)
         mark(x + 1, k)
-        if not (unf(x, k + 1) and unf(x + 1, k + 1)):
-            break
+        if not goes_on(k + 1):
+            return k
         step(f(A(x + 1, k + 1)), ls)
         k += 1
-    return k
 
 
 def _can_pair_past(w: Walk, f: Callable, unf: Callable, x: int, t: int) -> bool:

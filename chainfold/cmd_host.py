@@ -89,11 +89,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 async def run_host(args, plan, bus, out=sys.stdout) -> dict:
-    from bus.secoc import Authenticator, SecureBus, provisioned_key
-    from host_planner.host import Expectation, HostCore, HostShell, LinkParams
+    from host_planner.host import Expectation, HostCore, LinkParams
     from host_planner.host.timing import actuation_bound
 
-    loop = asyncio.get_running_loop()
     wall0 = time.perf_counter()
     expect = Expectation.from_plan(plan)
     model = LinkParams()  # the links' data sheet (link_spec)
@@ -108,37 +106,13 @@ async def run_host(args, plan, bus, out=sys.stdout) -> dict:
     cfg.hop_s = GatewayConfig().hop_bound_s(cfg.bitrate) if cfg.gateways else 0.0
     cfg.summary_reports = bool(args.summary_reports and cfg.gateways)
     core = HostCore(expect, cfg)
-    # the epoch: wall-clock seconds, above every epoch an earlier host opened (docs/security.md)
-    shell = HostShell(core, SecureBus(bus, Authenticator(
-        getattr(args, "key", None) or provisioned_key(), int(time.time()))))
-    rec = None
-    if args.log:
-        from bus.logs import LogRecorder
-        rec = LogRecorder(bus, args.log, time_offset="epoch")
-    t0 = loop.time()
     n = expect.n_links
-    ticker = None if args.quiet else _show_progress(bus, core, n, cfg.session, t0, out)
-    try:
-        outcome = await shell.run(args.timeout if args.timeout is not None
-                                  else 2 * bound + 60.0)
-    finally:
-        if ticker is not None:
-            ticker.cancel()
-    # let the last frames (ESTOPs) leave; after a halt, stop again any link that still moves
-    if bus.lost is None:
-        await asyncio.sleep(0.1 if outcome.ok else 2.0)
-    report = _report(outcome, core, bus, n, bound, (outcome.time or loop.time()) - t0,
-                     time.perf_counter() - wall0)
-    report["key"] = getattr(args, "key_source", "demo")
-    if rec is not None:
-        rec.close()
-    shell.close()
-    if bus.lost is not None:
-        print(f"chainfold host: {bus.lost}", file=sys.stderr, flush=True)
-    elif not args.quiet:
-        print(f"host: {outcome.outcome}: {outcome.reason} ({report['sim_time_s']:.2f} s, "
-              f"{bus.stats.frames} frames)", file=out, flush=True)
-    return report
+    from chainfold.host_run import drive_host
+    return await drive_host(
+        args, bus, core, args.timeout if args.timeout is not None else 2 * bound + 60.0,
+        lambda t0: _show_progress(bus, core, n, cfg.session, t0, out),
+        lambda outcome, sim_s, wall_s: _report(outcome, core, bus, n, bound, sim_s, wall_s),
+        wall0, out=out)
 
 
 def _host_config(args, bus, model):

@@ -117,42 +117,19 @@ def _config(args, bus, model):
 
 async def run_online_host(args, bus, out=sys.stdout) -> dict:
     """The online host on ``bus`` until its outcome; the report (docs/online.md)."""
-    from bus.secoc import Authenticator, SecureBus, provisioned_key
-    from host_planner.host import HostShell, LinkParams, OnlineHostCore
-    loop = asyncio.get_running_loop()
+    from host_planner.host import LinkParams, OnlineHostCore
     wall0 = time.perf_counter()
     model = LinkParams()
     base = args.base_pose
     core = OnlineHostCore(base, args.l, _config(args, bus, model))
-    shell = HostShell(core, SecureBus(bus, Authenticator(
-        getattr(args, "key", None) or provisioned_key(), int(time.time()))), name="online-host")
-    rec = None
-    if args.log:
-        from bus.logs import LogRecorder
-        rec = LogRecorder(bus, args.log, time_offset="epoch")
-    t0 = loop.time()
-    ticker = None if args.quiet else _progress(bus, core, base, args.l, t0, out)
     timeout = args.timeout if args.timeout is not None else (
         4.0 * args.links + 60.0 if args.links else 3600.0)
-    try:
-        outcome = await shell.run(timeout)
-    finally:
-        if ticker is not None:
-            ticker.cancel()
-    if bus.lost is None:
-        await asyncio.sleep(0.1 if outcome.ok else 2.0)  # the last frames (ESTOPs) leave
-    report = online_host_report(core, outcome, bus, (outcome.time or loop.time()) - t0,
-                                time.perf_counter() - wall0, model)
-    report["key"] = getattr(args, "key_source", "demo")
-    if rec is not None:
-        rec.close()
-    shell.close()
-    if bus.lost is not None:
-        print(f"chainfold host: {bus.lost}", file=sys.stderr, flush=True)
-    elif not args.quiet:
-        print(f"host: {outcome.outcome}: {outcome.reason} ({report['sim_time_s']:.2f} s, "
-              f"{bus.stats.frames} frames)", file=out, flush=True)
-    return report
+    from chainfold.host_run import drive_host
+    return await drive_host(
+        args, bus, core, timeout, lambda t0: _progress(bus, core, base, args.l, t0, out),
+        lambda outcome, sim_s, wall_s: online_host_report(core, outcome, bus, sim_s, wall_s,
+                                                          model),
+        wall0, name="online-host", out=out)
 
 
 def _progress(bus, core, base, l, t0: float, out) -> asyncio.Task:

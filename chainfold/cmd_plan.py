@@ -6,7 +6,8 @@
 
 SHAPE is a GeoJSON, WKT or SVG file, a built-in shape name, or WKT/GeoJSON text. The link length
 defaults to r/4, r the estimated minimum local feature size of the boundary (docs/plan-format.md,
-"Link length"). Exit status: 0 planned (and, with --verify, verified), 1 --verify failed, 2 bad
+"Link length"); with -l, r is not needed and not estimated unless --feature-size asks for it.
+Exit status: 0 planned (and, with --verify, verified), 1 --verify failed, 2 bad
 input or a shape that cannot be folded at this link length (one line on stderr, no plan written).
 """
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 MAX_COMPONENTS = 2_000_000  # about 10^7 links: refuse rather than plan for minutes
-# from about 2 x 10^5 links, r is estimated beside the plan (-l given)
+# from about 2 x 10^5 links, r is estimated beside the plan (-l and --feature-size given)
 BACKGROUND_COMPONENTS = 50_000
 
 
@@ -61,6 +62,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--svg", metavar="FILE", help="draw the plan (SVG)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--verify", action="store_true", help="also run the verifier against the shape")
+    p.add_argument(
+        "--feature-size",
+        action="store_true",
+        help="with -l: also estimate r, the shape's minimum local feature size, to report it and "
+        "store it in the plan (without -l it is always estimated: l = r/4)",
+    )
     p.set_defaults(func=run)
     return p
 
@@ -119,7 +126,7 @@ class _Planned:
     """What planning found: the result, the feature size (and its time), the link length."""
 
     res: Any  # host_planner.planner.PlanningResult
-    fs: Any  # host_planner.feature_size.FeatureSize
+    fs: Any  # FeatureSizeSummary, or None: not estimated (-l given without --feature-size)
     t_fs: float
     background: bool  # r was estimated beside the plan
     l: float
@@ -137,7 +144,8 @@ def _plan(args, progress) -> int:
     plan = done.res.plan
     plan.meta.setdefault("shape", name)
     plan.meta.setdefault("angle_deg", done.res.angle)
-    summary = _summary(args, name, done, {"shape": t_shape - t0, "feature_size": done.t_fs,
+    summary = _summary(args, name, done, {"shape": t_shape - t0,
+                                          "feature_size": done.t_fs if done.fs else None,
                                           "plan": done.plan_s})
     rc = _outputs(args, done, poly, name, summary, progress)
     summary["time_s"]["total"] = time.perf_counter() - t0
@@ -150,9 +158,9 @@ def _plan(args, progress) -> int:
 
 
 def _fold(args, poly, progress) -> _Planned:
-    """The link length (given, or r/4), checked against the shape's size, then the walk; the
-    feature size r beside it in a worker when -l is given and the plan is large."""
-    from chainfold.background import FeatureSizeJob
+    """The link length (given, or r/4), checked against the shape's size, then the walk.  With
+    -l, r is not needed: estimated only for --feature-size (beside the walk in a worker when the
+    plan is large) or to name the smallest feature when the link count is refused."""
     from host_planner.errors import LatticeError
     from host_planner.planner import plan_shape
 
@@ -162,24 +170,17 @@ def _fold(args, poly, progress) -> _Planned:
         from chainfold.size_guard import check_link_length
 
         check_link_length(args.l, poly)  # not absurdly small for the shape (-l 1e-300)
-    # with -l, r is only reported: for a large plan it is estimated in a worker process meanwhile
-    big = args.l is not None and _components_estimate(poly, float(args.l)) > BACKGROUND_COMPONENTS
-    job = FeatureSizeJob(
-        poly,
-        refine=args.l is None,
-        background=big,
-        link_length=args.l,
-        progress=lambda what: progress.phase(f"feature size: {what}"),
-    )
-    bg = job.in_background
-    if not bg:
-        fs, t_fs = job.result()
+    job = None
+    if args.l is None or args.feature_size:
+        job = _feature_size_job(args, poly, progress)
+    fs, t_fs = (None, 0.0) if job is None or job.in_background else job.result()
     t_lfs = time.perf_counter()
     l = float(args.l) if args.l is not None else fs.r / 4.0
     est = _components_estimate(poly, l)
     if est > MAX_COMPONENTS:
-        if bg:
-            fs, t_fs = job.result()
+        if fs is None:  # (-l given: r names the feature that a larger l must resolve)
+            job = job or _feature_size_job(args, poly, progress, background=False)
+            fs, _ = job.result()
         raise LatticeError(
             f"l = {l:.4g} would need about {est:.3g} parallelogram components (> "
             f"{MAX_COMPONENTS:.0e}); "
@@ -187,11 +188,13 @@ def _fold(args, poly, progress) -> _Planned:
             f"{fs.argmin[1]:.4g}): "
             f"give a larger -l/--link-length"
         )
-    progress.phase(f"planning {_components_estimate(poly, l):.3g} components")
+    progress.phase(f"planning {est:.3g} components")
+    bg = job is not None and job.in_background
     try:
-        res = plan_shape(poly, l, args.angle, r=None if bg else fs.r)
+        res = plan_shape(poly, l, args.angle, r=None if fs is None else fs.r)
     except BaseException:
-        job.cancel()
+        if job is not None:
+            job.cancel()
         raise
     if bg:
         fs, t_fs = job.result()
@@ -199,16 +202,35 @@ def _fold(args, poly, progress) -> _Planned:
     return _Planned(res, fs, t_fs, bg, l, time.perf_counter() - t_lfs)
 
 
+def _feature_size_job(args, poly, progress, background: bool | None = None):
+    """r's estimate, started now: beside the walk in a forked worker when -l is given and the
+    plan is large (``background`` None), inline otherwise."""
+    from chainfold.background import FeatureSizeJob
+
+    if background is None:
+        background = (args.l is not None
+                      and _components_estimate(poly, float(args.l)) > BACKGROUND_COMPONENTS)
+    return FeatureSizeJob(
+        poly,
+        refine=args.l is None,
+        background=background,
+        link_length=args.l,
+        progress=lambda what: progress.phase(f"feature size: {what}"),
+    )
+
+
 def _summary(args, name: str, done: _Planned, time_s: dict) -> dict:
-    """The summary ``--json`` prints (the text output says the same)."""
+    """The summary ``--json`` prints (the text output says the same); r, r_at and l_over_r are
+    null when r was not estimated (-l without --feature-size)."""
     res, fs, l, plan = done.res, done.fs, done.l, done.res.plan
-    r = fs.r
+    r = None if fs is None else fs.r
     return {
         "shape": name,
         "r": r,
-        "r_at": list(fs.argmin),
+        "r_at": None if fs is None else list(fs.argmin),
+        "r_estimated": fs is not None,
         "link_length": l,
-        "l_over_r": l / r if r > 0 else None,
+        "l_over_r": l / r if r else None,
         "angle_deg": res.angle,
         "angle_given": args.angle is not None,
         "lattice_turned": res.turned,
@@ -223,7 +245,7 @@ def _summary(args, name: str, done: _Planned, time_s: dict) -> dict:
 
 def _outputs(args, done: _Planned, poly, name: str, summary: dict, progress) -> int:
     """--verify (its report into ``summary``), -o, --png and --svg; 1 if --verify failed."""
-    plan, l, r = done.res.plan, done.l, done.fs.r
+    plan, l = done.res.plan, done.l
     rc = 0
     if args.verify:
         from host_planner.verify import verify_plan
@@ -246,15 +268,15 @@ def _outputs(args, done: _Planned, poly, name: str, summary: dict, progress) -> 
                 poly,
                 link_length=l,
                 labels=plan.labels,
-                title=f"{name}: {plan.n_links} links, l = {l:.4g} (r = {r:.4g}), "
-                f"angle {done.res.angle:g}°",
+                title=f"{name}: {plan.n_links} links, l = {l:.4g}"
+                + ("" if done.fs is None else f" (r = {done.fs.r:.4g})")
+                + f", angle {done.res.angle:g}°",
             )
     return rc
 
 
 def _print_summary(args, name: str, done: _Planned, summary: dict, rc: int) -> None:
     res, fs, l, plan = done.res, done.fs, done.l, done.res.plan
-    r = fs.r
     tried = (
         ""
         if args.angle is not None or res.angle == 0
@@ -267,18 +289,23 @@ def _print_summary(args, name: str, done: _Planned, summary: dict, rc: int) -> N
         tried += ", the lattice frame turned by 180 degrees (the walk starts at its other end)"
     kinds = ", ".join(f"{k} {v}" for k, v in (summary["links_by_kind"] or {}).items())
     print(f"{name}: {plan.n_links} links ({kinds})")
-    print(
-        f"  r = {r:.6g} (at {fs.argmin[0]:.4g}, {fs.argmin[1]:.4g}), l = {l:.6g} = "
-        f"{l / r:.3g} r, angle {res.angle:g} deg{tried}"
-    )
+    if fs is None:
+        print(f"  l = {l:.6g} (r not estimated: -l was given; --feature-size estimates it), "
+              f"angle {res.angle:g} deg{tried}")
+    else:
+        print(
+            f"  r = {fs.r:.6g} (at {fs.argmin[0]:.4g}, {fs.argmin[1]:.4g}), l = {l:.6g} = "
+            f"{l / fs.r:.3g} r, angle {res.angle:g} deg{tried}"
+        )
     print(
         f"  {summary['components']} components in {summary['strips']} strips, "
         f"{summary['zigzags']} zig-zags, "
         f"lattice offset attempt {res.attempt}"
     )
     print(
-        f"  planned in {done.plan_s:.3f} s (feature size {done.t_fs:.3f} s"
-        + (", beside the plan)" if done.background else ")")
+        f"  planned in {done.plan_s:.3f} s"
+        + ("" if fs is None else f" (feature size {done.t_fs:.3f} s"
+           + (", beside the plan)" if done.background else ")"))
     )
     if args.verify:
         print("  verify: " + ("PASS" if rc == 0 else "FAIL"))

@@ -1,5 +1,6 @@
-"""chainfold plan -l on a large plan estimates r in a forked worker process (chainfold.background):
-the same r as inline, the worker's errors raised here, the plan and summary carry r."""
+"""chainfold plan -l does not estimate r unless --feature-size asks; then, on a large plan, in a
+forked worker process (chainfold.background): the same r as inline, the worker's errors raised
+here, the plan and summary carry r."""
 from __future__ import annotations
 
 import json
@@ -37,7 +38,7 @@ def test_the_parent_imports_no_scipy(tmp_path):
 
     code = ("import sys; from chainfold.cli import main; import chainfold.cmd_plan as c; "
             "c.BACKGROUND_COMPONENTS = 0; "
-            "rc = main(['plan', 'annulus', '-l', '0.5', '-o', sys.argv[1]]); "
+            "rc = main(['plan', 'annulus', '-l', '0.5', '--feature-size', '-o', sys.argv[1]]); "
             "print(sorted(m for m in sys.modules "
             "if m.split('.')[0] == 'scipy' or m.endswith('feature_size'))); "
             "sys.exit(rc)")
@@ -73,11 +74,61 @@ def test_cli_plan_reports_the_same_r_beside_the_plan(tmp_path, capsys, monkeypat
     for bg in (False, True):
         monkeypatch.setattr(cmd_plan, "BACKGROUND_COMPONENTS", 0 if bg else 10**12)
         path = tmp_path / f"plan{bg}.json"
-        assert main(["plan", "annulus", "-l", "0.5", "-o", str(path), "--json"]) == 0
+        assert main(["plan", "annulus", "-l", "0.5", "--feature-size", "-o", str(path),
+                     "--json"]) == 0
         out[bg] = (json.loads(capsys.readouterr().out), Plan.load(path))
     (s0, p0), (s1, p1) = out[False], out[True]
     assert s1["r"] == s0["r"] and s1["r_at"] == s0["r_at"] and s1["links"] == s0["links"]
     assert p1.r == p0.r == s0["r"]
     assert p1 == p0
-    main(["plan", "annulus", "-l", "0.5"])
+    main(["plan", "annulus", "-l", "0.5", "--feature-size"])
     assert "beside the plan" in capsys.readouterr().out
+
+
+def test_with_l_r_is_not_estimated(tmp_path, capsys):
+    """-l makes r unnecessary: not estimated (scipy and the feature size module never load),
+    not in the plan, null in the summary, and the text says so and how to get it; the plan is
+    otherwise the one --feature-size makes, byte for byte but for its "r"."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from chainfold.cli import main; "
+            "rc = main(['plan', 'annulus', '-l', '0.5', '-o', sys.argv[1]]); "
+            "print(sorted(m for m in sys.modules "
+            "if m.split('.')[0] == 'scipy' or m.endswith('feature_size'))); "
+            "sys.exit(rc)")
+    path = tmp_path / "p.json"
+    out = subprocess.run([sys.executable, "-c", code, str(path)],
+                         capture_output=True, text=True, check=True).stdout
+    assert "r not estimated: -l was given; --feature-size estimates it" in out
+    assert "feature size" not in out.replace("--feature-size", "")
+    assert out.strip().splitlines()[-1] == "[]"
+    plain = json.loads(path.read_bytes())
+    assert "r" not in plain and Plan.load(path).r is None
+    assert main(["plan", "annulus", "-l", "0.5", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert (s["r"], s["r_at"], s["l_over_r"], s["r_estimated"]) == (None, None, None, False)
+    assert s["time_s"]["feature_size"] is None
+    with_r = tmp_path / "r.json"
+    assert main(["plan", "annulus", "-l", "0.5", "--feature-size", "-o", str(with_r),
+                 "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    ref = estimate_feature_size(builtin_shape("annulus"), refine=False, link_length=0.5)
+    assert s["r"] == ref.r and s["r_at"] == list(ref.argmin) and s["r_estimated"]
+    assert s["l_over_r"] == 0.5 / ref.r
+    full = json.loads(with_r.read_bytes())
+    assert full.pop("r") == ref.r and full == plain
+    assert with_r.read_bytes().replace(f',"r":{ref.r!r}'.encode(), b"") == path.read_bytes()
+
+
+def test_without_l_r_is_estimated_and_gives_l(capsys):
+    assert main(["plan", "disc", "--feature-size", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["r_estimated"] and s["l_over_r"] == pytest.approx(0.25)
+
+
+def test_refused_link_count_names_the_smallest_feature(capsys):
+    """-l too small for MAX_COMPONENTS: r is estimated after all, to name the feature."""
+    assert main(["plan", "annulus", "-l", "0.004"]) == 2
+    err = capsys.readouterr().err
+    assert "would need about" in err and "smallest feature r = 3" in err

@@ -308,40 +308,23 @@ def _array_parts(a: np.ndarray, enc):
     for s0 in range(0, len(a), _ROWS):
         if s0:
             yield b","
-        flat = a[s0 : s0 + _ROWS].ravel().tolist()
-        if a.ndim == 2 and a.dtype.kind == "f":
-            it = iter(flat)
-            flat = list(zip(it, it, strict=True))
-            yield enc.encode(flat)[1:-1]  # without its brackets
-        elif a.ndim == 2:
-            yield _pairs(enc.encode(flat)[1:-1])
-        else:
-            yield enc.encode(flat)[1:-1]
-        del flat
+        text = enc.encode(a[s0 : s0 + _ROWS].ravel().tolist())[1:-1]  # without its brackets
+        yield _pairs(text) if a.ndim == 2 else text
+        del text
     yield b"]"
 
 
-_ROW_SEP = np.frombuffer(b"],[", dtype=np.uint8)
-
-
-def _pairs(text: bytes) -> bytes:
-    """``x0,y0,x1,y1,...,xn,yn`` -> ``[x0,y0],[x1,y1],...,[xn,yn]``, on the bytes (a number's
-    text has no comma: every second comma becomes ``],[``); for integers, where building the
-    pairs as tuples would cost more than encoding them."""
-    buf = np.frombuffer(text, dtype=np.uint8)
-    sep = np.flatnonzero(buf == ord(","))[1::2]  # the commas between rows
-    grow = np.zeros(len(buf), dtype=np.int64)
-    grow[sep[sep + 1 < len(buf)] + 1] = 2  # each of them becomes three bytes
-    at = np.cumsum(grow)
-    at += np.arange(1, len(buf) + 1)
-    out = np.empty(len(buf) + 2 * len(sep) + 2, dtype=np.uint8)
-    out[at] = buf
-    out[0] = ord("[")
-    out[-1] = ord("]")
-    where = at[sep]
-    for j in range(3):
-        out[where + j] = _ROW_SEP[j]
-    return out.tobytes()
+def _pairs(text: bytes) -> bytearray:
+    """``x0,y0,x1,y1,...,xn,yn`` -> ``[x0,y0],[x1,y1],...,[xn,yn]``, on the bytes: a number's
+    text has no comma, so every second comma is between rows; those are marked (a byte no number
+    has) and the marks replaced by ``],[`` in one pass.  Building the rows as pairs of Python
+    numbers for the encoder would cost more than encoding them."""
+    buf = bytearray(len(text) + 2)
+    buf[0], buf[1:-1], buf[-1] = ord("["), text, ord("]")
+    at = np.frombuffer(buf, dtype=np.uint8)
+    at[np.flatnonzero(at == ord(","))[1::2]] = 1
+    del at  # (a bytearray with a view of it cannot be resized)
+    return buf.replace(b"\x01", b"],[")
 
 
 def checked_chain(link_length: Any, vertices: Any) -> tuple[float, np.ndarray]:

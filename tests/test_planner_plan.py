@@ -127,6 +127,26 @@ def test_integer_rows_are_written_as_json_writes_them(rows):
     assert got == json.dumps(a.tolist(), separators=(",", ":")).encode()
 
 
+@pytest.mark.parametrize("rows", [1, 2, 3, 1000, (1 << 16) + 5])
+def test_float_rows_are_written_as_rows_of_floats_encode(rows):
+    """Float pairs too are cut out of one flat list's text (_pairs): exactly what encoding the
+    rows as lists of two floats writes (the writer before), every float's shortest repr, and
+    json.loads reads them back bit for bit (negative zero, subnormals, 1e308, integers)."""
+    import msgspec
+
+    from host_planner.plan import _array_parts
+    g = np.random.default_rng(rows)
+    a = g.normal(size=(rows, 2)) * 10.0 ** g.integers(-320, 308, size=(rows, 2))
+    special = np.array([-0.0, 5e-324, 1e308, 3.0, -1.0, 0.1, 2.0**60, -2.5e-310])
+    flat = a.ravel()  # (a view)
+    flat[: len(special)] = special[: len(flat)]
+    enc = msgspec.json.Encoder()
+    got = b"".join(_array_parts(a, enc))
+    assert got == enc.encode(a.tolist())
+    back = np.array(json.loads(got), dtype=float).reshape(-1, 2)
+    assert np.array_equal(back, a) and np.array_equal(np.signbit(back), np.signbit(a))
+
+
 # --------------------------------------------------------------------------------------------
 # read_plan: the same document as json.loads, big arrays straight into numpy
 

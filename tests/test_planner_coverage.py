@@ -194,3 +194,25 @@ def test_a_structure_far_from_the_shape_is_measured_exactly():
     d, at = farthest_uncovered(poly, 1.0825, V)
     assert d == pytest.approx(float(dist.max()), rel=1e-9) and d > 90
     assert dist[np.flatnonzero((pts == at).all(axis=1))[0]] == pytest.approx(d, rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_unresolved_samples_are_those_no_kept_joint_covers(seed):
+    """Steps 1 and 2 of farthest_uncovered (_Cells.unresolved, the cells asked nearest first,
+    the 8 neighbours without a distance when the bound allows): exactly the samples farther
+    than the bound from every joint the grid keeps (one per cell), by brute force, at bounds
+    below and above 2 sqrt(2) l, on clustered joints with empty cells between them."""
+    g = np.random.default_rng(seed)
+    l = 0.3
+    centres = g.uniform(0, 6, size=(8, 2))
+    V = (centres[g.integers(0, 8, 400)] + g.normal(scale=0.4, size=(400, 2)))
+    pts = g.uniform(-0.5, 6.5, size=(3000, 2))
+    for bound in (0.5, 1.2, 2.0, 2.9, 3.0, 4.5):
+        bw = bound * l
+        cells = covered._Cells(V, pts, l, reach=bw + l)
+        kept = cells.dense[cells.dense >= 0]
+        d = np.hypot(pts[:, None, 0] - V[kept][None, :, 0], pts[:, None, 1] - V[kept][None, :, 1])
+        want = np.flatnonzero(d.min(axis=1) > bw)
+        got = cells.unresolved(bw)
+        assert np.array_equal(np.sort(got), want), bound
+        assert 0 < len(want) < len(pts)

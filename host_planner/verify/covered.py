@@ -140,7 +140,10 @@ class _Cells:
         return np.where(self.keys[i] == key, self.reps[i], -1)
 
     def unresolved(self, bw: float) -> np.ndarray:
-        """Steps 1 and 2: the samples not shown to be within ``bw`` of a joint (so of a link)."""
+        """Steps 1 and 2: the samples not shown to be within ``bw`` of a joint (so of a link).
+        The cells around are asked nearest first, each of the samples still open only: a joint
+        in a cell whose every point is within ``bw`` of every point of the sample's own covers
+        it without a distance (the 8 neighbours, when 2 sqrt(2) l <= bw)."""
         pts, V, c = self.pts, self.V, self.c
         r = self.rep(self.pcx, self.pcy)
         if math.sqrt(2.0) * c <= bw:
@@ -149,23 +152,30 @@ class _Cells:
             d = np.where(r >= 0, np.hypot(*(pts - V[np.maximum(r, 0)]).T), np.inf)
             left = np.flatnonzero(d > bw)
         del r
-        if not len(left):
-            return left
         P, cx, cy = pts[left], self.pcx[left], self.pcy[left]
-        ub = np.full(len(left), np.inf)
         R = self.m - 1
+        near = []  # (gap^2, farthest, dx, dy): how near and how far two points can be
         for dx in range(-R, R + 1):
             for dy in range(-R, R + 1):
-                gap = (max(abs(dx) - 1, 0) ** 2 + max(abs(dy) - 1, 0) ** 2) * c * c
+                ax, ay = abs(dx), abs(dy)
+                gap = (max(ax - 1, 0) ** 2 + max(ay - 1, 0) ** 2) * c * c
                 if gap > bw * bw or (dx == 0 and dy == 0):
                     continue  # (no point of that cell is within bw; the own cell: step 1)
-                r = self.rep(cx + dx, cy + dy)
-                has = np.flatnonzero(r >= 0)
-                if len(has):
-                    q = V[r[has]]
-                    ub[has] = np.minimum(ub[has], np.hypot(P[has, 0] - q[:, 0],
-                                                           P[has, 1] - q[:, 1]))
-        return left[ub > bw]
+                near.append((gap, math.hypot(ax + 1, ay + 1) * c, dx, dy))
+        near.sort()
+        for _gap, farthest, dx, dy in near:
+            if not len(left):
+                break
+            r = self.rep(cx + dx, cy + dy)
+            covered = r >= 0
+            if farthest > bw:
+                has = np.flatnonzero(covered)
+                q = V[r[has]]
+                covered[has] = np.hypot(P[has, 0] - q[:, 0], P[has, 1] - q[:, 1]) <= bw
+            if covered.any():
+                open_ = ~covered
+                left, P, cx, cy = left[open_], P[open_], cx[open_], cy[open_]
+        return left
 
     def near_distance(self, left: np.ndarray, rho: float) -> np.ndarray:
         """Per sample of ``left``, its distance to the links with an end in a cell within ``rho``

@@ -6,23 +6,43 @@ when stderr is not a terminal (a pipe, a log file, the tests), so output stays c
 """
 from __future__ import annotations
 
+import os
+import sys
 import threading
 import time
 
 DELAY_S = 1.0
 
 
+def _maybe_terminal() -> bool:
+    """Could rich take stderr for a terminal?  (A superset of ``Console.is_terminal``'s cases,
+    so that rich, 0.04 s of CPU to import, is not imported where it could not be.)"""
+    if os.environ.get("TTY_COMPATIBLE") == "1" or os.environ.get("FORCE_COLOR"):
+        return True
+    try:
+        return sys.stderr is not None and sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
 class Progress:
     def __init__(self, enabled: bool | None = None):
-        from rich.console import Console
-
-        self._console = Console(stderr=True)
-        self.enabled = self._console.is_terminal if enabled is None else enabled
+        self._console = None
+        if enabled is None:
+            enabled = _maybe_terminal() and self._rich_console().is_terminal
+        self.enabled = enabled
         self._status = None
         self._text = ""
         self._since = time.monotonic()
         self._lock = threading.Lock()
         self._timer: threading.Timer | None = None
+
+    def _rich_console(self):
+        if self._console is None:
+            from rich.console import Console
+
+            self._console = Console(stderr=True)
+        return self._console
 
     def __enter__(self) -> Progress:
         return self
@@ -47,7 +67,7 @@ class Progress:
     def _show(self) -> None:
         with self._lock:
             if self._status is None and self._timer is not None:
-                self._status = self._console.status(f"{self._text} ...")
+                self._status = self._rich_console().status(f"{self._text} ...")
                 self._status.start()
 
     def close(self) -> None:

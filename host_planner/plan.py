@@ -147,7 +147,9 @@ class Plan:
         dirs = chain_directions(chain)
         turns = chain_turns(dirs)
         if labels is not None:
-            labels = list(map(str, labels))
+            labels = list(labels)
+            if set(map(type, labels)) - {str}:  # (the walk's are all str: 2.5 times cheaper)
+                labels = list(map(str, labels))
             if len(labels) != len(chain) - 1:
                 raise ValueError(f"{len(labels)} labels for {len(chain) - 1} links")
         return cls(

@@ -26,3 +26,21 @@ def test_progress_off_when_stderr_is_not_a_terminal(capsys, monkeypatch):
         time.sleep(0.05)
         assert not p.enabled and p._status is None
     assert capsys.readouterr().err == ""
+
+
+def test_rich_is_not_imported_where_stderr_cannot_be_a_terminal():
+    """A pipe (the benchmarks, scripts): Progress is off without importing rich; with
+    FORCE_COLOR rich decides, as before."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys; from chainfold.progress import Progress; p = Progress(); "
+            "print(p.enabled, 'rich' in sys.modules)")
+    env = {k: v for k, v in os.environ.items() if k not in ("FORCE_COLOR", "TTY_COMPATIBLE")}
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         check=True)
+    assert run.stdout.split() == ["False", "False"]
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**env, "FORCE_COLOR": "1"}, check=True)
+    assert run.stdout.split() == ["True", "True"]

@@ -66,6 +66,19 @@ def test_round_trip(tmp_path_factory, turns, d0, l, angle):
     assert json.loads(path.read_text())["format"] == FORMAT
 
 
+def test_labels_become_plain_strings():
+    """Labels that are not all ``str`` (numbers, numpy strings) are converted; the walk's own
+    list is copied, not kept."""
+    fr = LatticeFrame(1.0)
+    given = [1, "strip:0,1", np.str_("climb"), 2.5, "zigzag:0|1,0", "climb", "x", "y", "z"]
+    p = Plan.from_lattice_chain(FIG1B, given, fr)
+    assert p.labels == ["1", "strip:0,1", "climb", "2.5", "zigzag:0|1,0", "climb", "x", "y", "z"]
+    assert {type(s) for s in p.labels} == {str}
+    plain = [f"strip:0,{k}" for k in range(9)]
+    q = Plan.from_lattice_chain(FIG1B, plain, fr)
+    assert q.labels == plain and q.labels is not plain
+
+
 def test_minimal_plan_loads_and_bad_files_refused(tmp_path):
     path = tmp_path / "m.json"
     path.write_text(json.dumps({"link_length": 1, "vertices": [[0, 0], [1, 0]]}))

@@ -300,7 +300,9 @@ def _gc_paused():
             gc.enable()
 
 
-_ROWS = 1 << 16  # rows of an array encoded at a time (Plan._json_parts)
+#: rows of an array encoded at a time (Plan._json_parts): a piece's numbers are freed, and the
+#: memory they took is mostly reused by the next piece's (fewer fresh pages than at 2^16)
+_ROWS = 1 << 14
 
 
 def _array_parts(a: np.ndarray, enc):

@@ -127,7 +127,7 @@ def test_save_writes_what_json_would(tmp_path_factory, l, angle, ox, oy):
     assert text == p.to_json_bytes() + b"\n"  # written piece by piece, the same bytes
 
 
-@pytest.mark.parametrize("rows", [0, 1, 2, 3, 1000, (1 << 16) + 5])
+@pytest.mark.parametrize("rows", [0, 1, 2, 3, 1000, (1 << 16) + 5, (1 << 14) * 2])
 def test_integer_rows_are_written_as_json_writes_them(rows):
     """Integer pairs are cut out of one flat list's text on the bytes (host_planner.plan._pairs):
     exactly the text of json.dumps, pieces of 2^16 rows joined."""

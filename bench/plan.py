@@ -4,6 +4,7 @@
     python bench/plan.py --sizes 1e3 1e4 # some
     python bench/plan.py --one 1e5       # one size in this process, JSON out (used internally)
     python bench/plan.py --sizes --holed annulus --holed-sizes 1e4 1e6   # only holed shapes
+    python bench/plan.py --cli annulus --repeat 3   # chainfold plan/verify of 10^6 links, whole
 
 Each size runs in a fresh process, so "whole process" includes interpreter start and imports.  The
 shape is a disc of radius 10 with l chosen for the target number of links.  For the largest size,
@@ -25,12 +26,16 @@ that it covers the shape (``verify.farthest_uncovered``, timed again on its own 
 time includes those checks; scipy (the verifier's, not the planner's)
 is imported before the timer.  A link length at which the planner refuses (a
 one-line FoldError / LatticeError) is printed as a refusal.  For the largest holed size the shape
-is written as WKT and ``chainfold plan SHAPE.wkt -l L -o PLAN.json`` and ``chainfold verify
-PLAN.json SHAPE.wkt`` are timed as whole processes (wall, CPU, peak RSS from wait4) against the
-2 s / 4 s / 500 MB targets.  At ``--png-sizes`` (default 10^5) the plan's picture is drawn
-(``host_planner.draw``, as ``chainfold plan --png`` does) and timed in process; for the first
-holed shape at that size ``chainfold plan SHAPE.wkt -l L --png F`` is timed whole, with and
-without the picture.
+is written as WKT and ``chainfold plan SHAPE.wkt -l L -o PLAN.json`` (r not estimated: -l
+gives l), the same with ``--feature-size`` (r estimated too, in a forked worker) and
+``chainfold verify PLAN.json SHAPE.wkt`` are timed as whole processes (wall, and CPU of the
+process and its children, user + system, and peak RSS, from wait4) against the 2 s / 4 s /
+500 MB targets, ``--repeat`` times each, interleaved; the best of each is compared, CPU beside
+wall (on a shared machine the wall time is mostly waiting for a core).  ``--cli SHAPE`` runs
+only that part, at the largest of ``--holed-sizes``.  At ``--png-sizes`` (default 10^5) the
+plan's picture is drawn (``host_planner.draw``, as ``chainfold plan --png`` does) and timed in
+process; for the first holed shape at that size ``chainfold plan SHAPE.wkt -l L --png F`` is
+timed whole, with and without the picture.
 """
 from __future__ import annotations
 
@@ -289,7 +294,18 @@ def main() -> int:
     ap.add_argument(
         "--png", action="store_true", help="with --one: time drawing the plan's picture"
     )
+    ap.add_argument("--cli", metavar="SHAPE", choices=list(HOLED),
+                    help="only the whole-process chainfold plan/verify runs of this holed shape, "
+                    "at the largest --holed-sizes")
+    ap.add_argument("--repeat", type=int, default=1, metavar="N",
+                    help="whole-process CLI runs of each command, interleaved (default 1)")
     a = ap.parse_args()
+    if a.repeat < 1:
+        ap.error(f"--repeat {a.repeat}: must be at least 1")
+    if a.cli:
+        print("environment:", describe())
+        size = max(a.holed_sizes)
+        return 0 if cli_holed(a.cli, holed_l(a.cli, size), a.angle, a.repeat) else 1
     if a.one:
         if a.shape == "disc":
             d = one(a.one, a.nx_limit, a.plan_only, a.save, a.png)
@@ -487,17 +503,16 @@ def _holed_summary(a, name: str, rows: list[dict]) -> None:
         near = min(rows, key=lambda d: abs(math.log(d["target"] / max(a.png_sizes[0], 1.0))))
         if "png_s" in near:
             cli_png(name, near["l"], a.angle)
-    cl = cli_holed(name, big["l"], a.angle)
+    cl = cli_holed(name, big["l"], a.angle, a.repeat)
     if cl:
         peak = max(big["peak_rss_mb"], cl[0]["peak_rss_mb"], cl[1]["peak_rss_mb"])
         print(
             f"{name}, {big['links']} links against the targets: plan whole process "
-            f"{cl[0]['wall_s']:.2f} s "
-            f"({cl[0]['wall_s'] / TARGET_PLAN_S:.2f} of {TARGET_PLAN_S:g} s; plan-only bench "
-            "process "
-            f"{big['plan_process_s']:.2f} s, {big['plan_process_s'] / TARGET_PLAN_S:.2f}), "
-            "verify whole process "
-            f"{cl[1]['wall_s']:.2f} s ({cl[1]['wall_s'] / TARGET_VERIFY_S:.2f} of "
+            f"{cl[0]['cpu_s']:.2f} s CPU ({cl[0]['cpu_s'] / TARGET_PLAN_S:.2f} of "
+            f"{TARGET_PLAN_S:g} s), {cl[0]['wall_s']:.2f} s wall "
+            f"({cl[0]['wall_s'] / TARGET_PLAN_S:.2f}; plan-only bench process "
+            f"{big['plan_process_s']:.2f} s wall), verify whole process "
+            f"{cl[1]['wall_s']:.2f} s wall ({cl[1]['wall_s'] / TARGET_VERIFY_S:.2f} of "
             f"{TARGET_VERIFY_S:g} s), "
             f"peak {peak:.0f} MB ({peak / TARGET_MB:.2f} of {TARGET_MB:g} MB)"
         )
@@ -524,7 +539,9 @@ def _timed(argv: list[str], cwd: str) -> dict:
         first = (out.read().splitlines() or ["-"])[0]
     return {
         "wall_s": wall,
-        "cpu_s": ru.ru_utime + ru.ru_stime,
+        "cpu_s": ru.ru_utime + ru.ru_stime,  # (the child's waited-for children included)
+        "user_s": ru.ru_utime,
+        "sys_s": ru.ru_stime,
         "peak_rss_mb": ru.ru_maxrss / 1024.0,
         "exit": os.waitstatus_to_exitcode(status),
         "first": first,
@@ -538,31 +555,47 @@ def _write_wkt(name: str, path: str) -> None:
         f.write(shapely.to_wkt(holed_shape(name), rounding_precision=-1) + "\n")
 
 
-def cli_holed(name: str, l: float, angle: float) -> tuple[dict, dict] | None:
-    """``chainfold plan SHAPE.wkt -l L -o PLAN.json`` then ``chainfold verify PLAN.json
-    SHAPE.wkt``, each timed whole."""
+def cli_holed(name: str, l: float, angle: float, repeat: int = 1) -> tuple[dict, dict] | None:
+    """``chainfold plan SHAPE.wkt -l L -o PLAN.json``, the same with ``--feature-size``, then
+    ``chainfold verify PLAN.json SHAPE.wkt``, each timed whole ``repeat`` times (interleaved);
+    returns the best (least CPU) plan and verify runs, None when one failed."""
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
         shp, plan = os.path.join(tmp, f"{name}.wkt"), os.path.join(tmp, "plan.json")
         _write_wkt(name, shp)
-        res = []
-        for what, argv in (
-            ("plan", ["plan", shp, "-l", repr(l), "--angle", repr(angle), "-o", plan]),
-            ("verify", ["verify", plan, shp]),
-        ):
-            r = _timed(argv, tmp)
-            print(
-                f"chainfold {what} "
-                f"{' '.join(os.path.basename(x) if tmp in x else x for x in argv[1:])}: "
-                f"{r['wall_s']:.2f} s wall, {r['cpu_s']:.2f} s CPU, peak RSS "
-                f"{r['peak_rss_mb']:.0f} MB; "
-                f"exit {r['exit']}: {r['first']}"
-            )
-            res.append(r)
-            if r["exit"] != 0:
-                return None
-    return res[0], res[1]
+        cmds = {
+            "plan": ["plan", shp, "-l", repr(l), "--angle", repr(angle), "-o", plan],
+            "plan --feature-size": ["plan", shp, "-l", repr(l), "--angle", repr(angle),
+                                    "--feature-size", "-o", plan + ".r"],
+            "verify": ["verify", plan, shp],
+        }
+        runs: dict[str, list[dict]] = {k: [] for k in cmds}
+        print(f"load average before: {os.getloadavg()[0]:.1f}")
+        for _ in range(repeat):
+            for what, argv in cmds.items():
+                r = _timed(argv, tmp)
+                print(
+                    f"chainfold {what.split()[0]} "
+                    f"{' '.join(os.path.basename(x) if tmp in x else x for x in argv[1:])}: "
+                    f"{r['wall_s']:.2f} s wall, {r['cpu_s']:.2f} s CPU ({r['user_s']:.2f} user, "
+                    f"{r['sys_s']:.2f} system), peak RSS {r['peak_rss_mb']:.0f} MB; "
+                    f"exit {r['exit']}: {r['first']}"
+                )
+                if r["exit"] != 0:
+                    return None
+                runs[what].append(r)
+        print(f"load average after: {os.getloadavg()[0]:.1f}")
+    best = {k: min(v, key=lambda r: r["cpu_s"]) for k, v in runs.items()}
+    p, pr = best["plan"], best["plan --feature-size"]
+    print(
+        f"best of {repeat}: chainfold plan -l {p['cpu_s']:.2f} s CPU, "
+        f"{min(r['wall_s'] for r in runs['plan']):.2f} s wall (wall / CPU "
+        f"{p['wall_s'] / p['cpu_s']:.1f}); with --feature-size {pr['cpu_s']:.2f} s CPU "
+        f"({pr['cpu_s'] / p['cpu_s']:.2f}x), "
+        f"{min(r['wall_s'] for r in runs['plan --feature-size']):.2f} s wall"
+    )
+    return p, best["verify"]
 
 
 def cli_png(name: str, l: float, angle: float) -> None:

@@ -15,6 +15,8 @@ CASES = {
     # the holed shapes, their whole-process CLI plan/verify and the picture, at a tiny size
     "plan_holed": ["bench/plan.py", "--sizes", "--holed", "annulus", "--holed-sizes", "2e3",
                    "--png-sizes", "2e3"],
+    # only the whole-process CLI runs, twice each (with and without --feature-size)
+    "plan_cli": ["bench/plan.py", "--cli", "annulus", "--holed-sizes", "2e3", "--repeat", "2"],
     "holes": ["bench/holes.py", "--random", "1", "--angles", "0", "-l", "1.0"],
     "run": ["bench/run.py", "--sizes", "60", "120", "--online-sizes", "80"],
     "bus": ["bench/bus.py", "--nodes", "10", "--budget", "0.05"],
@@ -29,7 +31,7 @@ CASES = {
 }
 
 
-SLOW = {"plan_holed", "guards", "view", "enumeration"}  # more than 5 s each
+SLOW = {"plan_holed", "plan_cli", "guards", "view", "enumeration"}  # more than 5 s each
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n
@@ -52,6 +54,10 @@ def test_bench_runs(name):
         rows = [ln for ln in r.stdout.splitlines() if ln.startswith("| ") and "links" in ln]
         assert len(rows) == 4, r.stdout
         assert all(ln.split("|")[2].strip() == "1" for ln in rows), r.stdout
+    if name == "plan_cli":  # 3 commands x 2 runs, then the best of each compared
+        out = r.stdout
+        assert out.count("chainfold plan annulus.wkt") == 4 and out.count("--feature-size -o") == 2
+        assert "best of 2: chainfold plan -l" in out and "exit 0" in out, out
     if name == "environment":
         assert "optional accelerators installed:" in r.stdout, r.stdout
     if name == "shapes":  # every case came back from the pool, each summed once

@@ -86,16 +86,18 @@ def test_cli_plan_reports_the_same_r_beside_the_plan(tmp_path, capsys, monkeypat
 
 
 def test_with_l_r_is_not_estimated(tmp_path, capsys):
-    """-l makes r unnecessary: not estimated (scipy and the feature size module never load),
-    not in the plan, null in the summary, and the text says so and how to get it; the plan is
-    otherwise the one --feature-size makes, byte for byte but for its "r"."""
+    """-l makes r unnecessary: not estimated (scipy and the feature size module never load, nor
+    do matplotlib, cantools, python-can or rich on this path), not in the plan, null in the
+    summary, and the text says so and how to get it; the plan is otherwise the one
+    --feature-size makes, byte for byte but for its "r"."""
     import subprocess
     import sys
 
     code = ("import sys; from chainfold.cli import main; "
             "rc = main(['plan', 'annulus', '-l', '0.5', '-o', sys.argv[1]]); "
-            "print(sorted(m for m in sys.modules "
-            "if m.split('.')[0] == 'scipy' or m.endswith('feature_size'))); "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('scipy', 'matplotlib', 'cantools', 'can', 'rich', 'multiprocessing') "
+            "or m.endswith('feature_size'))); "
             "sys.exit(rc)")
     path = tmp_path / "p.json"
     out = subprocess.run([sys.executable, "-c", code, str(path)],

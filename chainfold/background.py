@@ -1,8 +1,9 @@
 """Work the CLI runs beside the plan, in a forked worker process when a core is free.
 
-``chainfold plan -l L`` reports r, the shape's minimum local feature size, but does not need it to
-plan.  Estimating it imports scipy.spatial (about a quarter of a second) and builds a Voronoi
-diagram; for a large plan that runs in a worker process while this one walks the lattice.  The
+``chainfold plan -l L`` does not need r, the shape's minimum local feature size, to plan, and does
+not estimate it; ``--feature-size`` asks for it, to be reported and stored in the plan.
+Estimating it imports scipy.spatial (about a quarter of a second) and triangulates the boundary
+samples; for a large plan that runs in a worker process while this one walks the lattice.  The
 result is exactly the inline one (the same function on the same polygon); errors raised in the
 worker (a ShapeError) are raised here, and a worker that cannot start or dies is replaced by the
 inline computation.

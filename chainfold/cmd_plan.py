@@ -196,9 +196,6 @@ def _fold(args, poly, progress) -> _Planned:
         if job is not None:
             job.cancel()
         raise
-    # the walk's chain and labels (10^6 tuples and a list: about 100 MB at 10^6 links) are in
-    # the plan's arrays now: freed before the plan is written
-    res.fold.chain, res.fold.labels = [], []
     if bg:
         fs, t_fs = job.result()
         res.r = res.plan.r = float(fs.r)

@@ -47,7 +47,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         type=float,
         default=None,
         metavar="L",
-        help="link length (default: r/4)",
+        help="link length (default: r/4; given, r is not estimated unless --feature-size)",
     )
     p.add_argument(
         "--angle",

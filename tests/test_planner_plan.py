@@ -66,6 +66,19 @@ def test_round_trip(tmp_path_factory, turns, d0, l, angle):
     assert json.loads(path.read_text())["format"] == FORMAT
 
 
+def test_labels_become_plain_strings():
+    """Labels that are not all ``str`` (numbers, numpy strings) are converted; the walk's own
+    list is copied, not kept."""
+    fr = LatticeFrame(1.0)
+    given = [1, "strip:0,1", np.str_("climb"), 2.5, "zigzag:0|1,0", "climb", "x", "y", "z"]
+    p = Plan.from_lattice_chain(FIG1B, given, fr)
+    assert p.labels == ["1", "strip:0,1", "climb", "2.5", "zigzag:0|1,0", "climb", "x", "y", "z"]
+    assert {type(s) for s in p.labels} == {str}
+    plain = [f"strip:0,{k}" for k in range(9)]
+    q = Plan.from_lattice_chain(FIG1B, plain, fr)
+    assert q.labels == plain and q.labels is not plain
+
+
 def test_minimal_plan_loads_and_bad_files_refused(tmp_path):
     path = tmp_path / "m.json"
     path.write_text(json.dumps({"link_length": 1, "vertices": [[0, 0], [1, 0]]}))
@@ -114,7 +127,7 @@ def test_save_writes_what_json_would(tmp_path_factory, l, angle, ox, oy):
     assert text == p.to_json_bytes() + b"\n"  # written piece by piece, the same bytes
 
 
-@pytest.mark.parametrize("rows", [0, 1, 2, 3, 1000, (1 << 16) + 5])
+@pytest.mark.parametrize("rows", [0, 1, 2, 3, 1000, (1 << 16) + 5, (1 << 14) * 2])
 def test_integer_rows_are_written_as_json_writes_them(rows):
     """Integer pairs are cut out of one flat list's text on the bytes (host_planner.plan._pairs):
     exactly the text of json.dumps, pieces of 2^16 rows joined."""
@@ -125,6 +138,26 @@ def test_integer_rows_are_written_as_json_writes_them(rows):
     a[: rows // 2] //= 1 << 30  # short numbers and long ones, negative ones
     got = b"".join(_array_parts(a, msgspec.json.Encoder()))
     assert got == json.dumps(a.tolist(), separators=(",", ":")).encode()
+
+
+@pytest.mark.parametrize("rows", [1, 2, 3, 1000, (1 << 16) + 5])
+def test_float_rows_are_written_as_rows_of_floats_encode(rows):
+    """Float pairs too are cut out of one flat list's text (_pairs): exactly what encoding the
+    rows as lists of two floats writes (the writer before), every float's shortest repr, and
+    json.loads reads them back bit for bit (negative zero, subnormals, 1e308, integers)."""
+    import msgspec
+
+    from host_planner.plan import _array_parts
+    g = np.random.default_rng(rows)
+    a = g.normal(size=(rows, 2)) * 10.0 ** g.integers(-320, 308, size=(rows, 2))
+    special = np.array([-0.0, 5e-324, 1e308, 3.0, -1.0, 0.1, 2.0**60, -2.5e-310])
+    flat = a.ravel()  # (a view)
+    flat[: len(special)] = special[: len(flat)]
+    enc = msgspec.json.Encoder()
+    got = b"".join(_array_parts(a, enc))
+    assert got == enc.encode(a.tolist())
+    back = np.array(json.loads(got), dtype=float).reshape(-1, 2)
+    assert np.array_equal(back, a) and np.array_equal(np.signbit(back), np.signbit(a))
 
 
 # --------------------------------------------------------------------------------------------

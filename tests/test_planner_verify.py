@@ -312,7 +312,7 @@ def test_holes_and_gaps():
     rhombi = [(0, 0), (0, 2), (1, 3), (1, 1), (0, 0), (-1, 1), (-1, 3), (0, 2), (-1, 1)]
     rep = verify_plan(plan_json(rhombi, fr))
     assert (rep.faces, rep.gaps, rep.max_gap, rep.unbraced_rhombi, rep.triangles) == (1, 1, 2, 1, 2)
-    assert "1 unbraced rhombi" in rep.summary()
+    assert "(largest 2 triangles, 1 unbraced rhombus)" in rep.summary()
     # against a shape with one hole the hexagon's hole is right, the filled triangle's is not
     from shapely.geometry import Point
 
@@ -683,13 +683,14 @@ def test_structure_holes_as_the_verifier():
 
 def _reference_section4(chain):
     """Section 4 of a lattice chain the straightforward way, from sets: (triangles, faces,
-    holes, gaps, max_gap, filled_holes, classified).  In the verifier's frame (link 1 up, p0 at
-    the origin; a turn changes no count, but the box rule is decided there): faces are flooded
-    over the lattice triangles of the box (a margin of 3) across edges that are not links; a
-    face is the outer one if it reaches the box's border, a filled triangle if it is one
-    triangle with three links, else a hole when one of its triangles has a vertex outside the
-    structure, else a gap.  The holes of the filled triangles' union: E - V - T + C of their
-    sides and vertices.  Faces not labelled when the box is far larger than the structure."""
+    holes, gaps, max_gap, filled_holes, classified, unbraced rhombi).  In the verifier's frame
+    (link 1 up, p0 at the origin; a turn changes no count, but the box rule is decided there):
+    faces are flooded over the lattice triangles of the box (a margin of 3) across edges that
+    are not links; a face is the outer one if it reaches the box's border, a filled triangle if
+    it is one triangle with three links, else a hole when one of its triangles has a vertex
+    outside the structure, else a gap (an unbraced rhombus when it is two triangles).  The
+    holes of the filled triangles' union: E - V - T + C of their sides and vertices.  Faces not
+    labelled when the box is far larger than the structure."""
     first = (chain[1][0] - chain[0][0], chain[1][1] - chain[0][1])
     k = DIRECTIONS.index(first) if first in DIRECTIONS else 0
     chain = _turn60([(i - chain[0][0], Y - chain[0][1]) for i, Y in chain], (6 - k) % 6)
@@ -700,13 +701,13 @@ def _reference_section4(chain):
     faces = len(links) - len(verts) + 1 - T  # Euler, connected (a chain)
     filled_holes = _ref_filled_holes(tris)
     if faces <= 0:
-        return T, faces, 0, 0, 0, filled_holes, True
+        return T, faces, 0, 0, 0, filled_holes, True, 0
     span = [max(c) - min(c) + 5 for c in zip(*verts, strict=False)]
     if span[0] * span[1] > max(8e6, 40.0 * (len(chain) - 1)):
-        return T, faces, faces, None, None, filled_holes, False
-    n_faces, holes, gaps, max_gap = _ref_flood_faces(verts, links, tris)
+        return T, faces, faces, None, None, filled_holes, False, None
+    n_faces, holes, gaps, max_gap, rhombi = _ref_flood_faces(verts, links, tris)
     assert n_faces == faces
-    return T, faces, holes, gaps, max_gap, filled_holes, True
+    return T, faces, holes, gaps, max_gap, filled_holes, True, rhombi
 
 
 def _ref_triangles(links):
@@ -747,16 +748,16 @@ def _ref_filled_holes(tris):
 
 
 def _ref_flood_faces(verts, links, tris):
-    """(faces, holes, gaps, max_gap): the lattice triangles of the box (a margin of 3) flooded
-    across edges that are not links; the outer face (it reaches the box's border) and filled
-    triangles are not counted."""
+    """(faces, holes, gaps, max_gap, rhombi): the lattice triangles of the box (a margin of 3)
+    flooded across edges that are not links; the outer face (it reaches the box's border) and
+    filled triangles are not counted; rhombi are the gaps of two triangles."""
     i0, i1 = min(v[0] for v in verts) - 3, max(v[0] for v in verts) + 3
     Y0, Y1 = min(v[1] for v in verts) - 3, max(v[1] for v in verts) + 3
 
     def inside(v):
         return i0 <= v[0] <= i1 and Y0 <= v[1] <= Y1
 
-    seen, holes, gaps, max_gap, n_faces = set(), 0, 0, 0, 0
+    seen, holes, gaps, max_gap, n_faces, rhombi = set(), 0, 0, 0, 0, 0
     for i in range(i0, i1 + 1):
         for Y in range(Y0 + (i - Y0) % 2, Y1 + 1, 2):
             for t0 in (
@@ -791,7 +792,8 @@ def _ref_flood_faces(verts, links, tris):
                 else:
                     gaps += 1
                     max_gap = max(max_gap, len(face))
-    return n_faces, holes, gaps, max_gap
+                    rhombi += len(face) == 2
+    return n_faces, holes, gaps, max_gap, rhombi
 
 
 @st.composite
@@ -840,9 +842,10 @@ def test_section4_against_a_reference(chain):
     straightforward set-and-flood-fill count (_reference_section4)."""
     from host_planner.verify import structure_holes
 
-    T, faces, holes, gaps, max_gap, filled_holes, classified = _reference_section4(chain)
+    T, faces, holes, gaps, max_gap, filled_holes, classified, rhombi = _reference_section4(chain)
     event(f"holes {min(holes, 2)}, gaps {gaps if gaps is None else min(gaps, 2)}, "
-          f"filled holes {min(filled_holes, 1)}")
+          f"filled holes {min(filled_holes, 1)}, "
+          f"rhombi {rhombi if rhombi is None else min(rhombi, 2)}")
     assert structure_holes(chain) == (holes, gaps)
     V = LatticeFrame(1.0, 17.0, (2.0, 1.0)).vertices_to_world(chain)
     rep = verify_plan({"link_length": 1.0, "vertices": V.tolist()})
@@ -855,4 +858,5 @@ def test_section4_against_a_reference(chain):
         rep.max_gap,
         rep.filled_holes,
         rep.faces_classified,
-    ) == (T, faces, holes, gaps, max_gap if classified else None, filled_holes, classified)
+        rep.unbraced_rhombi,
+    ) == (T, faces, holes, gaps, max_gap if classified else None, filled_holes, classified, rhombi)

@@ -92,7 +92,8 @@ class VerifyReport:
             lines.append(
                 f"  [{mark('holes')}] holes: {self.holes}{sh}; gaps (unfilled faces of <= 1 vertex "
                 f"spacing): {self.gaps} (largest {self.max_gap} triangles, {self.unbraced_rhombi} "
-                f"unbraced rhombi); holes of the filled triangles: {self.filled_holes}"
+                f"unbraced {'rhombus' if self.unbraced_rhombi == 1 else 'rhombi'}); holes of the "
+                f"filled triangles: {self.filled_holes}"
             )
         lpt = f"{self.links_per_triangle:.3f}" if self.links_per_triangle else "-"
         lines.append(f"  triangles: {self.triangles}, links per triangle: {lpt}, "

@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 from .errors import PlannerError
 from .lattice import DIRECTION_OF, DIRECTIONS, LatticeFrame, Vertex
 from .pockets import in_pocket, outer_side, wedge_link
+from .seams import close_at_end
 
 __all__ = ["FoldError", "FoldResult", "Walk", "climb_step", "fold_components", "plan_fold"]
 
@@ -1316,6 +1317,7 @@ def plan_fold(
         membership, start, total, max_links=max_links, pipes=pipes, pair_past=pair_past,
         pair_on=pair_on,
     )
+    close_at_end(w)  # the seam ending at the tip, closed to its other end ('brace' links)
     stats = {
         "links": len(w.chain) - 1,
         "components": total,

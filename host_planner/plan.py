@@ -28,8 +28,9 @@ FORMAT = "chainfold.plan/1"
 
 #: Label kinds a planner may use; a label is ``kind`` or ``kind:id``; the fold walk writes
 #: ``strip:c,j`` (strip column c, part starting at row j), ``zigzag:c|c+1,j``, ``connector``,
-#: ``climb``.
-LABEL_KINDS = ("strip", "zigzag", "connector", "climb", "extra", "pipe", "other")
+#: ``climb``, ``pipe:c``, ``brace`` (the run that closes the seam at the chain's end,
+#: :mod:`host_planner.seams`).
+LABEL_KINDS = ("strip", "zigzag", "connector", "climb", "extra", "pipe", "brace", "other")
 
 # (di, dY) -> direction code lookup table indexed by (di + 1) * 5 + (dY + 2); -1 = not an edge
 _DIR_LUT = np.full(15, -1, dtype=np.int8)

@@ -33,7 +33,8 @@ WAITING, TURNING, FOLDED, LATCHED, FAULTED = range(5)
 #: plan, no FOLD_DONE); never (faulted before its FOLD_DONE)
 RESULTS = ("folded", "latched", "latch_failed", "inferred", "never")
 #: the plan's label kinds (host_planner.plan.LABEL_KINDS), "unknown" without a plan
-ROLES = ("unknown", "strip", "zigzag", "connector", "climb", "pipe", "extra", "other")
+ROLES = ("unknown", "strip", "zigzag", "connector", "climb", "pipe", "extra", "other",
+         "brace")
 
 
 @dataclass

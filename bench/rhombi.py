@@ -142,6 +142,7 @@ def main(argv=None) -> int:
     rows = []
     total: collections.Counter = collections.Counter()
     t0 = time.process_time()
+    most = cycles = on_start = 0
     for name, poly, l, angle in cases([float(x) for x in a.angles.split(",")], a.holed):
         try:
             res = plan_shape(poly, l, angle)
@@ -158,6 +159,10 @@ def main(argv=None) -> int:
         total.update(by)
         sm = seams(found)
         at = [w for w, v in (("start", P[0]), ("end", P[-1])) if any(v in s for s in sm)]
+        deg = collections.Counter(x for (u, v), _ in found for x in (u, v))
+        most = max(most, max(deg.values(), default=0))
+        cycles += sum(1 for c in sm if sum(deg[x] for x in c) == 2 * len(c))
+        on_start += "start" in at
         braces = res.fold.stats["links_by_kind"].get("brace", 0)
         before = _count_without_braces(poly, l, angle) if a.before else None
         rows.append({"shape": name, "angle": angle, "links": res.plan.n_links, "ok": rep.ok,
@@ -176,6 +181,8 @@ def main(argv=None) -> int:
     print(f"total: {n} unbraced rhombi in {len(rows)} plans ({per:.1f} per plan); "
           + ", ".join(f"{c} {total[c]}" for c in CLASSES)
           + f"; braces laid {sum(r['braces'] for r in rows)}; {time.process_time() - t0:.0f} s CPU")
+    print(f"seams: at most {most} missing edges at a vertex, {cycles} closed; "
+          f"{on_start} plans with a seam at the chain's start")
     if a.before:
         b = sum(r["before"] for r in rows)
         print(f"before the brace links: {b}; after: {n} ({b - n} closed, "

@@ -110,19 +110,25 @@ def _count_without_braces(poly, l, angle) -> int:
     return int(verify_plan(res.plan, poly).unbraced_rhombi)
 
 
-def cases(angles: list[float], holed: int) -> list[tuple]:
+def cases(angles: list[float], holed: int, only: set | None = None) -> list[tuple]:
+    """(name, polygon, l or None, angle or None) of every case, or of those named in ``only``."""
     from chainfold.hard_shapes import hard_shapes
     from chainfold.holed_shapes import holed as holed_shape
     from chainfold.holed_shapes import named
     from host_planner.feature_size import estimate_feature_size
     from host_planner.shape_io import builtin_shape, builtin_shape_names
 
-    out = [(n, builtin_shape(n), None, None) for n in builtin_shape_names()]
+    def wanted(n: str) -> bool:
+        return only is None or n in only
+
+    out = [(n, builtin_shape(n), None, None) for n in builtin_shape_names() if wanted(n)]
     for n, p in hard_shapes().items():
-        r = float(estimate_feature_size(p).r)
-        out += [(n, p, r / 4, a) for a in angles]
-    out += [(n, p, 0.6, a) for n, p in named().items() for a in angles[:2]]
-    out += [(f"holed {s}", holed_shape(s), 0.6, 0.0) for s in range(holed)]
+        if wanted(n):
+            r = float(estimate_feature_size(p).r)
+            out += [(n, p, r / 4, a) for a in angles]
+    out += [(n, p, 0.6, a) for n, p in named().items() for a in angles[:2] if wanted(n)]
+    out += [(f"holed {s}", holed_shape(s), 0.6, 0.0) for s in range(holed)
+            if wanted(f"holed {s}")]
     return out
 
 
@@ -131,6 +137,7 @@ def main(argv=None) -> int:
     ap.add_argument("--angles", default="0,30,75", help="lattice angles of the hard shapes")
     ap.add_argument("--holed", type=int, default=4, help="random holed shapes")
     ap.add_argument("--json", help="write the rows here")
+    ap.add_argument("--only", help="comma-separated shape names: only these cases")
     ap.add_argument("--before", action="store_true",
                     help="also plan each case without the brace links at the chain's end")
     a = ap.parse_args(argv)
@@ -143,7 +150,8 @@ def main(argv=None) -> int:
     total: collections.Counter = collections.Counter()
     t0 = time.process_time()
     most = cycles = on_start = 0
-    for name, poly, l, angle in cases([float(x) for x in a.angles.split(",")], a.holed):
+    only = None if a.only is None else set(a.only.split(","))
+    for name, poly, l, angle in cases([float(x) for x in a.angles.split(",")], a.holed, only):
         try:
             res = plan_shape(poly, l, angle)
         except PlannerError as e:

@@ -24,6 +24,9 @@ CASES = {
     "environment": ["bench/environment.py"],
     # the hard shapes' sweep through its process pool: 2 shapes x 2 angles at r/4
     "shapes": ["bench/shapes.py", "--family", "star", "--angles", "2", "--ratios", "4", "-j", "2"],
+    # the built-in disc and default shape: one rhombus each, the disc's closed by a brace
+    "rhombi": ["bench/rhombi.py", "--only", "disc,default", "--holed", "0", "--before"],
+    "trail_search": ["bench/trail_search.py", "--rows", "2"],
     "guards": ["bench/guards.py", "--no-estimates", "--sim-sizes", "30", "120",
                "--plan-ls", "2", "1"],
 }
@@ -54,6 +57,10 @@ def test_bench_runs(name):
         assert all(ln.split("|")[2].strip() == "1" for ln in rows), r.stdout
     if name == "environment":
         assert "optional accelerators installed:" in r.stdout, r.stdout
+    if name == "rhombi":
+        assert "before the brace links: 2; after: 1 (1 closed, 1 plans of 2)" in r.stdout, r.stdout
+    if name == "trail_search":  # the walk's rows: no trail ending there lays N's verticals
+        assert "walk rule: at most 16 edges, 0 of N's 2 east-line verticals" in r.stdout, r.stdout
     if name == "shapes":  # every case came back from the pool, each summed once
         out = r.stdout
         assert "4 plans in " in out and "4/4 cases" in out, out

@@ -200,6 +200,8 @@ def test_junction_rows_in_bulk_lay_the_same_chain(seed, amp, angle, lf, holes):
     m = res.membership
     pipes = [tuple(p) for p in res.plan.meta.get("pipes") or []]
     planned = [tuple(v) for v in res.plan.lattice_vertices.tolist()]
+    # plan_fold ends the plan with the links that close the seam at the walk's end (seams.py)
+    planned = planned[: len(planned) - res.plan.labels.count("brace")]
     # the planner walks pairing everywhere first, then only where it cannot meet a dead end
     # (planner._OffsetSearch.walk): the walk whose chain is the plan's
     pair_on = 1

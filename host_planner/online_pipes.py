@@ -1,0 +1,254 @@
+"""Pipes found by probe: how the online walk reaches the holes nobody told it of.
+
+Offline, each hole's pipe (:mod:`host_planner.pipes`, Section VI of the paper) is cut from the
+whole shape before the walk starts.  Online the sensors meet a hole only as out components
+beside a strip.  :class:`PipeFinder` (a part of :class:`host_planner.online.OnlineFolder`)
+decides on each sensed answer, before the walk reads it, whether to cut a pipe there
+(:meth:`PipeFinder._pipe_rule`: mouth at the top, where the walk meets a column again from the
+east above a gap it folded below), grows it as the sensors find its rows on the climb down
+beside it, releases it when no gap turns out to be there, and halts cleanly
+(:class:`PipeError`) as soon as a pipe it cut can no longer be filled or its hole would be
+covered.  Pure: it reads the walk's structure and the sensed answers, nothing of the shape.
+See docs/online.md, "Shapes with holes".
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from .fold import A, B, FoldError, Walk
+from .lattice import Vertex
+
+if TYPE_CHECKING:
+    from .online import ProbeMembership
+
+__all__ = ["PipeError", "PipeFinder"]
+
+
+class PipeError(FoldError):
+    """A pipe the online walk cut cannot be filled, or the climb round its hole covered it:
+    the walk halts (``pipe``: (column, lowest row, top row, mouth))."""
+
+    def __init__(self, msg: str, pipe: tuple[int, int, int, int]):
+        super().__init__(msg)
+        self.pipe = pipe
+
+
+class PipeFinder:
+    """The pipe rule of the online walk (mixed into :class:`host_planner.online.OnlineFolder`,
+    which holds the walk ``w``, the sensed answers ``m`` and the climb step's context
+    ``_ctx``)."""
+
+    w: Walk
+    m: ProbeMembership
+    _ctx: tuple | None
+
+    def _init_pipes(self, find_pipes: bool) -> None:
+        # cut a pipe where the walk meets a column again above a gap it folded below
+        # (_pipe_rule); pid -> (column, lowest row it may reach, top)
+        self.find_pipes = bool(find_pipes)
+        self._reach_rows: dict[int, tuple[int, int, int]] = {}
+        # pid -> (column, lo, hi, mouth) of each pipe cut, its rows as the sensors ended it
+        self._found: dict[int, tuple[int, int, int, int]] = {}
+        self.released = 0  # pipes released: no gap below them after all
+        self._dropped: set[tuple[int, int]] = set()  # pipe rows left open, out of the count
+
+    def add_pipe(self, c: int, lo: int, hi: int, mouth: int = -1) -> None:
+        """Cut a pipe (Section VI, :mod:`host_planner.pipes`): rows lo..hi of column c are
+        left out of the walk's sub-lattice until the strip beside it fills them on the way
+        out of the hole (``mouth`` -1: the hole above, the fill strip east; +1 rotated).  As
+        the offline walk's pipes, registered in ``Walk.pipes`` / ``Walk.pipe_cells``; the
+        walk does not fold a stacked part together with the strip beside it (``Walk.pair``,
+        on in offline walks with pipes): that pattern asks about the strip beside from 1.53 l
+        away, beyond a probe's reach.  Only rows not folded yet can be cut.  The walk finds
+        pipes itself (``find_pipes``, :meth:`_pipe_rule`); this is for a pipe given from
+        outside (tests, comparisons with the offline planner's pipes)."""
+        w = self.w
+        c, lo, hi, mouth = int(c), int(lo), int(hi), int(mouth)
+        if lo > hi or mouth not in (-1, 1):
+            raise ValueError(f"a pipe is rows lo..hi with mouth -1 or +1 (got {lo}..{hi}, "
+                             f"{mouth})")
+        rows = [(c, k) for k in range(lo, hi + 1)]
+        if any(r in w.folded or r in w.pipe_cells for r in rows):
+            raise ValueError(f"pipe rows {lo}..{hi} of column {c} are folded or cut already")
+        pid = max(w.pipes, default=-1) + 1
+        w.pipes[pid] = (c, lo, hi, mouth)
+        w.pipe_cells.update({r: pid for r in rows})
+
+    def _forget_dropped(self) -> None:
+        """Pipe rows left open (``Walk.dropped``, :func:`host_planner.fold.close_pipe`) are
+        part of the hole from then on: out of the count of components to fold, and their
+        unsensed neighbours no longer need sensing (unless a live component has them too)."""
+        m = self.m
+        for key in self.w.dropped - self._dropped:
+            self._dropped.add(key)
+            if m.known.get(key):
+                m.n_in -= 1
+            c, j = key
+            for nb in ((c, j - 1), (c, j + 1), (c - 1, j), (c + 1, j)):
+                if nb not in m.frontier:
+                    continue
+                b, k = nb
+                if not any(m.known.get(x) and x not in self._dropped
+                           for x in ((b, k - 1), (b, k + 1), (b - 1, k), (b + 1, k))):
+                    m.frontier.discard(nb)
+
+    def _pipe_rule(self, c: int, j: int, inside: bool) -> None:
+        """A pipe found online, decided on each answer before the walk reads it.
+
+        A row of a pipe's reach sensed in joins the pipe (``Walk.pipe_cells``: the walk climbs
+        beside it instead of folding it); one sensed out ends the pipe there (the rows below
+        it leave the pipe's reach untouched).  Otherwise a component ``(c, j)`` sensed in
+        starts a pipe (mouth at the top) when the walk meets column c from the east again
+        above a gap it folded below: ``(c, j + 1)`` out (the mouth), ``(c + 1, j)`` folded
+        (the wall the walk climbs down), ``(c - 1, j)`` not folded (the strip that fills the
+        pipe on the way out), and the highest row ``g < j`` of column c sensed out has the
+        row below it folded: the gap is closed below by the structure, so the region beyond
+        the column's top strip is a hole or a bay of the shape the walk has gone round."""
+        w, m = self.w, self.m
+        for pid, (pc, lo, hi) in list(self._reach_rows.items()):
+            if pc != c or pid not in w.pipes:
+                continue
+            if not lo - 1 <= j <= hi:
+                continue
+            if inside:
+                if j >= lo and (c, j) not in w.folded and w.pipe_cells.get((c, j + 1)) == pid:
+                    k = j  # the pipe grows down from its top, and on through rows sensed before
+                    while k >= lo and m.known.get((c, k)) and (c, k) not in w.folded:
+                        w.pipe_cells[(c, k)] = pid
+                        k -= 1
+                elif j >= lo:
+                    # a row in below rows not sensed yet (reached from below, round the hole):
+                    # the pipe cannot reach it, it ends above
+                    self._reach_rows[pid] = (c, j + 1, hi)
+                    w.pipes[pid] = self._found[pid] = (c, j + 1, hi, +1)
+                    return
+                lo = self._reach_rows[pid][1]
+                if m.known.get((c, lo - 1)) and all(w.pipe_cells.get((c, k)) == pid
+                                                    for k in range(lo, hi + 1)):
+                    # no gap below the pipe after all (the column is one strip down to its
+                    # folded part): release it, the walk folds the column as it finds it
+                    for k in range(lo, hi + 1):
+                        del w.pipe_cells[(c, k)]
+                    del w.pipes[pid], self._reach_rows[pid], self._found[pid]
+                    self.released += 1
+                return
+            if j < lo:
+                continue
+            # the pipe ends above j: the rows from j down leave it (none is folded or cut yet:
+            # the walk climbs down beside the pipe from its top)
+            for k in range(lo, j + 1):
+                if w.pipe_cells.get((c, k)) == pid:
+                    del w.pipe_cells[(c, k)]
+            self._reach_rows[pid] = (c, j + 1, hi)
+            w.pipes[pid] = self._found[pid] = (c, j + 1, hi, +1)
+            return
+        if not inside or (c, j) in w.folded or (c, j) in w.pipe_cells:
+            return
+        known = m.known
+        if known.get((c, j + 1)) or (c + 1, j) not in w.folded or (c + 1, j - 1) not in w.folded:
+            return  # (the wall folded along two rows at least: the walk climbs down beside it)
+        if (c - 1, j) in w.folded or known.get((c - 1, j)) is False:
+            return
+        g = self._gap_below(c, j)
+        if g is None:
+            return
+        lo = g + 1
+        for qc, qlo, qhi, _m in w.pipes.values():
+            if abs(qc - c) <= 1 and qlo <= j + 1 and lo <= qhi + 1:
+                return  # one pipe's wall would be another pipe
+        if self._ctx is None or not self._open_to_outside(
+                {A(c, g), A(c, g + 1), B(c, g - 1), B(c, g)}, *self._ctx[:2]):
+            return  # the gap is shut in already (a hole the walk went round through a pipe)
+        pid = max(w.pipes, default=-1) + 1
+        w.pipes[pid] = (c, lo, j, +1)
+        self._reach_rows[pid] = (c, lo, j)
+        k = j
+        while k >= lo and known.get((c, k)) and (c, k) not in w.folded:
+            w.pipe_cells[(c, k)] = pid  # the rows down from the top sensed in already
+            k -= 1
+        self._found[pid] = (c, lo, j, +1)
+
+    def _gap_below(self, c: int, j: int) -> int | None:
+        """The gap in column c below row j that a pipe from row j would lead into: the
+        highest row sensed out, with the row below it folded and the strip west of it (which
+        fills the pipe) sensed in; else, when the wall (column c + 1) has such a gap itself,
+        folded from its gap up to row j, the lowest row column c's gap may start at (the
+        pipe's rows are then found by the sensors on the way down).  None: no gap known."""
+        w, known = self.w, self.m.known
+        below = [k for (x, k) in w.folded if x == c and k < j]
+        if not below:
+            return None
+        f = max(below)  # the column's folded part below
+        gaps = [k for (x, k), v in known.items() if x == c and f < k < j and v is False]
+        if gaps:
+            g = max(gaps)
+            return g if g == f + 1 and known.get((c - 1, g)) else None
+        if all(known.get((c, k)) for k in range(f + 1, j)):
+            return None
+        wall = [k for (x, k), v in known.items() if x == c + 1 and f < k < j and v is False]
+        if not wall:
+            return None
+        gw = max(wall)
+        if any((c + 1, k) not in w.folded for k in range(gw + 1, j + 1)):
+            return None
+        if not any((c + 1, k) in w.folded for k in range(gw - 1, f - 1, -1)):
+            return None
+        return f + 1
+
+    @property
+    def pipes_found(self) -> list[tuple[int, int, int, int]]:
+        """The pipes the walk cut, (column, lowest row, top row, mouth +1), in order."""
+        return list(self._found.values())
+
+    def _check_holes_kept(self) -> None:
+        """A pipe found online is filled: the hole it led into must still be a hole of the
+        structure (the climb round a small hole can cover it, and the verifier would refuse
+        the plan); else halt, naming the pipe."""
+        w = self.w
+        for pid, (c, lo, hi) in list(self._reach_rows.items()):
+            if pid in w.pipes:
+                continue
+            del self._reach_rows[pid]
+            if not _face_holds_vertex(w, [(A(c, lo - 1), B(c, lo - 2), B(c, lo - 1)),
+                                          (A(c, lo - 1), B(c, lo - 1), A(c, lo))]):
+                raise FoldError(
+                    f"the climb round the hole reached through the pipe in column {c} (rows "
+                    f"{lo}..{hi}) covered it: the structure would not keep the shape's hole "
+                    f"(halted after {len(w.chain) - 1} links; try a smaller link length)")
+
+    def _open_to_outside(self, corners: set, tip: Vertex, prev: Vertex) -> bool:
+        """Is one of ``corners`` on the structure's outer boundary (a lap from the tip)?"""
+        w = self.w
+        u, p = tip, prev
+        first = w.next_boundary(u, p)
+        for _ in range(4 * len(w.adj) + 8):
+            if u in corners:
+                return True
+            u, p = w.next_boundary(u, p), u
+            if u == tip and w.next_boundary(u, p) == first:
+                break
+        return False
+
+
+def _face_holds_vertex(w: Walk, start: list, limit: int = 20000) -> bool:
+    """Does the face of the structure round the lattice triangles ``start`` (flooded across
+    the lattice edges the chain has not laid) hold a lattice vertex off the structure, as a
+    hole does for the verifier (a face holding none is a gap), within ``limit`` triangles?"""
+    seen = {tuple(sorted(t)) for t in start}
+    todo = list(seen)
+    while todo:
+        t = todo.pop()
+        if any(v not in w.adj for v in t):
+            return True
+        for k in range(3):
+            a, b, o = t[k], t[(k + 1) % 3], t[(k + 2) % 3]
+            if w.is_used(a, b):
+                continue
+            d = (a[0] + b[0] - o[0], a[1] + b[1] - o[1])
+            n = tuple(sorted((a, b, d)))
+            if n not in seen:
+                if len(seen) >= limit:
+                    return False
+                seen.add(n)
+                todo.append(n)
+    return False

@@ -173,13 +173,18 @@ class PipeFinder:
         highest row sensed out, with the row below it folded and the strip west of it (which
         fills the pipe) sensed in; else, when the wall (column c + 1) has such a gap itself,
         folded from its gap up to row j, the lowest row column c's gap may start at (the
-        pipe's rows are then found by the sensors on the way down).  None: no gap known."""
+        pipe's rows are then found by the sensors on the way down).  Either way the wall
+        has a row sensed out beside column c's gap.  None: no gap known."""
         w, known = self.w, self.m.known
         below = [k for (x, k) in w.folded if x == c and k < j]
         if not below:
             return None
         f = max(below)  # the column's folded part below
         gaps = [k for (x, k), v in known.items() if x == c and f < k < j and v is False]
+        if not any(known.get((c + 1, k)) is False for k in range(f + 1, j)):
+            # the wall has no gap beside: a hole a column wide, which the walk goes round
+            # without a pipe (a pipe into it was filled over it), or a notch of the outside
+            return None
         if gaps:
             g = max(gaps)
             return g if g == f + 1 and known.get((c - 1, g)) else None
@@ -211,10 +216,11 @@ class PipeFinder:
             del self._reach_rows[pid]
             if not _face_holds_vertex(w, [(A(c, lo - 1), B(c, lo - 2), B(c, lo - 1)),
                                           (A(c, lo - 1), B(c, lo - 1), A(c, lo))]):
-                raise FoldError(
+                raise PipeError(
                     f"the climb round the hole reached through the pipe in column {c} (rows "
                     f"{lo}..{hi}) covered it: the structure would not keep the shape's hole "
-                    f"(halted after {len(w.chain) - 1} links; try a smaller link length)")
+                    f"(halted after {len(w.chain) - 1} links; try a smaller link length)",
+                    (c, lo, hi, +1))
 
     def _open_to_outside(self, corners: set, tip: Vertex, prev: Vertex) -> bool:
         """Is one of ``corners`` on the structure's outer boundary (a lap from the tip)?"""

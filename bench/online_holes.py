@@ -9,7 +9,9 @@ its links, the pipes it found, probes beyond the free link's reach l; against th
 walk from the same placement with the offline planner's first pipe set that folds there
 (``offline``: its links, or ``-`` when none of its pipe choices folds from this placement).
 Every online plan is checked by the verifier against the shape (a plan it refuses counts as
-**wrong**: must be 0).
+**wrong**: must be 0).  A halt is printed with the links the chain had folded when the walk
+halted, and that as a fraction of the offline chain (the whole fold from this placement): how
+far the chain folded before it stopped.
 """
 from __future__ import annotations
 
@@ -55,7 +57,8 @@ def one(name: str, poly, l: float) -> dict:
     try:
         res, _log = fold_online(lambda x, y: bool(shapely.contains_xy(poly, x, y)), fr)
     except FoldError as e:
-        row.update(outcome="halted", why=str(e).splitlines()[0][:90])
+        row.update(outcome="halted", why=str(e).splitlines()[0][:120],
+                   at=getattr(e, "links_folded", None))
     else:
         ok = verify_plan(Plan.from_lattice_chain(res.chain, res.labels, fr), shape=poly).ok
         row.update(outcome="folded" if ok else "WRONG", links=res.stats["links"],
@@ -74,13 +77,18 @@ def main() -> None:
     print("| shape | holes | outcome | online links | offline links | extra | pipes | "
           "probes > l | s |\n|---|---|---|---|---|---|---|---|---|", flush=True)
     tally: dict[str, int] = {}
+    halts: list = []  # each halt's links folded / the offline chain's (None: no offline)
     for name, poly in shapes:
         r = one(name, poly, a.l)
         tally[r["outcome"]] = tally.get(r["outcome"], 0) + 1
         off = r["offline"]
         if r["outcome"] == "halted":
-            print(f"| {name} | {r['holes']} | halted: {r['why']} | - | {off or '-'} | - | - | - "
-                  f"| {r['s']:.1f} |", flush=True)
+            at = r["at"]
+            where = f"at link {at:,}" + (f" ({at / off:.2f} of offline)" if off else "")
+            halts.append(at / off if off else None)
+            print(f"| {name} | {r['holes']} | halted {where}: {r['why']} | - | "
+                  f"{'-' if off is None else f'{off:,}'} | - | - | - | {r['s']:.1f} |",
+                  flush=True)
             continue
         extra = f"{r['links'] - off:+d} ({100 * (r['links'] - off) / off:.1f} %)" if off else "-"
         print(f"| {name} | {r['holes']} | {r['outcome']} | {r['links']:,} | "
@@ -88,6 +96,11 @@ def main() -> None:
               f"| {r['s']:.1f} |", flush=True)
     print(f"\nl = {a.l}: {len(shapes)} shapes, " + ", ".join(f"{k} {v}" for k, v in
                                                          sorted(tally.items())))
+    fr = sorted(h for h in halts if h is not None)
+    if fr:
+        print(f"halts: {len(halts)}, folded before halting (of the offline chain, where it "
+              f"folds): median {fr[len(fr) // 2]:.2f}, max {fr[-1]:.2f}, under 0.75: "
+              f"{sum(h < 0.75 for h in fr)} of {len(fr)}")
 
 
 if __name__ == "__main__":

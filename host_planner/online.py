@@ -434,6 +434,8 @@ class OnlineFolder(PipeFinder):
                 self._forget_dropped()
             if self._reach_rows and len(self._reach_rows) > len(w.pipes):
                 self._check_holes_kept()
+            if self._found and w.pipes:
+                self._check_fillable()
             # lap bookkeeping: turning of the chain since the last fold or discovery
             if len(w.folded) + m.n_in != n_fold:
                 n_fold = len(w.folded) + m.n_in
@@ -715,14 +717,21 @@ def fold_online(sense: Callable[[float, float], bool], frame: LatticeFrame, *,
 
     ``lazy``: fold only as far along the planned prefix as needed to reach the component.
     Returns the result and the probe log ``[(c, j, feature index, distance from tip / l,
-    inside), ...]``; raises FoldError (PlacementError) as the walk does.
+    inside), ...]``; raises FoldError (PlacementError, PipeError) as the walk does, with
+    ``links_folded`` (the links the chain had folded when the walk halted) and
+    ``links_planned`` set on it.
     """
     folder = OnlineFolder(frame, stop=stop, max_links=max_links, reach=reach, tail=tail,
                           find_pipes=find_pipes)
     log: list = []
     folded = 1
     while True:
-        r = folder.step()
+        try:
+            r = folder.step()
+        except FoldError as e:
+            e.links_folded = folded - 1
+            e.links_planned = len(folder.w.chain) - 1
+            raise
         if isinstance(r, OnlineResult):
             r.stats["probes"] = len(log)
             r.stats["probe_reach_violations"] = sum(1 for e in log if e[3] > 1.0 + 1e-9)

@@ -222,6 +222,32 @@ class PipeFinder:
                     f"(halted after {len(w.chain) - 1} links; try a smaller link length)",
                     (c, lo, hi, +1))
 
+    def _check_fillable(self) -> None:
+        """Halt as soon as a pipe the walk cut can no longer be filled (:class:`PipeError`).
+
+        A pipe (mouth at the top) is filled by the strip west of it, column c - 1, folded
+        upwards past it from the hole (:func:`host_planner.fold.pipe_row`).  When the tip is
+        west of that strip (on column c - 2's lines or beyond) at or above the pipe's top row
+        and no row of the strip beside the pipe is folded, the walk came out of the hole round
+        the strip's west side: the strip is left between the pipe and the structure, and the
+        walk, going on round the outside, comes back only to the pipe's top, where it cannot
+        fold (it halted there, hundreds of links later, before this check)."""
+        w = self.w
+        if not w.chain:
+            return
+        ti, ty = w.tip
+        for pid, (c, lo, hi, _mouth) in w.pipes.items():
+            if pid not in self._found or ti > 2 * (c - 2) + 1 or ty < 2 * hi:
+                continue
+            rows = [k for k in range(lo, hi + 1) if w.pipe_cells.get((c, k)) == pid]
+            if not rows or any((c - 1, k) in w.folded for k in rows):
+                continue
+            raise PipeError(
+                f"the walk came out of the hole reached through the pipe in column {c} (rows "
+                f"{lo}..{hi}) west of column {c - 1} without folding that column beside the "
+                f"pipe: nothing can fill the pipe any more (halted after {len(w.chain) - 1} "
+                f"links; try a smaller link length)", (c, lo, hi, +1))
+
     def _open_to_outside(self, corners: set, tip: Vertex, prev: Vertex) -> bool:
         """Is one of ``corners`` on the structure's outer boundary (a lap from the tip)?"""
         w = self.w

@@ -1,6 +1,7 @@
 """Shapes with holes folded online in process: a ring whose hole the walk folds round, round
-holes whose pipe the walk finds by probe (OnlineFolder._pipe_rule), a hole it would cover and
-halts on, holes it cannot reach, where it halts cleanly (ShutOutError) instead of climbing
+holes whose pipe the walk finds by probe (host_planner.online_pipes), a hole a column wide it
+goes round without a pipe, a pipe that can no longer be filled, where it halts early
+(PipeError), holes it cannot reach, where it halts cleanly (ShutOutError) instead of climbing
 on, and the walk given the offline planner's pipes (OnlineFolder.add_pipe), which folds them.
 Everything else the walk learns by probe."""
 import pytest
@@ -14,6 +15,7 @@ from host_planner.online import (
     SHUT_OUT_DEG,
     OnlineFolder,
     OnlineResult,
+    PipeError,
     ShutOutError,
     fold_online,
     probe_component,
@@ -160,15 +162,58 @@ def test_the_walk_finds_the_pipe_of_a_round_hole_by_probe():
     assert rep.ok and rep.holes == 1
 
 
-def test_a_hole_the_climb_would_cover_halts_naming_the_pipe():
-    """holed(0) at l = 0.8: the hole is a column wide; the climb round it covers it, which the
-    verifier refuses.  The walk halts when the pipe is filled, naming it, with no plan."""
+def _fold_verified(poly, l):
+    fr = _frame(poly, l)
+    res, log = fold_online(_sense(poly), fr)
+    rep = verify_plan(Plan.from_lattice_chain(res.chain, res.labels, fr), shape=poly)
+    return res, log, rep
+
+
+def test_a_hole_a_column_wide_folds_round_without_a_pipe():
+    """holed(0) at l = 0.8: the hole is a column wide and the wall beside it (the next column
+    east) has no gap, so the walk cuts no pipe there (a pipe into it was filled over the hole
+    and the walk halted); it goes round the hole and the plan keeps it."""
     from chainfold.holed_shapes import holed
 
-    poly = holed(0)
-    with pytest.raises(FoldError, match=r"pipe in column \d+ .* covered it") as ei:
+    res, log, rep = _fold_verified(holed(0), 0.8)
+    assert res.stats["links"] == 2778
+    assert "pipes_found" not in res.stats
+    assert rep.ok and rep.holes == 1
+    assert max(e[3] for e in log) <= 1.0 + 1e-9
+
+
+def test_a_pipe_needs_a_gap_in_the_wall_too():
+    """holed(6) at l = 0.8: without a gap in the wall beside it, the walk cut a pipe in column
+    9 (rows -2..8) and halted at its top; with the gap required it cuts one in column 8
+    (rows -2..9), goes round the other hole without one, and the plan passes the verifier
+    with both holes kept, no probe beyond l."""
+    from chainfold.holed_shapes import holed
+
+    res, _log, rep = _fold_verified(holed(6), 0.8)
+    assert res.stats["links"] == 3016
+    assert res.stats["pipes_found"] == [[8, -2, 9, 1]]
+    assert res.stats["pipes_released"] == 0
+    assert rep.ok and rep.holes == 2
+    assert res.stats["probe_reach_violations"] == 0
+
+
+def test_a_pipe_that_can_no_longer_be_filled_halts_early():
+    """two holes at l = 0.8: the pipe cut in column 12 is filled by column 11 folded up past
+    it from the hole; the walk comes out of the hole west of column 11 instead (it folds
+    column 10 up beside it).  Nothing can fill the pipe any more: the walk halts there,
+    naming the pipe, after 1,553 of the 2,366 links the offline walk needs (it used to go on
+    round the whole outside and halt at the pipe's top after 2,405)."""
+    poly = named()["two holes"]
+    with pytest.raises(PipeError) as ei:
         fold_online(_sense(poly), _frame(poly, 0.8))
-    assert "\n" not in str(ei.value)
+    e = ei.value
+    assert isinstance(e, FoldError)
+    assert e.pipe == (12, 5, 17, 1)
+    assert (e.links_folded, e.links_planned) == (1553, 1554)
+    assert str(e) == (
+        "the walk came out of the hole reached through the pipe in column 12 (rows 5..17) "
+        "west of column 11 without folding that column beside the pipe: nothing can fill the "
+        "pipe any more (halted after 1554 links; try a smaller link length)")
 
 
 def test_cli_runs_online_on_a_shape_with_a_hole(tmp_path, capsys):

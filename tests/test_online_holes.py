@@ -216,6 +216,19 @@ def test_a_pipe_that_can_no_longer_be_filled_halts_early():
         "pipe any more (halted after 1554 links; try a smaller link length)")
 
 
+def test_a_hole_the_climb_would_cover_halts_naming_the_pipe():
+    """holed(1) at l = 0.9: the climb round the hole reached through the pipe in column 5
+    covers it, which the verifier would refuse.  The walk halts when the pipe is filled,
+    naming it, with no plan."""
+    from chainfold.holed_shapes import holed
+
+    poly = holed(1)
+    with pytest.raises(PipeError, match=r"pipe in column 5 \(rows 8\.\.12\) covered it") as ei:
+        fold_online(_sense(poly), _frame(poly, 0.9))
+    assert ei.value.pipe == (5, 8, 12, 1)
+    assert "\n" not in str(ei.value)
+
+
 def test_cli_runs_online_on_a_shape_with_a_hole(tmp_path, capsys):
     """`chainfold run --online` no longer refuses holes: the square ring (the walk goes round
     its hole) folds over the simulated bus and the report says so."""

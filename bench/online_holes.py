@@ -27,7 +27,7 @@ import shapely
 from chainfold.holed_shapes import holed, named
 from chainfold.sim.online import operator_base
 from host_planner.fold import FoldError, fold_components
-from host_planner.online import fold_online
+from host_planner.online import PipeError, ShutOutError, fold_online
 from host_planner.pipes import pipe_choices
 from host_planner.plan import Plan
 from host_planner.sublattice import ShapeMembership
@@ -49,6 +49,22 @@ def offline_links(poly, fr) -> int | None:
     return None
 
 
+def cause(e: FoldError) -> str:
+    """The halt in a few words (the messages themselves are pinned in the tests)."""
+    msg = str(e).splitlines()[0]
+    if isinstance(e, PipeError):
+        c, lo, hi, _m = e.pipe
+        what = "covered its hole" if "covered it" in msg else "can no longer be filled"
+        return f"pipe ({c}, {lo}..{hi}) {what}"
+    if isinstance(e, ShutOutError):
+        return "shut out"
+    if "reached unfolded sub-lattice" in msg:
+        return "reached unfolded sub-lattice it cannot fold"
+    if "climbing stuck" in msg:
+        return "climbing stuck"
+    return msg[:80]
+
+
 def one(name: str, poly, l: float) -> dict:
     fr = operator_base(poly, l).frame(l)
     shapely.prepare(poly)
@@ -57,8 +73,7 @@ def one(name: str, poly, l: float) -> dict:
     try:
         res, _log = fold_online(lambda x, y: bool(shapely.contains_xy(poly, x, y)), fr)
     except FoldError as e:
-        row.update(outcome="halted", why=str(e).splitlines()[0][:120],
-                   at=getattr(e, "links_folded", None))
+        row.update(outcome="halted", why=cause(e), at=getattr(e, "links_folded", None))
     else:
         ok = verify_plan(Plan.from_lattice_chain(res.chain, res.labels, fr), shape=poly).ok
         row.update(outcome="folded" if ok else "WRONG", links=res.stats["links"],

@@ -146,7 +146,7 @@ class ShutOutError(FoldError):
     """The walk went round its structure without folding or sensing anything new while
     components sensed in are left, or neighbours unsensed: they lie where the climb round the
     outside of the structure cannot reach (inside a hole of the shape whose pipe the walk did
-    not find, :meth:`OnlineFolder._pipe_rule`, or a bay the structure shut).  The walk's
+    not find, :meth:`PipeFinder._pipe_rule`, or a bay the structure shut).  The walk's
     climb is determined by the structure and what was sensed, so with neither changing it
     would only go round again.
     ``left``: the components sensed in and not folded; ``unsensed``: the neighbours never

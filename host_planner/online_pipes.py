@@ -227,17 +227,21 @@ class PipeFinder:
 
         A pipe (mouth at the top) is filled by the strip west of it, column c - 1, folded
         upwards past it from the hole (:func:`host_planner.fold.pipe_row`).  When the tip is
-        west of that strip (on column c - 2's lines or beyond) at or above the pipe's top row
-        and no row of the strip beside the pipe is folded, the walk came out of the hole round
-        the strip's west side: the strip is left between the pipe and the structure, and the
-        walk, going on round the outside, comes back only to the pipe's top, where it cannot
-        fold (it halted there, hundreds of links later, before this check)."""
+        west of that strip (on column c - 2's lines or beyond) a row or more above the pipe's
+        top row and no row of the strip beside the pipe is folded, the walk came out of the
+        hole round the strip's west side: the strip is left between the pipe and the
+        structure, and the walk, going on round the outside, comes back only to the pipe's
+        top, where it cannot fold (it halted there, hundreds of links later, before this
+        check).  At the pipe's top row itself the walk may still be in the hole, folding
+        column c - 2 up beside a strip c - 1 that is part of the hole but for its top row
+        (which it then folds from above, with the pipe's top row; the rest of the pipe is
+        left open): measured, a check from that row on halted two such folds."""
         w = self.w
         if not w.chain:
             return
         ti, ty = w.tip
         for pid, (c, lo, hi, _mouth) in w.pipes.items():
-            if pid not in self._found or ti > 2 * (c - 2) + 1 or ty < 2 * hi:
+            if pid not in self._found or ti > 2 * (c - 2) + 1 or ty < 2 * hi + 2:
                 continue
             rows = [k for k in range(lo, hi + 1) if w.pipe_cells.get((c, k)) == pid]
             if not rows or any((c - 1, k) in w.folded for k in rows):

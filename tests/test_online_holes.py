@@ -216,6 +216,19 @@ def test_a_pipe_that_can_no_longer_be_filled_halts_early():
         "pipe any more (halted after 1554 links; try a smaller link length)")
 
 
+def test_the_fill_check_lets_a_walk_still_in_the_hole_go_on():
+    """holed(20) at l = 1.0: the walk folds column 9 up beside a fill strip (column 10) that is
+    hole but for the pipe's top row; with the tip at the pipe's top row and no fill row folded
+    the check must not halt (the walk is still in the hole): it later folds that top row from
+    above with the pipe's, leaves the rest of the pipe open, and the plan keeps the holes."""
+    from chainfold.holed_shapes import holed
+
+    res, _log, rep = _fold_verified(holed(20), 1.0)
+    assert res.stats["links"] == 1723
+    assert res.stats["pipes_found"] == [[11, 10, 14, 1], [8, 2, 12, 1]]
+    assert rep.ok and rep.holes == len(holed(20).interiors)
+
+
 def test_a_hole_the_climb_would_cover_halts_naming_the_pipe():
     """holed(1) at l = 0.9: the climb round the hole reached through the pipe in column 5
     covers it, which the verifier would refuse.  The walk halts when the pipe is filled,

@@ -202,7 +202,7 @@ def test_a_pipe_that_can_no_longer_be_filled_halts_early():
     it from the hole; the walk comes out of the hole west of column 11 instead (it folds
     column 10 up beside it).  Nothing can fill the pipe any more: the walk halts there,
     naming the pipe, after 1,553 of the 2,366 links the offline walk needs (it used to go on
-    round the whole outside and halt at the pipe's top after 2,405)."""
+    round the whole outside and halt at the pipe's top after 2,406 links folded)."""
     poly = named()["two holes"]
     with pytest.raises(PipeError) as ei:
         fold_online(_sense(poly), _frame(poly, 0.8))

@@ -1478,8 +1478,11 @@ class Firmware:
                    out) -> None:
         """A station probe: the swing out to ``aim`` and back, then the strip's reading; with
         ``hold`` the swing out only: the link stays at ``aim``, lifted above the folded layer
-        (``SwingAbove``), and its next probe or fold starts from there."""
-        a = self.hw.params.actuator
+        (``SwingAbove``), and its next probe or fold starts from there; it reads the strip on
+        arrival (``SensorParams``: the station over the point, the encoder at the aim; the
+        settle window is a fold's, before its latch)."""
+        params = self.hw.params
+        a = params.actuator
         swing = a.move_time(abs(aim - self.angle))
         self.aim = AimProbe(seq, turn, aim, station)
         self.counters["station_probes"] += 1
@@ -1488,7 +1491,8 @@ class Firmware:
             self.angle = min(max(aim, -lim), lim)  # where the joint is from now on
             out.append(SwingAbove(self.angle))
             self.counters["station_probes_held"] += 1
-        out.append(SetTimer(Timer.probe_aim, (1 if hold else 2) * swing + a.settle_time_s))
+        out.append(SetTimer(Timer.probe_aim, swing + params.sensor.read_time_s if hold
+                            else 2 * swing + a.settle_time_s))
 
     def _cancel_aim(self, out) -> None:
         out.append(CancelTimer(Timer.probe_aim))

@@ -2,7 +2,8 @@
 
 What one link module physically is, as both sides must agree on it: the actuator's motion limits
 and settle behaviour (:class:`ActuatorParams`), the tip latch's timing (:class:`LatchParams`),
-both together (:class:`LinkParams`), and the motion law that turns them into time
+the boundary sensor strip's reading (:class:`SensorParams`), all three together
+(:class:`LinkParams`), and the motion law that turns them into time
 (:func:`move_time`, a rest-to-rest trapezoidal profile).
 
 * the host plans with it (``host_planner.host``: fold deadlines, the actuation bound, the online
@@ -20,7 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-__all__ = ["ActuatorParams", "LatchParams", "LinkParams", "move_time"]
+__all__ = ["ActuatorParams", "LatchParams", "LinkParams", "SensorParams", "move_time"]
 
 
 def move_time(distance_deg: float, vmax: float, amax: float) -> float:
@@ -70,8 +71,24 @@ class LatchParams:
 
 
 @dataclass(frozen=True)
+class SensorParams:
+    """Boundary sensor strip (a line of reflective sensors along the link's underside, one
+    station read at a time).
+
+    ``read_time_s``: from the request to the debounced reading of one station (sampled at
+    1 kHz, two equal samples: 2 ms). A station is read once the joint's encoder is at the
+    commanded aim within the actuator's settle tolerance: the end of the swing's profile. The
+    reading needs the station over the point, not the joint held still for the settle window
+    (that is what a fold needs before its latch), so a held station probe reads on arrival.
+    """
+
+    read_time_s: float = 0.002
+
+
+@dataclass(frozen=True)
 class LinkParams:
-    """One link module: its actuator and its latch."""
+    """One link module: its actuator, its latch and its boundary sensor strip."""
 
     actuator: ActuatorParams = field(default_factory=ActuatorParams)
     latch: LatchParams = field(default_factory=LatchParams)
+    sensor: SensorParams = field(default_factory=SensorParams)

@@ -46,7 +46,7 @@ from link_firmware.events import (
 from link_firmware.firmware import Firmware, link_filters, session_newer
 from link_firmware.states import Motion
 from link_firmware.testing import boot, download, frame, holding, hw, moves, names, of, sent
-from link_spec import ActuatorParams, LinkParams
+from link_spec import ActuatorParams, LinkParams, SensorParams
 
 C = default_codec()
 TURNS = [1, -1, 2, 0, 1]  # node k folds to TURNS[k-2]
@@ -797,19 +797,29 @@ def test_station_probe_swing_is_timed_from_the_limits_given_at_boot():
     (t,) = of(fw.handle(aim_cmd(3, aim=60.0)), SetTimer)
     assert t.after == pytest.approx(2 * slow.actuator.move_time(60.0) + 0.2)
     assert t.after == pytest.approx(2 * (60 / 90 + 90 / 180) + 0.2)
+    # held: one swing, then the strip's read time from the same boot parameters, no settle
+    slow = LinkParams(slow.actuator, sensor=SensorParams(read_time_s=0.03))
+    fw = Firmware()
+    fw.handle(PowerOn(HardwareState(chain_in=LineValue(3), params=slow)))
+    (t,) = of(fw.handle(frame("PROBE_CMD", 3, Session=1, Seq=4, Turn=1, Aim=60.0,
+                              Station=0.5, Flags=FLAG_PROBE_AIM | FLAG_PROBE_HOLD)), SetTimer)
+    assert t.after == pytest.approx(60 / 90 + 90 / 180 + 0.03)
 
 
 def test_held_station_probe_swings_one_way_and_the_next_motion_starts_from_its_aim():
     """Flags.hold: the free link swings out to the aim only (lifted above the folded layer:
-    SwingAbove) and stays; the next probe swings from there, the fold too (its deadline says
-    so), and a repeat of the command swings nothing."""
+    SwingAbove) and stays, reading the strip on arrival (the sensor's read time, no settle
+    window); the next probe swings from there, the fold too (its deadline says so), and a
+    repeat of the command swings nothing."""
     a = LinkParams().actuator
+    read = LinkParams().sensor.read_time_s
+    assert read == 0.002
     fw, _ = boot(3)
     out = fw.handle(frame("PROBE_CMD", 3, Session=1, Seq=9, Turn=-2, Aim=-150.0,
                           Station=0.5774, Flags=FLAG_PROBE_AIM | FLAG_PROBE_HOLD))
     assert names(out) == ["ACK"] and of(out, SwingAbove) == [SwingAbove(-150.0)]
     (t,) = of(out, SetTimer)
-    assert t.name == "probe_aim" and t.after == pytest.approx(a.move_time(150.0) + 0.05)
+    assert t.name == "probe_aim" and t.after == pytest.approx(a.move_time(150.0) + read)
     assert fw.angle == -150.0 and not moves(out)          # no move in the lattice plane
     assert fw.handle(TimerExpired("probe_aim")) == [ReadBoundaryAt(-150.0, 0.5774)]
     (r,) = sent(fw.handle(BoundaryRead(False)))
@@ -818,7 +828,7 @@ def test_held_station_probe_swings_one_way_and_the_next_motion_starts_from_its_a
     out = fw.handle(frame("PROBE_CMD", 3, Session=1, Seq=10, Turn=-1, Aim=-60.0,
                           Station=0.5774, Flags=FLAG_PROBE_AIM | FLAG_PROBE_HOLD))
     (t,) = of(out, SetTimer)
-    assert t.after == pytest.approx(a.move_time(90.0) + 0.05)
+    assert t.after == pytest.approx(a.move_time(90.0) + read)
     assert of(out, SwingAbove) == [SwingAbove(-60.0)]
     fw.handle(TimerExpired("probe_aim"))
     fw.handle(BoundaryRead(True))

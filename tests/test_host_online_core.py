@@ -131,7 +131,7 @@ def test_a_whole_fold_questions_probes_and_answers():
         assert s["Station"] == pytest.approx(round(a.station, 4), abs=6e-5)
         swing = M.actuator.move_time(round(a.aim_deg, 2) - held)  # one way, from the last aim
         assert d.timers["cmd"] == pytest.approx(
-            d.t + 1.5 * (swing + M.actuator.settle_time_s) + 0.1)
+            d.t + 1.5 * (swing + M.sensor.read_time_s) + 0.1)  # read on arrival
         held = round(a.aim_deg, 2)
         seen.append(a.feature)
         inside = i == 1                 # the second-nearest feature point is inside

@@ -696,7 +696,7 @@ class OnlineHostCore:
         swing = act.move_time(aim - self._held_at(node))  # from where the last probe held it
         self._held = (node, aim)  # the link stays there (a resend swings it nowhere else)
         self._command(out, "PROBE_CMD", node, Fn.PROBE_RESULT,
-                      self._deadline(swing + act.settle_time_s),
+                      self._deadline(swing + self.model.sensor.read_time_s),  # read on arrival
                       Turn=max(-2, min(2, round(a.aim_deg / 60.0))),
                       Flags=FLAG_PROBE_AIM | FLAG_PROBE_HOLD,
                       Aim=aim, Station=min(6.5535, round(a.station, 4)))

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -93,6 +94,8 @@ def bus_part(a) -> list[dict]:
                "offline_sim_time_s": r.get("offline_sim_time_s"),
                "probe_retries": r["faults"]["probe_retries"], "wall_s": wall,
                "reason": r["reason"]}
+        if r["ok"] and r.get("_offline") is not None and r.get("offline_sim_time_s"):
+            row["time"] = time_account(r, l)
         rows.append(row)
         vs = row["fold_time_vs_offline"]
         pct = 100.0 * row["extra_links"] / n_off if n_off else float("nan")
@@ -102,7 +105,109 @@ def bus_part(a) -> list[dict]:
               f"{row['probe_reach_max']:>5.2f} {(f'{vs:.2f}x') if vs else 'n/a':>11} {wall:>7.1f}"
               + ("" if r["ok"] else f"   {r['reason']}"))
         sys.stdout.flush()
+    timed = [r for r in rows if "time" in r]
+    if timed:
+        print("\nwhere the online fold's extra time goes (seconds of simulated time, and in % of "
+              "the offline fold's)")
+        h2 = (f"{'shape':<20} {'offline s':>9} {'online s':>9} {'tail links':>14} "
+              f"{'probe swings':>14} {'reads':>11} {'folds from aim':>15} {'waits':>11} "
+              f"{'links only':>10}")
+        print(h2)
+        print("-" * len(h2))
+        for r in timed:
+            t = r["time"]
+            off = t["offline_s"]
+
+            def pc(v, w, off=off):
+                return f"{v:>{w - 8}.1f} ({100.0 * v / off:>4.1f}%)"
+            print(f"{r['shape']:<20} {off:>9.1f} {t['online_s']:>9.1f} {pc(t['tail_links_s'], 14)} "
+                  f"{pc(t['swings_s'], 14)} {pc(t['reads_s'], 11)} "
+                  f"{pc(t['fold_from_aim_s'], 15)} {pc(t['waits_s'], 11)} "
+                  f"{t['links_only_ratio']:>9.3f}x")
+        print("(tail links: the online chain's actuation bound less the offline chain's; probe "
+              "swings: each held probe's swing from the last aim; reads: the strip's; folds from "
+              "aim: a probed link's fold from its last aim less from straight; waits: the rest, "
+              "frames and acknowledgements; links only: the ratio if probes were free)")
+        print("\nprobes an earlier swing passed over (what BOUNDARY_EVENTs could answer): on the "
+              "arc of its commanded station (the strip read one station at a time, as built) / "
+              "anywhere in its sector (every station at once: beyond the data sheet)")
+        for r in timed:
+            t = r["time"]
+            print(f"  {r['shape']:<20} {t['probes']:>5} probes: on an earlier arc "
+                  f"{t['on_earlier_arc']}, in an earlier sector {t['in_earlier_sector']}")
     return rows
+
+
+def time_account(r: dict, l: float) -> dict:
+    """The online fold's simulated time against the offline fold's, by cause, replayed from
+    the run's chain and probe log with the links' data sheet (link_spec)."""
+    from host_planner.fold import B
+    from host_planner.host.timing import actuation_bound, fold_time
+    from host_planner.lattice import direction, turn_code
+    from host_planner.online import START, feature_points, station_aims
+    from link_spec import LinkParams
+
+    model = LinkParams()
+    act = model.actuator
+    m, off = r["_offline"]
+    on = [tuple(v) for v in r["_chain"]]
+    frame = m.frame
+
+    def turns_contacts(chain):
+        seen, ts, cs = set(), [], []
+        for k in range(1, len(chain)):
+            ts.append(0 if k == 1 else turn_code(direction(chain[k - 2], chain[k - 1]),
+                                                 direction(chain[k - 1], chain[k])))
+            cs.append(tuple(chain[k]) in seen)
+            seen.add(tuple(chain[k - 1]))
+        return ts, cs
+
+    ts, cs = turns_contacts(on)
+    a_on = actuation_bound(ts, cs, model)
+    a_off = actuation_bound(*turns_contacts([tuple(v) for v in off.chain]), model)
+    held: dict[int, float] = {}
+    swings = 0.0
+    arcs: dict[tuple, list] = {}   # grid cell of a hinge -> [(hinge, from, to, station)]
+    on_arc = in_sector = 0
+    V = frame.vertices_to_world(np.asarray(on, float))
+    for c, j, feature, station, _inside, node in r["_probe_log"]:
+        aim = next(a for a in station_aims(frame, on, node - 1, c, j) if a.feature == feature)
+        aim_deg = round(aim.aim_deg, 2)
+        start = held.get(node, 0.0)
+        swings += act.move_time(aim_deg - start)
+        held[node] = aim_deg
+        # would an earlier swing have answered this feature point? (BOUNDARY_EVENTs)
+        pt = feature_points(frame, c, j)[feature]
+        cell = (int(pt[0] // l), int(pt[1] // l))
+        hit_arc = hit_sector = False
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for hinge, a0, a1, st in arcs.get((cell[0] + dx, cell[1] + dy), ()):
+                    d = float(np.hypot(*(pt - hinge))) / l
+                    ang = math.degrees(math.atan2(pt[1] - hinge[1], pt[0] - hinge[0]))
+                    lo, hi = min(a0, a1), max(a0, a1)
+                    if lo + (ang - lo) % 360.0 <= hi + 1e-6 and d <= 1.0 + 1e-9:
+                        hit_sector = True
+                        hit_arc = hit_arc or abs(d - st) < 1e-4
+        on_arc += hit_arc
+        in_sector += hit_sector
+        hinge = V[node - 1]
+        prev = V[node - 2] if node >= 2 else 2 * V[0] - frame.vertices_to_world(
+            np.asarray([B(START[0], START[1] - 1)], float))[0]
+        base_dir = math.degrees(math.atan2(hinge[1] - prev[1], hinge[0] - prev[0]))
+        arcs.setdefault((int(hinge[0] // l), int(hinge[1] // l)), []).append(
+            (hinge, base_dir + start, base_dir + aim_deg, station))
+    from_aim = sum(fold_time(ts[k - 1], cs[k - 1], model, a) -
+                   fold_time(ts[k - 1], cs[k - 1], model) for k, a in held.items() if k <= len(ts))
+    reads = len(r["_probe_log"]) * model.sensor.read_time_s
+    online_s, offline_s = r["sim_time_s"], r["offline_sim_time_s"]
+    tail = a_on - a_off
+    return {"offline_s": offline_s, "online_s": online_s, "tail_links_s": tail,
+            "swings_s": swings, "reads_s": reads, "fold_from_aim_s": from_aim,
+            "waits_s": online_s - offline_s - tail - swings - reads - from_aim,
+            "links_only_ratio": (offline_s + tail) / offline_s,
+            "probes": len(r["_probe_log"]), "on_earlier_arc": on_arc,
+            "in_earlier_sector": in_sector}
 
 
 def placement_part(a) -> dict:

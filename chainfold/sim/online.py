@@ -215,6 +215,7 @@ def _online_report(rig, host, outcome) -> dict:
         **({"host": {"split": host.split}} if host.split is not None else {}),
         "_chain": chain,
         "_structure": structure,
+        "_probe_log": list(host.probe_log),
     }
 
 

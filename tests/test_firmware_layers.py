@@ -93,11 +93,13 @@ def test_one_move_time_and_one_set_of_link_parameters():
         for p in _modules(package):
             for node in ast.parse(p.read_text()).body:  # module level
                 if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and node.name in (
-                        "move_time", "ActuatorParams", "LatchParams", "LinkModel"):
+                        "move_time", "ActuatorParams", "LatchParams", "SensorParams",
+                        "LinkModel"):
                     defs.setdefault(node.name, []).append(str(p.relative_to(ROOT)))
     assert defs == {"move_time": ["link_spec/__init__.py"],
                     "ActuatorParams": ["link_spec/__init__.py"],
-                    "LatchParams": ["link_spec/__init__.py"]}
+                    "LatchParams": ["link_spec/__init__.py"],
+                    "SensorParams": ["link_spec/__init__.py"]}
     import link_spec
     from host_planner.host import timing
     assert timing.move_time is link_spec.move_time and timing.LinkParams is link_spec.LinkParams

@@ -110,7 +110,8 @@ def bus_part(a) -> list[dict]:
         print("\nwhere the online fold's extra time goes (seconds of simulated time, and in % of "
               "the offline fold's)")
         h2 = (f"{'shape':<20} {'offline s':>9} {'online s':>9} {'tail links':>14} "
-              f"{'probe swings':>14} {'reads':>11} {'folds from aim':>15} {'waits':>11} "
+              f"{'probe swings':>14} {'in folds':>14} {'reads':>11} {'folds from aim':>15} "
+              f"{'waits':>11} "
               f"{'links only':>10}")
         print(h2)
         print("-" * len(h2))
@@ -121,11 +122,12 @@ def bus_part(a) -> list[dict]:
             def pc(v, w, off=off):
                 return f"{v:>{w - 8}.1f} ({100.0 * v / off:>4.1f}%)"
             print(f"{r['shape']:<20} {off:>9.1f} {t['online_s']:>9.1f} {pc(t['tail_links_s'], 14)} "
-                  f"{pc(t['swings_s'], 14)} {pc(t['reads_s'], 11)} "
+                  f"{pc(t['swings_s'], 14)} {pc(t['overlapped_s'], 14)} {pc(t['reads_s'], 11)} "
                   f"{pc(t['fold_from_aim_s'], 15)} {pc(t['waits_s'], 11)} "
                   f"{t['links_only_ratio']:>9.3f}x")
         print("(tail links: the online chain's actuation bound less the offline chain's; probe "
-              "swings: each held probe's swing from the last aim; reads: the strip's; folds from "
+              "swings: each held probe's swing from the last aim; in folds: first swings made "
+              "while the fold before moved (pre-swing); reads: the strip's; folds from "
               "aim: a probed link's fold from its last aim less from straight; waits: the rest, "
               "frames and acknowledgements; links only: the ratio if probes were free)")
         print("\nprobes an earlier swing passed over (what BOUNDARY_EVENTs could answer): on the "
@@ -166,7 +168,7 @@ def time_account(r: dict, l: float) -> dict:
     a_on = actuation_bound(ts, cs, model)
     a_off = actuation_bound(*turns_contacts([tuple(v) for v in off.chain]), model)
     held: dict[int, float] = {}
-    swings = 0.0
+    swings = overlapped = 0.0
     arcs: dict[tuple, list] = {}   # grid cell of a hinge -> [(hinge, from, to, station)]
     on_arc = in_sector = 0
     V = frame.vertices_to_world(np.asarray(on, float))
@@ -174,7 +176,11 @@ def time_account(r: dict, l: float) -> dict:
         aim = next(a for a in station_aims(frame, on, node - 1, c, j) if a.feature == feature)
         aim_deg = round(aim.aim_deg, 2)
         start = held.get(node, 0.0)
-        swings += act.move_time(aim_deg - start)
+        swing = act.move_time(aim_deg - start)
+        swings += swing
+        if node not in held and node >= 2:  # swung while link node-1 folded (pre-swing)
+            k = node - 1
+            overlapped += min(swing, fold_time(ts[k - 1], cs[k - 1], model, held.get(k, 0.0)))
         held[node] = aim_deg
         # would an earlier swing have answered this feature point? (BOUNDARY_EVENTs)
         pt = feature_points(frame, c, j)[feature]
@@ -204,7 +210,8 @@ def time_account(r: dict, l: float) -> dict:
     tail = a_on - a_off
     return {"offline_s": offline_s, "online_s": online_s, "tail_links_s": tail,
             "swings_s": swings, "reads_s": reads, "fold_from_aim_s": from_aim,
-            "waits_s": online_s - offline_s - tail - swings - reads - from_aim,
+            "overlapped_s": -overlapped,
+            "waits_s": online_s - offline_s - tail - swings + overlapped - reads - from_aim,
             "links_only_ratio": (offline_s + tail) / offline_s,
             "probes": len(r["_probe_log"]), "on_earlier_arc": on_arc,
             "in_earlier_sector": in_sector}

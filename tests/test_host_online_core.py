@@ -156,6 +156,86 @@ def test_a_whole_fold_questions_probes_and_answers():
     assert d.core.result.chain == CHAIN and d.core.folded == 14
 
 
+def _ack(d, cmd, result=0, reason=0):
+    return d.frame("ACK", cmd.node, Function=int(Fn[cmd.name]), Result=result, Session=1,
+                   Seq=cmd.signals["Seq"], Reason=reason, Detail=0)
+
+
+def _result(d, cmd, inside=False):
+    s = cmd.signals
+    return d.frame("PROBE_RESULT", cmd.node, Session=1, Seq=s["Seq"], Outcome=0, Contact=0,
+                   Boundary=int(inside), Angle=s["Aim"], Turn=s["Turn"])
+
+
+def _fold_to_the_sensing_vertex(d):
+    """Fold links 1..4 (each acknowledged); the ACK of FOLD_CMD 4 brings the pre-swing."""
+    f = only(d.start(), "FOLD_CMD")
+    while f.node < 4:
+        assert _ack(d, f) == []             # no pre-swing: link f+1 does not probe next
+        f = only(d.fold_done(f), "FOLD_CMD")
+    pre = only(_ack(d, f), "PROBE_CMD")     # link 4 moves: link 5 swings to its first aim
+    return f, pre
+
+
+@pytest.mark.parametrize("order", ["swung first", "fold first", "lost"])
+def test_the_probing_link_swings_to_its_first_aim_while_the_fold_before_it_moves(order):
+    """PROBE_CMD (hold) to link 5 when FOLD_CMD 4 is acknowledged; its reading is not used.
+    The probe proper (another seq, same aim) then only reads: its deadline is a read's. It
+    waits for the pre-swing's answer (timer "pre"); without one it is timed from straight."""
+    walk = ScriptedWalk(question(3, 1, CHAIN[:5]), OnlineResult(CHAIN, ["climb"] * 13, {}))
+    d = Driver(walk, lazy=False)
+    d.powered_on()
+    f4, pre = _fold_to_the_sensing_vertex(d)
+    a = station_aims(FRAME, CHAIN[:5], 4, 3, 1)[0]
+    assert pre.node == 5 and pre.signals["Flags"] == FLAG_PROBE_AIM | FLAG_PROBE_HOLD
+    assert pre.signals["Aim"] == pytest.approx(round(a.aim_deg, 2), abs=0.006)
+    assert pre.signals["Seq"] == f4.signals["Seq"] + 1 and d.core.counters["pre_swings"] == 1
+    assert _ack(d, pre) == []
+    if order == "swung first":
+        assert _result(d, pre, inside=True) == []   # too early to mean anything: not an answer
+        probe = only(d.fold_done(f4), "PROBE_CMD")
+    else:
+        assert d.fold_done(f4) == [] and "pre" in d.timers and "cmd" not in d.timers
+        probe = only(_result(d, pre) if order == "fold first" else d.fire("pre"), "PROBE_CMD")
+        assert "pre" not in d.timers
+    assert walk.answers == [] and d.core.probe_log == []
+    assert probe.node == 5 and probe.signals["Seq"] == pre.signals["Seq"] + 1
+    assert (probe.signals["Aim"], probe.signals["Station"]) == \
+        (pre.signals["Aim"], pre.signals["Station"])
+    swing = 0.0 if order != "lost" else M.actuator.move_time(probe.signals["Aim"])
+    assert d.timers["cmd"] == pytest.approx(d.t + 1.5 * (swing + M.sensor.read_time_s) + 0.1)
+    assert d.core.counters["pre_swung_probes"] == (order != "lost")
+    assert d.core.counters["pre_swing_lost"] == (order == "lost")
+    _result(d, probe, inside=True)
+    assert walk.answers == [(3, 1, True, 5)]
+
+
+def test_a_refused_pre_swing_does_not_halt_the_probe_does():
+    walk = ScriptedWalk(question(3, 1, CHAIN[:5]), OnlineResult(CHAIN, ["climb"] * 13, {}))
+    d = Driver(walk, lazy=False)
+    d.powered_on()
+    f4, pre = _fold_to_the_sensing_vertex(d)
+    assert _ack(d, pre, result=1, reason=int(AckReason.bad_state)) == []
+    assert d.core.counters["pre_swing_refused"] == 1 and d.outcome is None
+    probe = only(d.fold_done(f4), "PROBE_CMD")   # no wait: timed from straight
+    assert d.timers["cmd"] == pytest.approx(
+        d.t + 1.5 * (M.actuator.move_time(probe.signals["Aim"]) + M.sensor.read_time_s) + 0.1)
+    (est,) = _ack(d, probe, result=1, reason=int(AckReason.bad_state))
+    assert d.halted(est).reason == f"link 5 refused PROBE_CMD (nack reason " \
+                                   f"{int(AckReason.bad_state)})"
+
+
+def test_no_pre_swing_when_told_not_to():
+    walk = ScriptedWalk(question(3, 1, CHAIN[:5]), OnlineResult(CHAIN, ["climb"] * 13, {}))
+    d = Driver(walk, lazy=False, pre_swing=False)
+    d.powered_on()
+    f = only(d.start(), "FOLD_CMD")
+    while f.name == "FOLD_CMD":
+        assert _ack(d, f) == []
+        f = only(d.fold_done(f))
+    assert f.name == "PROBE_CMD" and d.core.counters["pre_swings"] == 0
+
+
 def test_every_fold_done_is_checked_against_the_chain():
     # link 3 lays p3 = p0: it must latch; link 2 turns +2
     tc = turns_and_contacts(CHAIN)

@@ -125,6 +125,10 @@ class OnlineHostConfig:
     stop: str = "frontier"           # the walk's stopping rule (host_planner.online)
     reach: float = 1.0               # the walk's speculative probes: within reach * l
     lazy: bool = True                # fold only as far as the next probe needs
+    # swing the probing link to its first aim while the fold before it moves (PROBE_CMD hold,
+    # sent when that FOLD_CMD is acknowledged; its reading is not used): the probe then only
+    # reads (docs/online.md, "Where the time goes")
+    pre_swing: bool = True
     # the chain's length as the operator knows it (chainfold host --online --links): a chain
     # that reports another length halts before anything moves (None: take the chain's word)
     links: int | None = None
@@ -163,6 +167,19 @@ class _Command:
     signals: dict
     sent: int = 0        # attempts so far
     waiting: bool = False  # False while a nack busy waits
+
+
+@dataclass
+class _PreSwing:
+    """A held PROBE_CMD that swings the probing link to the first aim while its predecessor
+    folds; its answer only says the link is there (the reading is taken too early)."""
+
+    node: int
+    seq: int
+    aim: float
+    due: float             # when its PROBE_RESULT is expected at the latest
+    answered: bool = False
+    waited: bool = False   # the probe waits for it (timer "pre")
 
 
 @dataclass
@@ -219,6 +236,7 @@ class OnlineHostCore:
         self._estops_left = 0
         self._sweep = SweepDriver(cfg, self.counters, source="the walk's chain")
         self._held: tuple[int, float] = (0, 0.0)  # (node, angle) of the free link held swung
+        self._pre: _PreSwing | None = None        # the probing link swung while a fold moves
         self._gw = tuple(sorted(cfg.gateways))
         self._split: SplitSearch | None = None
         self._split_args: tuple = ()
@@ -274,8 +292,10 @@ class OnlineHostCore:
         """ESTOP (``estop_repeats`` times, ``estop_gap_s`` apart), then ``halted``."""
         if self.outcome is not None or self._pending_outcome is not None:
             return
-        out += [CancelTimer(n) for n in ("cmd", "busy", "enum", "settle", "verify", "locate")]
+        out += [CancelTimer(n) for n in ("cmd", "busy", "enum", "settle", "verify", "locate",
+                                         "pre")]
         self._cmd = None
+        self._pre = None
         self.phase = "halting"
         estop = EstopReason.link_fault if self.emcy else EstopReason.host_abort
         self._estop_args = (int(estop), max(0, min(MAX_NODE, int(culprit))))
@@ -314,7 +334,7 @@ class OnlineHostCore:
         if self.outcome is not None:
             return
         out += [CancelTimer(n) for n in ("cmd", "busy", "enum", "settle", "verify", "estop",
-                                         "locate")]
+                                         "locate", "pre")]
         oc = self._pending_outcome
         if oc is not None:
             oc.reason = f"{oc.reason}; then {reason}"
@@ -553,8 +573,9 @@ class OnlineHostCore:
         self.counters["split_searches"] += 1
         self._split = search
         self._split_args = (reason, k)
-        out += [CancelTimer(n) for n in ("cmd", "busy", "settle", "verify")]
+        out += [CancelTimer(n) for n in ("cmd", "busy", "settle", "verify", "pre")]
         self._cmd = None
+        self._pre = None
         self.phase = "locate"
         estop = EstopReason.link_fault if self.emcy else EstopReason.host_abort
         self._estop_args = (int(estop), max(0, min(MAX_NODE, k)))
@@ -693,6 +714,17 @@ class OnlineHostCore:
         act = self.model.actuator
         node = p.at + 1
         aim = round(a.aim_deg, 2)
+        pre = self._pre
+        if pre is not None and pre.node == node and p.next == 0:
+            if not pre.answered and self.now < pre.due:
+                if not pre.waited:  # still swinging: its answer (or the timer) sends the probe
+                    pre.waited = True
+                    out.append(SetTimer("pre", pre.due))
+                return
+            self._pre = None
+            if pre.answered and pre.aim == aim:
+                self._held = (node, aim)  # swung there while the fold before it moved
+                self.counters["pre_swung_probes"] += 1
         swing = act.move_time(aim - self._held_at(node))  # from where the last probe held it
         self._held = (node, aim)  # the link stays there (a resend swings it nowhere else)
         self._command(out, "PROBE_CMD", node, Fn.PROBE_RESULT,
@@ -700,6 +732,55 @@ class OnlineHostCore:
                       Turn=max(-2, min(2, round(a.aim_deg / 60.0))),
                       Flags=FLAG_PROBE_AIM | FLAG_PROBE_HOLD,
                       Aim=aim, Station=min(6.5535, round(a.station, 4)))
+
+    def _pre_swing(self, k: int, out) -> None:
+        """FOLD_CMD k is acknowledged (link k moves, so link k+1 is out of the spool): when
+        the next probe is sensed from p(k), swing link k+1 to its first aim now, held."""
+        p = self._probe
+        if not self.cfg.pre_swing or p is None or p.next or p.at != k or \
+                self._held[0] == k + 1 or (self._pre is not None and self._pre.node == k + 1):
+            return
+        a = p.aims[0]
+        node, aim = k + 1, round(a.aim_deg, 2)
+        seq = self._next_seq()
+        self.guard.command(Fn.PROBE_CMD, node, seq)
+        self._send(out, "PROBE_CMD", node, Session=self.session, Seq=seq,
+                   Turn=max(-2, min(2, round(a.aim_deg / 60.0))),
+                   Flags=FLAG_PROBE_AIM | FLAG_PROBE_HOLD, Aim=aim,
+                   Station=min(6.5535, round(a.station, 4)))
+        act = self.model.actuator
+        due = self.now + self._deadline(act.move_time(aim) + self.model.sensor.read_time_s) + \
+            self._rtt(node)
+        self._pre = _PreSwing(node, seq, aim, due)
+        self.counters["pre_swings"] += 1
+
+    def _on_pre_answer(self, fn: int, s: dict, out) -> None:
+        """The pre-swing's ACK or PROBE_RESULT. A refusal is not acted on (the probe itself
+        is refused then, and halts the fold); a result says the link stands at the aim."""
+        pre = self._pre
+        if fn == Fn.ACK:
+            if s["Result"]:
+                self.counters["pre_swing_refused"] += 1
+                pre.due = self.now  # do not wait for it
+                if pre.waited:
+                    out.append(CancelTimer("pre"))
+                    self._advance(out)
+            return
+        if int(s["Outcome"]) != 0:
+            self.counters["pre_swing_refused"] += 1
+            pre.due = self.now
+        else:
+            pre.answered = True
+        if pre.waited:
+            out.append(CancelTimer("pre"))
+            self._advance(out)
+
+    def _on_pre_timer(self, out) -> None:
+        pre = self._pre
+        if pre is not None and pre.waited and self._cmd is None:
+            pre.due = self.now
+            self.counters["pre_swing_lost"] += 1
+            self._advance(out)
 
     def _on_probe_result(self, node: int, s: dict, out) -> None:
         p = self._probe
@@ -732,6 +813,8 @@ class OnlineHostCore:
             self._on_sweep_timer(out)
         elif name == "locate":
             self._on_locate_timer(out)
+        elif name == "pre":
+            self._on_pre_timer(out)
 
     def _on_frame(self, arb: int, data: bytes, out) -> None:
         try:
@@ -760,6 +843,11 @@ class OnlineHostCore:
                 heard = self.guard.heard_text()
                 self._halt(out, moved + (f" ({heard})" if heard else ""), node, "forged")
                 return
+        pre = self._pre
+        if pre is not None and fn in (Fn.ACK, Fn.PROBE_RESULT) and node == pre.node and \
+                s["Seq"] == pre.seq and (fn == Fn.PROBE_RESULT or s["Function"] == Fn.PROBE_CMD):
+            self._on_pre_answer(fn, s, out)
+            return
         if fn in (Fn.FOLD_DONE, Fn.PROBE_RESULT):
             c = self._answers(fn, node, s["Seq"])
             if c is not None:
@@ -770,6 +858,8 @@ class OnlineHostCore:
             c = self._answers(fn, node, s["Seq"])
             if c is not None and s["Result"]:
                 self._on_nack(c, s, out)
+            elif c is not None and c.reply == Fn.FOLD_DONE and c.sent == 1:
+                self._pre_swing(c.node, out)
         elif fn == Fn.STATUS:
             self._on_status(node, s, out)
         elif fn == Fn.CHAIN_REPORT:

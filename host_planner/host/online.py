@@ -25,6 +25,9 @@ Phases (docs/online.md):
 3. **probe**: the free link (the first one not folded) senses the component's feature points
    nearest first with PROBE_CMD ``Flags.aim`` (swing and sensor-strip station); the component is
    in at the first point inside. The answer goes to the walk, which asks its next question.
+   The probing link is swung to the first aim while the fold before it moves (``pre_swing``:
+   a held PROBE_CMD sent when that FOLD_CMD is acknowledged, its reading unused), so the
+   probe proper only reads.
 4. A walk that needs more links than the chain has (its planned chain, or a free link to
    probe with) halts at once, saying how many more it needs so far; a base the walk cannot
    start from (:class:`host_planner.online.PlacementError`) halts after the probe that shows it.

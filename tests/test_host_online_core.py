@@ -191,6 +191,7 @@ def test_the_probing_link_swings_to_its_first_aim_while_the_fold_before_it_moves
     assert pre.signals["Aim"] == pytest.approx(round(a.aim_deg, 2), abs=0.006)
     assert pre.signals["Seq"] == f4.signals["Seq"] + 1 and d.core.counters["pre_swings"] == 1
     assert _ack(d, pre) == []
+    assert _ack(d, f4) == [] and d.core.counters["pre_swings"] == 1  # a repeated ACK: once
     if order == "swung first":
         assert _result(d, pre, inside=True) == []   # too early to mean anything: not an answer
         probe = only(d.fold_done(f4), "PROBE_CMD")

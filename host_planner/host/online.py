@@ -861,8 +861,8 @@ class OnlineHostCore:
             c = self._answers(fn, node, s["Seq"])
             if c is not None and s["Result"]:
                 self._on_nack(c, s, out)
-            elif c is not None and c.reply == Fn.FOLD_DONE and c.sent == 1:
-                self._pre_swing(c.node, out)
+            elif c is not None and c.reply == Fn.FOLD_DONE:
+                self._pre_swing(c.node, out)  # once: a repeated ACK finds it sent
         elif fn == Fn.STATUS:
             self._on_status(node, s, out)
         elif fn == Fn.CHAIN_REPORT:

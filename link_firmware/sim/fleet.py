@@ -89,18 +89,14 @@ class Fleet:
         self._at: dict[int, int] = {}
         self.shells: list[LinkShell] = []
         for i in range(1, self.n + 1):
-            cell: list = [None]
-
-            def notify(ev, cell=cell):
-                cell[0](ev)
-            hw = SimLink(i, self.world, self.sched, self.wiring, notify, params)
             g = self._group_of[i]
             fw = Firmware(self.config, chunk_turns=chunk_turns, mac_memo=mac_memo,
                           chunk_streams=self._group_streams[g] if sharing else None,
                           filter_memo=self._filter_memo)
-            sh = LinkShell(fw, hw, self.sched,
-                           name=f"{prefix}{i}")
-            cell[0] = sh.on_hw_event
+            # the shell first, then its hardware, notifying the shell's bound method itself
+            # (no forwarding closure: a call and ~200 bytes less per link)
+            sh = LinkShell(fw, None, self.sched, name=f"{prefix}{i}")
+            sh.hw = SimLink(i, self.world, self.sched, self.wiring, sh.on_hw_event, params)
             self.shells.append(sh)
             self._walker_groups[g][i] = sh
             self._at[id(fw)] = i

@@ -1,7 +1,7 @@
 """Indexed acceptance-filter dispatch, shared by the simulated bus and the python-can adapter.
 
-Filters with a full mask go in a dict by exact ID (the one port that takes an ID, or a bucket of
-them when several do); filters that fix the whole function code go in a dict by function code;
+Filters with a full mask go in a dict by exact ID (the one port that takes an ID, or a tuple
+of them when several do); filters that fix the whole function code go in a dict by function code;
 others (accept-all, odd masks) in a short list. A frame is offered
 only to the ports in its ID bucket, its function bucket and that list, so delivery costs O(1)
 per interested receiver. A port matched by several of its filters receives the frame once.
@@ -18,11 +18,16 @@ _ACCEPT_ALL = ((0, 0),)
 
 
 class Dispatcher:
-    """Buckets are insertion-ordered dicts (deterministic order, O(1) removal), so ports can
-    change filters cheaply even with 10^4 of them in one function bucket."""
+    """Function buckets are insertion-ordered dicts (deterministic order, O(1) removal), so
+    ports can change filters cheaply even with 10^4 of them in one function bucket. An exact
+    ID maps to its one port, or to a tuple of its ports in the order they came (an ID has
+    one or two receivers: a link's own frames, and its FOLD_DONE that its successor hears); an
+    ID with more than ``SMALL`` receivers (a broadcast one) maps to a dict ``{port: port}``."""
+
+    SMALL = 4
 
     def __init__(self):
-        self.exact: dict[int, Any] = {}  # ID -> its one port, or {port: port}
+        self.exact: dict[int, Any] = {}  # ID -> its one port, (port, ...) or {port: port}
         self.by_fn: dict[int, dict] = {}
         self.general: dict = {}
         self._seq = 0
@@ -55,15 +60,19 @@ class Dispatcher:
         for can_id, mask in filters:
             if mask == FULL_MASK:
                 # most exact IDs have one receiver (a link's own frames): the port itself,
-                # no bucket; a second receiver makes it a bucket {port: port} (ports hash
-                # by identity)
+                # no bucket; a few receivers make it a tuple of them (56 bytes for two; a
+                # dict takes 232), more a dict (ports hash by identity)
                 b = exact.get(can_id)
                 if b is None:
                     exact[can_id] = p
+                elif type(b) is tuple:
+                    if p not in b:
+                        exact[can_id] = (*b, p) if len(b) < self.SMALL else \
+                            {**{q: q for q in b}, p: p}
                 elif isinstance(b, dict):
                     b[p] = p
                 elif b is not p:
-                    exact[can_id] = {b: b, p: p}
+                    exact[can_id] = (b, p)
             elif mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
                 fn = (can_id >> FUNCTION_SHIFT) & FUNCTION_MASK
                 b = by_fn.get(fn)
@@ -83,6 +92,10 @@ class Dispatcher:
                 b = exact.get(can_id)
                 if b is p:
                     del exact[can_id]
+                elif type(b) is tuple:
+                    if p in b:
+                        rest = tuple(q for q in b if q is not p)
+                        exact[can_id] = rest if len(rest) > 1 else rest[0]
                 elif isinstance(b, dict):
                     b.pop(p, None)
                     if not b:
@@ -105,6 +118,8 @@ class Dispatcher:
         b = self.exact.get(arb)
         if b is None:
             return []
+        if type(b) is tuple:
+            return list(b)
         return list(b.values()) if isinstance(b, dict) else [b]
 
     def _candidates(self, arb: int) -> tuple[tuple, tuple]:
@@ -112,7 +127,12 @@ class Dispatcher:
         of every other filter that may accept it: the function-code bucket, the general list
         (a snapshot: filters changed meanwhile apply from the next frame)."""
         b = self.exact.get(arb)
-        ex = () if b is None else tuple(b.values()) if isinstance(b, dict) else (b,)
+        if b is None:
+            ex = ()
+        elif type(b) is tuple:
+            ex = b
+        else:
+            ex = tuple(b.values()) if isinstance(b, dict) else (b,)
         fb = self.by_fn.get((arb >> FUNCTION_SHIFT) & FUNCTION_MASK)
         gen = self.general
         if fb is None:

@@ -59,6 +59,11 @@ class Structure:
                 "faults": [f.to_json() for f in self.faults]}
 
 
+def _key(i: int, j: int) -> int:
+    """One int for grid cell (i, j) (|j| < 2^31: a chain of 10^9 links)."""
+    return (i << 32) + j
+
+
 def _cross(ax, ay, bx, by):
     return ax * by - ay * bx
 
@@ -142,12 +147,14 @@ class World:
         self.faults: list[WorldFault] = []
         self._latches: dict[int, int] = {}
         self._sensors: dict[int, Any] = {}
-        self._vgrid: dict[tuple[int, int], set[int]] = {}
+        # grid cells of side l, each named by one int (``_key``: no tuple per cell). A vertex
+        # j is in the grid while j <= laid, a segment k while 1 <= k <= laid; their cells are
+        # computed again from the positions to take them out (the positions do not change
+        # while they are in: every move takes out what it moves first)
+        self._vgrid: dict[int, set[int]] = {}
         # cell -> the links whose segment may touch it (a short list: a set of one takes 216
         # bytes, and 10^5 links fill ~3 cells each)
-        self._sgrid: dict[tuple[int, int], list[int]] = {}
-        self._vcell: dict[int, tuple[int, int]] = {}
-        self._scells: dict[int, tuple[tuple[int, int], tuple[int, int]]] = {}
+        self._sgrid: dict[int, list[int]] = {}
         self._cell = self.link_length
         self._add_vertex(0)
         self._target_fn = self._make_target(target)
@@ -210,51 +217,45 @@ class World:
         self._sensors[node] = sensors
 
     # -- grid -----------------------------------------------------------------------------
-    def _cell_of(self, x, y):
+    def _vertex_key(self, j: int) -> int:
+        x, y = self._pos[j].tolist()
         c = self._cell
-        return (math.floor(x / c), math.floor(y / c))
+        return _key(math.floor(x / c), math.floor(y / c))
 
     def _add_vertex(self, j: int) -> None:
-        cell = self._cell_of(*self._pos[j])
-        self._vgrid.setdefault(cell, set()).add(j)
-        self._vcell[j] = cell
+        cell = self._vertex_key(j)
+        vs = self._vgrid.get(cell)
+        if vs is None:
+            self._vgrid[cell] = {j}
+        else:
+            vs.add(j)
 
     def _remove_vertex(self, j: int) -> None:
-        cell = self._vcell.pop(j, None)
-        if cell is not None:
-            self._vgrid[cell].discard(j)
+        self._vgrid[self._vertex_key(j)].discard(j)
 
-    def _seg_box(self, k: int) -> tuple[tuple[int, int], tuple[int, int]]:
-        """The first and the last grid cell (row-major) of link k's bounding box, widened by
-        the tolerance: the cells its segment may touch are those between (``_cells``)."""
+    def _seg_cells(self, k: int) -> list[int]:
+        """The grid cells link k's segment may touch: those of its bounding box, widened by
+        the tolerance."""
         pos = self._pos
         (ax, ay), (bx, by) = pos[k - 1].tolist(), pos[k].tolist()
-        t = self.tol
-        return (self._cell_of(min(ax, bx) - t, min(ay, by) - t),
-                self._cell_of(max(ax, bx) + t, max(ay, by) + t))
-
-    @staticmethod
-    def _cells(box: tuple[tuple[int, int], tuple[int, int]]) -> list[tuple[int, int]]:
-        c0, c1 = box
-        return [(i, j) for i in range(c0[0], c1[0] + 1) for j in range(c0[1], c1[1] + 1)]
+        t, c = self.tol, self._cell
+        floor = math.floor
+        i0, i1 = floor((min(ax, bx) - t) / c), floor((max(ax, bx) + t) / c)
+        j0, j1 = floor((min(ay, by) - t) / c), floor((max(ay, by) + t) / c)
+        return [_key(i, j) for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)]
 
     def _add_segment(self, k: int) -> None:
-        box = self._seg_box(k)
         grid = self._sgrid
-        for c in self._cells(box):
+        for c in self._seg_cells(k):
             links = grid.get(c)
             if links is None:
                 grid[c] = [k]
             elif k not in links:
                 links.append(k)
-        self._scells[k] = box  # its two corner cells, not the list of cells (10^5 links)
 
     def _remove_segment(self, k: int) -> None:
-        box = self._scells.pop(k, None)
-        if box is None:
-            return
         grid = self._sgrid
-        for c in self._cells(box):
+        for c in self._seg_cells(k):
             links = grid[c]
             if k in links:
                 links.remove(k)
@@ -350,7 +351,7 @@ class World:
             # Python floats (the same values): numpy scalars' arithmetic is several times slower
             a, b = pos[k - 1].tolist(), pos[k].tolist()
             cand: set[int] = set()
-            for c in self._cells(self._seg_box(k)):
+            for c in self._seg_cells(k):
                 cand.update(self._sgrid.get(c, ()))
             if k - 1 >= 1 and (k - 1) not in mset:
                 cand.add(k - 1)
@@ -376,11 +377,12 @@ class World:
             return None
         pos = self._pos
         x, y = pos[node].tolist()
-        cx, cy = self._cell_of(x, y)
+        cx, cy = math.floor(x / self._cell), math.floor(y / self._cell)
         best, bd = None, self.tol
+        grid = self._vgrid
         for i in (cx - 1, cx, cx + 1):
             for j in (cy - 1, cy, cy + 1):
-                for v in self._vgrid.get((i, j), ()):
+                for v in grid.get(_key(i, j), ()):
                     if v == node or v == node - 1:
                         continue
                     vx, vy = pos[v].tolist()

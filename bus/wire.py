@@ -75,7 +75,7 @@ def _crc15_table() -> list[int]:
 
 
 _CRC15_T = _crc15_table()
-_RUNS = re.compile(r"0+|1+")
+_RUNS4 = re.compile(r"0{4,}|1{4,}")
 
 
 def _crc15_int(value: int, n: int) -> int:
@@ -97,13 +97,17 @@ def _crc15_int(value: int, n: int) -> int:
 def _stuff_count_str(bits: str) -> int:
     """Stuff bits for a '0'/'1' string, by runs: a run of L equal bits preceded by c stuff bits
     of the same value (0 or 1) gets (c+L)//5 stuff bits; one that ends on a stuff bit passes
-    c=1 to the next run."""
+    c=1 to the next run. Only runs of 4 or more can get a stuff bit (c <= 1), so only those
+    are looked at; a shorter run between two of them passes c=0 on."""
     count = 0
     carry = 0
-    for m in _RUNS.finditer(bits):
-        total = carry + (m.end() - m.start())
+    last = -1
+    for m in _RUNS4.finditer(bits):
+        start, end = m.span()
+        total = (carry if start == last else 0) + end - start
         count += total // 5
         carry = 1 if total % 5 == 0 else 0
+        last = end
     return count
 
 

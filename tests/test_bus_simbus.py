@@ -416,6 +416,21 @@ def test_fast_frame_bits_equals_bitwise_reference():
         assert frame_bits(arb, data, ext, remote) == len(bits) + stuff_bits(bits) + 13
 
 
+def test_stuff_count_by_long_runs_equals_bit_by_bit():
+    # the fast count looks only at runs of 4 or more equal bits: strings made of runs of every
+    # length around the stuffing boundary (3, 4, 5, 9, 10 ...) give the bitwise count
+    import random as _r
+
+    from bus.wire import _stuff_count_str
+    rnd = _r.Random(11)
+    lengths = [1, 2, 3, 4, 4, 5, 5, 6, 8, 9, 10, 11, 14, 15, 19, 20]
+    for _ in range(5000):
+        s = "".join(str(k % 2) * rnd.choice(lengths) for k in range(rnd.randint(1, 25)))
+        assert _stuff_count_str(s) == stuff_bits([int(c) for c in s]), s
+    assert _stuff_count_str("0000" + "1111" + "0000") == 0
+    assert _stuff_count_str("00000" + "1111" + "0") == 2  # the stuff bit 1 makes 1111 a five
+
+
 def test_raising_callback_does_not_stall_the_bus():
     async def main():
         reported = []

@@ -36,7 +36,10 @@ from .protocol import (
 )
 
 DBC_PATH = str(resources.files("bus") / "protocol.dbc")
-_CACHE_SIZE = 65536  # decoded frames kept by content (cleared when full)
+#: decoded frames kept by content (cleared when full): a broadcast frame is decoded by its
+#: 10^4 receivers in a row, so recent frames are what hits (65,536 entries held ~36 MB at
+#: 10^5 links, most of them frames one link heard once)
+_CACHE_SIZE = 4096
 
 
 class DecodeError(ValueError):

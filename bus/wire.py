@@ -111,7 +111,11 @@ def _stuff_count_str(bits: str) -> int:
     return count
 
 
+#: frame lengths by content: what repeats is recent (a heartbeat, a resend, a broadcast's
+#: AUTH), and almost every frame of a fold is new, so the cache is small (cleared when full;
+#: 200,000 entries held about 12 MB at 10^5 links)
 _BITS_CACHE: dict[tuple, int] = {}
+_BITS_CACHE_SIZE = 4096
 
 
 def arbitration_key(arbitration_id: int, extended: bool = True, remote: bool = False) -> int:
@@ -147,7 +151,7 @@ def frame_bits(arbitration_id: int, data: bytes, extended: bool = True, remote: 
         n = nb + 13  # CRC delimiter, ACK slot + delimiter, 7 EOF, 3 IFS
         if stuffing:
             n += _stuff_count_str(format(v, f"0{nb}b"))
-        if len(_BITS_CACHE) > 200_000:
+        if len(_BITS_CACHE) >= _BITS_CACHE_SIZE:
             _BITS_CACHE.clear()
         _BITS_CACHE[key] = n
     return n

@@ -82,9 +82,11 @@ class Port:
     ``rx_overflow`` (a receive-queue overrun, as real controllers do).
     """
 
-    #: a gateway's controller (:mod:`bus.gateway_shell`): what it sends from another segment
-    #: is a copy, which the fault layer leaves to the receiver rules (docs/segments.md)
-    forwards = False
+    # 10^5 simulated links have a port each: no instance dict (subclasses may have one)
+    __slots__ = ("_dfilters", "_rx", "_seen", "_waiter", "bus_off", "callback", "closed",
+                 "filters", "forwards", "name", "node", "online", "receive_errors",
+                 "receive_own", "rx_count", "rx_missed", "rx_overflow", "rx_queue_size",
+                 "tx_count", "tx_dropped")
 
     def __init__(self, name: str, filters: Filters = None,
                  callback: Callable[[Frame], None] | None = None,
@@ -109,6 +111,10 @@ class Port:
         self.rx_missed = 0  # frames that passed the filters while the port was off the bus
         self.bus_off = False
         self.tx_dropped = 0
+        #: a gateway's controller (:mod:`bus.gateway_shell`): what it sends from another
+        #: segment is a copy, which the fault layer leaves to the receiver rules
+        #: (docs/segments.md)
+        self.forwards = False
 
     # -- receive side ----------------------------------------------------------------------
     def _deliver(self, frame: Frame) -> None:

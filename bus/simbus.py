@@ -75,6 +75,8 @@ class _TapName:
 class SimPort(Port):
     """A node on a :class:`SimBus`. ``online`` is False while cut off or bus-off."""
 
+    __slots__ = ("bus", "tx_pending", "tx_queue_size")
+
     def __init__(self, bus: SimBus, name: str, **kw):
         super().__init__(name, **kw)
         self.bus = bus

@@ -73,6 +73,67 @@ def test_segment_conflict_kinds():
     assert segment_conflict((0, 0), (1, 0), (1.0, 0.0), (0.0, 0.0), tol) == "overlap"
 
 
+def _conflict_reference(a, b, c, d, tol):
+    """segment_conflict as it was written first (min/max boxes, endpoint pairs by index)."""
+    (ax, ay), (bx, by), (cx, cy), (dx, dy) = a, b, c, d
+    if (max(ax, bx) + tol < min(cx, dx) or max(cx, dx) + tol < min(ax, bx) or
+            max(ay, by) + tol < min(cy, dy) or max(cy, dy) + tol < min(ay, by)):
+        return None
+    shared = [(p, q) for p, q in ((0, 0), (0, 1), (1, 0), (1, 1))
+              if math.hypot((a, b)[p][0] - (c, d)[q][0], (a, b)[p][1] - (c, d)[q][1]) <= tol]
+    if len(shared) >= 2:
+        return "overlap"
+    for (px, py), (sx, sy), (ex, ey), who in (((ax, ay), c, d, 0), ((bx, by), c, d, 1),
+                                              ((cx, cy), a, b, 2), ((dx, dy), a, b, 3)):
+        if shared and ((who < 2 and shared[0][0] == who) or
+                       (who >= 2 and shared[0][1] == who - 2)):
+            continue
+        ux, uy = ex - sx, ey - sy
+        L2 = ux * ux + uy * uy
+        if L2 == 0:
+            dist, t = math.hypot(px - sx, py - sy), 0.0
+        else:
+            t = ((px - sx) * ux + (py - sy) * uy) / L2
+            tc = min(max(t, 0.0), 1.0)
+            dist = math.hypot(px - (sx + tc * ux), py - (sy + tc * uy))
+        L = math.hypot(ux, uy)
+        if dist <= tol and tol < t * L < L - tol:
+            par = abs((bx - ax) * (dy - cy) - (by - ay) * (dx - cx)) <= tol * max(
+                math.hypot(bx - ax, by - ay), 1e-12)
+            return "overlap" if par else "vertex_on_link"
+    if shared:
+        return None
+    d1 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    d2 = (bx - ax) * (dy - ay) - (by - ay) * (dx - ax)
+    d3 = (dx - cx) * (ay - cy) - (dy - cy) * (ax - cx)
+    d4 = (dx - cx) * (by - cy) - (dy - cy) * (bx - cx)
+    if ((d1 > 0 > d2) or (d1 < 0 < d2)) and ((d3 > 0 > d4) or (d3 < 0 < d4)):
+        return "collision"
+    return None
+
+
+def test_segment_conflict_equals_the_reference_on_lattice_and_random_pairs():
+    # unit links on a triangle lattice (shared joints, overlaps, T contacts, crossings, far
+    # apart) and random ones: the comparison-box fast path decides exactly as min/max did
+    rng = np.random.default_rng(3)
+    pts = [(i + 0.5 * (j % 2), j * math.sqrt(3) / 2) for i in range(-2, 3) for j in range(-2, 3)]
+    kinds = set()
+    for _ in range(4000):
+        if rng.random() < 0.7:
+            a, c = (pts[k] for k in rng.integers(len(pts), size=2))
+            u, v = (rng.uniform(0, 2 * math.pi, size=2) // (math.pi / 3)) * (math.pi / 3)
+            b = (a[0] + math.cos(u), a[1] + math.sin(u))
+            d = (c[0] + math.cos(v), c[1] + math.sin(v))
+            if rng.random() < 0.3:
+                d = (d[0] + rng.normal(0, 0.01), d[1])
+        else:
+            a, b, c, d = (tuple(p) for p in rng.uniform(-2, 2, size=(4, 2)))
+        got = segment_conflict(a, b, c, d, 0.02)
+        assert got == _conflict_reference(a, b, c, d, 0.02), (a, b, c, d)
+        kinds.add(got)
+    assert kinds == {None, "collision", "overlap", "vertex_on_link"}
+
+
 def test_crossing_rejected_and_contact_accepted():
     # p0..p3 along x; link 4 up-left, link 5 left: p5 = (1.5, 0.866)
     w = World(6, 1.0)

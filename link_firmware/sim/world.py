@@ -88,12 +88,27 @@ def segment_conflict(a, b, c, d, tol: float) -> str | None:
     bx, by = b
     cx, cy = c
     dx, dy = d
-    # apart by more than tol along x or y: no point of one is within tol of the other
-    if (max(ax, bx) + tol < min(cx, dx) or max(cx, dx) + tol < min(ax, bx) or
-            max(ay, by) + tol < min(cy, dy) or max(cy, dy) + tol < min(ay, by)):
+    # apart by more than tol along x or y: no point of one is within tol of the other (the
+    # boxes' sides by comparisons: most pairs end here, min() and max() were half the cost)
+    x0, x1 = (ax, bx) if ax < bx else (bx, ax)
+    u0, u1 = (cx, dx) if cx < dx else (dx, cx)
+    if x1 + tol < u0 or u1 + tol < x0:
         return None
-    shared = [(p, q) for p, q in ((0, 0), (0, 1), (1, 0), (1, 1))
-              if math.hypot((a, b)[p][0] - (c, d)[q][0], (a, b)[p][1] - (c, d)[q][1]) <= tol]
+    y0, y1 = (ay, by) if ay < by else (by, ay)
+    v0, v1 = (cy, dy) if cy < dy else (dy, cy)
+    if y1 + tol < v0 or v1 + tol < y0:
+        return None
+    # endpoint pairs within tol, in the order (a, c), (a, d), (b, c), (b, d)
+    hypot = math.hypot
+    shared = []
+    if hypot(ax - cx, ay - cy) <= tol:
+        shared.append((0, 0))
+    if hypot(ax - dx, ay - dy) <= tol:
+        shared.append((0, 1))
+    if hypot(bx - cx, by - cy) <= tol:
+        shared.append((1, 0))
+    if hypot(bx - dx, by - dy) <= tol:
+        shared.append((1, 1))
     if len(shared) >= 2:
         return "overlap"  # the same edge twice
     # an endpoint of one in the interior of the other
@@ -242,7 +257,7 @@ class World:
         floor = math.floor
         i0, i1 = floor((min(ax, bx) - t) / c), floor((max(ax, bx) + t) / c)
         j0, j1 = floor((min(ay, by) - t) / c), floor((max(ay, by) + t) / c)
-        return [_key(i, j) for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)]
+        return [(i << 32) + j for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)]  # _key
 
     def _add_segment(self, k: int) -> None:
         grid = self._sgrid
@@ -381,8 +396,9 @@ class World:
         best, bd = None, self.tol
         grid = self._vgrid
         for i in (cx - 1, cx, cx + 1):
+            ki = i << 32  # _key(i, j) = ki + j
             for j in (cy - 1, cy, cy + 1):
-                for v in grid.get(_key(i, j), ()):
+                for v in grid.get(ki + j, ()):
                     if v == node or v == node - 1:
                         continue
                     vx, vy = pos[v].tolist()

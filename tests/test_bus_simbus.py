@@ -533,3 +533,57 @@ def test_a_few_frames_close_together_never_show_a_mean_above_the_busiest_window(
     assert st.load_mean() == pytest.approx(st.load_max())  # 2.4e-4 s busy over one window
     st._busy(2.0, 2.0 + 8e-5)  # a span longer than a window: busy time over the span
     assert st.load_mean() == pytest.approx(3.2e-4 / (2.0 + 8e-5 - 1.0))
+
+
+def test_exact_id_buckets_deliver_in_attach_order_through_every_size():
+    # an exact ID's receivers: the port itself, a tuple of up to Dispatcher.SMALL, then a
+    # dict; random attaches, filter changes and closes of 8 ports sharing one ID always
+    # deliver to the ports that take it, once each, in the order they (re)joined
+    import random as _r
+
+    from bus.dispatch import Dispatcher
+    rnd = _r.Random(4)
+    arb, other = make_id(Fn.FOLD_DONE, 7), make_id(Fn.FOLD_DONE, 8)
+    kinds_seen = set()
+
+    async def main():
+        bus = SimBus()
+        host = bus.attach("host")
+        heard: list[str] = []
+        ports, joined = [], []       # joined: the ports taking ``arb``, in the order they came
+        for _ in range(400):
+            op = rnd.random()
+            if op < 0.4 or not ports:
+                name = f"p{len(ports)}"
+                p = bus.attach(name, filters=[(arb, FULL), (arb, FULL)],
+                               callback=lambda f, name=name: heard.append(name))
+                ports.append(p)
+                joined.append(p)
+            elif op < 0.7:
+                p = rnd.choice(ports)
+                if p in joined:
+                    joined.remove(p)
+                    p.set_filters([(other, FULL)])
+                else:
+                    p.set_filters([(arb, FULL)])
+                    joined.append(p)
+            else:
+                p = ports.pop(rnd.randrange(len(ports)))
+                if p in joined:
+                    joined.remove(p)
+                p.close()
+            b = bus.dispatcher.exact.get(arb)
+            kinds_seen.add(type(b).__name__ if isinstance(b, (tuple, dict)) else
+                           "port" if b is not None else "none")
+            if isinstance(b, tuple):
+                assert 2 <= len(b) <= Dispatcher.SMALL
+            assert bus.dispatcher.exact_receivers(arb) == joined
+            heard.clear()
+            host.send(Frame(arb, bytes(5)))
+            await bus.wait_idle()
+            assert heard == [p.name for p in joined]
+        for p in ports:
+            p.close()
+        return arb in bus.dispatcher.exact
+    assert run_virtual(main()) is False  # the last one out takes the ID out of the index
+    assert {"port", "tuple", "dict"} <= kinds_seen

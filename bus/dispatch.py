@@ -1,7 +1,8 @@
 """Indexed acceptance-filter dispatch, shared by the simulated bus and the python-can adapter.
 
-Filters with a full mask go in a dict by exact ID (the one port that takes an ID, or a tuple
-of them when several do); filters that fix the whole function code go in a dict by function code;
+Filters with a full mask are indexed by exact ID (the one port that takes an ID, or a tuple
+of them when several do), in a table by node number per function code or, for broadcast IDs,
+in a dict; filters that fix the whole function code go in a dict by function code;
 others (accept-all, odd masks) in a short list. A frame is offered
 only to the ports in its ID bucket, its function bucket and that list, so delivery costs O(1)
 per interested receiver. A port matched by several of its filters receives the frame once.
@@ -12,7 +13,7 @@ import asyncio
 from typing import Any
 
 from .port import FULL_MASK
-from .protocol import FUNCTION_ID_MASK, FUNCTION_MASK, FUNCTION_SHIFT
+from .protocol import FUNCTION_ID_MASK, FUNCTION_MASK, FUNCTION_SHIFT, NODE_MASK
 
 _ACCEPT_ALL = ((0, 0),)
 
@@ -25,9 +26,17 @@ class Dispatcher:
     ID with more than ``SMALL`` receivers (a broadcast one) maps to a dict ``{port: port}``."""
 
     SMALL = 4
+    #: a node table grows to a new node number while it stays within twice its length plus
+    #: this (numbers 1..N attached in any order); a number far beyond goes in the dict
+    TABLE_SLACK = 1024
 
     def __init__(self):
-        self.exact: dict[int, Any] = {}  # ID -> its one port, (port, ...) or {port: port}
+        # exact ID -> its one port, (port, ...) or {port: port}: by node number in a table
+        # per function code (``nodes[id >> FUNCTION_SHIFT][id & NODE_MASK]``, 8 bytes a
+        # slot: 15 own IDs of each of 10^5 links took ~840 bytes a link as dict entries),
+        # node 0 (broadcast) and far-off numbers in ``exact``
+        self.nodes: dict[int, list] = {}
+        self.exact: dict[int, Any] = {}
         self.by_fn: dict[int, dict] = {}
         self.general: dict = {}
         self._seq = 0
@@ -54,25 +63,80 @@ class Dispatcher:
         except Exception as e:
             self.error(p, frame, e)
 
+    # -- the exact-ID index: node tables and the dict ---------------------------------------
+    def _exact_get(self, arb: int):
+        """The bucket of exact ID ``arb``: None, a port, a tuple or a dict of ports."""
+        lst = self.nodes.get(arb >> FUNCTION_SHIFT)
+        if lst is not None:
+            node = arb & NODE_MASK
+            if node < len(lst):
+                b = lst[node]
+                if b is not None:
+                    return b
+        return self.exact.get(arb)
+
+    def _exact_set(self, arb: int, b) -> None:
+        """Make ``b`` (None: no receiver) the bucket of ``arb``, where it is kept: a node
+        table's slot, or the dict (node 0, a number far beyond the table, or an ID the dict
+        already holds)."""
+        node = arb & NODE_MASK
+        if node and arb not in self.exact:
+            fn = arb >> FUNCTION_SHIFT
+            lst = self.nodes.get(fn)
+            if lst is None:
+                if b is None:
+                    return
+                lst = self.nodes[fn] = []
+            if node < len(lst):
+                lst[node] = b
+                return
+            if b is None:
+                return  # beyond the table: not there
+            if node <= 2 * len(lst) + self.TABLE_SLACK:
+                lst.extend([None] * (node + 1 - len(lst)))
+                lst[node] = b
+                return
+        if b is None:
+            self.exact.pop(arb, None)
+        else:
+            self.exact[arb] = b
+
+    def _exact_add(self, arb: int, p) -> None:
+        # most exact IDs have one receiver (a link's own frames): the port itself, no
+        # bucket; a few receivers make it a tuple of them (56 bytes for two; a dict takes
+        # 232), more a dict (ports hash by identity)
+        b = self._exact_get(arb)
+        if b is None:
+            self._exact_set(arb, p)
+        elif type(b) is tuple:
+            if p not in b:
+                self._exact_set(arb, (*b, p) if len(b) < self.SMALL else
+                                {**{q: q for q in b}, p: p})
+        elif isinstance(b, dict):
+            b[p] = p
+        elif b is not p:
+            self._exact_set(arb, (b, p))
+
+    def _exact_remove(self, arb: int, p) -> None:
+        b = self._exact_get(arb)
+        if b is p:
+            self._exact_set(arb, None)
+        elif type(b) is tuple:
+            if p in b:
+                rest = tuple(q for q in b if q is not p)
+                self._exact_set(arb, rest if len(rest) > 1 else rest[0])
+        elif isinstance(b, dict):
+            b.pop(p, None)
+            if not b:
+                self._exact_set(arb, None)
+
+    # -- ports ------------------------------------------------------------------------------
     def add(self, p) -> None:
         filters = p.filters or _ACCEPT_ALL
-        exact, by_fn = self.exact, self.by_fn
+        by_fn = self.by_fn
         for can_id, mask in filters:
             if mask == FULL_MASK:
-                # most exact IDs have one receiver (a link's own frames): the port itself,
-                # no bucket; a few receivers make it a tuple of them (56 bytes for two; a
-                # dict takes 232), more a dict (ports hash by identity)
-                b = exact.get(can_id)
-                if b is None:
-                    exact[can_id] = p
-                elif type(b) is tuple:
-                    if p not in b:
-                        exact[can_id] = (*b, p) if len(b) < self.SMALL else \
-                            {**{q: q for q in b}, p: p}
-                elif isinstance(b, dict):
-                    b[p] = p
-                elif b is not p:
-                    exact[can_id] = (b, p)
+                self._exact_add(can_id, p)
             elif mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
                 fn = (can_id >> FUNCTION_SHIFT) & FUNCTION_MASK
                 b = by_fn.get(fn)
@@ -86,20 +150,10 @@ class Dispatcher:
         p._dfilters = filters  # what remove() takes out again (the filters as indexed)
 
     def remove(self, p) -> None:
-        exact, by_fn = self.exact, self.by_fn
+        by_fn = self.by_fn
         for can_id, mask in getattr(p, "_dfilters", ()):
             if mask == FULL_MASK:
-                b = exact.get(can_id)
-                if b is p:
-                    del exact[can_id]
-                elif type(b) is tuple:
-                    if p in b:
-                        rest = tuple(q for q in b if q is not p)
-                        exact[can_id] = rest if len(rest) > 1 else rest[0]
-                elif isinstance(b, dict):
-                    b.pop(p, None)
-                    if not b:
-                        del exact[can_id]
+                self._exact_remove(can_id, p)
                 continue
             k = (p, can_id & mask, mask)
             if mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
@@ -115,7 +169,7 @@ class Dispatcher:
 
     def exact_receivers(self, arb: int) -> list:
         """The ports whose filters take exactly ``arb`` (full mask), in the order they came."""
-        b = self.exact.get(arb)
+        b = self._exact_get(arb)
         if b is None:
             return []
         if type(b) is tuple:
@@ -126,7 +180,7 @@ class Dispatcher:
         """The ports of the exact-ID bucket of ``arb`` (they accept it), and (port, id, mask)
         of every other filter that may accept it: the function-code bucket, the general list
         (a snapshot: filters changed meanwhile apply from the next frame)."""
-        b = self.exact.get(arb)
+        b = self._exact_get(arb)
         if b is None:
             ex = ()
         elif type(b) is tuple:

@@ -572,7 +572,7 @@ def test_exact_id_buckets_deliver_in_attach_order_through_every_size():
                 if p in joined:
                     joined.remove(p)
                 p.close()
-            b = bus.dispatcher.exact.get(arb)
+            b = bus.dispatcher._exact_get(arb)
             kinds_seen.add(type(b).__name__ if isinstance(b, (tuple, dict)) else
                            "port" if b is not None else "none")
             if isinstance(b, tuple):
@@ -587,3 +587,56 @@ def test_exact_id_buckets_deliver_in_attach_order_through_every_size():
         return arb in bus.dispatcher.exact
     assert run_virtual(main()) is False  # the last one out takes the ID out of the index
     assert {"port", "tuple", "dict"} <= kinds_seen
+
+
+def test_exact_ids_by_node_table_and_dict_take_the_same_frames_as_a_scan():
+    # exact IDs live in a node table per function code, or in the dict (node 0, numbers far
+    # beyond the table, standard IDs): random ports with exact filters on node numbers near
+    # and far (up to 0xFFFFF), re-filtered and closed at random, receive exactly the frames
+    # a scan of every port's filters gives, and every ID leaves the index with its last port
+    import random as _r
+
+    from bus.port import matches
+    from bus.protocol import NODE_MASK
+    rnd = _r.Random(9)
+    fns = [Fn.NMT, Fn.FOLD_DONE, Fn.ACK, Fn.STATUS]
+
+    def some_id():
+        r = rnd.random()
+        node = (0 if r < 0.1 else rnd.randint(1, 40) if r < 0.7 else
+                rnd.randint(1, NODE_MASK) if r < 0.9 else NODE_MASK)
+        return make_id(rnd.choice(fns), node) if rnd.random() < 0.9 else rnd.getrandbits(11)
+
+    async def main():
+        bus = SimBus()
+        host = bus.attach("host", filters=[(0x1FFFFFFF, FULL)])  # hears nothing sent here
+        heard: list = []
+        ports: list = []
+        ids: list[int] = []
+        for step in range(300):
+            r = rnd.random()
+            if r < 0.45 or not ports:
+                name = f"p{step}"
+                fl = [(some_id(), FULL) for _ in range(rnd.randint(1, 4))]
+                ports.append(bus.attach(name, filters=fl,
+                                        callback=lambda f, name=name: heard.append(name)))
+            elif r < 0.75:
+                rnd.choice(ports).set_filters([(some_id(), FULL) for _ in range(2)])
+            else:
+                ports.pop(rnd.randrange(len(ports))).close()
+            ids += [f[0] for p in ports for f in p.filters]
+            for arb in rnd.sample(ids, min(4, len(ids))) + [some_id()]:
+                heard.clear()
+                host.send(Frame(arb, bytes(2), is_extended=arb > 0x7FF))
+                await bus.wait_idle()
+                want = [p.name for p in ports if matches(p.filters, arb)]
+                assert sorted(heard) == sorted(want), hex(arb)
+                assert sorted(p.name for p in bus.dispatcher.exact_receivers(arb)) == \
+                    sorted(want)
+        for p in ports:
+            p.close()
+        d = bus.dispatcher
+        return d.exact, [b for lst in d.nodes.values() for b in lst if b is not None], d
+    exact, left, d = run_virtual(main())
+    assert list(exact) == [0x1FFFFFFF] and left == []  # only the host's own filter
+    assert d.nodes  # the tables were used

@@ -117,6 +117,7 @@ class Fleet:
         self.started = True
         net = self.network
         chunks = (make_id(Fn.PLAN_CHUNK), FUNCTION_ID_MASK)
+        elsewhere = frozenset([chunks])  # one for all links (216 bytes each)
         for i, sh in enumerate(self.shells, start=1):
             bus = self.bus if net is None else self._module_bus(i, sh)
             # pre-program the filters of the number the link will get, so the bus does not
@@ -124,7 +125,7 @@ class Fleet:
             # node tag: fault specs select links by number (node=5:cut, rx=5)
             sh.attach(bus, filters=self._filters_of(i), node=i)
             if self.shared_chunks:
-                sh.filters_elsewhere = frozenset([chunks])  # the shared port takes the chunks
+                sh.filters_elsewhere = elsewhere  # the shared port takes the chunks
         if self.shared_chunks:
             if net is None:
                 groups = [(self.bus, self.shells)]

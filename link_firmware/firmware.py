@@ -123,6 +123,11 @@ _LINK_FN_SET = frozenset(int(f) for f in LINK_FUNCTIONS)
 MAX_OWN_ID_REPORTS = 4
 _PROBING = (Motion.probe, Motion.probe_return)
 T = Trigger
+#: the heartbeat of each state once numbered (``_hb_update``)
+_HB_MODE = {st: Heartbeat.off if st in (State.boot, State.wait_node) else
+            Heartbeat.active if st in ACTIVE else Heartbeat.idle for st in State}
+#: the hardware snapshot before the first PowerOn (immutable: one for every link)
+_NO_HARDWARE = HardwareState()
 
 
 @dataclass
@@ -265,7 +270,7 @@ class Firmware:
     def _reset_volatile(self) -> None:
         self.is_head = False
         self.is_tail = False
-        self.hw = HardwareState()
+        self.hw = _NO_HARDWARE
         self.angle = 0.0
         self.latch = Latch.open
         self.contact = False
@@ -358,10 +363,9 @@ class Firmware:
             out.append(SetAcceptanceFilters(f))
 
     def _hb_update(self, out) -> None:
-        if self._node is None or self.state in (State.boot, State.wait_node):
-            mode = Heartbeat.off
-        else:
-            mode = Heartbeat.active if self.state in ACTIVE else Heartbeat.idle
+        # off before a number and in boot / wait_node, active while moving, settling or
+        # latching, idle otherwise (_HB_MODE: one lookup, after every event)
+        mode = Heartbeat.off if self._node is None else _HB_MODE[self.state]
         if mode is self._hb_mode:
             return
         self._hb_mode = mode

@@ -105,6 +105,12 @@ class Dispatcher:
         # most exact IDs have one receiver (a link's own frames): the port itself, no
         # bucket; a few receivers make it a tuple of them (56 bytes for two; a dict takes
         # 232), more a dict (ports hash by identity)
+        node = arb & NODE_MASK
+        lst = self.nodes.get(arb >> FUNCTION_SHIFT)
+        if lst is not None and 0 < node < len(lst) and lst[node] is None and \
+                arb not in self.exact:
+            lst[node] = p  # the common case: a link's own ID, first taken
+            return
         b = self._exact_get(arb)
         if b is None:
             self._exact_set(arb, p)
@@ -118,6 +124,12 @@ class Dispatcher:
             self._exact_set(arb, (b, p))
 
     def _exact_remove(self, arb: int, p) -> None:
+        lst = self.nodes.get(arb >> FUNCTION_SHIFT)
+        if lst is not None:
+            node = arb & NODE_MASK
+            if node < len(lst) and lst[node] is p:
+                lst[node] = None  # the common case: its one port
+                return
         b = self._exact_get(arb)
         if b is p:
             self._exact_set(arb, None)

@@ -251,8 +251,7 @@ class World:
     def _seg_cells(self, k: int) -> list[int]:
         """The grid cells link k's segment may touch: those of its bounding box, widened by
         the tolerance."""
-        pos = self._pos
-        (ax, ay), (bx, by) = pos[k - 1].tolist(), pos[k].tolist()
+        (ax, ay), (bx, by) = self._pos[k - 1:k + 1].tolist()
         t, c = self.tol, self._cell
         floor = math.floor
         i0, i1 = floor((min(ax, bx) - t) / c), floor((max(ax, bx) + t) / c)
@@ -485,8 +484,8 @@ class World:
 
     def structure(self) -> Structure:
         return Structure(
-            vertices=[(float(x), float(y)) for x, y in self._pos[: self.laid + 1]],
-            angles_deg=[float(a) for a in self._angle[1: self.laid + 1]],
+            vertices=[(x, y) for x, y in self._pos[: self.laid + 1].tolist()],
+            angles_deg=self._angle[1: self.laid + 1].tolist(),
             latches=sorted(self._latches.items()),
             laid=self.laid, faults=list(self.faults))
 

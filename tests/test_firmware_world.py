@@ -216,3 +216,30 @@ def test_large_chain_grid_cost(monkeypatch):
         w.set_joint_angle(node, 0.0 if node == 1 else (60.0 if node % 2 else -60.0), check=True)
     assert not w.faults
     assert 0 < len(calls) <= 2 * n, len(calls)  # 4,009: the grid's few neighbours per link
+
+
+def test_grid_holds_exactly_the_cells_of_the_current_pose_after_random_moves():
+    # the grid keeps no cell per vertex or segment: it takes them out by recomputing their
+    # cells from the positions. After random lay-outs and moves (collisions refused and
+    # rolled back included), it holds each laid vertex and segment in exactly the cells of
+    # where they are now, and nothing else
+    rng = np.random.default_rng(8)
+    w = World(40, 1.0)
+    refused = 0
+    for _ in range(300):
+        if w.laid < w.n_links and rng.random() < 0.3:
+            w.lay_out(w.laid + 1)
+        elif w.laid:
+            node = int(rng.integers(1, w.laid + 1))
+            refused += bool(w.set_joint_angle(node, float(rng.choice([-120, -60, 0, 60, 120])),
+                                              check=True))
+    want_v: dict = {}
+    for j in range(w.laid + 1):
+        want_v.setdefault(w._vertex_key(j), set()).add(j)
+    want_s: dict = {}
+    for k in range(1, w.laid + 1):
+        for c in w._seg_cells(k):
+            want_s.setdefault(c, []).append(k)
+    assert {c: v for c, v in w._vgrid.items() if v} == want_v
+    assert {c: sorted(v) for c, v in w._sgrid.items() if v} == want_s
+    assert w.laid > 20 and refused > 0

@@ -29,8 +29,7 @@ from __future__ import annotations
 
 import hmac
 from collections import Counter
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from bus.protocol import Fn, NmtCommand
 from bus.secoc import FN_OF, FreshnessWindow, mac
@@ -41,11 +40,13 @@ __all__ = ["PENDING", "AuthReceiver", "Verified"]
 PENDING = 4
 
 
-@dataclass(frozen=True, slots=True)
-class Verified:
+class Verified(NamedTuple):
     """An authenticated frame to act on (``deferred``: PLAN_BEGIN / PLAN_END, whose MAC waits
     for the plan digest: ``fv`` and ``tag`` are what :meth:`AuthReceiver.verify` needs; with
-    ``decoded`` None, the AUTH alone, whose frame the firmware rebuilds from its download)."""
+    ``decoded`` None, the AUTH alone, whose frame the firmware rebuilds from its download).
+
+    Immutable; a named tuple rather than a frozen dataclass, whose ``__init__`` sets each
+    field through ``object.__setattr__`` (10^4 links make several each per broadcast pair)."""
 
     arbitration_id: int
     data: bytes

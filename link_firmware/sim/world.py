@@ -307,11 +307,12 @@ class World:
             return
         prev_theta = self.direction_deg if node == 1 else self._theta[node - 1]
         if node == last:
-            th1 = prev_theta + self._angle[node]
+            # on Python floats: the same IEEE sums and products as numpy's scalars, faster
+            th1 = float(prev_theta) + self._angle[node].item()
             self._theta[node] = th1
             r1 = math.radians(th1)
             l = self.link_length
-            px, py = self._pos[node - 1]
+            px, py = self._pos[node - 1].tolist()
             self._pos[node] = (px + l * math.cos(r1), py + l * math.sin(r1))
             return
         th = prev_theta + np.cumsum(self._angle[node:last + 1])

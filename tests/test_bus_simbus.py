@@ -625,7 +625,7 @@ def test_exact_ids_by_node_table_and_dict_take_the_same_frames_as_a_scan():
             else:
                 ports.pop(rnd.randrange(len(ports))).close()
             ids += [f[0] for p in ports for f in p.filters]
-            for arb in rnd.sample(ids, min(4, len(ids))) + [some_id()]:
+            for arb in [*rnd.sample(ids, min(4, len(ids))), some_id()]:
                 heard.clear()
                 host.send(Frame(arb, bytes(2), is_extended=arb > 0x7FF))
                 await bus.wait_idle()

@@ -75,7 +75,7 @@ def _crc15_table() -> list[int]:
 
 
 _CRC15_T = _crc15_table()
-_RUNS = re.compile(r"0+|1+")
+_RUNS4 = re.compile(r"0{4,}|1{4,}")
 
 
 def _crc15_int(value: int, n: int) -> int:
@@ -97,17 +97,25 @@ def _crc15_int(value: int, n: int) -> int:
 def _stuff_count_str(bits: str) -> int:
     """Stuff bits for a '0'/'1' string, by runs: a run of L equal bits preceded by c stuff bits
     of the same value (0 or 1) gets (c+L)//5 stuff bits; one that ends on a stuff bit passes
-    c=1 to the next run."""
+    c=1 to the next run. Only runs of 4 or more can get a stuff bit (c <= 1), so only those
+    are looked at; a shorter run between two of them passes c=0 on."""
     count = 0
     carry = 0
-    for m in _RUNS.finditer(bits):
-        total = carry + (m.end() - m.start())
+    last = -1
+    for m in _RUNS4.finditer(bits):
+        start, end = m.span()
+        total = (carry if start == last else 0) + end - start
         count += total // 5
         carry = 1 if total % 5 == 0 else 0
+        last = end
     return count
 
 
+#: frame lengths by content: what repeats is recent (a heartbeat, a resend, a broadcast's
+#: AUTH), and almost every frame of a fold is new, so the cache is small (cleared when full;
+#: 200,000 entries held about 12 MB at 10^5 links)
 _BITS_CACHE: dict[tuple, int] = {}
+_BITS_CACHE_SIZE = 4096
 
 
 def arbitration_key(arbitration_id: int, extended: bool = True, remote: bool = False) -> int:
@@ -143,7 +151,7 @@ def frame_bits(arbitration_id: int, data: bytes, extended: bool = True, remote: 
         n = nb + 13  # CRC delimiter, ACK slot + delimiter, 7 EOF, 3 IFS
         if stuffing:
             n += _stuff_count_str(format(v, f"0{nb}b"))
-        if len(_BITS_CACHE) > 200_000:
+        if len(_BITS_CACHE) >= _BITS_CACHE_SIZE:
             _BITS_CACHE.clear()
         _BITS_CACHE[key] = n
     return n

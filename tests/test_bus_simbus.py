@@ -416,6 +416,21 @@ def test_fast_frame_bits_equals_bitwise_reference():
         assert frame_bits(arb, data, ext, remote) == len(bits) + stuff_bits(bits) + 13
 
 
+def test_stuff_count_by_long_runs_equals_bit_by_bit():
+    # the fast count looks only at runs of 4 or more equal bits: strings made of runs of every
+    # length around the stuffing boundary (3, 4, 5, 9, 10 ...) give the bitwise count
+    import random as _r
+
+    from bus.wire import _stuff_count_str
+    rnd = _r.Random(11)
+    lengths = [1, 2, 3, 4, 4, 5, 5, 6, 8, 9, 10, 11, 14, 15, 19, 20]
+    for _ in range(5000):
+        s = "".join(str(k % 2) * rnd.choice(lengths) for k in range(rnd.randint(1, 25)))
+        assert _stuff_count_str(s) == stuff_bits([int(c) for c in s]), s
+    assert _stuff_count_str("0000" + "1111" + "0000") == 0
+    assert _stuff_count_str("00000" + "1111" + "0") == 2  # the stuff bit 1 makes 1111 a five
+
+
 def test_raising_callback_does_not_stall_the_bus():
     async def main():
         reported = []
@@ -518,3 +533,110 @@ def test_a_few_frames_close_together_never_show_a_mean_above_the_busiest_window(
     assert st.load_mean() == pytest.approx(st.load_max())  # 2.4e-4 s busy over one window
     st._busy(2.0, 2.0 + 8e-5)  # a span longer than a window: busy time over the span
     assert st.load_mean() == pytest.approx(3.2e-4 / (2.0 + 8e-5 - 1.0))
+
+
+def test_exact_id_buckets_deliver_in_attach_order_through_every_size():
+    # an exact ID's receivers: the port itself, a tuple of up to Dispatcher.SMALL, then a
+    # dict; random attaches, filter changes and closes of 8 ports sharing one ID always
+    # deliver to the ports that take it, once each, in the order they (re)joined
+    import random as _r
+
+    from bus.dispatch import Dispatcher
+    rnd = _r.Random(4)
+    arb, other = make_id(Fn.FOLD_DONE, 7), make_id(Fn.FOLD_DONE, 8)
+    kinds_seen = set()
+
+    async def main():
+        bus = SimBus()
+        host = bus.attach("host")
+        heard: list[str] = []
+        ports, joined = [], []       # joined: the ports taking ``arb``, in the order they came
+        for _ in range(400):
+            op = rnd.random()
+            if op < 0.4 or not ports:
+                name = f"p{len(ports)}"
+                p = bus.attach(name, filters=[(arb, FULL), (arb, FULL)],
+                               callback=lambda f, name=name: heard.append(name))
+                ports.append(p)
+                joined.append(p)
+            elif op < 0.7:
+                p = rnd.choice(ports)
+                if p in joined:
+                    joined.remove(p)
+                    p.set_filters([(other, FULL)])
+                else:
+                    p.set_filters([(arb, FULL)])
+                    joined.append(p)
+            else:
+                p = ports.pop(rnd.randrange(len(ports)))
+                if p in joined:
+                    joined.remove(p)
+                p.close()
+            b = bus.dispatcher._exact_get(arb)
+            kinds_seen.add(type(b).__name__ if isinstance(b, (tuple, dict)) else
+                           "port" if b is not None else "none")
+            if isinstance(b, tuple):
+                assert 2 <= len(b) <= Dispatcher.SMALL
+            assert bus.dispatcher.exact_receivers(arb) == joined
+            heard.clear()
+            host.send(Frame(arb, bytes(5)))
+            await bus.wait_idle()
+            assert heard == [p.name for p in joined]
+        for p in ports:
+            p.close()
+        return arb in bus.dispatcher.exact
+    assert run_virtual(main()) is False  # the last one out takes the ID out of the index
+    assert {"port", "tuple", "dict"} <= kinds_seen
+
+
+def test_exact_ids_by_node_table_and_dict_take_the_same_frames_as_a_scan():
+    # exact IDs live in a node table per function code, or in the dict (node 0, numbers far
+    # beyond the table, standard IDs): random ports with exact filters on node numbers near
+    # and far (up to 0xFFFFF), re-filtered and closed at random, receive exactly the frames
+    # a scan of every port's filters gives, and every ID leaves the index with its last port
+    import random as _r
+
+    from bus.port import matches
+    from bus.protocol import NODE_MASK
+    rnd = _r.Random(9)
+    fns = [Fn.NMT, Fn.FOLD_DONE, Fn.ACK, Fn.STATUS]
+
+    def some_id():
+        r = rnd.random()
+        node = (0 if r < 0.1 else rnd.randint(1, 40) if r < 0.7 else
+                rnd.randint(1, NODE_MASK) if r < 0.9 else NODE_MASK)
+        return make_id(rnd.choice(fns), node) if rnd.random() < 0.9 else rnd.getrandbits(11)
+
+    async def main():
+        bus = SimBus()
+        host = bus.attach("host", filters=[(0x1FFFFFFF, FULL)])  # hears nothing sent here
+        heard: list = []
+        ports: list = []
+        ids: list[int] = []
+        for step in range(300):
+            r = rnd.random()
+            if r < 0.45 or not ports:
+                name = f"p{step}"
+                fl = [(some_id(), FULL) for _ in range(rnd.randint(1, 4))]
+                ports.append(bus.attach(name, filters=fl,
+                                        callback=lambda f, name=name: heard.append(name)))
+            elif r < 0.75:
+                rnd.choice(ports).set_filters([(some_id(), FULL) for _ in range(2)])
+            else:
+                ports.pop(rnd.randrange(len(ports))).close()
+            ids += [f[0] for p in ports for f in p.filters]
+            for arb in [*rnd.sample(ids, min(4, len(ids))), some_id()]:
+                heard.clear()
+                host.send(Frame(arb, bytes(2), is_extended=arb > 0x7FF))
+                await bus.wait_idle()
+                want = [p.name for p in ports if matches(p.filters, arb)]
+                assert sorted(heard) == sorted(want), hex(arb)
+                assert sorted(p.name for p in bus.dispatcher.exact_receivers(arb)) == \
+                    sorted(want)
+        for p in ports:
+            p.close()
+        d = bus.dispatcher
+        return d.exact, [b for lst in d.nodes.values() for b in lst if b is not None], d
+    exact, left, d = run_virtual(main())
+    assert list(exact) == [0x1FFFFFFF] and left == []  # only the host's own filter
+    assert d.nodes  # the tables were used

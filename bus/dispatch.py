@@ -51,6 +51,10 @@ class Dispatcher:
 
     def add(self, p) -> None:
         filters = p.filters or _ACCEPT_ALL
+        self._add(p, filters)
+        p._dfilters = filters  # what remove() takes out again (the filters as indexed)
+
+    def _add(self, p, filters) -> None:
         exact, by_fn = self.exact, self.by_fn
         for can_id, mask in filters:
             if mask == FULL_MASK:
@@ -74,11 +78,39 @@ class Dispatcher:
             else:
                 e = (p, can_id & mask, mask)
                 self.general[e] = e
-        p._dfilters = filters  # what remove() takes out again (the filters as indexed)
 
     def remove(self, p) -> None:
+        self._remove(p, getattr(p, "_dfilters", ()))
+        p._dfilters = ()
+
+    def refilter(self, p) -> None:
+        """``p.filters`` changed: index the filters that came, drop those that went. A port
+        keeps its place in the buckets of the filters it kept (a link that starts or stops
+        hearing the other links' nacks changes one filter of its 23)."""
+        old = getattr(p, "_dfilters", ())
+        new = p.filters or _ACCEPT_ALL
+        if old == new:
+            return
+        n, o = len(new), len(old)
+        if n == o + 1 and new[:o] == old:      # one filter more (the fast path, no sets)
+            gone, came = [], new[o:]
+        elif o == n + 1 and old[:n] == new:    # one filter less
+            gone, came = old[n:], []
+        else:
+            gone = [f for f in old if f not in new]
+            came = [f for f in new if f not in old]
+        # a bucket holds a filter by its key (can_id & mask, mask): one spelt two ways is
+        # indexed once, and stays while one spelling is kept
+        if gone:
+            keep = {(c & m, m) for c, m in new}
+            gone = [(c, m) for c, m in gone if (c & m, m) not in keep]
+        self._remove(p, gone)
+        self._add(p, came)
+        p._dfilters = new
+
+    def _remove(self, p, filters) -> None:
         exact, by_fn = self.exact, self.by_fn
-        for can_id, mask in getattr(p, "_dfilters", ()):
+        for can_id, mask in filters:
             if mask == FULL_MASK:
                 b = exact.get(can_id)
                 if b is p:
@@ -98,7 +130,6 @@ class Dispatcher:
                         del by_fn[fn]
             else:
                 self.general.pop(k, None)
-        p._dfilters = ()
 
     def exact_receivers(self, arb: int) -> list:
         """The ports whose filters take exactly ``arb`` (full mask), in the order they came."""

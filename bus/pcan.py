@@ -103,9 +103,8 @@ class PcanPort(Port):
         return await super().recv(timeout)
 
     def set_filters(self, filters: Filters) -> None:
-        self.owner.dispatcher.remove(self)
         self.filters = normalize_filters(filters)
-        self.owner.dispatcher.add(self)
+        self.owner.dispatcher.refilter(self)
 
     def close(self) -> None:
         if not self.closed:

@@ -85,9 +85,8 @@ class SimPort(Port):
         self.bus._submit(self, frame, fut)
 
     def set_filters(self, filters) -> None:
-        self.bus._unindex(self)
         self.filters = normalize_filters(filters)
-        self.bus._index(self)
+        self.bus.dispatcher.refilter(self)
 
     def close(self) -> None:
         if not self.closed:

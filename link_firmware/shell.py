@@ -256,8 +256,9 @@ class LinkShell:
                 p = self.port
                 want = [f for f in a.filters if f not in self.filters_elsewhere] \
                     if self.filters_elsewhere else list(a.filters)
+                # (a port's filters are normalised: (can_id, mask) tuples, compared as they are)
                 if p is not None and self.program_filters and self.fw.node is not None and \
-                        [tuple(x) for x in (p.filters or [])] != want:
+                        (p.filters or []) != want:
                     p.set_filters(want)
             elif t is RequestReboot:
                 self.sched.call_at(self.sched.time(), self.reboot, a.reason)

@@ -392,8 +392,9 @@ def test_refiltering_ten_thousand_ports_touches_only_their_own_entries():
         await bus.wait_idle()
         return counts, big.scans, [k for k, p in enumerate(ports) if p.pending()], bus, ports
     counts, scans_after, heard, bus, ports = run_virtual(main())
-    # each port out of the shared bucket and back in once; the broadcast bucket emptied
-    assert counts == (n, n, 0, n, 0)
+    # the filter each port kept is not touched (it keeps its place in the shared bucket);
+    # the broadcast bucket emptied
+    assert counts == (0, 0, 0, n, 0)
     assert scans_after == 0          # two NMT frames: the PLAN_CHUNK bucket never looked at
     assert make_id(Fn.NMT, 0) not in bus.dispatcher.exact
     assert heard == [76]
@@ -518,3 +519,36 @@ def test_a_few_frames_close_together_never_show_a_mean_above_the_busiest_window(
     assert st.load_mean() == pytest.approx(st.load_max())  # 2.4e-4 s busy over one window
     st._busy(2.0, 2.0 + 8e-5)  # a span longer than a window: busy time over the span
     assert st.load_mean() == pytest.approx(3.2e-4 / (2.0 + 8e-5 - 1.0))
+
+
+def test_refiltering_moves_only_the_filters_that_changed():
+    # a port that adds a filter keeps its place among the receivers of the filters it kept;
+    # filters equal as indexed ((id & mask, mask)) count as one; accept-all and back
+    nmt, ack = make_id(Fn.NMT, 0), make_id(Fn.ACK, 9)
+    acks, ack5 = (make_id(Fn.ACK), FUNCTION_ID_MASK), (make_id(Fn.ACK, 5), FUNCTION_ID_MASK)
+
+    async def main():
+        bus = SimBus()
+        got: list = []
+        ports = [bus.attach(f"l{k}", filters=[(nmt, FULL)],
+                            callback=lambda f, k=k: got.append(k)) for k in range(3)]
+        host = bus.attach("host")
+
+        async def heard(arb):
+            got.clear()
+            host.send(Frame(arb, bytes(8)))
+            await bus.wait_idle()
+            return list(got)
+        ports[0].set_filters([(nmt, FULL), acks])
+        out = [await heard(nmt), await heard(ack)]
+        ports[1].set_filters([(nmt, FULL), acks, ack5])  # one filter, two spellings
+        ports[1].set_filters([(nmt, FULL), ack5])
+        ports[0].set_filters([(nmt, FULL)])
+        ports[2].set_filters(None)
+        out += [await heard(ack), await heard(nmt)]
+        ports[2].set_filters([(nmt, FULL)])
+        out += [await heard(ack), await heard(nmt)]
+        return out, [e[0].name for e in bus.dispatcher.general]
+    out, general = run_virtual(main())
+    assert out == [[0, 1, 2], [0], [1, 2], [0, 1, 2], [1], [0, 1, 2]]
+    assert general == ["host"]  # the host's accept-all; l2's went with its filters

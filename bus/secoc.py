@@ -284,6 +284,8 @@ class _SecurePort:
         self.reopens = 0
         self._secured: dict[tuple[int, bytes], None] = {}   # secured frames sent (in order)
         self.resend_reopens = 0
+        #: functions of broadcast secured frames that a link's ACK named since one was sent
+        self._answered: set[int] = set()
 
     @staticmethod
     def _now() -> float:
@@ -309,12 +311,14 @@ class _SecurePort:
         return receive
 
     def _no_epoch(self, frame) -> bool:
-        """A link says it has no epoch (it lost open_session): send it again."""
+        """A link says it has no epoch (it lost open_session): send it again. Any other ACK
+        answers the frames of its function (``_answered``)."""
         try:
             s = default_codec().decode(frame.arbitration_id, frame.data).signals
         except ValueError:
             return False
         if s["Function"] != Fn.AUTH or s["Reason"] != AckReason.no_epoch:
+            self._answered.add(s["Function"])
             return False
         now = self._now()
         if now - self._reopened >= self.reopen_gap_s:
@@ -332,9 +336,15 @@ class _SecurePort:
         if len(self._sent) > 4096:
             self._sent = {k: t for k, t in self._sent.items() if now - t <= self.echo_window_s}
         out = self.auth.protect(*own)
-        if own[0] >> FUNCTION_SHIFT in SECURED:
+        fn = own[0] >> FUNCTION_SHIFT
+        if fn in SECURED:
             node = own[0] & NODE_MASK
-            if own in self._secured and len(out) == 2 and (
+            # a broadcast frame sent again after links answered the last one (the PLAN_END
+            # of a repair round, after the nacks it drew) is not a resend for want of an
+            # answer: every link would handle an open_session for nothing
+            answered = not node and fn in self._answered
+            self._answered.discard(fn)
+            if own in self._secured and len(out) == 2 and not answered and (
                     node or now - self._reopened >= self.reopen_gap_s):
                 # the host sends this frame again: its answer did not come. The link may lack
                 # the epoch, and its no_epoch nack or our open_session after it may be lost

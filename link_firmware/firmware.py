@@ -1037,7 +1037,13 @@ class Firmware:
         return runs
 
     def _nack_missing(self, out, sess: int, dl) -> None:
-        for first, run in self._missing_runs(dl):
+        runs = self._missing_runs(dl)
+        if len(runs) > 1:
+            # the first nack names the first gap, which is what stops the other links' nacks
+            # (under losses that hit every link alike they all miss it too): it goes twice,
+            # so that when it is lost the others hear the second frame, not the whole burst
+            runs.insert(1, runs[0])
+        for first, run in runs:
             self._ack(out, Fn.PLAN_END, 0, sess, AckReason.missing_chunk, first, run)
 
     def _finish_download(self, out) -> None:

@@ -187,6 +187,49 @@ def test_secure_bus_opens_the_epoch_again_for_a_link_that_lost_it():
     assert heard == [] and port.reopens == 2      # the host never sees them
 
 
+def test_a_broadcast_resent_after_links_answered_it_carries_no_open_session():
+    """The PLAN_END of a repair round follows the nacks the last one drew: its answer came,
+    so it is not preceded by open_session (every link would handle one for nothing). Without
+    an answer since, it is; addressed frames are resent with theirs as before."""
+    async def main():
+        bus = SimBus()
+        wire = []
+        bus.attach("tap", callback=wire.append)
+        link = bus.attach("link7")
+        port = SecureBus(bus, Authenticator(KEY, epoch=9)).attach("host", callback=list().append)
+        end = C.frame("PLAN_END", dict(Session=1, Count=40, Crc=77))
+        cmd = C.frame("FOLD_CMD", dict(Session=1, Flags=0, Seq=2, Turn=1), 7)
+
+        def nack(fn):
+            return C.frame("ACK", dict(Function=int(fn), Result=1, Session=1, Seq=0,
+                                       Reason=int(AckReason.missing_chunk), Detail=3), 7)
+        marks = []
+        for f, answer in ((end, nack(Fn.PLAN_END)), (end, None), (end, None), (cmd, nack(
+                Fn.FOLD_CMD)), (cmd, None)):
+            await asyncio.sleep(0.05)   # beyond the 20 ms between broadcast open_sessions
+            marks.append(len(wire))
+            port.send(f)
+            await bus.wait_idle()
+            if answer is not None:
+                link.send(answer)
+                await bus.wait_idle()
+        marks.append(len(wire))
+        return [[(d.name, d.node, d.signals.get("Command")) for d in
+                 (C.decode(x.arbitration_id, x.data) for x in wire[a:b])]
+                for a, b in itertools.pairwise(marks)], port
+    per_send, port = run_virtual(main())
+    opn = int(NmtCommand.open_session)
+    assert per_send == [
+        # (AUTH frames win arbitration over PLAN_END)
+        [("NMT", 0, opn), ("AUTH", 0, None), ("AUTH", 0, None), ("PLAN_END", 0, None),
+         ("ACK", 7, None)],
+        [("AUTH", 0, None), ("PLAN_END", 0, None)],            # the nack answered it
+        [("NMT", 0, opn), ("AUTH", 0, None), ("AUTH", 0, None), ("PLAN_END", 0, None)],
+        [("AUTH", 7, None), ("FOLD_CMD", 7, None), ("ACK", 7, None)],
+        [("NMT", 7, opn), ("AUTH", 7, None), ("AUTH", 7, None), ("FOLD_CMD", 7, None)]]
+    assert port.resend_reopens == 2
+
+
 def test_a_resend_carries_open_session_to_the_link_it_is_for():
     """A secured frame the host sends again (its answer did not come) is preceded by
     open_session, addressed as the frame is: the link may have lost the epoch, and its

@@ -135,19 +135,20 @@ def test_one_nack_per_run_of_missing_chunks():
     fw, _fs, out = download_without({1, 3, 4, 5, 9}, 10)
     assert runs_named(out) == []  # at its slot
     out = fw.handle(TimerExpired("nack"))
-    assert runs_named(out) == [(1, 0), (3, 2), (9, 0)]
+    assert runs_named(out) == [(1, 0), (1, 0), (3, 2), (9, 0)]  # the first gap twice
     assert {d.signals["Reason"] for d in sent(out)} == {AckReason.missing_chunk}
     assert listens(out) is False
 
 
 def test_runs_are_cut_at_sixteen_chunks_and_sixty_four_nacks():
     fw, _fs, _ = download_without(set(range(2, 40)), 45)
-    assert runs_named(fw.handle(TimerExpired("nack"))) == [(2, 15), (18, 15), (34, 5)]
+    assert runs_named(fw.handle(TimerExpired("nack"))) == [(2, 15), (2, 15), (18, 15),
+                                                           (34, 5)]
     # every other chunk missing: the first 64 gaps now, the rest next round
     fw, _fs, _ = download_without(set(range(1, 300, 2)), 300)
     out = fw.handle(TimerExpired("nack"))
-    assert runs_named(out) == [(k, 0) for k in range(1, 129, 2)]
-    assert len(runs_named(out)) == fw.MAX_RUN_NACKS == 64
+    assert runs_named(out) == [(1, 0)] + [(k, 0) for k in range(1, 129, 2)]
+    assert len(set(runs_named(out))) == fw.MAX_RUN_NACKS == 64
 
 
 def test_a_nack_whose_run_holds_our_first_gap_suppresses_ours():
@@ -164,15 +165,45 @@ def test_a_nack_whose_run_holds_our_first_gap_suppresses_ours():
     assert runs_named(fw.handle(TimerExpired("nack"))) == []
 
 
+def test_the_first_nack_goes_twice_so_a_lost_one_stops_the_others_at_the_second():
+    # links 1 and 40 miss chunks 1, 3 and 5 (a loss that hit every link): link 1 nacks first,
+    # its first gap twice; link 40 heard every frame of it but the first (lost): the second
+    # names its first gap, so it stops listening there and sends nothing
+    first, _fs, _ = download_without({1, 3, 5}, 10, node=1)
+    burst = sent(first.handle(TimerExpired("nack")))
+    assert runs_named_of(burst) == [(1, 0), (1, 0), (3, 0), (5, 0)]
+    other, _fs, _ = download_without({1, 3, 5}, 10, node=40)
+    out = other.handle(FrameReceived(*C.encode("ACK", dict(burst[1].signals), 1)))
+    assert [type(a).__name__ for a in out] == ["CancelTimer", "SetAcceptanceFilters"]
+    assert listens(out) is False and other.counters["nack_suppressed"] == 1
+    assert sent(other.handle(TimerExpired("nack"))) == []
+    # one gap: one nack (a lost one costs the next link's, as before)
+    single, _fs, _ = download_without({4}, 10, node=1)
+    assert runs_named(single.handle(TimerExpired("nack"))) == [(4, 0)]
+    # a nack that does not name the first gap (the burst's third frame) only defers ours
+    other, _fs, _ = download_without({1, 3, 5}, 10, node=40)
+    out = other.handle(FrameReceived(*C.encode("ACK", dict(burst[2].signals), 1)))
+    assert [type(a).__name__ for a in out] == ["SetTimer"] and listens(out) is None
+    assert runs_named(other.handle(TimerExpired("nack"))) == [(1, 0), (1, 0), (3, 0), (5, 0)]
+
+
+def runs_named_of(decoded):
+    return [(d.signals["Detail"], d.signals["Run"]) for d in decoded if d.name == "ACK"]
+
+
 def test_the_runs_are_those_still_missing_when_the_slot_comes():
     fw, fs, _ = download_without({1, 3, 4, 5, 9}, 10)
     fw.handle(FrameReceived(fs[1 + 4].arbitration_id, fs[1 + 4].data))  # chunk 4 came late
-    assert runs_named(fw.handle(TimerExpired("nack"))) == [(1, 0), (3, 0), (5, 0), (9, 0)]
+    assert runs_named(fw.handle(TimerExpired("nack"))) == [(1, 0), (1, 0), (3, 0), (5, 0),
+                                                           (9, 0)]
 
 
 def test_every_gap_repaired_in_one_round_under_loss():
     # 10 % loss on 501 links (25 chunks): the gaps of a round are all named, so the download
     # needs no more PLAN_END rounds than there are losses of the repair itself
+    # (rounds the host starts on its timeout, a PLAN_END or the nacks it drew lost: not
+    # counted; seed 5 loses link 1's nack of chunk 11 in the first round, later another)
     r = simulate(strip_plan(125), faults="loss=0.1", seed=5)
     fm = r["frames_by_message"]
-    assert r["ok"] and fm["PLAN_END"] <= 4, fm
+    timeouts = r["host"]["counters"].get("plan_timeouts", 0)
+    assert r["ok"] and fm["PLAN_END"] - timeouts <= 3, (fm, timeouts)

@@ -147,6 +147,36 @@ def _resend_round(d, missing, run=0):
     return [f.node for f in out[:-1]]
 
 
+def test_one_resend_answers_a_whole_burst_of_nacks():
+    # link 1's 49 nacks of a round take 6.5 ms on a 1 Mbit/s bus, longer than the gathering
+    # window: the window runs from the last nack heard, so one resend (one PLAN_END) answers
+    # them all; then a nack heard later gets its own
+    x = Expectation.from_plan(strip_plan(2500))  # 10,001 links, 500 chunks
+    d = _downloaded(None, x)
+    d.t += 0.05
+    lost = list(range(3, 500, 10))[:49]
+    gather = HostConfig().nack_gather_s
+    for k in lost:
+        d.frame("ACK", 1, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
+                Reason=int(AckReason.missing_chunk), Detail=k, Run=0)
+        assert d.timers["nack"] == pytest.approx(d.t + gather)
+        d.t += 133e-6
+    out = d.fire("nack")
+    while "plan_tx" in d.timers:
+        out += d.fire("plan_tx")
+    assert [f.node for f in out if f.name == "PLAN_CHUNK"] == lost
+    assert [f.name for f in out].count("PLAN_END") == 1 and "nack" not in d.timers
+    assert _resend_round(d, [lost[4]]) == [lost[4]]
+    # nacks that never stop (a forger's, every 4 ms) delay the resend by at most 20 ms
+    d.t += 0.05
+    t0 = d.t
+    for _ in range(10):
+        d.frame("ACK", 1, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
+                Reason=int(AckReason.missing_chunk), Detail=lost[5], Run=0)
+        d.t += 0.004
+    assert d.timers["nack"] == pytest.approx(t0 + HostConfig().nack_gather_max_s)
+
+
 COPIES = HostConfig(resend_copies=3)
 
 

@@ -104,7 +104,8 @@ class HostConfig:
     # download
     plan_timeout_s: float = 0.5          # + the download's own bus time
     plan_retries: int = 24
-    nack_gather_s: float = 0.005
+    nack_gather_s: float = 0.005         # resend this long after the last nack heard,
+    nack_gather_max_s: float = 0.02      # at most this long after the first
     nack_holdoff_s: float = 0.02         # a nack of a chunk resent less than this ago answers
                                          # an older PLAN_END (late, reordered): wait, then resend
     resend_copies: int = 1               # a nacked chunk is resent up to this many times in a
@@ -524,13 +525,21 @@ class HostCore:
             self._halt(out, "plan_refused", f"link {node} refused the plan: "
                        f"{_reason(reason)}", node)
             return
+        # gather until nack_gather_s after the last nack (at most nack_gather_max_s after the
+        # first): a link's nacks of one round (up to 65, 9 ms of a 1 Mbit/s bus) are answered
+        # by one resend, not cut in two (each half with its PLAN_END, which every link handles)
         if not self._gathering:
+            self._gather_first = self.now
+        until = min(self.now + self.cfg.nack_gather_s,
+                    self._gather_first + self.cfg.nack_gather_max_s)
+        if not self._gathering or until > self._gather_until:
             self._gathering = True
-            self._gather_until = self.now + self.cfg.nack_gather_s
-            self._timer(out, "nack", self.cfg.nack_gather_s)
+            self._gather_until = until
+            out.append(SetTimer("nack", until))
 
     _gathering = False
     _gather_until = 0.0
+    _gather_first = 0.0
 
     def _resend(self, out) -> None:
         self._gathering = False

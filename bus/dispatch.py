@@ -92,10 +92,12 @@ class Dispatcher:
         if old == new:
             return
         n, o = len(new), len(old)
+        gone: list[tuple[int, int]]
+        came: list[tuple[int, int]]
         if n == o + 1 and new[:o] == old:      # one filter more (the fast path, no sets)
-            gone, came = [], new[o:]
+            gone, came = [], list(new[o:])
         elif o == n + 1 and old[:n] == new:    # one filter less
-            gone, came = old[n:], []
+            gone, came = list(old[n:]), []
         else:
             gone = [f for f in old if f not in new]
             came = [f for f in new if f not in old]

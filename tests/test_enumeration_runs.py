@@ -23,10 +23,12 @@ def _enum(r: dict) -> tuple:
 def test_rxloss_enumeration_confirms_at_the_first_try():
     """400 receivers at 10 % loss: almost every NMT enumerate misses some link (1 - 0.9^400),
     yet the tail confirms the whole chain at the first try; a retry is left only when the head
-    itself, or the host, loses a frame (seed 4 here)."""
+    itself, or the host, loses a frame (seed 6 here; seeds 0-9: three retries, as before the
+    links kept their place among a frame's receivers when they change filters, which moved
+    the per-receiver losses: then seed 4 was one)."""
     runs = [_enum(simulate(PLAN, seed=seed, faults="rxloss=0.1", links=401))
-            for seed in range(5)]
-    assert runs == [("folded", 401, 0, 0)] * 4 + [("folded", 401, 1, 0)]
+            for seed in range(7)]
+    assert runs == [("folded", 401, 0, 0)] * 6 + [("folded", 401, 1, 0)]
 
 
 def test_short_segments_enumerate_at_the_first_try():

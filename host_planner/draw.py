@@ -6,17 +6,27 @@ are rasterised inside the SVG (the shape and marks stay vector).
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-__all__ = ["draw_plan"]
+__all__ = ["as_segments", "draw_plan"]
 
 SHAPE_FACE, SHAPE_EDGE = "#dde8f3", "#6d8fb3"
 START_COLOUR, END_COLOUR = "#1a9850", "#d73027"
 DASHED = (0, (2, 1.5))
 # above this many links, SVG and PDF output rasterise the links (the files stay small)
 RASTER_LINKS = 20000
+
+
+def as_segments(segs: np.ndarray) -> Sequence[ArrayLike]:
+    """An (N, 2, 2) array of link end points as ``LineCollection``'s segments, not copied.
+    Matplotlib takes the array as it is ("a list of array-like, or an (N, M, 2) array", its
+    docs); its type stubs name only the sequence."""
+    return cast("Sequence[ArrayLike]", segs)
 
 
 def draw_plan(
@@ -91,13 +101,13 @@ def _draw_links(fig, ax, V: np.ndarray, labels, highlight, rasterised: bool,
         kind = np.array([str(s).split(":", 1)[0] for s in labels])
     main = np.ones(N, bool) if kind is None else ~np.isin(kind, ["connector", "climb"])
     order = np.arange(1, N + 1)
-    lc = LineCollection(segs[main], array=order[main], cmap="viridis", linewidths=lw, zorder=2,
-                        rasterized=rasterised)
+    lc = LineCollection(as_segments(segs[main]), array=order[main], cmap="viridis",
+                        linewidths=lw, zorder=2, rasterized=rasterised)
     lc.set_clim(1, max(N, 2))
     ax.add_collection(lc)
     if (~main).any():
-        lc2 = LineCollection(segs[~main], array=order[~main], cmap="viridis", linewidths=lw,
-                             linestyles=DASHED, zorder=2, rasterized=rasterised)
+        lc2 = LineCollection(as_segments(segs[~main]), array=order[~main], cmap="viridis",
+                             linewidths=lw, linestyles=DASHED, zorder=2, rasterized=rasterised)
         lc2.set_clim(1, max(N, 2))
         ax.add_collection(lc2)
         handles.append(Line2D([], [], color="0.3", lw=1.2, ls=DASHED, label="connector / climb"))

@@ -58,6 +58,13 @@ _RBIT = tuple(1 << ((d + 3) % 6) for d in range(6))
 class FoldError(PlannerError):
     """The walk cannot continue (a configuration the patterns do not handle at this l)."""
 
+    #: set by :func:`fold_shape` on the way out (the planner's retries read them)
+    pair_past_chances: int = 0
+    pair_beyond: int = 0
+    #: set by the online driver: the links folded and planned when the walk halted
+    links_folded: int | None = None
+    links_planned: int | None = None
+
 
 class _FirstLink(Exception):
     """Raised by a dry run's first link (:meth:`Walk.first_link`)."""

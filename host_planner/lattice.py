@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 SQRT3_2 = math.sqrt(3.0) / 2.0
 
@@ -111,7 +112,7 @@ class LatticeFrame:
         a = math.radians(self.angle_deg)
         return np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
 
-    def local_to_world(self, pts: np.ndarray) -> np.ndarray:
+    def local_to_world(self, pts: ArrayLike) -> np.ndarray:
         pts = np.asarray(pts, dtype=float)
         a = math.radians(self.angle_deg)
         c, s = math.cos(a), math.sin(a)

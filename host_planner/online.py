@@ -165,15 +165,17 @@ SHUT_OUT_DEG = 1080.0
 class NeedMembership(Exception):
     """The walk asks about component (c, j), which has not been sensed yet."""
 
-    def __init__(self, c: int, j: int):
+    def __init__(self, c: int, j: int, chain: Sequence[Vertex] = (),
+                 ahead: Vertex | None = None):
         super().__init__(f"component ({c}, {j}) not sensed yet")
         self.c = int(c)
         self.j = int(j)
-        # chain planned before the question, plus the link ahead if any (set by the driver)
-        self.chain: Sequence[Vertex] | None = None
+        # chain planned before the question, plus the link ahead if any (set by the driver;
+        # empty when the question came from a membership with no walk behind it)
+        self.chain: Sequence[Vertex] = chain
         # the vertex the climb step lays first whatever the answers it still needs (set by the
         # driver when the question came from a climb step before it laid anything), else None
-        self.ahead: Vertex | None = None
+        self.ahead: Vertex | None = ahead
 
 
 class ChainView(Sequence):
@@ -316,7 +318,7 @@ class OnlineFolder(PipeFinder):
         self.speculative = 0
         self.ahead_questions = 0  # questions handed with the climb step's certain first link
         self._g: greenlet | None = None
-        self._caller = None
+        self._caller: greenlet = getcurrent()  # the host's, set again by each step()
         self._q: NeedMembership | None = None   # the question out
         self._end: OnlineResult | None = None
         self._error: BaseException | None = None
@@ -387,8 +389,7 @@ class OnlineFolder(PipeFinder):
                 if ahead is not None:
                     self._ahead = (len(w.chain), ahead)
             chain = ChainView(w.chain, len(w.chain), (ahead,) if ahead is not None else ())
-        q = NeedMembership(c, j)
-        q.chain, q.ahead = chain, ahead
+        q = NeedMembership(c, j, chain, ahead)
         self._q = q
         self.questions += 1
         self._caller.switch(q)  # step() returns q; the next step() resumes here
@@ -456,7 +457,7 @@ class OnlineFolder(PipeFinder):
                     break
                 if self.frame is not None and (self.speculate == "always"
                                                or len(w.folded) >= m.n_in):
-                    if self._speculate():
+                    if self._speculate(self.frame):
                         continue
             if turning >= self.lap_deg and len(w.folded) >= m.n_in:
                 stop_reason = "lap"
@@ -560,7 +561,7 @@ class OnlineFolder(PipeFinder):
     def _tail_key(self) -> tuple:
         return (len(self.w.folded), len(self.m.known))
 
-    def _speculate(self) -> bool:
+    def _speculate(self, frame: LatticeFrame) -> bool:
         """Ask about an unsensed neighbour of the folded part while the tip is near it; True
         when one was asked.
 
@@ -572,7 +573,7 @@ class OnlineFolder(PipeFinder):
         if not fr:
             return False
         chain = self.w.chain
-        lim = (self.reach + 1e-9) * self.frame.link_length
+        lim = (self.reach + 1e-9) * frame.link_length
         lo = max(1, self._at - 1, self._spec_from)
         self._spec_from = len(chain)  # until the frontier changes, each vertex is looked at once
         for idx in range(lo, len(chain)):
@@ -582,9 +583,9 @@ class OnlineFolder(PipeFinder):
                     if (c, j) in fr]
             if not near:
                 continue
-            t = self.frame.vertices_to_world(np.array([chain[idx]]))[0]
+            t = frame.vertices_to_world(np.array([chain[idx]]))[0]
             for cj in near:
-                pts = feature_points(self.frame, *cj)
+                pts = feature_points(frame, *cj)
                 if float(np.hypot(*(pts - t).T).max()) <= lim:
                     self.speculative += 1
                     self.m.contains(*cj)  # suspends until it is sensed

@@ -440,7 +440,9 @@ def read_plan(path: str | Path, fields: Sequence[str] | None = None) -> Any:
             data.decode(
                 "utf-8"
             )  # json.loads refuses what is not UTF-8; msgspec skips strings unchecked
-        top = msgspec.json.decode(data, type=dict[str, msgspec.Raw])
+        # the Raw views into data, or (below) their bytes copied out
+        top: dict[str, msgspec.Raw | bytes] = msgspec.json.decode(
+            data, type=dict[str, msgspec.Raw])
     except (msgspec.DecodeError, msgspec.ValidationError, UnicodeDecodeError):
         return _json_fields(path, fields)
     if fields is not None:  # copy out the fields wanted, and let the file's bytes go
@@ -478,7 +480,8 @@ def _numeric_array(raw: Any, kind: type, width: int) -> np.ndarray | None:
         return None
     # decode the numbers as flat lists, a piece of about 1 MB of text at a time
     out = np.empty(n * width, dtype=np.float64 if kind is float else np.int64)
-    dec = msgspec.json.Decoder(list[kind])
+    dec: msgspec.json.Decoder[list[float]] | msgspec.json.Decoder[list[int]] = (
+        msgspec.json.Decoder(list[float]) if kind is float else msgspec.json.Decoder(list[int]))
     sep = b"],[" if width > 1 else b","
     pos, end, filled = 1, len(s) - 1, 0  # inside the outer brackets
     try:

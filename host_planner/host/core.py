@@ -346,6 +346,8 @@ class HostCore:
         self._estops_left -= 1
         if self._estops_left > 0:
             self._timer(out, "estop", self.cfg.estop_gap_s)
+        elif self._pending_outcome is None:  # _halt sets it before the first ESTOP
+            raise RuntimeError("internal: ESTOP sent with no outcome pending")
         else:
             self._finish(out, self._pending_outcome)
 
@@ -1138,8 +1140,15 @@ class HostCore:
                    Culprit=max(0, min(MAX_NODE, k)))
         self._probe_next(out)
 
+    @property
+    def _search(self) -> SplitSearch:
+        """The split search of phase "locate" (only _silent enters it, with one)."""
+        if self._split is None:
+            raise RuntimeError("internal: no split search under way")
+        return self._split
+
     def _probe_next(self, out, attempt: int = 1) -> None:
-        node = self._split.probe()
+        node = self._search.probe()
         if node is None:
             self._split_verdict(out)
             return
@@ -1160,7 +1169,7 @@ class HostCore:
             self._timer(out, "locate", self.cfg.status_timeout_s + self._rtt(node))
             return
         self._probe = None
-        self._split.answer(node, False)
+        self._search.answer(node, False)
         self._probe_next(out)
 
     def _locate_frame(self, fn: int, k: int, s: dict, arb: int, data: bytes, out) -> None:
@@ -1169,7 +1178,7 @@ class HostCore:
         if fn == Fn.STATUS and self._probe is not None and k == self._probe[0]:
             self._probe = None
             out.append(CancelTimer("locate"))
-            self._split.answer(k, True)
+            self._search.answer(k, True)
             self._probe_next(out)
         elif fn in self._MOTION_REPORTS:
             self._after_halt(arb, out, data)
@@ -1177,11 +1186,11 @@ class HostCore:
             self.counters["heard_while_locating"] += 1
 
     def _split_verdict(self, out) -> None:
-        v = self._split.verdict()
+        v = self._search.verdict()
         cause, reason, k, estop_reason = self._split_args
         self.split = {"cause": v.cause, "culprit": v.culprit,
                       "cut_off": list(v.cut_off) if v.cut_off else None,
-                      "asked": [[node, ok] for node, ok in self._split.asked]}
+                      "asked": [[node, ok] for node, ok in self._search.asked]}
         if v.cause == "silent":  # the link itself (or the host's own segment)
             self._halt(out, cause, f"{reason} ({v.text})" if v.text else reason, k,
                        estop_reason)

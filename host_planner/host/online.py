@@ -57,6 +57,7 @@ from __future__ import annotations
 
 from bisect import bisect_left
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -74,7 +75,7 @@ from bus.protocol import (
     Latch,
 )
 from host_planner.fold import FoldError
-from host_planner.lattice import LatticeFrame, direction, turn_code
+from host_planner.lattice import LatticeFrame, Vertex, direction, turn_code
 from host_planner.online import (
     Base,
     NeedMembership,
@@ -215,7 +216,7 @@ class OnlineHostCore:
         self.outcome: Outcome | None = None
         self.chain_count: int | None = None
         self.folded = 1             # chain vertices laid (p0 is the base)
-        self.chain: list = []       # the walk's planned chain so far (lattice vertices)
+        self.chain: Sequence[Vertex] = []  # the walk's planned chain so far (lattice vertices)
         self.result: OnlineResult | None = None   # the walk's end, once folded
         self.probe_log: list = []   # (c, j, feature index, distance / l, inside, node)
         self.emcy: list = []        # (node, fault code) of every fault report
@@ -241,7 +242,7 @@ class OnlineHostCore:
         self._held: tuple[int, float] = (0, 0.0)  # (node, angle) of the free link held swung
         self._pre: _PreSwing | None = None        # the probing link swung while a fold moves
         self._gw = tuple(sorted(cfg.gateways))
-        self._split: SplitSearch | None = None
+        self._split: SplitSearch | None = None  # set by _silent before phase "locate"
         self._split_args: tuple = ()
         self._asking: tuple[int, int] | None = None  # (node, attempt) asked where the split is
         self.split: dict | None = None   # where the chain was found split (the report's)
@@ -312,6 +313,8 @@ class OnlineHostCore:
         self._estops_left -= 1
         if self._estops_left > 0:
             out.append(SetTimer("estop", self.now + self.cfg.estop_gap_s))
+        elif self._pending_outcome is None:  # _halt sets it before the first ESTOP
+            raise RuntimeError("internal: ESTOP sent with no outcome pending")
         else:
             self._finish(out, self._pending_outcome)
 
@@ -409,7 +412,7 @@ class OnlineHostCore:
                 self._fold_next(out)
                 return
             if self._probe is not None:
-                self._probe_next(out)
+                self._probe_next(self._probe, out)
                 return
             if self._end is not None:
                 self._all_folded(out)
@@ -509,16 +512,15 @@ class OnlineHostCore:
     # ------------------------------------------------------------------------------------
     def _command(self, out, name: str, node: int, reply: Fn, timeout: float, **sig) -> None:
         timeout += self._rtt(node)  # through the gateways between the host and the node
-        self._cmd = _Command(name, node, self._next_seq(), reply, timeout, sig)
-        self.guard.command(Fn[name], node, self._cmd.seq)
-        self._attempt(out)
+        c = self._cmd = _Command(name, node, self._next_seq(), reply, timeout, sig)
+        self.guard.command(Fn[name], node, c.seq)
+        self._attempt(c, out)
 
     def _rtt(self, node: int) -> float:
         """The round trip's extra time to ``node`` through the gateways before it."""
         return 2.0 * bisect_left(self._gw, node) * self.cfg.hop_s if self._gw else 0.0
 
-    def _attempt(self, out) -> None:
-        c = self._cmd
+    def _attempt(self, c: _Command, out) -> None:
         if c.sent > self.cfg.retries:
             why = f"did not answer {c.name} after {self.cfg.retries} retries"
             self._silent(c.node, out, f"link {c.node} {why}", why)
@@ -586,8 +588,15 @@ class OnlineHostCore:
                    Culprit=self._estop_args[1])
         self._locate_next(out)
 
+    @property
+    def _search(self) -> SplitSearch:
+        """The split search of phase "locate" (only _silent enters it, with one)."""
+        if self._split is None:
+            raise RuntimeError("internal: no split search under way")
+        return self._split
+
     def _locate_next(self, out) -> None:
-        node = self._split.probe()
+        node = self._search.probe()
         if node is None:
             self._split_verdict(out)
             return
@@ -608,7 +617,7 @@ class OnlineHostCore:
             self._ask_status(node, out)
             return
         self._asking = None
-        self._split.answer(node, False)
+        self._search.answer(node, False)
         self._locate_next(out)
 
     def _locate_frame(self, fn: int, node: int, arb: int, data: bytes, out) -> None:
@@ -617,7 +626,7 @@ class OnlineHostCore:
         if fn == Fn.STATUS and self._asking is not None and node == self._asking[0]:
             self._asking = None
             out.append(CancelTimer("locate"))
-            self._split.answer(node, True)
+            self._search.answer(node, True)
             self._locate_next(out)
         elif fn in self._MOTION:
             self._after_halt(arb, data, out)
@@ -625,11 +634,11 @@ class OnlineHostCore:
             self.counters["heard_while_locating"] += 1
 
     def _split_verdict(self, out) -> None:
-        v = self._split.verdict()
+        v = self._search.verdict()
         reason, k = self._split_args
         self.split = {"cause": v.cause, "culprit": v.culprit,
                       "cut_off": list(v.cut_off) if v.cut_off else None,
-                      "asked": [[node, ok] for node, ok in self._split.asked]}
+                      "asked": [[node, ok] for node, ok in self._search.asked]}
         if v.cause == "silent":  # the link itself (or the host's own segment)
             self._halt(out, f"{reason} ({v.text})" if v.text else reason, k, "silent")
             return
@@ -667,6 +676,8 @@ class OnlineHostCore:
         return self._seen
 
     def _on_fold_done(self, s: dict, out) -> None:
+        if self._fold is None:  # FOLD_DONE answers only the command _fold_next sent
+            raise RuntimeError("internal: FOLD_DONE with no fold under way")
         k, turn, contact = self._fold
         self.counters["folds"] += 1
         angle = float(s["Angle"])
@@ -711,8 +722,7 @@ class OnlineHostCore:
     # ------------------------------------------------------------------------------------
     # probing
     # ------------------------------------------------------------------------------------
-    def _probe_next(self, out) -> None:
-        p = self._probe
+    def _probe_next(self, p: _Probe, out) -> None:
         a = p.aims[p.next]
         act = self.model.actuator
         node = p.at + 1
@@ -757,10 +767,9 @@ class OnlineHostCore:
         self._pre = _PreSwing(node, seq, aim, due)
         self.counters["pre_swings"] += 1
 
-    def _on_pre_answer(self, fn: int, s: dict, out) -> None:
+    def _on_pre_answer(self, pre: _PreSwing, fn: int, s: dict, out) -> None:
         """The pre-swing's ACK or PROBE_RESULT. A refusal is not acted on (the probe itself
         is refused then, and halts the fold); a result says the link stands at the aim."""
-        pre = self._pre
         if fn == Fn.ACK:
             if s["Result"]:
                 self.counters["pre_swing_refused"] += 1
@@ -787,6 +796,8 @@ class OnlineHostCore:
 
     def _on_probe_result(self, node: int, s: dict, out) -> None:
         p = self._probe
+        if p is None:  # PROBE_RESULT answers only the command _probe_next sent
+            raise RuntimeError("internal: PROBE_RESULT with no probe under way")
         if int(s["Outcome"]) != 0:
             self._halt(out, f"link {node}: probe outcome {int(s['Outcome'])}", node, "probe")
             return
@@ -805,9 +816,9 @@ class OnlineHostCore:
         c = self._cmd
         if name == "cmd" and c is not None and c.waiting:
             c.waiting = False
-            self._attempt(out)
+            self._attempt(c, out)
         elif name == "busy" and c is not None and not c.waiting:
-            self._attempt(out)
+            self._attempt(c, out)
         elif name == "enum":
             self._on_enum_timer(out)
         elif name == "settle" and self.phase == "check":
@@ -849,7 +860,7 @@ class OnlineHostCore:
         pre = self._pre
         if pre is not None and fn in (Fn.ACK, Fn.PROBE_RESULT) and node == pre.node and \
                 s["Seq"] == pre.seq and (fn == Fn.PROBE_RESULT or s["Function"] == Fn.PROBE_CMD):
-            self._on_pre_answer(fn, s, out)
+            self._on_pre_answer(pre, fn, s, out)
             return
         if fn in (Fn.FOLD_DONE, Fn.PROBE_RESULT):
             c = self._answers(fn, node, s["Seq"])

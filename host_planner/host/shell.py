@@ -16,11 +16,13 @@ from __future__ import annotations
 
 import asyncio
 from collections import deque
+from collections.abc import Callable
 from typing import Any
 
 from bus.frame import Frame
 from bus.interface import Bus
 from bus.interface import BusLost as BusGone
+from bus.port import Port
 
 from .events import (
     BusLost,
@@ -37,17 +39,26 @@ from .events import (
 )
 
 
+def _not_attached(*_args: object) -> Any:
+    raise RuntimeError("HostShell.attach() has not run")
+
+
 class HostShell:
     def __init__(self, core: Core, bus: Bus, name: str = "host"):
         self.core = core
         self.bus = bus
         self.name = name
-        self.port = None
+        self.port: Port | None = None
         self._timers: dict[str, Any] = {}
         self._queue: deque = deque()
         self._busy = False
         self._done: asyncio.Future | None = None
         self.loop: asyncio.AbstractEventLoop | None = None
+        # the attached loop's and port's methods, bound once by attach(): the per-frame
+        # paths call them without a None check
+        self._time: Callable[[], float] = _not_attached
+        self._call_at: Callable[..., asyncio.TimerHandle] = _not_attached
+        self._tx: Callable[[Frame], None] = _not_attached
         self.sent = 0
         self.send_errors = 0
 
@@ -56,17 +67,17 @@ class HostShell:
         if frame.is_error or frame.is_remote or not frame.is_extended:
             self.core.counters["not_data"] += 1
             return
-        self._feed(FrameIn(self.loop.time(), frame.arbitration_id, frame.data))
+        self._feed(FrameIn(self._time(), frame.arbitration_id, frame.data))
 
     def _on_lost(self, lost: BusGone) -> None:
-        self._feed(BusLost(self.loop.time(), str(lost)))
+        self._feed(BusLost(self._time(), str(lost)))
 
     def _on_controller(self, state: str, _frame: Frame) -> None:
-        self._feed(ControllerState(self.loop.time(), state))
+        self._feed(ControllerState(self._time(), state))
 
     def _on_timer(self, name: str) -> None:
         self._timers.pop(name, None)
-        self._feed(TimerFired(self.loop.time(), name))
+        self._feed(TimerFired(self._time(), name))
 
     def _feed(self, ev) -> None:
         self._queue.append(ev)
@@ -81,12 +92,11 @@ class HostShell:
 
     # -- outputs --------------------------------------------------------------------------
     def _execute(self, actions) -> None:
-        loop = self.loop
         for a in actions:
             t = type(a)
             if t is SendFrame:
                 try:
-                    self.port.send(Frame(a.arbitration_id, a.data))
+                    self._tx(Frame(a.arbitration_id, a.data))
                     self.sent += 1
                 except Exception:  # a full tx queue or a closed interface: retries cover it
                     self.send_errors += 1
@@ -95,7 +105,7 @@ class HostShell:
                 h = self._timers.pop(a.name, None)
                 if h is not None:
                     h.cancel()
-                self._timers[a.name] = loop.call_at(a.at, self._on_timer, a.name)
+                self._timers[a.name] = self._call_at(a.at, self._on_timer, a.name)
             elif t is CancelTimer:
                 h = self._timers.pop(a.name, None)
                 if h is not None:
@@ -111,8 +121,10 @@ class HostShell:
     def attach(self) -> None:
         if self.loop is None:
             self.loop = asyncio.get_running_loop()
+        self._time, self._call_at = self.loop.time, self.loop.call_at
         if self.port is None:
             self.port = self.bus.attach(self.name, callback=self._on_frame)
+            self._tx = self.port.send
             self.bus.add_loss_listener(self._on_lost)
             states = getattr(self.bus, "add_state_listener", None)  # python-can interfaces
             if states is not None:
@@ -121,20 +133,22 @@ class HostShell:
     async def run(self, timeout: float | None = None) -> Outcome:
         """Run the core to its outcome (``timeout`` in loop seconds: then a halted outcome)."""
         self.loop = asyncio.get_running_loop()
-        self._done = self.loop.create_future()
+        done = self._done = self.loop.create_future()
         self.attach()
-        self._feed(Start(self.loop.time()))
+        self._feed(Start(self._time()))
         try:
             if timeout is None:
-                return await self._done
-            return await asyncio.wait_for(asyncio.shield(self._done), timeout)
+                return await done
+            return await asyncio.wait_for(asyncio.shield(done), timeout)
         except TimeoutError:
             oc = Outcome(False, "halted", f"host gave up after {timeout:g} s "
-                         f"(phase {self.core.phase})", 0, "host_timeout", self.loop.time())
+                         f"(phase {self.core.phase})", 0, "host_timeout", self._time())
             self.core.outcome = oc
             # stop everything that may still move
             try:
-                self.port.send_msg("ESTOP", Reason=1, Session=self.core.session, Culprit=0)
+                if self.port is not None:
+                    self.port.send_msg("ESTOP", Reason=1, Session=self.core.session,
+                                       Culprit=0)
             except Exception:
                 pass
             return oc

@@ -97,6 +97,8 @@ class SweepDriver:
     def on_timer(self) -> Ask | Stop:
         """The wait is over: ask the silent links again, or name the first of them."""
         sw = self.sweep
+        if sw is None:  # the "verify" timer is set only by start()
+            raise RuntimeError("internal: sweep timer with no sweep under way")
         sw.rounds += 1
         if sw.rounds > self.cfg.status_retries:
             k = min(sw.missing)

@@ -71,7 +71,7 @@ def verify_vertices(
     t0 = time.perf_counter()
     d = np.diff(V, axis=0)
     _check_lengths(rep, d, l, tol)
-    ok_t = None if turns is None else _turns_agree(d, turns)  # compared with the edges, below
+    ok_t = turns is None or _turns_agree(d, turns)  # compared with the edges, below
     del d
     st = _check_lattice(rep, V, l, tol)
     rep.timings["lattice"] = time.perf_counter() - t0
@@ -154,9 +154,9 @@ def _check_edges(rep: VerifyReport, V: np.ndarray, st: _Structure, l: float, tol
     ue = sk[firsts & ~zero[order]]
     del lo, hi, ekey, order, sk, is_first, firsts
     rep.repeated_edges = int(repeat.sum())
-    rep.first_repeated_link = int(np.argmax(repeat)) + 1 if rep.repeated_edges else None
+    rep.first_repeated_link = None
     if rep.repeated_edges:
-        k = rep.first_repeated_link
+        k = rep.first_repeated_link = int(np.argmax(repeat)) + 1
         rep.failures.append(f"link {k} reuses the edge p{k - 1}-p{k} already laid by an "
                             f"earlier link")
     # links meeting other than at endpoints (general test; on the lattice implied by the above)

@@ -73,9 +73,9 @@ def _bends(ids_a: np.ndarray, pos: np.ndarray,
     P = np.asarray(pos, dtype=float)[ids_a]
     vec = np.diff(P, axis=0)
     del P
-    vx = memoryview(np.ascontiguousarray(vec[:, 0]))
-    vy = memoryview(np.ascontiguousarray(vec[:, 1]))
-    nrm = memoryview(np.hypot(vec[:, 0], vec[:, 1]))
+    vx = np.ascontiguousarray(vec[:, 0]).data  # memoryviews: fast scalar reads
+    vy = np.ascontiguousarray(vec[:, 1]).data
+    nrm = np.ascontiguousarray(np.hypot(vec[:, 0], vec[:, 1])).data
     del vec
     eps = 1e-6
 

@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import os
 import time
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
+
+if TYPE_CHECKING:
+    from concurrent.futures import Future, ProcessPoolExecutor
 
 
 class FeatureSizeSummary(NamedTuple):
@@ -53,38 +56,40 @@ class FeatureSizeJob:
                  progress=None):
         self._args = (polygon, refine, link_length)
         self._progress = progress
-        self._pool = self._future = None
+        # the worker's pool and the future of its answer (None: computed inline)
+        self._worker: tuple[ProcessPoolExecutor, Future] | None = None
         if background and spare_core():
             import concurrent.futures
             import multiprocessing
 
             try:
-                self._pool = concurrent.futures.ProcessPoolExecutor(
+                pool = concurrent.futures.ProcessPoolExecutor(
                     max_workers=1, mp_context=multiprocessing.get_context("fork"))
-                self._future = self._pool.submit(_feature_size, *self._args)
+                self._worker = (pool, pool.submit(_feature_size, *self._args))
             except OSError:  # no process to spare: compute inline in result()
-                self._pool = self._future = None
+                self._worker = None
 
     @property
     def in_background(self) -> bool:
-        return self._future is not None
+        return self._worker is not None
 
     def cancel(self) -> None:
         """Stop waiting for the worker (it ends on its own)."""
-        if self._future is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._future = None
+        if self._worker is not None:
+            self._worker[0].shutdown(wait=False, cancel_futures=True)
+            self._worker = None
 
     def result(self):
         """(FeatureSizeSummary, seconds of computing it)."""
-        if self._future is None:
+        if self._worker is None:
             return _feature_size(*self._args, progress=self._progress)
         from concurrent.futures.process import BrokenProcessPool
 
+        pool, future = self._worker
         try:
-            return self._future.result()
+            return future.result()
         except BrokenProcessPool:
             return _feature_size(*self._args)
         finally:
-            self._pool.shutdown()
-            self._future = None
+            pool.shutdown()
+            self._worker = None

@@ -45,7 +45,7 @@ class ArgumentParser(argparse.ArgumentParser):
         msg = " ".join(message.split())
         self.exit(EXIT_INPUT, f"{self.prog}: error: {msg} (see {self.prog} -h)\n")
 
-    def parse_args(self, args=None, namespace=None):  # type: ignore[override]
+    def parse_args(self, args=None, namespace=None):
         """As argparse, but arguments left over are the chosen subcommand's error."""
         ns, extras = self.parse_known_args(args, namespace)
         if extras:

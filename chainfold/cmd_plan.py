@@ -175,7 +175,12 @@ def _fold(args, poly, progress) -> _Planned:
         job = _feature_size_job(args, poly, progress)
     fs, t_fs = (None, 0.0) if job is None or job.in_background else job.result()
     t_lfs = time.perf_counter()
-    l = float(args.l) if args.l is not None else fs.r / 4.0
+    if args.l is not None:
+        l = float(args.l)
+    elif fs is None:  # without -l the job runs inline (_feature_size_job)
+        raise RuntimeError("internal: no -l and no feature size")
+    else:
+        l = fs.r / 4.0
     est = _components_estimate(poly, l)
     if est > MAX_COMPONENTS:
         if fs is None:  # (-l given: r names the feature that a larger l must resolve)
@@ -196,7 +201,7 @@ def _fold(args, poly, progress) -> _Planned:
         if job is not None:
             job.cancel()
         raise
-    if bg:
+    if job is not None and bg:
         fs, t_fs = job.result()
         res.r = res.plan.r = float(fs.r)
     return _Planned(res, fs, t_fs, bg, l, time.perf_counter() - t_lfs)

@@ -148,8 +148,8 @@ def _draw(plan, path: str, shape=None) -> None:
 
         from chainfold.sim.draw import draw_structure
     except ImportError:
-        draw_structure = None
-    if draw_structure is not None:
+        pass
+    else:
         lat = [(x["node"], x["onto_vertex"]) for x in plan.meta.get("latches", [])
                if x.get("onto_vertex") is not None]
         st = SimpleNamespace(vertices=plan.vertices, latches=lat, faults=[])

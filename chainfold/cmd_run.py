@@ -102,8 +102,8 @@ def load_region(spec: str):
     try:
         from chainfold.cmd_plan import resolve_shape
     except ImportError:
-        resolve_shape = None
-    if resolve_shape is not None:
+        pass
+    else:
         return resolve_shape(spec)[0]
     from host_planner.shape_io import builtin_shape, load_shape
     if Path(spec).exists():

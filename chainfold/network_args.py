@@ -145,7 +145,8 @@ def channel_layout(args, n_links: int, channels: int, *, fleet: bool = True) -> 
             raise InputError(f"{n_links} links do not fill {k} segments evenly "
                              f"({per} per segment make {layout.n_segments}); give "
                              f"--segment-size, or {layout.n_segments} segments")
-    else:
+    else:  # k None: size was given (both None took the channels' count above)
+        assert size is not None
         layout = Layout(n_links, size)
     if fleet and layout.n_segments != channels:
         raise InputError(f"{n_links} links at {layout.segment_size} nodes per segment make "

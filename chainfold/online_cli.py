@@ -160,7 +160,7 @@ def online_host_report(core, outcome, bus, run_s: float, wall_s: float, model) -
     from host_planner.host.timing import actuation_bound
     from host_planner.lattice import direction, turn_code
 
-    chain = [tuple(int(c) for c in v) for v in (
+    chain = [(int(v[0]), int(v[1])) for v in (
         core.result.chain if core.result is not None else list(core.chain[: core.folded]))]
     n = len(chain) - 1
     turns = [0] + [turn_code(direction(chain[k - 2], chain[k - 1]),

@@ -77,7 +77,7 @@ def first_bad_link(plan, rep) -> tuple[int | None, str] | None:
         turn = (np.diff(ang) + math.pi) % (2 * math.pi) - math.pi
         geo = np.round(turn / (math.pi / 3)).astype(np.int64)
         t = np.asarray(plan.turns, dtype=np.int64).reshape(-1)
-        bad = np.flatnonzero(geo != t) if len(t) == len(geo) else []
+        bad = np.flatnonzero(geo != t) if len(t) == len(geo) else np.zeros(0, np.intp)
         if len(t) != len(geo):
             found.append((1, 3, f"the plan has {len(t)} turns for {len(geo)} joints"))
         elif len(bad):

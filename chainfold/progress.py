@@ -67,8 +67,8 @@ class Progress:
     def _show(self) -> None:
         with self._lock:
             if self._status is None and self._timer is not None:
-                self._status = self._rich_console().status(f"{self._text} ...")
-                self._status.start()
+                status = self._status = self._rich_console().status(f"{self._text} ...")
+                status.start()
 
     def close(self) -> None:
         with self._lock:

@@ -45,7 +45,7 @@ def scan(path, *, strict: bool = False, bitrate: int = 1_000_000, window: float 
     from .network import ForwardedCopies, SegmentLoads
     dec = Decoder()
     summ = Summary(bitrate, window)
-    summ.segments = SegmentLoads(bitrate, window)
+    segments = summ.segments = SegmentLoads(bitrate, window)
     copies = ForwardedCopies()
     rec = Reconstructor() if reconstruct else None
 
@@ -59,7 +59,7 @@ def scan(path, *, strict: bool = False, bitrate: int = 1_000_000, window: float 
     add = summ.add
     host = dec.host_fns
     radd = rec.add if rec is not None else None
-    seg_add = summ.segments.add
+    seg_add = segments.add
     is_copy = copies.is_copy
     for lineno, f in src:
         seg_add(f)

@@ -19,7 +19,7 @@ Human lines look like::
 from __future__ import annotations
 
 import json
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 from bus.codec import DecodeError, default_codec
 from bus.errors import describe_error
@@ -39,22 +39,36 @@ def _error_text(info: dict) -> str:
 
 
 # -- messages ----------------------------------------------------------------------------------
-class Item(NamedTuple):
-    """One classified frame. ``kind`` msg/error/foreign; for msg: name, node, signals (raw ints
-    for enumerated signals, physical values otherwise), fn; for foreign: ``reason``."""
+class Message(NamedTuple):
+    """A frame of ours decoded: name, node, signals (raw ints for enumerated signals, physical
+    values otherwise), fn."""
 
-    kind: str
-    name: str | None
-    node: int | None
-    signals: dict | None
-    fn: int | None
-    reason: str | None
+    kind: Literal["msg"]
+    name: str
+    node: int
+    signals: dict
+    fn: int
+    reason: None = None
 
 
-_ERROR = Item("error", None, None, None, None, None)
-_REMOTE = Item("foreign", None, None, None, None, "remote")
-_FD = Item("foreign", None, None, None, None, "fd")
-_STD = Item("foreign", None, None, None, None, "standard_id")
+class NotOurs(NamedTuple):
+    """An error frame (``kind`` "error") or a frame not of ours ("foreign", and why)."""
+
+    kind: Literal["error", "foreign"]
+    name: None = None
+    node: None = None
+    signals: None = None
+    fn: None = None
+    reason: str | None = None
+
+
+#: one classified frame: ``item.kind == "msg"`` tells a :class:`Message`
+Item = Message | NotOurs
+
+_ERROR = NotOurs("error")
+_REMOTE = NotOurs("foreign", reason="remote")
+_FD = NotOurs("foreign", reason="fd")
+_STD = NotOurs("foreign", reason="standard_id")
 
 
 def ident_str(frame) -> str:
@@ -179,12 +193,12 @@ class Decoder:
             if not v & spec.reserved:
                 sig = spec.fast_decode(v)
                 if sig is not None:
-                    return Item("msg", spec.name, arb & NODE_MASK, sig, spec.fn, None)
+                    return Message("msg", spec.name, arb & NODE_MASK, sig, spec.fn)
         try:
             d = self._decode(arb, data)
         except DecodeError as e:
-            return Item("foreign", None, None, None, None, e.kind)
-        return Item("msg", d.name, d.node, d.signals, d.fn, None)
+            return NotOurs("foreign", reason=e.kind)
+        return Message("msg", d.name, d.node, d.signals, d.fn)
 
     def is_host(self, fn: int) -> bool:
         return fn in self.host_fns

@@ -346,7 +346,7 @@ class Reconstruction:
         }
 
     def text(self, rows: int = 30) -> str:
-        out = []
+        out: list[str] = []
         add = out.append
         add(f"== reconstruct (session {self.session}) ==")
         exp = f" of {self.expected_links} ({self.expected_from})" if self.expected_links else ""
@@ -362,10 +362,10 @@ class Reconstruction:
         add("  " + ("sequential" if not self.out_of_order else
                     f"out of order: {len(self.out_of_order)} nodes, first "
                     f"{self.out_of_order[:10]}"))
-        if self.n_links:
-            add(f"max rounding error: {self.rounding_error:.2f} deg (node {self.rounding_node}: "
-                f"{self.angles[self.rounding_node - 1]:.2f} deg -> "
-                f"{60 * int(self.turns_all[self.rounding_node - 1]):+d})")
+        node = self.rounding_node  # set with the first link
+        if self.n_links and node is not None:
+            add(f"max rounding error: {self.rounding_error:.2f} deg (node {node}: "
+                f"{self.angles[node - 1]:.2f} deg -> {60 * int(self.turns_all[node - 1]):+d})")
         for r in self.folds[:rows] if self.n_links <= rows else []:
             if r is not None:
                 add(f"  node {r.node:<5} t={r.t_first:.6f} angle {r.angle:8.2f} deg -> "

@@ -183,10 +183,11 @@ async def reinject_async(path, *, base=None, plan_json=None, shape=None, n_links
     links, t_last, nlog, t_first, back, origin = _scan_links(path, strict, fmt, dec)
     links = n_links or links
     res.log_frames = nlog
-    if back is not None or (t_first is not None and t_last - t_first > MAX_SPAN_S):
+    span = t_last - t_first if t_first is not None and t_last is not None else 0.0
+    if back is not None or span > MAX_SPAN_S:
         res.notes.append(f"timestamps go back at line {back}: cannot re-inject out of time order"
                          if back is not None else
-                         f"the log spans {t_last - t_first:.0f} s (more than {MAX_SPAN_S:.0f} s"
+                         f"the log spans {span:.0f} s (more than {MAX_SPAN_S:.0f} s"
                          "): not re-injected")
         return res
     if not links:
@@ -243,7 +244,7 @@ async def reinject_async(path, *, base=None, plan_json=None, shape=None, n_links
         replay.schedule(replay.next_host())
         await asyncio.sleep(max(0.0, t_end))
         await asyncio.sleep(0)
-        res.sim_time = rig.loop.time() - rig.t0
+        res.sim_time = asyncio.get_running_loop().time() - rig.t0  # the rig's loop
     cmp.finish()
     res.identical = res.first_diff is None and res.compared == nlog
     return res
@@ -292,7 +293,7 @@ class _Comparison:
                               "expected": _describe(self.dec, exp, exp.channel
                                                     if self.iface else None),
                               "got": _describe(self.dec, got, None if segment is None else
-                                               _name_of(self.iface, segment))}
+                                               _name_of(self.iface or {}, segment))}
             self.done = True
             return
         dt = abs(frame.timestamp - self.t0 + self.off - exp.timestamp)

@@ -19,11 +19,15 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from typing import TYPE_CHECKING, Any
 
 from bus.errors import error_classes
 
 from .bits import wire_bits
 from .decode import Item, ident_str
+
+if TYPE_CHECKING:
+    from .network import SegmentLoads
 
 EXAMPLES = 10
 
@@ -56,7 +60,7 @@ class Summary:
         self.malformed = 0
         self.malformed_examples: list[dict] = []
         self._wus = max(1, round(self.window * 1e6))
-        self.segments = None   # .network.SegmentLoads (set by replay.scan)
+        self.segments: SegmentLoads | None = None   # set by replay.scan
         self.copies = 0        # frames a gateway forwarded (left out of the figures above)
 
     def add(self, frame, item: Item, host_fns: frozenset) -> None:
@@ -143,7 +147,7 @@ class Summary:
 
     def to_json(self, series: bool = True) -> dict:
         lmax, tmax = self.load_max()
-        d = {
+        d: dict[str, Any] = {
             "frames": self.frames,
             "t_first": self.t_first, "t_last": self.t_last, "duration": self.duration,
             "timestamps_backwards": self.backwards,
@@ -171,7 +175,7 @@ class Summary:
         return d
 
     def text(self, rows: int = 20) -> str:
-        out = []
+        out: list[str] = []
         add = out.append
         add("== summary ==")
         if self.t_first is None:
@@ -200,12 +204,13 @@ class Summary:
                 else:
                     add("  busiest: " + ", ".join(f"{nd}: {n}" for nd, n in nodes.most_common(10)))
         lmax, tmax = self.load_max()
-        seg = self.segments is not None and self.segments.segmented
-        if seg:
-            add(f"a segmented network: {len(self.segments.per)} interfaces; every frame "
+        segs = self.segments
+        seg = segs is not None and segs.segmented
+        if segs is not None and seg:
+            add(f"a segmented network: {len(segs.per)} interfaces; every frame "
                 f"counted once, where it started ({self.copies} copies forwarded by gateways "
                 f"left out)")
-            out.extend(self.segments.text(rows))
+            out.extend(segs.text(rows))
         else:
             add(f"bus load at {self.bitrate} bit/s, windows of {self.window:g} s: mean "
                 f"{100 * self.load_mean():.2f} %, max {100 * lmax:.2f} % (window at "

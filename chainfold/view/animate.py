@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from host_planner.draw import as_segments
+
 from .scan import MARKER_KINDS
 from .timeline import FAULTED, LATCHED, STATES, TURNING
 
@@ -35,6 +37,7 @@ def write_animation(view, path: str, *, kind: str = "gif", frames: int = 120, fp
     import matplotlib.pyplot as plt
     from matplotlib import animation
 
+    writer: animation.AbstractMovieWriter
     if kind == "gif":
         writer = animation.PillowWriter(fps=fps)
     elif kind == "mp4":
@@ -89,8 +92,8 @@ class _Scene:
             from matplotlib.patches import PathPatch
             from matplotlib.path import Path as MPath
             verts, codes = [], []
-            for r in rings:
-                r = np.asarray(r, float)
+            for ring in rings:
+                r = np.asarray(ring, float)
                 verts.extend(r.tolist())
                 codes.extend([MPath.MOVETO] + [MPath.LINETO] * (len(r) - 2) + [MPath.CLOSEPOLY])
             ax.add_patch(PathPatch(MPath(verts, codes), facecolor="#e7eef8", edgecolor="#9fb4d3",
@@ -106,7 +109,7 @@ class _Scene:
         tl, lw = self.tl, self.lw
         if self.view.plan is not None:
             P = np.asarray(self.view.plan.vertices, float)
-            ax.add_collection(LineCollection(np.stack([P[:-1], P[1:]], 1),
+            ax.add_collection(LineCollection(as_segments(np.stack([P[:-1], P[1:]], 1)),
                                              colors=COLORS["waiting"], linewidths=lw * 0.6,
                                              zorder=1))
         self.dashed_role = np.isin(tl.role, [3, 4])  # ROLES: connector, climb
@@ -153,8 +156,8 @@ class _Scene:
         d = self.dashed_role[idx]
         for lines, part in ((self.solid, ~d), (self.dashed, d)):
             lines.set_segments(seg[part])
-            lines.set_color(cols[part] if len(st) else [])
-            lines.set_linewidths(widths[part] if len(st) else [lw])
+            lines.set_color(cols[part].tolist() if len(st) else [])
+            lines.set_linewidth(widths[part].tolist() if len(st) else [lw])
         lat = seg[st == LATCHED, 1] if len(st) else np.zeros((0, 2))
         self.tips.set_offsets(lat if len(lat) else np.zeros((0, 2)))
         bad = seg[st == FAULTED, 1] if len(st) else np.zeros((0, 2))

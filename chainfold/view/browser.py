@@ -100,8 +100,12 @@ def open_view(browser, path: str | Path, *, width: int = 1400, height: int = 100
     vp = ViewPage(page, url)
     page.on("console", lambda m: vp.console.append((m.type, m.text)))
     page.on("pageerror", lambda e: vp.page_errors.append(str(e)))
-    page.on("request", lambda r: r.url != url and not r.url.startswith("data:") and
-            vp.requests.append(r.url))
+
+    def on_request(r) -> None:
+        if r.url != url and not r.url.startswith("data:"):
+            vp.requests.append(r.url)
+
+    page.on("request", on_request)
     page.goto(url)
     wait_for(page, "!!(window.chainfoldView && window.chainfoldView.ready) || "
                    "!document.getElementById('error').hidden", timeout_ms)

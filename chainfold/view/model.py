@@ -157,7 +157,7 @@ def build_view(log: str, *, plan=None, region=None, report: dict | None = None,
     tl = build_timeline(recon, scan, lambda x: round((x - t0) * 1e6) / 1e6,
                         labels=getattr(plan, "labels", None),
                         culprit=outcome["culprit"] or None, halt_t=halt_t)
-    halt = (halt_i, halt_t) if halted and halt_i is not None else None
+    halt = (halt_i, halt_t) if halt_i is not None and halt_t is not None else None
     markers, kinds = _markers(rel, t0, mf, mk, injected, halt,
                               tl if outcome["ok"] and tl.n_structure else None)
     if scan.ours == 0 and scan.n:

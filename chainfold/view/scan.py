@@ -64,7 +64,7 @@ class LogScan:
         self.path = str(path)
         self.decoder = Decoder()
         self.summary = Summary(bitrate, window)
-        self.summary.segments = SegmentLoads(bitrate, window)
+        self.segments = self.summary.segments = SegmentLoads(bitrate, window)
         self.rec = Reconstructor()
         self.classes: list[str] = []
         self._cls: dict = {}
@@ -103,7 +103,7 @@ class LogScan:
         m_frame, m_kind = self.m_frame, self.m_kind
         last: dict[int, bytes] = {}
         by_fn: dict[int, int] = {}
-        seg_add = self.summary.segments.add
+        seg_add = self.segments.add
         is_copy = ForwardedCopies().is_copy
         for lineno, f in self.src:
             seg_add(f)
@@ -122,8 +122,7 @@ class LogScan:
             dlen.append(min(len(d), 255))
             data += d[:255]
             line.append(lineno)
-            kind = it.kind
-            if kind == "msg":
+            if it.kind == "msg":
                 fn = it.fn
                 c = by_fn.get(fn)
                 if c is None:
@@ -143,7 +142,7 @@ class LogScan:
                 if mark is not None:
                     m_frame.append(i)
                     m_kind.append(_K.get(mark, _CMD))
-            elif kind == "error":
+            elif it.kind == "error":
                 cls.append(self._class("error"))
                 m_frame.append(i)
                 m_kind.append(_K["error"])

@@ -153,6 +153,7 @@ class Walk:
         self.outside_links: list[int] = []
         self.slits = 0  # slits whose mouth the walk linked across (_pocket_ahead)
         self.walled_in = 0  # junctions that left their bottom edge out (_foot_walled_in)
+        self.apex_junctions = 0  # junctions from outside ending on the apex (_up_from_apex)
 
     # --- membership ---------------------------------------------------------------------------
     def inside(self, c: int, j: int) -> bool:
@@ -524,6 +525,8 @@ def junction(
         w.run([(1 - xr, -2 * j) for j in range(b - 1, a - 2, -1)], sl)  # _rot((xr, 2j + 1))
         w.folded.update([(-x, -j) for j in range(a, b + 1)])
     if outside:
+        if w.is_used(u0, f(B(x, a - 1))):
+            return _up_from_apex(w, f(B(x, a - 1)))
         # back to the climbing layer: B(a-1) is fixed by A(a-1), the bottom edge stays out, and
         # the walk goes on from where it came up
         w.step(u0, "connector")
@@ -533,6 +536,20 @@ def junction(
         return out
     S(A(x, a))
     return f(A(x, a)), f(B(x - 1, a - 1))
+
+
+def _up_from_apex(w: Walk, b: Vertex) -> tuple[Vertex, Vertex]:
+    """A junction reached from outside (the tip A(a-1) on a climbing layer) whose far line has
+    come down to B(a-1) = ``b``, the climbing apex the walk came over to the tip (the strip's
+    column has a one-row gap below its foot: the deep comb at 45 degrees).  Nothing is
+    pending; the rhombus A(a-1) B(a-1) B(a) A(a) stays unbraced (its diagonal, the strip's
+    bottom edge, is left out), and the walk goes on from ``b`` up the strip's far line, round
+    the outside.  Returns (tip, previous boundary vertex)."""
+    p = outer_side(w, b)
+    if p is None:
+        raise FoldError(f"internal: the junction's far line came down to {b}, walled in")
+    w.apex_junctions += 1
+    return b, p
 
 
 def _foot_walled_in(w: Walk, b: Vertex, foot: Vertex):
@@ -1047,7 +1064,8 @@ def _arrive(w: Walk, u: Vertex):
                 and f(B(x - 1, a - 1)) in w.rigid
                 and f(A(x, a)) not in w.rigid
                 and not w.is_used(u, f(A(x, a)))
-                and not w.is_used(u, f(B(x, a - 1)))  # the link back to the climbing layer
+                # the link back to the climbing layer, or the apex came over (_up_from_apex)
+                and (not w.is_used(u, f(B(x, a - 1))) or f(B(x, a - 1)) == w.chain[-2])
                 and unf(x, a)
                 and not unf(x, a - 1)
                 and not w.reserved(u, f(A(x, a)))

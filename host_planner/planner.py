@@ -45,7 +45,10 @@ AUTO_ANGLES = (0.0, 111.0, 43.0, 154.0, 85.0, 16.0, 128.0, 59.0)
 OFFSETS, OFFSETS_KEPT = 12, 36
 
 #: How far outside the shape the climbing may reach (in l) before another offset is tried, and
-#: how many more offsets a plan within the verifier's bound but beyond this waits for.
+#: how many more offsets a plan within the verifier's bound but beyond this waits for when the
+#: planner chooses the angle (at a kept angle it waits for all of them, on the lattice and on
+#: the lattice turned: bench/shapes.py's sweep had 9 of 792 plans past 2.5 l with 4, most of
+#: them with offsets within it further on, mostly on the turned lattice).
 REACH_WANTED, REACH_TRIES = 2.5, 4
 
 
@@ -183,7 +186,7 @@ def plan_shape(
         link_length, r = default_link_length(polygon)
     if angle_deg is not None:
         n = OFFSETS_KEPT if attempts is None else attempts
-        return _angle(polygon, float(link_length), float(angle_deg), n, r)
+        return _angle(polygon, float(link_length), float(angle_deg), n, r, reach_tries=n)
     attempts = OFFSETS if attempts is None else attempts
     first: Exception | None = None
     tried: list[str] = []
@@ -202,21 +205,24 @@ def plan_shape(
                     f"link length")
 
 
-def _angle(polygon, link_length: float, angle: float, attempts: int, r) -> PlanningResult:
+def _angle(polygon, link_length: float, angle: float, attempts: int, r,
+           reach_tries: int = REACH_TRIES) -> PlanningResult:
     """The offset search at one lattice angle, and when it fails (or its plan's climbing reaches
     beyond :data:`REACH_WANTED` at every offset), on the same lattice turned by 180 degrees (the
     same lines, so the angle is kept: the walk starts at the other end, the right-upmost strip,
     and meets other corners; it folds about a third of the cases refused at the angle as given
     in bench/shapes.py's sweep).  Raises the first search's refusal, or the turned one's when
-    only its plans, or its plans nearer, left a shape point uncovered."""
+    only its plans, or its plans nearer, left a shape point uncovered.  ``reach_tries``: how
+    many more offsets a plan beyond :data:`REACH_WANTED` waits for, in each search."""
     def turned() -> PlanningResult:
         res = _OffsetSearch(polygon, make_frame(polygon, link_length, angle + 180.0),
-                            attempts, r).run()
+                            attempts, r, reach_tries).run()
         res.turned = True
         return res
 
     try:
-        res = _OffsetSearch(polygon, make_frame(polygon, link_length, angle), attempts, r).run()
+        res = _OffsetSearch(polygon, make_frame(polygon, link_length, angle), attempts, r,
+                            reach_tries).run()
     except FoldError as first:
         try:
             res = turned()
@@ -267,8 +273,10 @@ class _OffsetSearch:
     choices), in a fixed order, until a walk folds and its plan passes the planner's checks;
     the failures are kept for the refusal."""
 
-    def __init__(self, polygon, base: LatticeFrame, attempts: int, r: float | None):
+    def __init__(self, polygon, base: LatticeFrame, attempts: int, r: float | None,
+                 reach_tries: int = REACH_TRIES):
         self.polygon, self.base, self.r = polygon, base, r
+        self.reach_tries = reach_tries  # attempts a plan beyond REACH_WANTED waits for
         self.holes = len(polygon.interiors)
         self.n_offsets = max(attempts, HOLE_OFFSETS) if self.holes else attempts
         self.failures: list[str] = []
@@ -303,7 +311,7 @@ class _OffsetSearch:
                         return got
                     if self.fallback is not None:
                         self.waited += 1
-                        if self.waited > REACH_TRIES:
+                        if self.waited > self.reach_tries:
                             return self.fallback[1]
         if self.fallback is not None:
             return self.fallback[1]

@@ -11,7 +11,7 @@ from chainfold.cli import main
 from chainfold.hard_shapes import comb, families, hard_shapes
 from host_planner import planner
 from host_planner.errors import LatticeError
-from host_planner.fold import FoldError
+from host_planner.fold import FoldError, _start_strip, fold_components
 from host_planner.planner import AUTO_ANGLES, REACH_WANTED, lattice_offsets, plan_shape
 from host_planner.shape_io import builtin_shape
 from host_planner.sublattice import ShapeMembership, make_frame
@@ -59,14 +59,49 @@ def test_sample_of_the_sweep_folds_within_the_bounds(name, r, k, angle):
 
 def test_climbing_reach_is_kept_to_the_wanted_bound_where_an_offset_allows():
     """A plan whose climbing reaches beyond 2.5 l is dropped for one that stays within it: the
-    M at 10 degrees, l = r/4, reaches 2.74-2.85 l at the offsets tried, the same lattice turned
-    by 180 degrees (the same lines, the angle kept) 2.5 l or less at its first.  (The comb at
-    45 degrees, this test's case before, no longer climbs that far at any offset.)"""
+    M at 10 degrees, l = r/4, reaches 2.63-2.94 l at every one of the 36 offsets of the angle
+    kept (all tried: a kept angle waits for every offset, planner.REACH_TRIES is for a chosen
+    one), the same lattice turned by 180 degrees (the same lines, the angle kept) 2.5 l or
+    less at its first.  (The comb at 45 degrees, this test's case before, no longer climbs
+    that far at any offset.)"""
     res, rep = _verified(SHAPES["M"], 0.4, 10.0)
     assert rep.coverage_out <= REACH_WANTED
     assert "a climbing layer reaches 2.85 l outside the shape (wanted 2.5 l)" in res.failures
-    assert res.failures[-1] == "lattice not turned: the climbing reaches 2.74 l outside"
+    assert len(res.failures) == planner.OFFSETS_KEPT + 1
+    assert res.failures[-1] == "lattice not turned: the climbing reaches 2.63 l outside"
     assert res.turned and res.angle == 10.0 and res.plan.lattice.angle_deg == 190.0
+    assert res.attempt == 0
+
+
+def test_a_kept_angle_waits_for_every_offset_before_reaching_past_the_wanted_bound():
+    """The M at 15 degrees, l = r/4: every offset of the lattice as given reaches 2.54-2.98 l,
+    the turned lattice's first 2.83 l and its 7th 2.5 l or less.  Waiting for 4 more offsets
+    after the first plan past 2.5 l (planner.REACH_TRIES, now only for an angle the planner
+    chooses), the plan returned reached 2.70 l; bench/shapes.py's spiral at 50 degrees, r/4,
+    went so from 2.86 to 2.43 l."""
+    poly = SHAPES["M"]
+    res, rep = _verified(poly, planner.default_link_length(poly)[1] / 4, 15.0)
+    assert res.angle == 15.0 and res.turned and res.attempt == 6
+    assert rep.coverage_out <= REACH_WANTED
+
+
+def test_a_junction_from_outside_ends_on_the_apex_the_walk_came_over():
+    """The deep comb at 45 degrees, l = r/4, lattice offset 1, junctions paired on only where
+    the strip ends no later than its neighbour (``pair_on`` 1): a strip's column has a one-row
+    gap below its foot, the walk climbs over the gap's apex to the tip below the strip, and
+    stopped there, 'the walk reached unfolded sub-lattice at lattice vertex (20, 112)', until
+    the junction's far line ended on that apex (fold._up_from_apex).  Now every component is
+    folded, and the verifier finds the chain rigid and simple: its one failure is the climbing
+    piled up round the teeth (why the planner still refuses this angle, docs/folding.md)."""
+    poly = SHAPES["comb deep"]
+    frame = list(lattice_offsets(make_frame(poly, 0.8000088295835861 / 4, 45.0), 2))[1]
+    m = ShapeMembership(poly, frame)
+    w = fold_components(m, _start_strip(m), m.n_components, pair_on=1)
+    assert len(w.folded) == m.n_components == 1992 and w.apex_junctions == 1
+    plan = planner.Plan.from_lattice_chain(w.chain, w.labels, frame)
+    rep = verify_plan(plan, poly)
+    assert rep.checks["rigid_steps"] and rep.checks["rigid_final"] and rep.checks["simple"]
+    assert rep.failures == ["link point [15.0492, 0.8149] is 3.246 l outside the shape"]
 
 
 # --------------------------------------------------------------------------------------------

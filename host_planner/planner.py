@@ -7,7 +7,7 @@ sequence, at most ``attempts`` tries).  A plan that leaves a shape point farther
 verifier's bound from every link (:func:`host_planner.verify.farthest_uncovered`) is dropped like
 a failed walk; when no offset covers, the refusal names the nearest miss.  A plan whose climbing
 reaches more than :data:`REACH_WANTED` l outside the shape is kept only when a few more offsets
-do no better.
+(at a kept angle: all of them, on the lattice and on the lattice turned) do no better.
 Without an angle, other lattice angles are tried (:data:`AUTO_ANGLES`) before refusing.  The
 offset and the angle that worked are recorded in the plan.
 """

@@ -104,6 +104,22 @@ def test_a_junction_from_outside_ends_on_the_apex_the_walk_came_over():
     assert rep.failures == ["link point [15.0492, 0.8149] is 3.246 l outside the shape"]
 
 
+@pytest.mark.parametrize("angle, last", [(45.0, 3.30), (50.0, 3.19)])
+def test_the_deep_comb_at_45_and_50_degrees_is_still_refused(angle, last):
+    """The cases of bench/shapes.py's sweep that do not fold (issue 17, open): the deep comb at
+    45 and 50 degrees, l = r/4 (and r/8).  Each lap of the walk folds a further piece of every
+    tooth, and the climbing layers pile up in the gaps past 3 l at every offset that folds, on
+    the lattice and on the lattice turned (at the others: a one-component first strip, or a
+    notch whose boundary edges share one climbing apex).  Kept exact: a walk that folds them
+    turns this test into the regression case it should be."""
+    poly = SHAPES["comb deep"]
+    with pytest.raises(FoldError) as e:
+        plan_shape(poly, 0.8000088295835861 / 4, angle)
+    assert str(e.value) == (f"the fold walk failed at 36 lattice offsets (last: a climbing layer "
+                            f"reaches {last:.2f} l outside the shape (bound 3 l)); try another "
+                            f"--angle or a smaller link length")
+
+
 # --------------------------------------------------------------------------------------------
 # slits: two folded strips side by side whose zig-zag was never laid
 

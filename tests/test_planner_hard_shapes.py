@@ -207,25 +207,28 @@ def test_angle_tried_in_turn_when_none_is_given(monkeypatch):
     real = planner._angle
     seen = []
 
-    def fails_at_zero(polygon, l, angle, attempts, r):
-        seen.append((angle, attempts))
+    def fails_at_zero(polygon, l, angle, attempts, r, reach_tries=planner.REACH_TRIES):
+        seen.append((angle, attempts, reach_tries))
         if angle == 0.0:
             raise FoldError("the fold walk failed at 12 lattice offsets (last: x); try another")
-        return real(polygon, l, angle, attempts, r)
+        return real(polygon, l, angle, attempts, r, reach_tries)
 
     monkeypatch.setattr(planner, "_angle", fails_at_zero)
     ell = builtin_shape("ell")
     res = plan_shape(ell, 0.8)
-    assert seen == [(0.0, planner.OFFSETS), (AUTO_ANGLES[1], planner.OFFSETS)]
+    tries = planner.REACH_TRIES
+    assert seen == [(0.0, planner.OFFSETS, tries), (AUTO_ANGLES[1], planner.OFFSETS, tries)]
     assert res.angle == AUTO_ANGLES[1]
     assert res.failures[0].startswith("angle 0: the fold walk failed")
     seen.clear()
     with pytest.raises(FoldError, match="failed at 12 lattice offsets"):
         plan_shape(ell, 0.8, 0.0)  # given: kept, refused, after more offsets than per angle
-    assert seen == [(0.0, planner.OFFSETS_KEPT)] and planner.OFFSETS_KEPT > planner.OFFSETS
+    # (and a plan past the wanted reach waits for every one of them)
+    assert seen == [(0.0, planner.OFFSETS_KEPT, planner.OFFSETS_KEPT)]
+    assert planner.OFFSETS_KEPT > planner.OFFSETS
     seen.clear()
 
-    def fails(polygon, l, angle, attempts, r):
+    def fails(polygon, l, angle, attempts, r, reach_tries=planner.REACH_TRIES):
         seen.append(angle)
         raise FoldError(f"the fold walk failed at angle {angle:g}; try another --angle")
 
@@ -265,10 +268,10 @@ def test_the_lattice_turned_by_180_degrees_keeps_the_angle(monkeypatch):
 def test_cli_says_which_angle_it_chose(tmp_path, capsys, monkeypatch):
     real = planner._angle
 
-    def fails_at_zero(polygon, l, angle, attempts, r):
+    def fails_at_zero(polygon, l, angle, attempts, r, reach_tries=planner.REACH_TRIES):
         if angle == 0.0:
             raise FoldError("the fold walk failed at 12 lattice offsets (last: x); try another")
-        return real(polygon, l, angle, attempts, r)
+        return real(polygon, l, angle, attempts, r, reach_tries)
 
     monkeypatch.setattr(planner, "_angle", fails_at_zero)
     out = tmp_path / "p.json"

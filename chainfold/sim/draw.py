@@ -1,9 +1,19 @@
 """Picture of a structure as the world has it (matplotlib, no display needed)."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
+
+def _planner_pictures() -> Callable[..., None] | None:
+    """``host_planner.draw.draw_plan``, or None where the planner's pictures cannot load."""
+    try:
+        from host_planner.draw import draw_plan
+    except ImportError:
+        return None
+    return draw_plan
 
 
 def draw_structure(structure: Any, path: str, *, plan: Any = None, region: Any = None,
@@ -13,10 +23,7 @@ def draw_structure(structure: Any, path: str, *, plan: Any = None, region: Any =
     of its own: links in chain order (colour = fold order), latched tips as dots, the region
     and, dashed, the plan where the world differs from it."""
     V = np.asarray(structure.vertices, float).reshape(-1, 2)
-    try:
-        from host_planner.draw import draw_plan
-    except ImportError:
-        draw_plan = None
+    draw_plan = _planner_pictures()
     if draw_plan is not None and len(V) >= 2:
         hl = None
         if plan is not None:
@@ -50,11 +57,11 @@ def draw_structure(structure: Any, path: str, *, plan: Any = None, region: Any =
     if plan is not None:
         P = np.asarray(plan.vertices, float)
         if len(P) != len(V) or not np.allclose(P, V, atol=1e-6):
-            ax.add_collection(LineCollection(np.stack([P[:-1], P[1:]], 1), colors="#bbbbbb",
+            ax.add_collection(LineCollection(list(np.stack([P[:-1], P[1:]], 1)), colors="#bbbbbb",
                                              linewidths=0.6, linestyles="dashed", zorder=1))
     if len(V) >= 2:
         segs = np.stack([V[:-1], V[1:]], axis=1)
-        lc = LineCollection(segs, cmap="viridis", linewidths=1.2, zorder=2)
+        lc = LineCollection(list(segs), cmap="viridis", linewidths=1.2, zorder=2)
         lc.set_array(np.arange(len(segs)))
         ax.add_collection(lc)
         lat = [k for k, _j in structure.latches]

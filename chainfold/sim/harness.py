@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from host_planner.host import Expectation, HostConfig, HostCore, HostShell
+from host_planner.host.events import Core
 from host_planner.host.timing import actuation_bound
 from link_spec import LinkParams
 
@@ -38,10 +39,10 @@ class SimContext:
     bus: Any
     fleet: Any
     world: Any
-    host: HostCore
+    host: Core  # a HostCore, or an OnlineHostCore (chainfold.sim.online)
     shell: HostShell
     loop: asyncio.AbstractEventLoop
-    expect: Expectation
+    expect: Expectation | None  # None online: no plan to expect
 
     def at(self, t: float, fn: Callable, *args) -> None:
         """Call ``fn(*args)`` at simulated time ``t`` (seconds from the start)."""
@@ -140,7 +141,7 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
             if asyncio.iscoroutine(r):
                 await r
         bound = plan_actuation_bound(expect, model)
-        outcome = await _fold(rig, shell, progress, progress_interval,
+        outcome = await _fold(rig, shell, host, progress, progress_interval,
                               timeout if timeout is not None else 2 * bound + 120.0)
         report = _report(rig, host, outcome, expect, bound)
         report["network"] = rig.network_figures(link_metres)
@@ -150,10 +151,11 @@ async def simulate_async(plan: Any, *, seed: int = 0, bitrate: int = 1_000_000,
     return report
 
 
-async def _fold(rig: SimRig, shell: HostShell, progress, interval: float, timeout: float):
-    """Run the host to its outcome (progress every ``interval`` simulated seconds), then let
-    the last frames go out."""
-    host, loop, n = shell.core, rig.loop, shell.core.n
+async def _fold(rig: SimRig, shell: HostShell, host: HostCore, progress, interval: float,
+                timeout: float):
+    """Run the host (``shell``'s core) to its outcome (progress every ``interval`` simulated
+    seconds), then let the last frames go out."""
+    loop, n = rig.loop, host.n
     ticker = None
     if progress is not None:
         async def tick():

@@ -47,6 +47,8 @@ class SimRig:
     sheet (None: :class:`link_spec.LinkParams`'s defaults); ``key``: the key the links hold
     (None: :func:`bus.secoc.provisioned_key`)."""
 
+    loop: asyncio.AbstractEventLoop  # the running loop, from ``async with`` on
+
     def __init__(self, n_links: int, world: Any, *, seed: int = 0, bitrate: int = 1_000_000,
                  faults: Any = None, log: str | None = None, bus: Any = None,
                  shared_chunks: bool | None = None, log_epoch: float | None = None,
@@ -76,7 +78,6 @@ class SimRig:
         self.e2e: Any = None
         self.fleet: Any = None
         self.rec: Any = None
-        self.loop: asyncio.AbstractEventLoop | None = None
         self.t0 = 0.0
         self.wall0 = time.perf_counter()
         self._closers: list[Callable[[], Any]] = []

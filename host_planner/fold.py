@@ -1172,6 +1172,9 @@ def climb_step(w: Walk, tip: Vertex, prev: Vertex) -> tuple[Vertex, Vertex]:
         return far, v
     if v in w.rigid:
         if w.is_used(tip, v):
+            other = _outer_prev(w, tip, prev)
+            if other is not None:
+                return climb_step(w, tip, other)
             raise FoldError(
                 f"internal: climbing stuck at {tip} (from {prev}, next {nxt}, apex {v})"
             )
@@ -1180,10 +1183,8 @@ def climb_step(w: Walk, tip: Vertex, prev: Vertex) -> tuple[Vertex, Vertex]:
             # climbed through tip again (a 60-degree notch at v), v is a dead end: skip it
             x = _notch_beyond(w, tip, v)
             if x is not None:
-                w.step(x, "climb")
-                return x, tip
-            w.step(v, "climb")
-            return v, tip
+                return _close_notch(w, tip, x, prev)
+            return _close_notch(w, tip, v, prev)
         if _pocket_ahead(w, tip, v, nxt):
             # the hop would shut the walk in the pocket between nxt and v (a slit between two
             # folded parts whose zig-zag is not laid): link across its mouth instead and go on
@@ -1192,16 +1193,77 @@ def climb_step(w: Walk, tip: Vertex, prev: Vertex) -> tuple[Vertex, Vertex]:
             w.slits += 1
             x = _notch_beyond(w, tip, v)
             if x is not None:
-                w.step(x, "climb")
-                return x, tip
-            w.step(v, "climb")
-            return v, tip
+                return _close_notch(w, tip, x, prev)
+            return _close_notch(w, tip, v, prev)
         w.step(v, "climb")
         w.step(nxt, "climb")
         return nxt, v
     w.step(v, "climb")
     w.step(nxt, "climb")
     return nxt, v
+
+
+def _close_notch(w: Walk, u: Vertex, v: Vertex, p: Vertex) -> tuple[Vertex, Vertex]:
+    """Link rigid u to rigid v across a notch, or climb over that link (u -> o -> v) where the
+    link would leave a dead-end corner o (:func:`_notch_corner`); returns (tip, previous)."""
+    o = _notch_corner(w, u, v, p)
+    if o is not None:
+        w.step(o, "climb")
+        w.step(v, "climb")
+        return v, o
+    w.step(v, "climb")
+    return v, u
+
+
+def _notch_corner(w: Walk, u: Vertex, v: Vertex, p: Vertex) -> Vertex | None:
+    """Rigid u, v neighbours, the walk (come from p) about to close a notch with u -> v: would
+    that leave a dead-end corner for the next lap?
+
+    The lattice point o beyond u -> v (o, u, v a triangle on the outside) touches p; when the
+    hop after v puts its apex beside o too, o is left with four laid neighbours in a row.  The
+    next lap reaches o over the first of them and can leave it only in line with the way it
+    came (a straight joint) or by edges it lays itself: 'climbing stuck' one hop later (the
+    online walk round shapes with holes, bench/online_holes.py at l = 0.9 and 1.0).  Then the
+    walk climbs over u -> v instead, u -> o -> v (o fixed at once), so that o is part of the
+    structure.
+    Returns o, or None when the corner is not a dead end or o is not free.  Reads the walk
+    only (the dry run of a climb step must not change it before its first link).
+    """
+    dv = DIRECTION_OF[(v[0] - u[0], v[1] - u[1])]
+    ox, oy = DIRECTIONS[(dv + 1) % 6]
+    o = (u[0] + ox, u[1] + oy)
+    if (p[0] - o[0], p[1] - o[1]) not in DIRECTION_OF:
+        return None
+    if o in w.adj or w.reserved(u, o) or w.reserved(o, v):
+        return None
+    n2 = w.next_boundary(v, u)
+    d2 = DIRECTION_OF.get((n2[0] - v[0], n2[1] - v[1]))
+    if d2 is None or n2 == u:
+        return None
+    ax, ay = DIRECTIONS[(d2 + 1) % 6]
+    a2 = (v[0] + ax, v[1] + ay)
+    if a2 in w.rigid or (a2[0] - o[0], a2[1] - o[1]) not in DIRECTION_OF:
+        return None
+    return o
+
+
+def _outer_prev(w: Walk, u: Vertex, prev: Vertex) -> Vertex | None:
+    """The walk stands at u as if it came from prev, but the hop over the next boundary edge
+    would go through a link it laid (the face on prev -> u's right is closed: a pattern handed
+    back a previous vertex on the wrong side of a zig-zag laid before).  Another laid neighbour
+    p of u whose link p -> u has the outside on its right and whose next hop is free, or None.
+    Reads the walk only."""
+    mask = w.adj.get(u, 0)
+    for d, (dx, dy) in enumerate(DIRECTIONS):
+        p = (u[0] + dx, u[1] + dy)
+        if p == prev or not mask >> d & 1 or in_pocket(w, p, u):
+            continue
+        nxt = w.next_boundary(u, p)
+        e = DIRECTION_OF[(nxt[0] - u[0], nxt[1] - u[1])]
+        ax, ay = DIRECTIONS[(e + 1) % 6]
+        if not w.is_used(u, (u[0] + ax, u[1] + ay)):
+            return p
+    return None
 
 
 def _pocket_ahead(w: Walk, u: Vertex, v: Vertex, nxt: Vertex) -> bool:

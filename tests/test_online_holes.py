@@ -190,7 +190,7 @@ def test_a_pipe_needs_a_gap_in_the_wall_too():
     from chainfold.holed_shapes import holed
 
     res, _log, rep = _fold_verified(holed(6), 0.8)
-    assert res.stats["links"] == 3016
+    assert res.stats["links"] == 3017  # one climb over a notch corner (_notch_corner)
     assert res.stats["pipes_found"] == [[8, -2, 9, 1]]
     assert res.stats["pipes_released"] == 0
     assert rep.ok and rep.holes == 2

@@ -1220,7 +1220,8 @@ def _notch_corner(w: Walk, u: Vertex, v: Vertex, p: Vertex) -> Vertex | None:
     that leave a dead-end corner for the next lap?
 
     The lattice point o beyond u -> v (o, u, v a triangle on the outside) touches p; when the
-    hop after v puts its apex beside o too, o is left with four laid neighbours in a row.  The
+    step after v goes through a point beside o too (its hop's apex, or a rigid point there that
+    it links to), o is left with four laid neighbours in a row.  The
     next lap reaches o over the first of them and can leave it only in line with the way it
     came (a straight joint) or by edges it lays itself: 'climbing stuck' one hop later (the
     online walk round shapes with holes, bench/online_holes.py at l = 0.9 and 1.0).  Then the
@@ -1234,7 +1235,7 @@ def _notch_corner(w: Walk, u: Vertex, v: Vertex, p: Vertex) -> Vertex | None:
     o = (u[0] + ox, u[1] + oy)
     if (p[0] - o[0], p[1] - o[1]) not in DIRECTION_OF:
         return None
-    if o in w.adj or w.reserved(u, o) or w.reserved(o, v):
+    if o in w.adj:
         return None
     n2 = w.next_boundary(v, u)
     d2 = DIRECTION_OF.get((n2[0] - v[0], n2[1] - v[1]))
@@ -1242,7 +1243,10 @@ def _notch_corner(w: Walk, u: Vertex, v: Vertex, p: Vertex) -> Vertex | None:
         return None
     ax, ay = DIRECTIONS[(d2 + 1) % 6]
     a2 = (v[0] + ax, v[1] + ay)
-    if a2 in w.rigid or (a2[0] - o[0], a2[1] - o[1]) not in DIRECTION_OF:
+    if a2 == o or (a2[0] - o[0], a2[1] - o[1]) not in DIRECTION_OF:
+        return None
+    # the structure first, membership last (an online walk's questions are probes)
+    if w.reserved(u, o) or w.reserved(o, v):
         return None
     return o
 

@@ -48,14 +48,17 @@ def _walk(*paths, rigid=()):
 _WALL = [(7, 33), (7, 31), (7, 29), (6, 30), (5, 29)]
 
 
-def test_a_notch_link_that_leaves_a_dead_end_corner_climbs_over_it():
-    w = _walk(_WALL)
+@pytest.mark.parametrize("apex", ["new", "rigid"])  # disc3 at l = 0.9: the step links to it
+def test_a_notch_link_that_leaves_a_dead_end_corner_climbs_over_it(apex):
+    w = _walk(_WALL, rigid=[(5, 31)] if apex == "rigid" else ())
     assert _notch_corner(w, (7, 31), (6, 30), (7, 33)) == (6, 32)
 
 
-@pytest.mark.parametrize("case", ["apex rigid", "o laid", "p far from o"])
+@pytest.mark.parametrize("case", ["hop away from o", "o laid", "p far from o"])
 def test_a_notch_link_without_a_dead_end_corner_is_laid(case):
-    w = _walk(_WALL, rigid=[(5, 31)] if case == "apex rigid" else ())
+    w = _walk(_WALL)
+    if case == "hop away from o":  # the next hop, over (6, 30) -> (6, 28), has its apex at (5, 29)
+        w = _walk([*_WALL[:-1], (6, 28)])
     if case == "o laid":
         w = _walk(_WALL, [(6, 32), (6, 34)])
     p = (8, 32) if case == "p far from o" else (7, 33)
@@ -64,7 +67,7 @@ def test_a_notch_link_without_a_dead_end_corner_is_laid(case):
 
 @pytest.mark.parametrize(
     "name, l, links",
-    [("two holes", 1.0, 1863), ("holed(6)", 1.0, 1853)],  # was: climbing stuck at link
+    [("two holes", 1.0, 1863), ("holed(6)", 1.0, 1855)],  # was: climbing stuck at link
 )
 def test_holed_shapes_that_got_stuck_fold_online_and_verify(name, l, links):
     poly = holed(6) if name == "holed(6)" else named()[name]

@@ -27,7 +27,7 @@ import shapely
 from chainfold.holed_shapes import holed, named
 from chainfold.sim.online import operator_base
 from host_planner.fold import FoldError, fold_components
-from host_planner.online import PipeError, ShutOutError, fold_online
+from host_planner.online import HoleCoveredError, PipeError, ShutOutError, fold_online
 from host_planner.pipes import pipe_choices
 from host_planner.plan import Plan
 from host_planner.sublattice import ShapeMembership
@@ -56,6 +56,9 @@ def cause(e: FoldError) -> str:
         c, lo, hi, _m = e.pipe
         what = "covered its hole" if "covered it" in msg else "can no longer be filled"
         return f"pipe ({c}, {lo}..{hi}) {what}"
+    if isinstance(e, HoleCoveredError):
+        what = "join" if "join" in msg else "cover"
+        return f"would {what} the hole at {e.component}: no pipe"
     if isinstance(e, ShutOutError):
         return "shut out"
     if "reached unfolded sub-lattice" in msg:

@@ -69,7 +69,7 @@ from . import fold as _fold
 from . import online_tail as _tail
 from .fold import A, B, FoldError, Walk, fresh_strip
 from .lattice import DIRECTION_OF, LatticeFrame, Vertex, turn_code
-from .online_pipes import PipeError, PipeFinder
+from .online_pipes import HoleCoveredError, PipeError, PipeFinder
 from .sublattice import Membership
 
 __all__ = [
@@ -78,6 +78,7 @@ __all__ = [
     "START",
     "Base",
     "ChainView",
+    "HoleCoveredError",
     "NeedMembership",
     "OnlineFolder",
     "OnlineResult",
@@ -475,6 +476,7 @@ class OnlineFolder(PipeFinder):
             tip, prev = _fold.climb_step(w, tip, prev)
             self._ctx = None
         self._check_folded()
+        self._check_holes_covered()
         stats = {
             "links": len(w.chain) - 1,
             "components": len(w.folded),
@@ -717,8 +719,8 @@ def fold_online(sense: Callable[[float, float], bool], frame: LatticeFrame, *,
 
     ``lazy``: fold only as far along the planned prefix as needed to reach the component.
     Returns the result and the probe log ``[(c, j, feature index, distance from tip / l,
-    inside), ...]``; raises FoldError (PlacementError, PipeError) as the walk does, with
-    ``links_folded`` (the links the chain had folded when the walk halted) and
+    inside), ...]``; raises FoldError (PlacementError, PipeError, HoleCoveredError) as the walk
+    does, with ``links_folded`` (the links the chain had folded when the walk halted) and
     ``links_planned`` set on it.
     """
     folder = OnlineFolder(frame, stop=stop, max_links=max_links, reach=reach, tail=tail,

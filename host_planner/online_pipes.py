@@ -21,7 +21,7 @@ from .lattice import Vertex
 if TYPE_CHECKING:
     from .online import ProbeMembership
 
-__all__ = ["PipeError", "PipeFinder"]
+__all__ = ["HoleCoveredError", "PipeError", "PipeFinder"]
 
 
 class PipeError(FoldError):
@@ -31,6 +31,15 @@ class PipeError(FoldError):
     def __init__(self, msg: str, pipe: tuple[int, int, int, int]):
         super().__init__(msg)
         self.pipe = pipe
+
+
+class HoleCoveredError(FoldError):
+    """The structure would cover a hole the sensors found (sensed out, shut in by the folded
+    components) with no pipe into it: the walk halts (``component``: the one sensed out)."""
+
+    def __init__(self, msg: str, component: tuple[int, int]):
+        super().__init__(msg)
+        self.component = component
 
 
 class PipeFinder:
@@ -222,6 +231,110 @@ class PipeFinder:
                     f"(halted after {len(w.chain) - 1} links; try a smaller link length)",
                     (c, lo, hi, +1))
 
+    def _check_holes_covered(self) -> None:
+        """Before the walk reports its fold done: every hole as the sensors found it must be
+        a hole of the structure of its own; else halt (:class:`HoleCoveredError`).
+
+        A hole as sensed: the components sensed out that the folded components shut in
+        (the components not folded that a flood from beyond the structure, across component
+        sides, does not reach), joined into one hole where they touch, at a side or a corner
+        (a hole the sensors split by components sensed in, or not sensed, counts as two).
+        A face of the structure keeps a hole when it is bounded (it reaches nothing beyond
+        the structure's box: the outside) and holds a lattice vertex off the structure, as
+        the verifier counts holes; a gap (no free vertex) covers it.  Each hole needs a face
+        that keeps it, and holes sharing faces need as many faces as they are: else the
+        verifier would refuse the plan (a hole covered by the climb round it, or two joined
+        through a strip left unfolded between them).  Only sensed answers and the walk's own
+        structure are read; the floods cost the structure's box, once per fold."""
+        w, known = self.w, self.m.known
+        folded = w.folded
+        out = [k for k, v in known.items() if v is False]
+        if not folded or not out:
+            return
+        cs = [c for c, _ in folded]
+        js = [j for _, j in folded]
+        c0, c1, j0, j1 = min(cs) - 1, max(cs) + 1, min(js) - 1, max(js) + 1
+        # flood the components not folded from the box's border: what it misses is shut in
+        todo = [(c, j) for c in range(c0, c1 + 1) for j in (j0, j1)]
+        todo += [(c, j) for j in range(j0 + 1, j1) for c in (c0, c1)]
+        outside = set(todo)
+        while todo:
+            c, j = todo.pop()
+            for n in ((c - 1, j), (c + 1, j), (c, j - 1), (c, j + 1)):
+                if (c0 <= n[0] <= c1 and j0 <= n[1] <= j1 and n not in outside
+                        and n not in folded):
+                    outside.add(n)
+                    todo.append(n)
+        if not any(c0 < k[0] < c1 and j0 < k[1] < j1 and k not in outside for k in out):
+            return
+        # a hole: the components shut in, sensed out or not sensed, joined at sides and
+        # corners; components sensed in part holes, and so does a strip a component wide
+        # not sensed between two folded strips (the structure's strips on both sides of it:
+        # a strip of the shape the walk went round, not a hole)
+        def corridor(c: int, j: int) -> bool:
+            return (known.get((c, j), 0) is None or (c, j) not in known) and \
+                (c - 1, j) in folded and (c + 1, j) in folded
+
+        shut = {(c, j) for c in range(c0 + 1, c1) for j in range(j0 + 1, j1)
+                if (c, j) not in outside and (c, j) not in folded and not known.get((c, j))
+                and not (corridor(c, j) and (corridor(c, j - 1) or corridor(c, j + 1)))}
+        xs = [v[0] for v in w.adj]
+        ys = [v[1] for v in w.adj]
+        box = (min(xs), max(xs), min(ys), max(ys))
+        face_of: dict = {}      # triangle -> face id, of the faces flooded so far
+        keeps: list[bool] = []  # face id -> does it keep a hole
+        holes: list[tuple[tuple[int, int], set[int]]] = []  # (a component, its faces kept)
+        seen: set = set()
+        for k in sorted(shut):
+            if k in seen or known.get(k) is not False:
+                continue
+            todo, faces = [k], set()
+            seen.add(k)
+            while todo:
+                c, j = todo.pop()
+                fid = _face_id(w, (c, j), box, face_of, keeps)
+                if keeps[fid]:
+                    faces.add(fid)
+                for dc in (-1, 0, 1):
+                    for dj in (-1, 0, 1):
+                        n = (c + dc, j + dj)
+                        if n in shut and n not in seen:
+                            seen.add(n)
+                            todo.append(n)
+            holes.append((k, faces))
+        # holes sharing faces, grouped: each group needs as many faces as it has holes
+        group = list(range(len(holes)))
+
+        def root(i: int) -> int:
+            while group[i] != i:
+                group[i] = group[group[i]]
+                i = group[i]
+            return i
+
+        owner: dict[int, int] = {}
+        for i, (_k, faces) in enumerate(holes):
+            for fid in faces:
+                if fid in owner:
+                    group[root(i)] = root(owner[fid])
+                else:
+                    owner[fid] = i
+        n_holes: dict[int, int] = {}
+        n_faces: dict[int, set[int]] = {}
+        for i, (_k, faces) in enumerate(holes):
+            r = root(i)
+            n_holes[r] = n_holes.get(r, 0) + 1
+            n_faces.setdefault(r, set()).update(faces)
+        for i, (k, faces) in enumerate(holes):
+            r = root(i)
+            if faces and len(n_faces[r]) >= n_holes[r]:
+                continue
+            what = ("would cover it" if not faces else
+                    "would join it with another hole of the shape in one hole of the structure")
+            raise HoleCoveredError(
+                f"the climb round the hole at component {k} (sensed out, shut in by the "
+                f"folded components) {what}: no pipe found for it (halted after "
+                f"{len(w.chain) - 1} links; try a smaller link length)", k)
+
     def _check_fillable(self) -> None:
         """Halt as soon as a pipe the walk cut can no longer be filled (:class:`PipeError`).
 
@@ -288,3 +401,48 @@ def _face_holds_vertex(w: Walk, start: list, limit: int = 20000) -> bool:
                 seen.add(n)
                 todo.append(n)
     return False
+
+
+def _face(w: Walk, start: list, box: tuple[int, int, int, int]) -> tuple[set, bool]:
+    """The face of the structure round the lattice triangles ``start`` (flooded across the
+    lattice edges the chain has not laid), as far as it was flooded, and whether it keeps a
+    hole: bounded (no triangle beyond ``box``, the structure's (x0, x1, y0, y1)) and holding
+    a lattice vertex off the structure."""
+    x0, x1, y0, y1 = box
+    seen = set(start)
+    todo = list(seen)
+    free = False
+    while todo:
+        t = todo.pop()
+        for v in t:
+            if not (x0 <= v[0] <= x1 and y0 <= v[1] <= y1):
+                return seen, False
+            free = free or v not in w.adj
+        for k in range(3):
+            a, b, o = t[k], t[(k + 1) % 3], t[(k + 2) % 3]
+            if w.is_used(a, b):
+                continue
+            n = tuple(sorted((a, b, (a[0] + b[0] - o[0], a[1] + b[1] - o[1]))))
+            if n not in seen:
+                seen.add(n)
+                todo.append(n)
+    return seen, free
+
+
+def _face_id(w: Walk, k: tuple[int, int], box: tuple[int, int, int, int], face_of: dict,
+             keeps: list[bool]) -> int:
+    """The face of the structure holding component k's triangles (flooded by :func:`_face`
+    unless met before; ``face_of``: triangle -> face id, ``keeps``: face id -> keeps a
+    hole).  A component whose two triangles lie in two faces is given the first."""
+    c, j = k
+    start = [tuple(sorted(t)) for t in ((A(c, j), B(c, j - 1), B(c, j)),
+                                         (A(c, j), B(c, j), A(c, j + 1)))]
+    for t in start:
+        if t in face_of:
+            return face_of[t]
+    face, ok = _face(w, start[:1], box)
+    fid = len(keeps)
+    keeps.append(ok)
+    for t in face:
+        face_of[t] = fid
+    return fid

@@ -13,6 +13,7 @@ from chainfold.sim.online import operator_base
 from host_planner.fold import FoldError, fold_components
 from host_planner.online import (
     SHUT_OUT_DEG,
+    HoleCoveredError,
     OnlineFolder,
     OnlineResult,
     PipeError,
@@ -240,6 +241,36 @@ def test_a_hole_the_climb_would_cover_halts_naming_the_pipe():
         fold_online(_sense(poly), _frame(poly, 0.9))
     assert ei.value.pipe == (5, 8, 12, 1)
     assert "\n" not in str(ei.value)
+
+
+def test_a_fold_that_would_join_two_holes_halts_before_it_is_done():
+    """disc3 at l = 1.0: the walk found one pipe (column 7) and folded the rest round two
+    holes through a strip it never sensed (column 4, rows 1..7, between folded columns 3 and
+    5): one face of the structure holds both, and the plan it used to report done had 2
+    holes for the shape's 3 (the verifier refused it).  It halts now, naming the hole, from
+    the sensed answers only."""
+    poly = named()["disc3"]
+    with pytest.raises(HoleCoveredError) as ei:
+        fold_online(_sense(poly), _frame(poly, 1.0))
+    e = ei.value
+    assert isinstance(e, FoldError) and e.component == (4, 0)
+    assert (e.links_folded, e.links_planned) == (1304, 1321)
+    assert str(e) == (
+        "the climb round the hole at component (4, 0) (sensed out, shut in by the folded "
+        "components) would join it with another hole of the shape in one hole of the "
+        "structure: no pipe found for it (halted after 1321 links; try a smaller link length)")
+
+
+@pytest.mark.parametrize("seed,l,component", [(1, 1.0, (4, -3)), (21, 1.0, (4, -1))])
+def test_folds_the_verifier_refused_for_their_holes_halt(seed, l, component):
+    """holed(1) and holed(21) at l = 1.0 reported folds whose structure had fewer holes than
+    the shape (a strip sensed in left unfolded between two holes joins them); both halt."""
+    from chainfold.holed_shapes import holed
+
+    poly = holed(seed)
+    with pytest.raises(HoleCoveredError, match="would join it with another hole") as ei:
+        fold_online(_sense(poly), _frame(poly, l))
+    assert ei.value.component == component
 
 
 def test_cli_runs_online_on_a_shape_with_a_hole(tmp_path, capsys):

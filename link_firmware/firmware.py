@@ -1172,11 +1172,24 @@ class Firmware:
             self.counters["epoch_nack_held"] += 1
             return
         self._epoch_nack = True
-        # node % 32, not the plan nacks' slot (_nack_slot): here the others' nacks are meant
-        # to be heard at once by many links, so that the host's adapter sends open_session
-        # again several times over the first slots (docs/firmware.md)
-        out.append(SetTimer(Timer.epoch_nack, self.cfg.nack_slot_s * ((self._node or 0) % 32)))
+        out.append(SetTimer(Timer.epoch_nack, self._epoch_nack_slot()))
         self._update_filters(out)
+
+    #: links of one no_epoch slot class (node % 32) that share its first round of slots
+    EPOCH_NACK_CLASS = 16
+    #: rounds of 32 slots at most: the links beyond the last round share it
+    EPOCH_NACK_ROUNDS = 32
+
+    def _epoch_nack_slot(self) -> float:
+        """How long this link waits before a no_epoch nack: node % 32 slots, not the plan
+        nacks' slot (_nack_slot), so that in a chain of a few hundred links the others' nacks
+        are heard at once by many and the host's adapter sends open_session again several
+        times over the first slots (docs/firmware.md); the links of a class beyond its first
+        16 wait a round of 32 slots per 16 (nodes 512..1023 the second round, ...), else at
+        10^4 links the 313 of a class all nack before any hears another's."""
+        k = self._node or 0
+        rnd = min(k // 32 // self.EPOCH_NACK_CLASS, self.EPOCH_NACK_ROUNDS - 1)
+        return self.cfg.nack_slot_s * (k % 32 + 32 * rnd)
 
     def _other_epoch_nack(self, s: dict, out) -> None:
         if s["Result"] == AckResult.nack and s["Reason"] == AckReason.no_epoch:

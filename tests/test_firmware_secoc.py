@@ -26,6 +26,7 @@ from link_firmware.events import (
     Reboot,
     ReleaseLatch,
     RequestReboot,
+    SendFrame,
     SetActuatorTarget,
     SetTimer,
     SwingAbove,
@@ -432,13 +433,15 @@ def test_a_link_without_the_epoch_keeps_asking_at_the_pace_of_the_hosts_resends(
 
 @pytest.mark.parametrize("node, plan_slot, epoch_slot", [
     (1, 1, 1), (31, 31, 31), (32, 32, 0), (33, 33, 1), (64, 32, 0), (95, 63, 31),
-    (70_000, 48, 16)])
+    (511, 63, 31), (512, 32, 32), (1023, 63, 63), (8000, 32, 15 * 32),
+    (70_000, 48, 16 + 31 * 32)])
 def test_plan_nacks_and_no_epoch_nacks_wait_their_own_slots(node, plan_slot, epoch_slot):
     # plan nacks: nodes 1..31 a slot each, the rest behind them (32 + node % 32), so that
     # node 1's nacks silence thousands of links; no_epoch nacks: node % 32, many links asking
     # early (one rule for both left 9 links asking instead of 40+ in
     # test_faults_auth_loss.py, and enumeration under rxloss=0.1 needed a retry in 3 of 7 seeds
-    # instead of 1 of 5, tests/test_enumeration_runs.py: the host reopens per nack heard)
+    # instead of 1 of 5, tests/test_enumeration_runs.py: the host reopens per nack heard);
+    # beyond node 511 a class's links wait a round of 32 slots per 16 (at most 31 rounds)
     slot = FirmwareConfig().nack_slot_s
     bcast = nmt(host(), NmtCommand.start)[3]        # an AUTH, and no epoch here
     fw, _ = boot(node, key=KEY)
@@ -450,6 +453,51 @@ def test_plan_nacks_and_no_epoch_nacks_wait_their_own_slots(node, plan_slot, epo
            for a in plain.handle(FrameReceived(f.arbitration_id, f.data))]
     assert [a.after for a in out if isinstance(a, SetTimer) and a.name == "nack"] == \
         [pytest.approx(plan_slot * slot)]
+
+
+def _epoch_nack_timer_of(fw, ev):
+    (t,) = [a for a in fw.handle(ev) if isinstance(a, SetTimer) and a.name == "epoch_nack"]
+    return t.after
+
+
+def test_a_chain_of_400_links_asks_for_the_epoch_in_32_slots_all_of_a_class_at_once():
+    """Up to 511 links the no_epoch slot is node % 32: the 12-13 links of a class nack at once,
+    so that many are heard early (the adapter reopens per nack it hears, 20 ms apart)."""
+    slot = FirmwareConfig().nack_slot_s
+    bcast = nmt(host(), NmtCommand.start)[3]
+    for node in range(1, 402):
+        fw, _ = boot(node, key=KEY)
+        assert _epoch_nack_timer_of(fw, bcast) == pytest.approx(node % 32 * slot)
+
+
+def test_one_class_of_a_10k_chain_sends_16_no_epoch_nacks_not_313():
+    """The 313 links of class 1 (node % 32 == 1) of a 10^4-link chain lose open_session: the
+    16 of the first round nack in slot 1, the exact frames below; every later link hears the
+    first of them before its own round (32 slots later) and drops its own."""
+    slot = FirmwareConfig().nack_slot_s
+    bcast = nmt(host(), NmtCommand.start)[3]       # an AUTH, and no epoch at these links
+    nodes = list(range(1, 10_001, 32))
+    fws = {}
+    after = {}
+    for node in nodes:
+        fws[node], _ = boot(node, key=KEY)
+        after[node] = _epoch_nack_timer_of(fws[node], bcast)
+    assert len(nodes) == 313
+    assert [round(after[k] / slot) for k in nodes[::16]] == [1 + 32 * r for r in range(20)]
+    first = [k for k in nodes if after[k] == min(after.values())]
+    assert first == nodes[:16]
+    frames = [a for k in first for a in fws[k].handle(TimerExpired("epoch_nack"))
+              if isinstance(a, SendFrame)]
+    want = [frame("ACK", k, Function=int(Fn.AUTH), Result=1, Session=0, Seq=0,
+                  Reason=int(AckReason.no_epoch), Detail=0) for k in first]
+    assert [(f.arbitration_id, bytes(f.data)) for f in frames] == \
+        [(w.arbitration_id, w.data) for w in want]
+    heard = FrameReceived(frames[0].arbitration_id, frames[0].data)
+    for k in nodes[16:]:
+        assert CancelTimer("epoch_nack") in fws[k].handle(heard)
+        assert fws[k].handle(TimerExpired("epoch_nack")) == []
+    assert sum(fw.counters["nack_no_epoch"] for fw in fws.values()) == 16
+    assert sum(fw.counters["nack_suppressed"] for fw in fws.values()) == 313 - 16
 
 
 def test_a_link_that_lost_open_session_asks_for_it_once_per_slot():

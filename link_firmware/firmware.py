@@ -547,7 +547,7 @@ class Firmware:
         h = self._FRAME_HANDLERS.get(fn)
         if h is None:
             if fn == Fn.ACK and self._epoch_nack and d.signals["Function"] == Fn.AUTH:
-                self._other_epoch_nack(d.signals, out)
+                self._other_epoch_nack(d.node, d.signals, out)
                 return
             if fn == Fn.ACK and self.nack_pending is not None:
                 self._other_nack(d.signals, out)
@@ -1186,13 +1186,23 @@ class Firmware:
         are heard at once by many and the host's adapter sends open_session again several
         times over the first slots (docs/firmware.md); the links of a class beyond its first
         16 wait a round of 32 slots per 16 (nodes 512..1023 the second round, ...), else at
-        10^4 links the 313 of a class all nack before any hears another's."""
+        10^4 links the 313 of a class all nack before any hears another's. Another link's nack
+        silences only the links of its round (_other_epoch_nack): the later rounds that still
+        lack the epoch ask again, so the adapter still reopens every 20 ms for a while."""
         k = self._node or 0
-        rnd = min(k // 32 // self.EPOCH_NACK_CLASS, self.EPOCH_NACK_ROUNDS - 1)
-        return self.cfg.nack_slot_s * (k % 32 + 32 * rnd)
+        return self.cfg.nack_slot_s * (k % 32 + 32 * self._epoch_nack_round(k))
 
-    def _other_epoch_nack(self, s: dict, out) -> None:
+    @classmethod
+    def _epoch_nack_round(cls, node: int | None) -> int:
+        return min((node or 0) // 32 // cls.EPOCH_NACK_CLASS, cls.EPOCH_NACK_ROUNDS - 1)
+
+    def _other_epoch_nack(self, node: int, s: dict, out) -> None:
         if s["Result"] == AckResult.nack and s["Reason"] == AckReason.no_epoch:
+            if (self.auth is not None and self.auth.epoch == 0
+                    and self._epoch_nack_round(node) < self._epoch_nack_round(self._node)):
+                # a link of an earlier round: the open_session its nack draws may be lost here
+                self.counters["epoch_nack_kept"] += 1
+                return
             self._epoch_nack = False
             out.append(CancelTimer(Timer.epoch_nack))
             self._update_filters(out)

@@ -470,12 +470,15 @@ def test_a_chain_of_400_links_asks_for_the_epoch_in_32_slots_all_of_a_class_at_o
         assert _epoch_nack_timer_of(fw, bcast) == pytest.approx(node % 32 * slot)
 
 
-def test_one_class_of_a_10k_chain_sends_16_no_epoch_nacks_not_313():
+def test_one_class_of_a_10k_chain_asks_16_at_once_then_only_links_still_without_it():
     """The 313 links of class 1 (node % 32 == 1) of a 10^4-link chain lose open_session: the
-    16 of the first round nack in slot 1, the exact frames below; every later link hears the
-    first of them before its own round (32 slots later) and drops its own."""
+    16 of the first round nack in slot 1 (the exact frames below), where all 313 did before
+    any heard another's. A later round is not silenced by an earlier round's nack (the
+    open_session it draws may be lost there too): its links ask in their own slot if they
+    still lack the epoch, and a link's nack silences the rest of its round."""
     slot = FirmwareConfig().nack_slot_s
-    bcast = nmt(host(), NmtCommand.start)[3]       # an AUTH, and no epoch at these links
+    h = host()
+    bcast = nmt(h, NmtCommand.start)[3]            # an AUTH, and no epoch at these links
     nodes = list(range(1, 10_001, 32))
     fws = {}
     after = {}
@@ -486,18 +489,34 @@ def test_one_class_of_a_10k_chain_sends_16_no_epoch_nacks_not_313():
     assert [round(after[k] / slot) for k in nodes[::16]] == [1 + 32 * r for r in range(20)]
     first = [k for k in nodes if after[k] == min(after.values())]
     assert first == nodes[:16]
-    frames = [a for k in first for a in fws[k].handle(TimerExpired("epoch_nack"))
-              if isinstance(a, SendFrame)]
-    want = [frame("ACK", k, Function=int(Fn.AUTH), Result=1, Session=0, Seq=0,
-                  Reason=int(AckReason.no_epoch), Detail=0) for k in first]
-    assert [(f.arbitration_id, bytes(f.data)) for f in frames] == \
-        [(w.arbitration_id, w.data) for w in want]
-    heard = FrameReceived(frames[0].arbitration_id, frames[0].data)
-    for k in nodes[16:]:
-        assert CancelTimer("epoch_nack") in fws[k].handle(heard)
-        assert fws[k].handle(TimerExpired("epoch_nack")) == []
-    assert sum(fw.counters["nack_no_epoch"] for fw in fws.values()) == 16
-    assert sum(fw.counters["nack_suppressed"] for fw in fws.values()) == 313 - 16
+
+    def nack(k):
+        return frame("ACK", k, Function=int(Fn.AUTH), Result=1, Session=0, Seq=0,
+                     Reason=int(AckReason.no_epoch), Detail=0)
+
+    def fire(ks):
+        return [(a.arbitration_id, bytes(a.data)) for k in ks
+                for a in fws[k].handle(TimerExpired("epoch_nack")) if isinstance(a, SendFrame)]
+    assert fire(first) == [(nack(k).arbitration_id, nack(k).data) for k in first]
+    later = nodes[16:]
+    for k in later:                                # an earlier round's nack: kept
+        assert fws[k].handle(nack(first[0])) == []
+    # the adapter's open_session reaches all but two links of round 1 and one of round 5
+    lost = {nodes[16], nodes[17], nodes[80]}
+    reopen = [FrameReceived(a, d) for a, d in h.open_session()]
+    for k in later:
+        if k not in lost:
+            feed(fws[k], reopen)
+    assert fire(later) == [(nack(k).arbitration_id, nack(k).data) for k in sorted(lost)]
+    assert sum(fw.counters["nack_no_epoch"] for fw in fws.values()) == 16 + 3
+    assert sum(fw.counters["epoch_nack_kept"] for fw in fws.values()) == 313 - 16
+    # within a round a link's nack silences the others, as in a chain of 400
+    a, b = boot(nodes[20], key=KEY)[0], boot(nodes[21], key=KEY)[0]
+    a.handle(bcast)
+    assert CancelTimer("epoch_nack") in a.handle(nack(nodes[16]))
+    b.handle(bcast)                                # with the epoch: any nack silences
+    feed(b, reopen)
+    assert CancelTimer("epoch_nack") in b.handle(nack(first[0]))
 
 
 def test_a_link_that_lost_open_session_asks_for_it_once_per_slot():

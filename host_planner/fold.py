@@ -40,6 +40,7 @@ The 180-degree rotation ``R(i, Y) = (1 - i, 1 - Y)`` maps strips onto strips (co
 from __future__ import annotations
 
 import itertools
+import operator
 from collections import ChainMap
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -245,6 +246,13 @@ class Walk:
                 self.step(v, label)
             return
         chain = self.chain
+        if len(vs) > 3:
+            if self.pending is not None:  # the first link fixes the tip, the rest may be plain
+                self.run(vs[:1], label)
+                vs = vs[1:]
+            # all but the last, which may be new (a far line's foot B(a-1)): the loop lays it
+            if self.pending is None and self._run_line(vs[:-1], label):
+                vs = vs[-1:]
         labels = self.labels
         adj = self.adj
         rigid = self.rigid
@@ -278,6 +286,41 @@ class Walk:
                 self.pending_from = u
             chain.append(v)
             labels.append(label)
+
+    def _run_line(self, vs, label: str) -> bool:
+        """:meth:`run`'s bulk case, laid at once: ``vs`` a straight line on from the tip (a
+        junction's far line coming down), every vertex of it rigid already and nothing pending,
+        so every link is plain (each fixes nothing, the joints need no check) once no edge of
+        the line is used yet.  ``vs`` is not empty.  Returns False, changing nothing, when
+        ``vs`` is not such a line (:meth:`run` then lays it link by link, with its checks and
+        messages)."""
+        chain = self.chain
+        if len(chain) == 1 or self.max_links is not None:
+            return False
+        u = chain[-1]
+        v = vs[0]
+        d = DIRECTION_OF.get((v[0] - u[0], v[1] - u[1]))
+        if d is None:
+            return False
+        dx, dy = DIRECTIONS[d]
+        n = len(vs)
+        xs = range(v[0], v[0] + dx * n, dx) if dx else itertools.repeat(v[0], n)
+        ys = range(v[1], v[1] + dy * n, dy) if dy else itertools.repeat(v[1], n)
+        line = list(zip(xs, ys, strict=False))
+        if line != list(vs) or not self.rigid.issuperset(line):
+            return False
+        adj = self.adj
+        pts = [u, *line]
+        old = list(map(adj.get, pts, itertools.repeat(0)))
+        if any(map(operator.and_, old[:-1], itertools.repeat(_BIT[d]))):
+            return False  # an edge used twice: run's own loop says where
+        both = _BIT[d] | _RBIT[d]
+        adj[u] = old[0] | _BIT[d]
+        adj.update(zip(line, map(operator.or_, old[1:-1], itertools.repeat(both)), strict=False))
+        adj[line[-1]] = old[-1] | _RBIT[d]
+        chain += line
+        self.labels += itertools.repeat(label, n)
+        return True
 
     # --- dry runs ------------------------------------------------------------------------------
     def first_link(self, step: Callable[[], object], membership) -> Vertex | None:
@@ -527,11 +570,12 @@ def junction(
         break
     b = k
     if f is _ident:  # down the far line to B(a-1)
-        w.run([(xr, 2 * j + 1) for j in range(b - 1, a - 2, -1)], sl)
-        w.folded.update([(x, j) for j in range(a, b + 1)])
+        w.run(list(zip(itertools.repeat(xr), range(2 * b - 1, 2 * a - 3, -2))), sl)
+        w.folded.update(zip(itertools.repeat(x), range(a, b + 1)))
     else:
-        w.run([(1 - xr, -2 * j) for j in range(b - 1, a - 2, -1)], sl)  # _rot((xr, 2j + 1))
-        w.folded.update([(-x, -j) for j in range(a, b + 1)])
+        # _rot((xr, 2j + 1)) for j = b-1 .. a-1
+        w.run(list(zip(itertools.repeat(1 - xr), range(2 - 2 * b, 4 - 2 * a, 2))), sl)
+        w.folded.update(zip(itertools.repeat(-x), range(-a, -b - 1, -1)))
     if outside:
         if w.is_used(u0, f(B(x, a - 1))):
             return _up_from_apex(w, f(B(x, a - 1)))
@@ -657,16 +701,27 @@ def _junction_rows(w: Walk, rotated: bool, x: int, k: int, zl: str, sl: str) -> 
     if w.chain[-1] != ak or ak not in rigid or adj[ak] & up or not w.inside(cs, s * (k + 1)):
         return k
     top = s * w.m.run_end(cs, s * (k + 1), s)  # column x is in the sub-lattice up to row top
-    n = 0
-    for j in range(k + 1, top + 1):  # (a pipe row left open is out of the walk's sub-lattice)
-        key = (cs, s * j)
-        if (cp, s * j) not in folded or key in folded or key in pipe_cells or key in dropped:
-            break
-        n += 1
-    js = range(k + 1, k + n + 1)
-    a1s = [(il, o + s * 2 * j) for j in js]
-    bks = [(ir, o + s * (2 * j - 1)) for j in js]
-    bps = [(ip, o + s * (2 * j - 1)) for j in js]
+    # the rows' components in both columns (real rows s*j, j = k+1..top), made at C speed
+    rep = itertools.repeat
+    n = max(top - k, 0)
+    ys = range(s * (k + 1), s * (k + 1 + n), s)
+    keys, nkeys = list(zip(rep(cs, n), ys, strict=False)), list(zip(rep(cp, n), ys, strict=False))
+    if not (folded.issuperset(nkeys) and folded.isdisjoint(keys)
+            and pipe_cells.keys().isdisjoint(keys) and dropped.isdisjoint(keys)):
+        # the first row where the neighbour is not folded or the strip is (or in a pipe, or a
+        # pipe row left open: out of the walk's sub-lattice); mostly the neighbour's end
+        on = list(map(folded.__contains__, nkeys))
+        if False in on:
+            n = on.index(False)
+            del keys[n:]
+        for out in (folded, pipe_cells.keys(), dropped):
+            if not out.isdisjoint(keys):
+                n = list(map(out.__contains__, keys)).index(True)
+                del keys[n:]
+    a1ys = range(o + 2 * s * (k + 1), o + 2 * s * (k + n + 1), 2 * s)
+    a1s = list(zip(rep(il, n), a1ys, strict=False))
+    bys = range(o + s * (2 * k + 1), o + s * (2 * k + 2 * n + 1), 2 * s)
+    bks, bps = list(zip(rep(ir, n), bys, strict=False)), list(zip(rep(ip, n), bys, strict=False))
     if not (adj.keys().isdisjoint(a1s) and adj.keys().isdisjoint(bks) and rigid.issuperset(bps)):
         n = next(t for t in range(n) if a1s[t] in adj or bks[t] in adj or bps[t] not in rigid)
         del a1s[n:], bks[n:], bps[n:]
@@ -675,12 +730,12 @@ def _junction_rows(w: Walk, rotated: bool, x: int, k: int, zl: str, sl: str) -> 
     bit = [1 << ((d + r) % 6) for d in range(6)]
     adj[ak] |= bit[5] | bit[0] | bit[1]  # to Bp(k), from A(k+1), to B(k)
     at_bp = bit[2] | bit[1]  # from A(k), to A(k+1)
-    for v in bps:
-        adj[v] |= at_bp
+    adj.update(zip(bps, map(operator.or_, map(adj.__getitem__, bps), rep(at_bp)), strict=False))
     at_a1 = bit[4] | bit[3] | bit[2]  # from Bp(k), to A(k), from B(k)
-    adj.update(dict.fromkeys(a1s, at_a1 | bit[5] | bit[0] | bit[1]))  # and as row k+1's A(k)
+    # and as row k+1's A(k)
+    adj.update(zip(a1s, rep(at_a1 | bit[5] | bit[0] | bit[1]), strict=False))
     adj[a1s[-1]] = at_a1
-    adj.update(dict.fromkeys(bks, bit[4] | bit[5]))  # from A(k), to A(k+1)
+    adj.update(zip(bks, rep(bit[4] | bit[5]), strict=False))  # from A(k), to A(k+1)
     rigid.update(a1s)
     rigid.update(bks)
     w.chain += itertools.chain.from_iterable(zip(bps, a1s, [ak, *a1s[:-1]], bks, a1s, strict=False))

@@ -707,7 +707,8 @@ def _junction_rows(w: Walk, rotated: bool, x: int, k: int, zl: str, sl: str) -> 
     ys = range(s * (k + 1), s * (k + 1 + n), s)
     keys, nkeys = list(zip(rep(cs, n), ys, strict=False)), list(zip(rep(cp, n), ys, strict=False))
     if not (folded.issuperset(nkeys) and folded.isdisjoint(keys)
-            and pipe_cells.keys().isdisjoint(keys) and dropped.isdisjoint(keys)):
+            and (not pipe_cells or pipe_cells.keys().isdisjoint(keys))
+            and (not dropped or dropped.isdisjoint(keys))):
         # the first row where the neighbour is not folded or the strip is (or in a pipe, or a
         # pipe row left open: out of the walk's sub-lattice); mostly the neighbour's end
         on = list(map(folded.__contains__, nkeys))
@@ -715,7 +716,7 @@ def _junction_rows(w: Walk, rotated: bool, x: int, k: int, zl: str, sl: str) -> 
             n = on.index(False)
             del keys[n:]
         for out in (folded, pipe_cells.keys(), dropped):
-            if not out.isdisjoint(keys):
+            if out and not out.isdisjoint(keys):
                 n = list(map(out.__contains__, keys)).index(True)
                 del keys[n:]
     a1ys = range(o + 2 * s * (k + 1), o + 2 * s * (k + n + 1), 2 * s)

@@ -220,3 +220,35 @@ def test_junction_rows_in_bulk_lay_the_same_chain(seed, amp, angle, lf, holes):
     assert walks[0].labels == walks[1].labels
     assert walks[0].patterns == walks[1].patterns
     assert walks[0].chain == planned
+
+
+
+@pytest.mark.parametrize("seed, holes", [(3, False), (11, True), (40, True)])
+def test_far_line_at_once_leaves_the_walk_of_link_by_link(seed, holes, monkeypatch):
+    """Walk.run lays a junction's far line at once (Walk._run_line) where it comes down over
+    rigid vertices: the chain, labels, used edges, rigid set and folded components equal those
+    of the walk laying every one of those links through Walk.run's loop, and it did lay some."""
+    from chainfold.holed_shapes import holed
+    from host_planner.fold import Walk, _start_strip, fold_components
+
+    poly = holed(seed) if holes else blob(seed, 0.2)
+    res = plan_shape(poly, 0.35, 0.0)
+    m = res.membership
+    pipes = [tuple(p) for p in res.plan.meta.get("pipes") or []]
+    bulk = Walk._run_line
+    laid = []
+
+    def counted(w, vs, label):
+        ok = bulk(w, vs, label)
+        laid.append(len(vs) if ok else 0)
+        return ok
+
+    walks = []
+    for line in (counted, lambda w, vs, label: False):
+        monkeypatch.setattr(Walk, "_run_line", line)
+        walks.append(fold_components(m, _start_strip(m), int(m.n_components), pipes=pipes,
+                                     batch=True, pair_on=1))
+    assert sum(laid) > 100
+    a, b = walks
+    assert a.chain == b.chain and a.labels == b.labels
+    assert a.adj == b.adj and a.rigid == b.rigid and a.folded == b.folded

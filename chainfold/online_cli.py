@@ -173,7 +173,6 @@ def online_host_report(core, outcome, bus, run_s: float, wall_s: float, model) -
     ks = sorted(core.reports)
     reach = [e[3] for e in core.probe_log]
     stats = bus.stats
-    hc = core.counters
     return {
         "ok": outcome.ok, "outcome": outcome.outcome, "reason": outcome.reason,
         "culprit": outcome.culprit, "online": True,
@@ -195,12 +194,5 @@ def online_host_report(core, outcome, bus, run_s: float, wall_s: float, model) -
         "wall_time_s": wall_s,
         "bitrate": bus.bitrate, "bitrate_source": getattr(bus, "bitrate_source", "given"),
         "bus_lost": None if bus.lost is None else str(bus.lost),
-        "faults": {"emcy": len(core.emcy),
-                   "host_retries": sum(v for k, v in hc.items() if k.startswith("retries_"))
-                   + hc.get("enum_retries", 0),
-                   "probe_retries": hc.get("retries_PROBE_CMD", 0),
-                   "fold_commands": hc.get("tx_FOLD_CMD", 0),
-                   "probe_commands": hc.get("tx_PROBE_CMD", 0),
-                   "bad_frames": hc.get("bad_frames", 0),
-                   "forged_host_frames": hc.get("forged_host_frames", 0)},
+        "faults": {"emcy": len(core.emcy), **core.fault_counts()},
     }

@@ -160,7 +160,6 @@ def _online_report(rig, host, outcome) -> dict:
         bound = plan_actuation_bound(expect, rig.params)
         if outcome.ok:
             wbad = world_check(structure, expect, n)
-    hc = host.counters
     reach = [e[3] for e in host.probe_log]
     probes = len(reach)
     faults = rig.fault_figures(structure)
@@ -183,13 +182,7 @@ def _online_report(rig, host, outcome) -> dict:
             "injected": faults["injected"],
             "injected_by_kind": faults["injected_by_kind"],
             "error_frames": faults["error_frames"],
-            "host_retries": sum(v for k, v in hc.items() if k.startswith("retries_"))
-            + hc.get("enum_retries", 0),
-            "probe_retries": hc.get("retries_PROBE_CMD", 0),
-            "fold_commands": hc.get("tx_FOLD_CMD", 0),
-            "probe_commands": hc.get("tx_PROBE_CMD", 0),
-            "bad_frames": hc.get("bad_frames", 0),
-            "forged_host_frames": hc.get("forged_host_frames", 0),
+            **host.fault_counts(),
             # links still moving at the end (after a halt: must be 0, every link holds still)
             "moving_at_end": rig.moving(),
             # host frames the links verified, refused, or hold without a valid AUTH (bus.secoc)

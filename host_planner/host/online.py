@@ -277,6 +277,18 @@ class OnlineHostCore:
         return {"phase": self.phase, "folded": self.folded - 1, "links": len(self.chain) - 1,
                 "chain": self.chain_count}
 
+    def fault_counts(self) -> dict:
+        """The host's side of a report's ``faults``: retries, commands sent, frames refused
+        (the simulation and a real bus report them alike)."""
+        hc = self.counters
+        return {"host_retries": sum(v for k, v in hc.items() if k.startswith("retries_"))
+                + hc.get("enum_retries", 0),
+                "probe_retries": hc.get("retries_PROBE_CMD", 0),
+                "fold_commands": hc.get("tx_FOLD_CMD", 0),
+                "probe_commands": hc.get("tx_PROBE_CMD", 0),
+                "bad_frames": hc.get("bad_frames", 0),
+                "forged_host_frames": hc.get("forged_host_frames", 0)}
+
     # ------------------------------------------------------------------------------------
     # helpers
     # ------------------------------------------------------------------------------------

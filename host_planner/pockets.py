@@ -10,7 +10,7 @@ helpers tell a pocket from the outside and find the way out of a vertex where bo
 """
 from __future__ import annotations
 
-from .lattice import DIRECTION_OF, DIRECTIONS, Vertex
+from .lattice import DIRECTIONS, Vertex
 
 __all__ = ["POCKET_EDGES", "in_pocket", "outer_side", "wedge_link"]
 
@@ -38,15 +38,12 @@ def in_pocket(w, p: Vertex, u: Vertex, steps: int = POCKET_EDGES) -> bool:
 def wedge_link(w, u: Vertex, toward: Vertex) -> Vertex:
     """The laid link ``p -> u`` whose right-hand face holds the (unlaid) direction from u to
     ``toward``: p is the first laid neighbour of u clockwise from that direction (the walk,
-    arriving from p, sweeps counter-clockwise from p and meets the direction before any link)."""
-    d = DIRECTION_OF[(toward[0] - u[0], toward[1] - u[1])]
-    mask = w.adj.get(u, 0)
-    for k in range(1, 6):
-        e = (d + k) % 6
-        if mask >> e & 1:
-            dx, dy = DIRECTIONS[e]
-            return (u[0] + dx, u[1] + dy)
-    raise ValueError(f"internal: {u} has no laid link")
+    arriving from p, sweeps counter-clockwise from p and meets the direction before any link):
+    the walk's ``prev_boundary`` sweep, which gives ``toward`` back when u has no other link."""
+    p = w.prev_boundary(u, toward)
+    if p == toward:
+        raise ValueError(f"internal: {u} has no laid link")
+    return p
 
 
 def outer_side(w, u: Vertex) -> Vertex | None:

@@ -433,8 +433,27 @@ def test_a_link_whose_state_changed_after_its_report_halts_the_sweep(over, why):
     status(d, 2, seq)
     (est,) = status(d, 3, seq, **over)
     assert est.name == "ESTOP" and est.signals["Culprit"] == 3
+    assert est.signals["Reason"] == EstopReason.deviation
     d.fire("estop")
     assert d.outcome.reason.startswith(why) and d.outcome.cause == "verify"
+
+
+def test_a_link_silent_through_the_sweep_halts_with_a_timeout_estop_naming_it():
+    cfg = HostConfig(halt_on_foreign_host_frames=False)
+    d = Driver(cfg)
+    seq = tainted_fold(d)
+    for k in range(1, N + 1):
+        if k != 4:
+            status(d, k, seq)
+    for _ in range(cfg.status_retries):
+        assert [(f.name, f.node) for f in d.fire("verify")] == [("STATUS_REQ", 4)]
+    (est,) = d.fire("verify")
+    assert (est.name, est.signals["Culprit"], est.signals["Reason"]) == (
+        "ESTOP", 4, EstopReason.timeout)
+    d.fire("estop")
+    assert (d.outcome.cause, d.outcome.culprit) == ("silent", 4)
+    assert d.outcome.reason.startswith(f"link 4 is silent: no answer to "
+                                       f"{cfg.status_retries + 1} status requests")
 
 
 def test_a_foreign_frame_during_the_sweep_starts_it_again_bounded():

@@ -14,6 +14,7 @@ from bus.protocol import (
     FaultCode,
     Fn,
     Latch,
+    State,
 )
 from host_planner.fold import FoldError
 from host_planner.host.online import OnlineHostConfig, OnlineHostCore
@@ -356,6 +357,31 @@ def test_an_authenticator_this_host_did_not_send_is_a_foreign_host_frame():
     only(d.start())
     assert d.frame("AUTH", 0, Kind=1, Fv=3, Mac=1) == [] and d.outcome is None
     assert d.core.counters["forged_host_frames"] == 1 and d.core.guard.tainted
+
+
+def test_a_tainted_fold_whose_link_stays_silent_through_the_sweep_halts_naming_it():
+    cfg = OnlineHostConfig(halt_on_foreign_host_frames=False)
+    d = Driver(ScriptedWalk(OnlineResult(CHAIN, [], {})), halt_on_foreign_host_frames=False)
+    d.powered_on()
+    first = only(d.start())
+    assert d.frame("AUTH", 0, Kind=1, Fv=3, Mac=1) == []   # foreign: the fold is tainted
+    assert fold_until_probe(d, first) is None
+    req = only(d.fire("settle"), "STATUS_REQ")
+    assert (req.node, d.core.phase) == (0, "verify")
+    for k, (t, c) in enumerate(turns_and_contacts(CHAIN), 1):
+        if k != 6:
+            assert d.frame("STATUS", k, State=int(State.folded), Session=1, Angle=60.0 * t,
+                           Latch=int(Latch.engaged if c else Latch.open), Contact=int(c),
+                           Boundary=0, PlanOk=1, Turn=t, Seq=req.signals["Seq"],
+                           FaultCode=0) == []
+    for _ in range(cfg.status_retries):
+        assert [(f.name, f.node) for f in d.fire("verify")] == [("STATUS_REQ", 6)]
+    (est,) = d.fire("verify")
+    assert (est.signals["Culprit"], est.signals["Reason"]) == (6, EstopReason.host_abort)
+    oc = d.halted(est)
+    assert (oc.cause, oc.culprit) == ("silent", 6)
+    assert oc.reason.startswith(f"link 6 is silent: no answer to {cfg.status_retries + 1} "
+                                f"status requests after the fold (1 links did not answer)")
 
 
 def test_a_fault_report_halts_with_a_link_fault_estop():

@@ -5,8 +5,9 @@ from types import SimpleNamespace
 import pytest
 
 from bus.protocol import FaultCode, Latch, State
+from host_planner.host.events import CancelTimer, SetTimer
 from host_planner.host.guard import Want
-from host_planner.host.sweep import Ask, Confirmed, Stop, SweepDriver
+from host_planner.host.sweep import Ask, Confirmed, Stop, SweepDriver, carry_out
 
 CFG = SimpleNamespace(verify_rounds=2, status_retries=2, status_timeout_s=0.2, bitrate=500_000.0,
                       angle_tol_deg=2.0)
@@ -62,3 +63,36 @@ def test_sweeps_restarted_more_than_verify_rounds_times_stop_as_forged_without_a
     assert step == Stop("forged", "the bus keeps carrying host frames this host did not send; "
                                   "the structure cannot be confirmed (two frames)")
     assert drawn == []  # no sequence number spent on a sweep that does not run
+
+
+class StubCore:
+    """The part of a core :func:`carry_out` uses, recording what it was asked to do."""
+
+    def __init__(self):
+        self.phase, self.now, self.session = "check", 2.5, 4
+        self.calls = []
+
+    def _send(self, out, name, node, **sig):
+        out.append((name, node, sig))
+
+    def _folded_outcome(self, out):
+        self.calls.append("folded")
+
+    def _sweep_stop(self, out, stop):
+        self.calls.append(stop)
+
+
+def test_carry_out_turns_each_step_into_the_cores_frames_timer_outcome_or_halt():
+    core, out = StubCore(), []
+    carry_out(core, None, out)
+    assert (out, core.calls, core.phase) == ([], [], "check")
+    carry_out(core, Ask((2, 5), 9, 0.25), out)
+    assert core.phase == "verify"
+    assert out == [("STATUS_REQ", 2, {"Session": 4, "Seq": 9}),
+                   ("STATUS_REQ", 5, {"Session": 4, "Seq": 9}), SetTimer("verify", 2.75)]
+    out.clear()
+    carry_out(core, Confirmed(), out)
+    assert out == [CancelTimer("verify")] and core.calls == ["folded"]
+    stop = Stop("silent", "link 2 is silent", 2)
+    carry_out(core, stop, out)
+    assert out == [CancelTimer("verify")] and core.calls == ["folded", stop]

@@ -88,7 +88,7 @@ from .expect import Expectation
 from .guard import Guard, Want, own_id_text
 from .split import SplitSearch
 from .summary import ReportSpans
-from .sweep import Confirmed, Stop, SweepDriver
+from .sweep import Stop, SweepDriver, carry_out
 from .timing import LinkParams, fold_time
 
 
@@ -1097,32 +1097,22 @@ class HostCore:
     # ------------------------------------------------------------------------------------
     def _begin_sweep(self, out) -> None:
         x = self.x
-        self._sweep_do(self._sweep.begin(
+        carry_out(self, self._sweep.begin(
             lambda: [Want(60.0 * x.node_turn(k), x.contacts[k - 1], x.contact_vertex[k - 1])
                      for k in range(1, self.n + 1)],
             self._next_seq, self.session, self.guard.heard_text(), self._rtt(self.n)), out)
 
     def _on_sweep_status(self, k: int, s: dict, out) -> None:
-        self._sweep_do(self._sweep.on_status(k, s, self.guard.heard_text()), out)
+        carry_out(self, self._sweep.on_status(k, s, self.guard.heard_text()), out)
 
     def _on_sweep_timer(self, out) -> None:
-        self._sweep_do(self._sweep.on_timer(), out)
+        carry_out(self, self._sweep.on_timer(), out)
 
-    def _sweep_do(self, step, out) -> None:
-        """What the sweep (:mod:`.sweep`) says to do, as this core's frames and halts."""
-        if step is None:
-            return
-        if isinstance(step, Stop):
-            self._halt(out, step.cause, step.reason, step.culprit,
-                       EstopReason.timeout if step.cause == "silent" else EstopReason.deviation)
-        elif isinstance(step, Confirmed):
-            out.append(CancelTimer("verify"))
-            self._folded_outcome(out)
-        else:
-            self.phase = "verify"
-            for k in step.nodes:
-                self._send(out, "STATUS_REQ", k, Session=self.session, Seq=step.seq)
-            self._timer(out, "verify", step.after)
+    def _sweep_stop(self, out, stop: Stop) -> None:
+        """The sweep's halt (:func:`.sweep.carry_out`): a silent link times out, any other
+        stop is a deviation."""
+        self._halt(out, stop.cause, stop.reason, stop.culprit,
+                   EstopReason.timeout if stop.cause == "silent" else EstopReason.deviation)
 
     # ------------------------------------------------------------------------------------
     # a silent link on a segmented network: where is the chain split?

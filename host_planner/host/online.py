@@ -100,7 +100,7 @@ from .events import (
 )
 from .guard import HOST_FUNCTIONS, Guard, Want, own_id_text
 from .split import SplitSearch
-from .sweep import Confirmed, Stop, SweepDriver
+from .sweep import Stop, SweepDriver, carry_out
 from .timing import LinkParams, fold_time
 
 
@@ -493,31 +493,20 @@ class OnlineHostCore:
 
     def _begin_sweep(self, out) -> None:
         n = len(self.chain) - 1
-        self._sweep_do(self._sweep.begin(lambda: [self._want[k] for k in range(1, n + 1)],
-                                         self._next_seq, self.session,
-                                         self.guard.heard_text()), out)
+        carry_out(self, self._sweep.begin(lambda: [self._want[k] for k in range(1, n + 1)],
+                                          self._next_seq, self.session,
+                                          self.guard.heard_text()), out)
 
     def _on_status(self, k: int, s: dict, out) -> None:
         if self.phase == "verify" and s["Seq"] == self._sweep.seq:
-            self._sweep_do(self._sweep.on_status(k, s, self.guard.heard_text()), out)
+            carry_out(self, self._sweep.on_status(k, s, self.guard.heard_text()), out)
 
     def _on_sweep_timer(self, out) -> None:
-        self._sweep_do(self._sweep.on_timer(), out)
+        carry_out(self, self._sweep.on_timer(), out)
 
-    def _sweep_do(self, step, out) -> None:
-        """What the sweep (:mod:`.sweep`) says to do, as this core's frames and halts."""
-        if step is None:
-            return
-        if isinstance(step, Stop):
-            self._halt(out, step.reason, step.culprit, step.cause)
-        elif isinstance(step, Confirmed):
-            out.append(CancelTimer("verify"))
-            self._folded_outcome(out)
-        else:
-            self.phase = "verify"
-            for k in step.nodes:
-                self._send(out, "STATUS_REQ", k, Session=self.session, Seq=step.seq)
-            out.append(SetTimer("verify", self.now + step.after))
+    def _sweep_stop(self, out, stop: Stop) -> None:
+        """The sweep's halt (:func:`.sweep.carry_out`)."""
+        self._halt(out, stop.reason, stop.culprit, stop.cause)
 
     # ------------------------------------------------------------------------------------
     # commands: one out at a time, resent with the same seq until answered

@@ -6,18 +6,21 @@ When host frames this host did not send were on the bus and it was told not to h
 to all, then to each link still silent, each compared with what it must be
 (:class:`~host_planner.host.guard.Sweep`). A foreign frame during the sweep starts it again, at
 most ``verify_rounds`` times. :class:`SweepDriver` is that procedure; it returns what to do
-(:class:`Ask`, :class:`Stop`, :class:`Confirmed`) and each core turns it into its own frames,
-timers and halts.
+(:class:`Ask`, :class:`Stop`, :class:`Confirmed`) and :func:`carry_out` turns it into the
+core's frames and timers, the same for both; only how a core halts differs (its
+``_sweep_stop``).
 """
 from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
+from .events import CancelTimer, SetTimer
 from .guard import Sweep, Want
 
-__all__ = ["Ask", "Confirmed", "Stop", "SweepDriver"]
+__all__ = ["Ask", "Confirmed", "Stop", "SweepCore", "SweepDriver", "carry_out"]
 
 #: bits of one STATUS frame on the wire (an upper bound, for the answers' time)
 _STATUS_BITS = 160.0
@@ -107,3 +110,40 @@ class SweepDriver:
                                   f"answer)", k)
         self.counters["status_retries"] += 1
         return Ask(tuple(sorted(sw.missing)), sw.seq, self._timeout(len(sw.missing)))
+
+
+class SweepCore(Protocol):
+    """What :func:`carry_out` needs of a core (:class:`~.core.HostCore`,
+    :class:`~.online.OnlineHostCore`)."""
+
+    phase: str
+
+    @property
+    def now(self) -> float: ...
+
+    @property
+    def session(self) -> int: ...
+
+    def _send(self, out: list, name: str, node: int, **sig) -> None: ...
+
+    def _folded_outcome(self, out: list) -> None: ...
+
+    def _sweep_stop(self, out: list, stop: Stop) -> None:
+        """Halt as ``stop`` says (each core's own ESTOP reason and halt)."""
+
+
+def carry_out(core: SweepCore, step: Ask | Stop | Confirmed | None, out: list) -> None:
+    """What the sweep said to do (``step``, None: nothing yet), as ``core``'s actions on
+    ``out``: its halt, its "folded" outcome, or STATUS_REQ frames and the ``verify`` timer."""
+    if step is None:
+        return
+    if isinstance(step, Stop):
+        core._sweep_stop(out, step)
+    elif isinstance(step, Confirmed):
+        out.append(CancelTimer("verify"))
+        core._folded_outcome(out)
+    else:
+        core.phase = "verify"
+        for k in step.nodes:
+            core._send(out, "STATUS_REQ", k, Session=core.session, Seq=step.seq)
+        out.append(SetTimer("verify", core.now + step.after))

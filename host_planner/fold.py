@@ -42,7 +42,7 @@ from __future__ import annotations
 import itertools
 import operator
 from collections import ChainMap
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, MutableMapping
 from dataclasses import dataclass, field
 
 from .errors import PlannerError
@@ -146,10 +146,10 @@ class Walk:
         self.adj: dict[Vertex, int] = {}  # bitmask of used directions at a vertex
         self.rigid: set[Vertex] = set()
         self.pending: Vertex | None = None
-        self.pending_from: Vertex | None = None
+        self.pending_from: Vertex = (0, 0)  # the vertex before pending, read only while it is set
         self.folded: set[tuple[int, int]] = set()
         self.max_links = max_links
-        self._cache: dict[tuple[int, int], bool] = {}
+        self._cache: MutableMapping[tuple[int, int], bool] = {}  # a dry run's: a ChainMap
         self.patterns = {"fresh": 0, "zigzag+strip": 0, "stacked": 0, "hanging": 0, "paired": 0}
         # pipe id -> (column, lo, hi, mouth), open
         self.pipes: dict[int, tuple[int, int, int, int]] = {}
@@ -339,7 +339,7 @@ class Walk:
         )
         m, cache = self.m, self._cache
         self.m, self._cache = membership, ChainMap({}, cache)  # reads fall through, writes stay
-        self.step, self.run = _dry_step, _dry_run  # instance attributes shadow the methods
+        vars(self).update(step=_dry_step, run=_dry_run)  # instance attributes shadow the methods
         try:
             step()
             return None

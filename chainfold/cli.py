@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from collections.abc import Callable
 
 #: subcommand modules (``chainfold/cmd_*.py``), in help order; a missing one is skipped
 COMMANDS = [
@@ -21,6 +22,20 @@ COMMANDS = [
     "chainfold.cmd_view",
     "chainfold.cmd_dbc",
 ]
+
+def subcommand(subparsers, name: str, help: str, doc: str,
+               add_arguments: Callable[[argparse.ArgumentParser], None],
+               run: Callable[[argparse.Namespace], int]) -> argparse.ArgumentParser:
+    """Subcommand ``name``'s parser, the way every ``cmd_*`` module makes it: ``help`` its line
+    in ``chainfold -h``, ``doc`` (the module's docstring) its description (first paragraph) and
+    epilog (the rest), ``add_arguments`` its options, ``run`` what it does."""
+    p = subparsers.add_parser(name, help=help, description=doc.split("\n\n")[0],
+                              epilog=doc.split("\n\n", 1)[1],
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(func=run)
+    return p
+
 
 DESCRIPTION = """\
 Fold a serial chain of equal links into a rigid triangle lattice that covers a planar shape,

@@ -18,15 +18,13 @@ from __future__ import annotations
 import argparse
 import sys
 
+from chainfold.cli import subcommand
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser(
-        "dbc", help="write a DBC with every node's IDs (for tools that cannot mask the node)",
-        description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(p)
-    p.set_defaults(func=run)
-    return p
+    return subcommand(subparsers, "dbc",
+                      "write a DBC with every node's IDs (for tools that cannot mask the node)",
+                      __doc__, add_arguments, run)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

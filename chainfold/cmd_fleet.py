@@ -36,6 +36,7 @@ import sys
 import time
 from pathlib import Path
 
+from chainfold.cli import subcommand
 from chainfold.cmd_host import EXIT_BUS_LOST
 
 #: --online --exit-when-done: the bus this long quiet after folds means the host is done (its
@@ -44,13 +45,9 @@ ONLINE_QUIET_S = 5.0
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser(
-        "fleet", help="run the chain of link emulators on a CAN bus, for a host elsewhere",
-        description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(p)
-    p.set_defaults(func=run)
-    return p
+    return subcommand(subparsers, "fleet",
+                      "run the chain of link emulators on a CAN bus, for a host elsewhere",
+                      __doc__, add_arguments, run)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -39,18 +39,16 @@ import sys
 import time
 from pathlib import Path
 
+from chainfold.cli import subcommand
+
 #: exit status when the CAN interface is lost mid-run (docs/protocol.md, docs/errors.md)
 EXIT_BUS_LOST = 4  # 3 is an internal error (docs/errors.md)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser(
-        "host", help="run the host alone on a CAN interface (the chain runs elsewhere)",
-        description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(p)
-    p.set_defaults(func=run)
-    return p
+    return subcommand(subparsers, "host",
+                      "run the host alone on a CAN interface (the chain runs elsewhere)",
+                      __doc__, add_arguments, run)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

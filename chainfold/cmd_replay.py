@@ -20,18 +20,15 @@ import json
 import sys
 
 from bus.protocol import DEFAULT_BITRATE
+from chainfold.cli import subcommand
 
 MAX_REPORTED = 1000  # malformed lines printed to stderr (all are counted)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser(
-        "replay", help="decode, summarise, rebuild or re-inject a recorded CAN log",
-        description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(p)
-    p.set_defaults(func=run)
-    return p
+    return subcommand(subparsers, "replay",
+                      "decode, summarise, rebuild or re-inject a recorded CAN log",
+                      __doc__, add_arguments, run)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

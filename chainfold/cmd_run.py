@@ -36,16 +36,13 @@ import sys
 from pathlib import Path
 
 from chainfold.boundary import InputError  # bad input: one line, exit 2
+from chainfold.cli import subcommand
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser(
-        "run", help="fold a shape or a plan in simulation: links, world and host on one bus",
-        description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(p)
-    p.set_defaults(func=run)
-    return p
+    return subcommand(subparsers, "run",
+                      "fold a shape or a plan in simulation: links, world and host on one bus",
+                      __doc__, add_arguments, run)
 
 
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:

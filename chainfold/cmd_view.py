@@ -24,17 +24,15 @@ import json
 import sys
 from pathlib import Path
 
+from chainfold.cli import subcommand
+
 PROBE_LINES = 200  # lines read to tell a CAN log from some other file before the whole scan
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser(
-        "view", help="watch a fold: a run's log as one HTML page (or a GIF / MP4)",
-        description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1],
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(p)
-    p.set_defaults(func=run)
-    return p
+    return subcommand(subparsers, "view",
+                      "watch a fold: a run's log as one HTML page (or a GIF / MP4)",
+                      __doc__, add_arguments, run)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

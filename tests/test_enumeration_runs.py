@@ -22,13 +22,16 @@ def _enum(r: dict) -> tuple:
 
 def test_rxloss_enumeration_confirms_at_the_first_try():
     """400 receivers at 10 % loss: almost every NMT enumerate misses some link (1 - 0.9^400),
-    yet the tail confirms the whole chain at the first try; a retry is left only when the head
-    itself, or the host, loses a frame (seed 6 here; seeds 0-9: three retries, as before the
-    links kept their place among a frame's receivers when they change filters, which moved
-    the per-receiver losses: then seed 4 was one)."""
+    yet the tail confirms the whole chain, most often at the first try; a retry is left only
+    when the head itself, or the host, loses a frame (about one seed in four: seeds 0-27 had
+    7 runs with a retry, one of them three and then the host's fallback). Before the round
+    no seed confirmed at the first try."""
     runs = [_enum(simulate(PLAN, seed=seed, faults="rxloss=0.1", links=401))
             for seed in range(7)]
-    assert runs == [("folded", 401, 0, 0)] * 6 + [("folded", 401, 1, 0)]
+    # at every seed: the fold, with every one of the 401 links found
+    assert [r[:2] for r in runs] == [("folded", 401)] * 7, runs
+    # the round's point: first tries confirm (fewer than 3 of 7: about 1 % at 1 in 4)
+    assert sum(r[2] == 0 and r[3] == 0 for r in runs) >= 3, runs
 
 
 def test_short_segments_enumerate_at_the_first_try():

@@ -106,10 +106,7 @@ def build_timeline(recon, scan, rel, *, labels=None, culprit: int | None = None,
     sess = scan.rec.sessions.get(recon.session) if recon.session is not None else None
     t_first = rel(scan.t[0]) if scan.n else 0.0
     s_start = rel(sess.started) if sess is not None and sess.started is not None else t_first
-    emcy: dict[int, tuple[float, int, float]] = {}
-    for node, t, code, ang in scan.emcy:
-        if node not in emcy:
-            emcy[node] = (rel(t), code, ang)
+    emcy = _first_emcy(scan, rel)
     extra = n + 1 in emcy and n + 1 not in {r.node for r in recon.folds if r is not None}
     m = n + (1 if extra else 0)
     start = np.zeros(m)
@@ -128,12 +125,7 @@ def build_timeline(recon, scan, rel, *, labels=None, culprit: int | None = None,
             result[k - 1] = RESULTS.index("inferred")
         else:
             d = rel(r.t_first)
-            begin = prev
-            for tc in cmds.get(k, ()):
-                if prev < rel(tc) <= d:
-                    begin = rel(tc)
-                    break
-            start[k - 1], done[k - 1] = min(begin, d), d
+            start[k - 1], done[k - 1] = _swing_start(cmds.get(k, ()), prev, d, rel), d
             result[k - 1] = RESULTS.index({int(Latch.engaged): "latched",
                                            int(Latch.failed): "latch_failed"}.get(
                                                int(r.latch), "folded"))
@@ -142,24 +134,12 @@ def build_timeline(recon, scan, rel, *, labels=None, culprit: int | None = None,
         turn[k - 1] = int(recon.turns_all[k - 1]) if k >= 2 else 0
     V = np.asarray(recon.vertices, float).reshape(-1, 2)
     base_dir = float(recon.base.direction_deg)
-    if extra:
+    if extra:  # the link past the chain's end that reported a fault: drawn where it swung
         tf, c, ang = emcy[n + 1]
-        begin = prev
-        for tc in cmds.get(n + 1, ()):
-            if prev < rel(tc) <= tf:
-                begin = rel(tc)
-                break
-        start[n] = min(begin, tf)
+        start[n] = _swing_start(cmds.get(n + 1, ()), prev, tf, rel)
         result[n] = RESULTS.index("never")
         angle[n] = ang
-        if n >= 1:
-            d = V[n] - V[n - 1]
-            th = math.degrees(math.atan2(d[1], d[0]))
-        else:
-            th = base_dir
-        a = math.radians(th + ang)
-        l = float(recon.base.link_length)
-        V = np.vstack([V, V[n] + l * np.array([math.cos(a), math.sin(a)])])
+        V = np.vstack([V, _tip_past_the_end(V, n, base_dir, ang, float(recon.base.link_length))])
     for node, (t, c, _a) in emcy.items():
         if 1 <= node <= m:
             fault[node - 1] = t
@@ -167,9 +147,46 @@ def build_timeline(recon, scan, rel, *, labels=None, culprit: int | None = None,
     if culprit and 1 <= culprit <= m and not math.isfinite(fault[culprit - 1]) and \
             halt_t is not None:
         fault[culprit - 1] = halt_t
+    role = _roles(labels, m)
+    return LinkTimeline(start, done, fault, code, result, angle, turn, role, V, n, base_dir)
+
+
+def _first_emcy(scan, rel) -> dict[int, tuple[float, int, float]]:
+    """Each node's first EMCY in the log: node -> (view time, fault code, angle)."""
+    emcy: dict[int, tuple[float, int, float]] = {}
+    for node, t, code, ang in scan.emcy:
+        if node not in emcy:
+            emcy[node] = (rel(t), code, ang)
+    return emcy
+
+
+def _swing_start(cmd_times, prev: float, until: float, rel) -> float:
+    """When a link's swing began: its first FOLD_CMD after ``prev`` (the link before it done)
+    and not after ``until`` (its own report), else ``prev``; never after ``until``."""
+    begin = prev
+    for tc in cmd_times:
+        if prev < rel(tc) <= until:
+            begin = rel(tc)
+            break
+    return min(begin, until)
+
+
+def _tip_past_the_end(V, n: int, base_dir: float, angle: float, l: float):
+    """The far vertex of link n+1 at joint ``angle`` after the chain's n links (``V``)."""
+    if n >= 1:
+        d = V[n] - V[n - 1]
+        th = math.degrees(math.atan2(d[1], d[0]))
+    else:
+        th = base_dir
+    a = math.radians(th + angle)
+    return V[n] + l * np.array([math.cos(a), math.sin(a)])
+
+
+def _roles(labels, m: int):
+    """Each link's role (:data:`ROLES`) from the plan's labels ("climb:...": climb)."""
     role = np.zeros(m, np.uint8)
     if labels:
         for k in range(min(m, len(labels))):
             kind = str(labels[k]).partition(":")[0]
             role[k] = ROLES.index(kind) if kind in ROLES else ROLES.index("other")
-    return LinkTimeline(start, done, fault, code, result, angle, turn, role, V, n, base_dir)
+    return role

@@ -82,3 +82,19 @@ def test_wall_clock_stamps(run_log, tmp_path):
     assert res.identical and res.max_dt < 2e-6
     auto = reinject(str(shifted), plan_json=pj)
     assert auto.identical and "wall-clock" in auto.notes[0]
+
+
+@pytest.mark.parametrize("lines, note", [
+    (["(5.000000) can0 0060000D#010D0000000000", "(4.000000) can0 0060000D#010D0000000000"],
+     "timestamps go back at line 2: cannot re-inject out of time order"),
+    (["(0.000000) can0 0060000D#010D0000000000", "(2000000.000000) can0 0060000D#010D0000000000"],
+     "the log spans 2000000 s (more than 1000000 s): not re-injected"),
+    (["(1.000000) can0 00100000#0400000001000000"],
+     "no link frame in the log: nothing to re-inject into"),
+])
+def test_a_log_that_cannot_be_reinjected_says_why_and_runs_nothing(tmp_path, lines, note):
+    log = tmp_path / "x.log"
+    log.write_text("\n".join(lines) + "\n")
+    res = reinject(str(log))
+    assert res.notes == [note]
+    assert (res.n_links, res.compared, res.identical) == (0, 0, False)

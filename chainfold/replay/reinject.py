@@ -183,44 +183,21 @@ async def reinject_async(path, *, base=None, plan_json=None, shape=None, n_links
     links, t_last, nlog, t_first, back, origin = _scan_links(path, strict, fmt, dec)
     links = n_links or links
     res.log_frames = nlog
-    span = t_last - t_first if t_first is not None and t_last is not None else 0.0
-    if back is not None or span > MAX_SPAN_S:
-        res.notes.append(f"timestamps go back at line {back}: cannot re-inject out of time order"
-                         if back is not None else
-                         f"the log spans {span:.0f} s (more than {MAX_SPAN_S:.0f} s"
-                         "): not re-injected")
-        return res
-    if not links:
-        res.notes.append("no link frame in the log: nothing to re-inject into")
+    why = _not_replayable(links, back, t_first, t_last)
+    if why is not None:
+        res.notes.append(why)
         return res
     res.n_links = links
-    if time_offset is None and t_first is not None and \
-            SIM_LOG_EPOCH <= t_first < SIM_LOG_EPOCH + MAX_SPAN_S:
-        time_offset = SIM_LOG_EPOCH  # a simulated run's log (chainfold run --log)
-    elif time_offset is None and t_first is not None and t_first > 1e6:
-        # wall-clock stamps (candump, an epoch offset): power the fleet on just before the
-        # first frame; the exact instant is not in the log, so timing-dependent answers may differ
-        time_offset = t_first - 0.001
-        res.notes.append(f"log stamps look like wall-clock time: fleet powered on at log time "
-                         f"{time_offset:.6f} (--time-offset to set it)")
-    off = float(time_offset or 0.0)
+    off = _power_on(time_offset, t_first, res.notes)
     if t_last is not None and t_last - off > MAX_SPAN_S:
         res.notes.append(f"the log ends {t_last - off:.0f} s after the power-on at log time "
                          f"{off:.6f} (more than {MAX_SPAN_S:.0f} s): not re-injected "
                          "(--time-offset to set the power-on)")
         return res
     t_end = (t_last if t_last is not None else off) - off + tail
-    layout, chans = infer_layout(links, origin)
-    if segment_size is not None:
-        layout = Layout(links, segment_size)
-        if len(chans) > 1 and layout.n_segments != len(chans):
-            res.notes.append(f"--segment-size {segment_size} makes {layout.n_segments} "
-                             f"segments, the log has {len(chans)} interfaces: not re-injected")
-            return res
+    layout, chans, why = _segments(links, origin, segment_size)
     if layout is None:
-        res.notes.append(f"the log's {len(chans)} interfaces fit no layout of segments (each "
-                         f"link's frames start on its segment's): not re-injected "
-                         f"(--segment-size to say it)")
+        res.notes.append(why)
         return res
     res.segments = layout.n_segments
     world = _world(links, base, plan_json, shape)
@@ -248,6 +225,51 @@ async def reinject_async(path, *, base=None, plan_json=None, shape=None, n_links
     cmp.finish()
     res.identical = res.first_diff is None and res.compared == nlog
     return res
+
+
+def _not_replayable(links: int, back, t_first, t_last) -> str | None:
+    """Why the log cannot be re-injected at all (None: it can): time going back, a span
+    longer than :data:`MAX_SPAN_S`, no link frame."""
+    span = t_last - t_first if t_first is not None and t_last is not None else 0.0
+    if back is not None:
+        return f"timestamps go back at line {back}: cannot re-inject out of time order"
+    if span > MAX_SPAN_S:
+        return f"the log spans {span:.0f} s (more than {MAX_SPAN_S:.0f} s): not re-injected"
+    if not links:
+        return "no link frame in the log: nothing to re-inject into"
+    return None
+
+
+def _power_on(time_offset, t_first, notes: list[str]) -> float:
+    """The log time at which the fleet powers on: ``--time-offset``, else a simulated run's
+    epoch, else just before the first frame of a wall-clock log (said in ``notes``), else 0."""
+    if time_offset is None and t_first is not None and \
+            SIM_LOG_EPOCH <= t_first < SIM_LOG_EPOCH + MAX_SPAN_S:
+        time_offset = SIM_LOG_EPOCH  # a simulated run's log (chainfold run --log)
+    elif time_offset is None and t_first is not None and t_first > 1e6:
+        # wall-clock stamps (candump, an epoch offset): power the fleet on just before the
+        # first frame; the exact instant is not in the log, so timing-dependent answers may differ
+        time_offset = t_first - 0.001
+        notes.append(f"log stamps look like wall-clock time: fleet powered on at log time "
+                     f"{time_offset:.6f} (--time-offset to set it)")
+    return float(time_offset or 0.0)
+
+
+def _segments(links: int, origin, segment_size):
+    """The network's segments and the log's interfaces: ``(layout, channels, "")``, or
+    ``(None, channels, why)`` when the log fits no layout (or not ``--segment-size``'s)."""
+    layout, chans = infer_layout(links, origin)
+    if segment_size is not None:
+        layout = Layout(links, segment_size)
+        if len(chans) > 1 and layout.n_segments != len(chans):
+            return None, chans, (f"--segment-size {segment_size} makes {layout.n_segments} "
+                                 f"segments, the log has {len(chans)} interfaces: not "
+                                 f"re-injected")
+    if layout is None:
+        return None, chans, (f"the log's {len(chans)} interfaces fit no layout of segments "
+                             f"(each link's frames start on its segment's): not re-injected "
+                             f"(--segment-size to say it)")
+    return layout, chans, ""
 
 
 def _world(links: int, base, plan_json, shape):

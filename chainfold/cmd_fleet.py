@@ -123,13 +123,7 @@ async def _serve(args, bus, fleet, world, n: int, out) -> dict:
     """Run until stopped (a signal, --duration, --exit-when-done, a lost bus); the summary."""
     from bus.protocol import State
     loop = asyncio.get_running_loop()
-    stop = asyncio.Event()
-    bus.add_loss_listener(lambda _lost: stop.set())
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
-            loop.add_signal_handler(sig, stop.set)
-        except (NotImplementedError, RuntimeError):  # pragma: no cover
-            pass
+    stop = _stop_event(bus, loop)
     t0 = loop.time()
     wall0 = time.perf_counter()
     if not args.quiet:
@@ -171,6 +165,32 @@ async def _serve(args, bus, fleet, world, n: int, out) -> dict:
             if halted or (planned and all(fw.state == State.folded for fw in planned)):
                 await asyncio.sleep(0.5)  # let the last frames out
                 break
+    summary = _summary(args, bus, fleet, wall0)
+    if bus.lost is not None:
+        print(f"chainfold fleet: {bus.lost}", file=sys.stderr, flush=True)
+    elif not args.quiet:
+        print(f"fleet: done: {dict(fleet.states())}, laid {world.laid}, "
+              f"world faults {len(world.faults)}", file=out, flush=True)
+    if args.report:
+        Path(args.report).write_text(json.dumps(summary, indent=1, default=str) + "\n")
+    return summary
+
+
+def _stop_event(bus, loop) -> asyncio.Event:
+    """Set when the bus is lost or on SIGINT / SIGTERM."""
+    stop = asyncio.Event()
+    bus.add_loss_listener(lambda _lost: stop.set())
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.add_signal_handler(sig, stop.set)
+        except (NotImplementedError, RuntimeError):  # pragma: no cover
+            pass
+    return stop
+
+
+def _summary(args, bus, fleet, wall0: float) -> dict:
+    """The fleet's summary (``--report``): the links, the structure, the bus or network;
+    ``wall0`` the perf_counter at the start."""
     summary = fleet.summary()
     summary["structure"] = fleet.structure().to_json()
     summary["wall_time_s"] = time.perf_counter() - wall0
@@ -184,13 +204,6 @@ async def _serve(args, bus, fleet, world, n: int, out) -> dict:
     summary["key"] = getattr(args, "key_source", "demo")
     if args.plan and getattr(args, "no_verify", False):
         summary["plan_verified"] = False
-    if bus.lost is not None:
-        print(f"chainfold fleet: {bus.lost}", file=sys.stderr, flush=True)
-    elif not args.quiet:
-        print(f"fleet: done: {dict(fleet.states())}, laid {world.laid}, "
-              f"world faults {len(world.faults)}", file=out, flush=True)
-    if args.report:
-        Path(args.report).write_text(json.dumps(summary, indent=1, default=str) + "\n")
     return summary
 
 

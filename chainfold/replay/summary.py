@@ -176,6 +176,15 @@ class Summary:
 
     def text(self, rows: int = 20) -> str:
         out: list[str] = []
+        self._text_frames(out)
+        self._text_messages_and_nodes(out, rows)
+        self._text_load(out, rows)
+        self._text_retransmissions(out, rows)
+        self._text_trouble(out)
+        return "\n".join(out)
+
+    def _text_frames(self, out: list[str]) -> None:
+        """The frame count and span, and what kind of frames they are."""
         add = out.append
         add("== summary ==")
         if self.t_first is None:
@@ -187,6 +196,10 @@ class Summary:
         k = self.per_kind
         add(f"  ours: {k.get('msg', 0)}, error frames: {self.error_frames}, "
             f"not ours: {k.get('foreign', 0)}, malformed lines skipped: {self.malformed}")
+
+    def _text_messages_and_nodes(self, out: list[str], rows: int) -> None:
+        """Frames per message, and per node (at most ``rows`` nodes listed)."""
+        add = out.append
         if self.per_msg:
             add("per message:")
             for name, n in self.per_msg.most_common():
@@ -203,6 +216,10 @@ class Summary:
                         add(f"  node {node:<6} {n}")
                 else:
                     add("  busiest: " + ", ".join(f"{nd}: {n}" for nd, n in nodes.most_common(10)))
+
+    def _text_load(self, out: list[str], rows: int) -> None:
+        """Bus load (or each segment's), with a bar per stretch of time."""
+        add = out.append
         lmax, tmax = self.load_max()
         segs = self.segments
         seg = segs is not None and segs.segmented
@@ -224,6 +241,10 @@ class Summary:
                 peak = max(x for _, x in chunk)
                 bar = "#" * min(50, round(peak * 50))
                 add(f"  {t0:>16.6f} {100 * peak:6.2f} % {bar}")
+
+    def _text_retransmissions(self, out: list[str], rows: int) -> None:
+        """Frames sent again (same ID and data)."""
+        add = out.append
         rt = sum(self.retrans.values())
         add(f"retransmissions of chainfold messages (same ID + data again; frames not ours "
             f"are not counted): {rt}"
@@ -233,6 +254,10 @@ class Summary:
         for ex in self.retrans_examples[:5]:
             add(f"  e.g. ({ex['t']:.6f}) {ex['id']} {ex['msg']}"
                 + (" back to back" if ex["back_to_back"] else ""))
+
+    def _text_trouble(self, out: list[str]) -> None:
+        """Error frames, frames not ours, malformed lines."""
+        add = out.append
         add(f"error frames: {self.error_frames}"
             + ("" if not self.error_classes else " (" + ", ".join(
                 f"{c} {n}" for c, n in self.error_classes.most_common()) + ")"))
@@ -243,4 +268,3 @@ class Summary:
         add(f"malformed lines: {self.malformed}"
             + ("" if not self.malformed else " (first: " + ", ".join(
                 f"line {e['line']}: {e['reason']}" for e in self.malformed_examples[:5]) + ")"))
-        return "\n".join(out)

@@ -456,6 +456,10 @@ class OnlineFolder(PipeFinder):
                 if not m.frontier and len(w.folded) >= m.n_in:
                     stop_reason = "frontier"
                     break
+                if self.find_pipes and len(w.folded) >= m.n_in and w.pending is None \
+                        and self._frontier_shut_in(tip, prev):
+                    stop_reason = "shut in"  # (holes: what is left unsensed is out of reach)
+                    break
                 if self.frame is not None and (self.speculate == "always"
                                                or len(w.folded) >= m.n_in):
                     if self._speculate(self.frame):

@@ -59,7 +59,11 @@ class PipeFinder:
         # pid -> (column, lo, hi, mouth) of each pipe cut, its rows as the sensors ended it
         self._found: dict[int, tuple[int, int, int, int]] = {}
         self.released = 0  # pipes released: no gap below them after all
+        self._last_pid = -1  # the last pipe id given (_new_pid)
         self._dropped: set[tuple[int, int]] = set()  # pipe rows left open, out of the count
+        # _frontier_shut_in's flood, computed once per (folded, sensed, frontier) count
+        self._shut_key: tuple | None = None
+        self._shut_ok = False
 
     def add_pipe(self, c: int, lo: int, hi: int, mouth: int = -1) -> None:
         """Cut a pipe (Section VI, :mod:`host_planner.pipes`): rows lo..hi of column c are
@@ -79,9 +83,16 @@ class PipeFinder:
         rows = [(c, k) for k in range(lo, hi + 1)]
         if any(r in w.folded or r in w.pipe_cells for r in rows):
             raise ValueError(f"pipe rows {lo}..{hi} of column {c} are folded or cut already")
-        pid = max(w.pipes, default=-1) + 1
+        pid = self._new_pid()
         w.pipes[pid] = (c, lo, hi, mouth)
         w.pipe_cells.update({r: pid for r in rows})
+
+    def _new_pid(self) -> int:
+        """A pipe id never used before in this walk: a pipe filled leaves ``Walk.pipes``, and
+        its id reused for the next pipe overwrote the first one's entry in ``_found`` (the
+        pipe dropped from ``pipes_found``, ``holed(3)`` at ``l`` = 0.9)."""
+        self._last_pid = max(self._last_pid, max(self.w.pipes, default=-1)) + 1
+        return self._last_pid
 
     def _forget_dropped(self) -> None:
         """Pipe rows left open (``Walk.dropped``, :func:`host_planner.fold.close_pipe`) are
@@ -168,7 +179,7 @@ class PipeFinder:
         if self._ctx is None or not self._open_to_outside(
                 {A(c, g), A(c, g + 1), B(c, g - 1), B(c, g)}, *self._ctx[:2]):
             return  # the gap is shut in already (a hole the walk went round through a pipe)
-        pid = max(w.pipes, default=-1) + 1
+        pid = self._new_pid()
         w.pipes[pid] = (c, lo, j, +1)
         self._reach_rows[pid] = (c, lo, j)
         k = j
@@ -365,6 +376,34 @@ class PipeFinder:
                 f"pipe: nothing can fill the pipe any more (halted after {len(w.chain) - 1} "
                 f"links; try a smaller link length)", (c, lo, hi, +1))
 
+    def _frontier_shut_in(self, tip: Vertex, prev: Vertex) -> bool:
+        """Can the walk stop with neighbours still unsensed: is each of them shut in by the
+        folded components, beside a component sensed out there (a hole the sensors found),
+        and out of the free link's reach from anywhere the walk can still climb?
+
+        Only the two ends of a component's short diagonal, ``A(j)`` and ``B(j)``, sense all
+        three of its feature points within ``l`` ("What the walk needs to sense"); the walk
+        climbs the outer boundary of its structure (from the tip) and lays new vertices
+        beyond it only, so a component shut in whose ``A(j)`` and ``B(j)`` are not on that
+        boundary can never be sensed: the walk used to lap the structure for the 720
+        degrees of the lap bound before it stopped, piling a second climbing layer outside
+        the first (``holed(3)`` at ``l`` = 0.9: a link 3.01 ``l`` outside the shape).  A
+        region with nothing sensed out in it is not taken as a hole (the walk laps on).
+        The holes as sensed are checked before the fold is reported done
+        (:meth:`_check_holes_covered`)."""
+        w, m = self.w, self.m
+        fr = m.frontier
+        if not fr or not w.folded:
+            return False
+        key = (len(w.folded), len(m.known), len(fr))
+        if self._shut_key != key:
+            self._shut_key = key
+            self._shut_ok = _shut_in_beside_out(w.folded, m.known, fr)
+        if not self._shut_ok:
+            return False
+        corners = {v for c, j in fr for v in (A(c, j), B(c, j))}
+        return not self._open_to_outside(corners, tip, prev)
+
     def _open_to_outside(self, corners: set, tip: Vertex, prev: Vertex) -> bool:
         """Is one of ``corners`` on the structure's outer boundary (a lap from the tip)?"""
         w = self.w
@@ -377,6 +416,36 @@ class PipeFinder:
             if u == tip and w.next_boundary(u, p) == first:
                 break
         return False
+
+
+def _shut_in_beside_out(folded: set, known: dict, comps: set) -> bool:
+    """Is each of ``comps`` shut in by the ``folded`` components (a flood across component
+    sides through the components not folded does not leave the structure's box), in a
+    region that holds a component sensed out?"""
+    cs = [c for c, _ in folded]
+    js = [j for _, j in folded]
+    c0, c1, j0, j1 = min(cs), max(cs), min(js), max(js)
+    done: set = set()
+    for k in comps:
+        if k in done:
+            continue
+        if not (c0 < k[0] < c1 and j0 < k[1] < j1):
+            return False
+        seen, todo, out = {k}, [k], False
+        while todo:
+            c, j = todo.pop()
+            out = out or known.get((c, j)) is False
+            for n in ((c - 1, j), (c + 1, j), (c, j - 1), (c, j + 1)):
+                if n in folded or n in seen:
+                    continue
+                if not (c0 < n[0] < c1 and j0 < n[1] < j1):
+                    return False  # reaches beyond the structure: not shut in
+                seen.add(n)
+                todo.append(n)
+        if not out:
+            return False
+        done |= seen
+    return True
 
 
 def _face_holds_vertex(w: Walk, start: list, limit: int = 20000) -> bool:

@@ -47,7 +47,9 @@ def test_square_ring_folds_online_and_verifies():
     fr = _frame(RING, 0.5)
     res, log = fold_online(_sense(RING), fr)
     assert isinstance(res, OnlineResult)
-    assert res.stats["stop"] in ("frontier", "lap")
+    # the hole's neighbours left unsensed are shut in: no lap round the structure for them
+    assert res.stats["stop"] == "shut in"
+    assert res.stats["links"] == 520
     assert res.stats["components"] == ShapeMembership(RING, fr).n_components
     assert res.stats["probe_reach_violations"] == 0
     assert max(e[3] for e in log) <= 1.0 + 1e-9
@@ -177,7 +179,7 @@ def test_a_hole_a_column_wide_folds_round_without_a_pipe():
     from chainfold.holed_shapes import holed
 
     res, log, rep = _fold_verified(holed(0), 0.8)
-    assert res.stats["links"] == 2778
+    assert res.stats["links"] == 2727  # 2,778 before the walk stopped on a shut-in frontier
     assert "pipes_found" not in res.stats
     assert rep.ok and rep.holes == 1
     assert max(e[3] for e in log) <= 1.0 + 1e-9
@@ -186,13 +188,14 @@ def test_a_hole_a_column_wide_folds_round_without_a_pipe():
 def test_a_pipe_needs_a_gap_in_the_wall_too():
     """holed(6) at l = 0.8: without a gap in the wall beside it, the walk cut a pipe in column
     9 (rows -2..8) and halted at its top; with the gap required it cuts one in column 8
-    (rows -2..9), goes round the other hole without one, and the plan passes the verifier
-    with both holes kept, no probe beyond l."""
+    (rows -2..9), after one in column 12 (rows -5..7) into the other hole, and the plan
+    passes the verifier with both holes kept, no probe beyond l.  (Only the second pipe was
+    listed until pipe ids were no longer reused.)"""
     from chainfold.holed_shapes import holed
 
     res, _log, rep = _fold_verified(holed(6), 0.8)
-    assert res.stats["links"] == 3017  # one climb over a notch corner (_notch_corner)
-    assert res.stats["pipes_found"] == [[8, -2, 9, 1]]
+    assert res.stats["links"] == 2784  # 3,017 before the walk stopped on a shut-in frontier
+    assert res.stats["pipes_found"] == [[12, -5, 7, 1], [8, -2, 9, 1]]
     assert res.stats["pipes_released"] == 0
     assert rep.ok and rep.holes == 2
     assert res.stats["probe_reach_violations"] == 0
@@ -254,11 +257,11 @@ def test_a_fold_that_would_join_two_holes_halts_before_it_is_done():
         fold_online(_sense(poly), _frame(poly, 1.0))
     e = ei.value
     assert isinstance(e, FoldError) and e.component == (4, 0)
-    assert (e.links_folded, e.links_planned) == (1304, 1321)
+    assert (e.links_folded, e.links_planned) == (1181, 1182)  # (1304, 1321) before lapping
     assert str(e) == (
         "the climb round the hole at component (4, 0) (sensed out, shut in by the folded "
         "components) would join it with another hole of the shape in one hole of the "
-        "structure: no pipe found for it (halted after 1321 links; try a smaller link length)")
+        "structure: no pipe found for it (halted after 1182 links; try a smaller link length)")
 
 
 @pytest.mark.parametrize("seed,l,component", [(1, 1.0, (4, -3)), (21, 1.0, (4, -1))])

@@ -67,7 +67,7 @@ def test_a_notch_link_without_a_dead_end_corner_is_laid(case):
 
 @pytest.mark.parametrize(
     "name, l, links",
-    [("two holes", 1.0, 1863), ("holed(6)", 1.0, 1855)],  # was: climbing stuck at link
+    [("two holes", 1.0, 1695), ("holed(6)", 1.0, 1855)],  # was: climbing stuck at link
 )
 def test_holed_shapes_that_got_stuck_fold_online_and_verify(name, l, links):
     poly = holed(6) if name == "holed(6)" else named()[name]

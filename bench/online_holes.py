@@ -2,6 +2,8 @@
 
     python bench/online_holes.py                 # named() and holed(0..21) at l = 0.8
     python bench/online_holes.py --seeds 40 -l 0.8
+    python bench/online_holes.py -l 0.9 --save before.json        # outcomes per shape
+    python bench/online_holes.py -l 0.9 --against before.json     # folds lost, new, wrong
 
 In process (the sensors read the shape; no bus), from the simulated operator's placement
 (``operator_base``).  Per shape: how the online walk ends (folded and verified, or its halt),
@@ -11,11 +13,14 @@ walk from the same placement with the offline planner's first pipe set that fold
 Every online plan is checked by the verifier against the shape (a plan it refuses counts as
 **wrong**: must be 0).  A halt is printed with the links the chain had folded when the walk
 halted, and that as a fraction of the offline chain (the whole fold from this placement): how
-far the chain folded before it stopped.
+far the chain folded before it stopped.  ``--save`` writes each shape's outcome (and links) to
+a JSON file; ``--against`` compares this run with such a file and prints the folds that no
+longer fold (**lost**: must be none), the new ones and the links that changed.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -90,14 +95,29 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-l", type=float, default=0.8)
     ap.add_argument("--seeds", type=int, default=22)
+    ap.add_argument("--save", help="write each shape's outcome and links here (JSON)")
+    ap.add_argument("--against", help="compare with the outcomes --save wrote")
     a = ap.parse_args()
+    before = None
+    if a.against:
+        try:
+            with open(a.against) as fh:
+                before = json.load(fh)
+            if not isinstance(before, dict) or not all(
+                    isinstance(v, dict) and "outcome" in v and "links" in v
+                    for v in before.values()):
+                raise ValueError("not the outcomes --save writes")
+        except (OSError, ValueError) as e:
+            sys.exit(f"online_holes: --against {a.against}: {e}")
     shapes = list(named().items()) + [(f"holed({s})", holed(s)) for s in range(a.seeds)]
     print("| shape | holes | outcome | online links | offline links | extra | pipes | "
           "probes > l | s |\n|---|---|---|---|---|---|---|---|---|", flush=True)
     tally: dict[str, int] = {}
     halts: list = []  # each halt's links folded / the offline chain's (None: no offline)
+    outcomes: dict[str, dict] = {}
     for name, poly in shapes:
         r = one(name, poly, a.l)
+        outcomes[name] = {"outcome": r["outcome"], "links": r.get("links", r.get("at"))}
         tally[r["outcome"]] = tally.get(r["outcome"], 0) + 1
         off = r["offline"]
         if r["outcome"] == "halted":
@@ -119,6 +139,30 @@ def main() -> None:
         print(f"halts: {len(halts)}, folded before halting (of the offline chain, where it "
               f"folds): median {fr[len(fr) // 2]:.2f}, max {fr[-1]:.2f}, under 0.75: "
               f"{sum(h < 0.75 for h in fr)} of {len(fr)}")
+    if a.save:
+        with open(a.save, "w") as fh:
+            json.dump(outcomes, fh, indent=1)
+    if before is not None:
+        compare(before, outcomes)
+
+
+def compare(before: dict, now: dict) -> None:
+    """Print the folds lost (folded before, not now), new, wrong, and the links changed."""
+    def folded(d: dict, k: str) -> bool:
+        return d[k]["outcome"] == "folded"
+
+    common = [k for k in now if k in before]
+    lost = [k for k in common if folded(before, k) and not folded(now, k)]
+    new = [k for k in common if folded(now, k) and not folded(before, k)]
+    wrong = [k for k in now if now[k]["outcome"] == "WRONG"]
+    changed = [f"{k} {before[k]['links']:,} -> {now[k]['links']:,}" for k in common
+               if folded(before, k) and folded(now, k) and before[k]["links"] != now[k]["links"]]
+    print(f"against the saved run ({len(common)} shapes in both): lost {len(lost)}"
+          f"{': ' + ', '.join(lost) if lost else ''}; new {len(new)}"
+          f"{': ' + ', '.join(new) if new else ''}; WRONG {len(wrong)}"
+          f"{': ' + ', '.join(wrong) if wrong else ''}")
+    if changed:
+        print("links changed: " + "; ".join(changed))
 
 
 if __name__ == "__main__":

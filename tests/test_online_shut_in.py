@@ -64,3 +64,23 @@ def test_not_shut_in_when_open_or_when_nothing_is_sensed_out():
     assert not _shut_in_beside_out(_RING - {(6, 5)}, {(5, 6): False}, {(5, 5)})
     # on the structure's box: beyond it is the outside
     assert not _shut_in_beside_out(_RING, {(5, 6): False}, {(5, 5), (3, 5)})
+
+
+def test_a_neighbour_sensed_from_the_boundary_the_walk_climbs_is_not_out_of_reach():
+    """The same end state, one more neighbour left unsensed whose A(j) or B(j) is a vertex
+    of the outer boundary ten edges on from the tip: the walk could still climb there and
+    sense it, so it must not stop (the shut-in flood's answer forced to yes)."""
+    f, _res, _fr = _fold(holed(3), 0.9)
+    w = f.w
+    tip, prev = w.chain[-1], w.chain[-2]
+    assert f._frontier_shut_in(tip, prev)
+    u, p = tip, prev
+    for _ in range(10):
+        u, p = w.next_boundary(u, p), u
+    k = (u[0] // 2, u[1] // 2)  # u is A(k) or B(k)
+    f.m.frontier.add(k)
+    f._shut_key, f._shut_ok = (len(w.folded), len(f.m.known), len(f.m.frontier)), True
+    assert not f._frontier_shut_in(tip, prev)
+    f.m.frontier.discard(k)
+    f._shut_key = None
+    assert f._frontier_shut_in(tip, prev)

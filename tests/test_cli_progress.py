@@ -8,12 +8,18 @@ from chainfold.progress import Progress
 
 
 def test_progress_shows_a_phase_after_its_delay_and_clears(monkeypatch):
-    monkeypatch.setattr(progress_mod, "DELAY_S", 0.05)
+    monkeypatch.setattr(progress_mod, "DELAY_S", 3600.0)
     with Progress(enabled=True) as p:
         p.phase("planning")
-        assert p._status is None  # not before the delay
-        time.sleep(0.3)
-        assert p._status is not None
+        assert p._status is None and p._timer is not None  # not before the delay
+    assert p._status is None and p._timer is None  # closed before the delay: never shown
+    monkeypatch.setattr(progress_mod, "DELAY_S", 0.01)
+    with Progress(enabled=True) as p:
+        p.phase("planning")
+        timer = p._timer
+        assert timer is not None
+        timer.join(60)  # the delay's timer has run (no fixed sleep: the machine may be loaded)
+        assert not timer.is_alive() and p._status is not None
         p.phase("writing the plan")
         assert "writing the plan" in str(p._status.status)
     assert p._status is None and p._timer is None

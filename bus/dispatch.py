@@ -92,8 +92,11 @@ class Dispatcher:
                 return
             if b is None:
                 return  # beyond the table: not there
-            if node <= 2 * len(lst) + self.TABLE_SLACK:
-                lst.extend([None] * (node + 1 - len(lst)))
+            n = len(lst)
+            if node <= 2 * n + self.TABLE_SLACK:
+                # ahead by an eighth (numbers 1..N come in order: the next ones find their
+                # slot, the fast path of _add)
+                lst.extend([None] * (node + 1 - n + (n >> 3)))
                 lst[node] = b
                 return
         if b is None:
@@ -150,9 +153,17 @@ class Dispatcher:
 
     def _add(self, p, filters) -> None:
         by_fn = self.by_fn
+        nodes, exact = self.nodes, self.exact
         for can_id, mask in filters:
             if mask == FULL_MASK:
-                self._exact_add(can_id, p)
+                # the common case inlined: a link's own ID, first taken, in its table
+                node = can_id & NODE_MASK
+                lst = nodes.get(can_id >> FUNCTION_SHIFT)
+                if lst is not None and 0 < node < len(lst) and lst[node] is None and \
+                        can_id not in exact:
+                    lst[node] = p
+                else:
+                    self._exact_add(can_id, p)
             elif mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
                 fn = (can_id >> FUNCTION_SHIFT) & FUNCTION_MASK
                 b = by_fn.get(fn)
@@ -197,9 +208,15 @@ class Dispatcher:
 
     def _remove(self, p, filters) -> None:
         by_fn = self.by_fn
+        nodes = self.nodes
         for can_id, mask in filters:
             if mask == FULL_MASK:
-                self._exact_remove(can_id, p)
+                lst = nodes.get(can_id >> FUNCTION_SHIFT)
+                node = can_id & NODE_MASK
+                if lst is not None and node < len(lst) and lst[node] is p:
+                    lst[node] = None  # the common case inlined: its one port
+                else:
+                    self._exact_remove(can_id, p)
                 continue
             k = (p, can_id & mask, mask)
             if mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
@@ -269,8 +286,15 @@ class Dispatcher:
                 p._seen = seq
                 if p is not sender or p.receive_own:
                     if p.online:
+                        # Port._deliver inlined for a callback port (one call less per
+                        # receiver: 10^4 of them per broadcast frame)
                         try:
-                            p._deliver(frame)
+                            cb = p.callback
+                            if cb is not None:
+                                p.rx_count += 1
+                                cb(frame)
+                            else:
+                                p._deliver(frame)
                         except Exception as e:
                             self.error(p, frame, e)
                         n += 1
@@ -281,8 +305,15 @@ class Dispatcher:
                 p._seen = seq
                 if p is not sender or p.receive_own:
                     if p.online:
+                        # Port._deliver inlined for a callback port (one call less per
+                        # receiver: 10^4 of them per broadcast frame)
                         try:
-                            p._deliver(frame)
+                            cb = p.callback
+                            if cb is not None:
+                                p.rx_count += 1
+                                cb(frame)
+                            else:
+                                p._deliver(frame)
                         except Exception as e:
                             self.error(p, frame, e)
                         n += 1

@@ -86,6 +86,8 @@ class AuthReceiver:
         """An authenticated host frame ``d`` (decoded) arrived."""
         key = (d.fn, d.node)
         _push(self._frames.setdefault(key, []), (arb, bytes(data), d))
+        if not self._auths.get(key):
+            return []  # the common case: it waits for its AUTH (nothing to match)
         return self._match_and_rematch(key)
 
     def auth(self, d) -> list[Verified]:
@@ -104,6 +106,8 @@ class AuthReceiver:
             return [*(Verified(arb, data, f, fv, tag, True, fn) for arb, data, f in
                       reversed(frames)), Verified(0, b"", None, fv, tag, True, fn)]
         _push(self._auths.setdefault(key, []), (fv, tag))
+        if not self._frames.get(key):
+            return []  # its frame is still to come (or lost): nothing to match
         return self._match_and_rematch(key)
 
     def verify(self, v: Verified, digest: bytes) -> bool | None:
@@ -180,7 +184,7 @@ class AuthReceiver:
         """A verified pair (a Verified, or _REPLAYED when it verified but is not fresh), or
         None when this AUTH is not this frame's."""
         want = tag.to_bytes(4, "big")
-        if d.fn == Fn.NMT and d.signals["Command"] == NmtCommand.open_session:
+        if d.fn == _FN_NMT and d.signals["Command"] == _OPEN_SESSION:
             epoch = int(d.signals["Param"])
             if not hmac.compare_digest(self._tag(epoch, arb, data, fv), want):
                 return None
@@ -214,6 +218,9 @@ class AuthReceiver:
 
 
 _REPLAYED = Verified(0, b"", None, 0, 0)
+#: plain ints (an enum member's lookup costs 4x a global's)
+_FN_NMT = int(Fn.NMT)
+_OPEN_SESSION = int(NmtCommand.open_session)
 #: frames whose MAC covers the plan digest
 _SIGNS_PLAN = (Fn.PLAN_BEGIN, Fn.PLAN_END)
 

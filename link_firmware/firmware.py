@@ -126,6 +126,17 @@ T = Trigger
 #: the heartbeat of each state once numbered (``_hb_update``)
 _HB_MODE = {st: Heartbeat.off if st in (State.boot, State.wait_node) else
             Heartbeat.active if st in ACTIVE else Heartbeat.idle for st in State}
+_HB_OFF = Heartbeat.off
+#: function codes as plain ints (an enum member's lookup costs 4x a global's; _on_frame
+#: runs 13 times per link)
+_FN_ACK = int(Fn.ACK)
+_FN_AUTH = int(Fn.AUTH)
+_FN_ESTOP = int(Fn.ESTOP)
+_FN_NMT = int(Fn.NMT)
+_FN_PLAN_BEGIN = int(Fn.PLAN_BEGIN)
+_FN_PLAN_CHUNK = int(Fn.PLAN_CHUNK)
+_FN_PLAN_END = int(Fn.PLAN_END)
+_PLAN_FNS = (_FN_PLAN_BEGIN, _FN_PLAN_END)
 #: the hardware snapshot before the first PowerOn (immutable: one for every link)
 _NO_HARDWARE = HardwareState()
 
@@ -324,12 +335,17 @@ class Firmware:
             # heartbeat mode (no motion, no number): no _hb_update
             self._on_chunk(ev.chunk, ev.data, out)
             return out
-        h = self._EVENT_HANDLERS.get(type(ev))
-        if h is None:
-            self.counters["unknown_event"] += 1
+        if type(ev) is FrameReceived:
+            self._on_frame(ev, out)  # the common event (13 broadcast frames per link)
         else:
-            h(self, ev, out)
-        self._hb_update(out)
+            h = self._EVENT_HANDLERS.get(type(ev))
+            if h is None:
+                self.counters["unknown_event"] += 1
+            else:
+                h(self, ev, out)
+        # _hb_update's test inlined: the mode rarely changes
+        if (_HB_OFF if self._node is None else _HB_MODE[self.state]) is not self._hb_mode:
+            self._hb_update(out)
         return out
 
     def _go(self, trigger: Trigger, to: State | None = None) -> None:
@@ -531,14 +547,16 @@ class Firmware:
         if fn in _LINK_FN_SET and d.node == self._node and self._node is not None:
             self._own_id_heard(fn, out)
             return
-        if fn == Fn.PLAN_CHUNK:
+        if fn == _FN_PLAN_CHUNK:
             self._on_chunk(d.node, ev.data, out)
             return
-        if fn == Fn.AUTH:
+        if fn == _FN_AUTH:
             if self.auth is None:
                 self.counters["auth_ignored"] += 1   # no key: nothing to check it with
             elif d.node == 0 or d.node == self._node:
-                self._act_on(self.auth.auth(d), out)
+                v = self.auth.auth(d)
+                if v:
+                    self._act_on(v, out)
                 if self.auth.epoch == 0 and self._node is not None:
                     self._no_epoch(out)
             else:
@@ -546,32 +564,34 @@ class Firmware:
             return
         h = self._FRAME_HANDLERS.get(fn)
         if h is None:
-            if fn == Fn.ACK and self._epoch_nack and d.signals["Function"] == Fn.AUTH:
+            if fn == _FN_ACK and self._epoch_nack and d.signals["Function"] == _FN_AUTH:
                 self._other_epoch_nack(d.node, d.signals, out)
                 return
-            if fn == Fn.ACK and self.nack_pending is not None:
+            if fn == _FN_ACK and self.nack_pending is not None:
                 self._other_nack(d.signals, out)
                 return
             self.counters["link_traffic"] += 1  # frames from other links: not for us
             return
-        if self._node is None and fn not in (Fn.ESTOP, Fn.NMT):
+        if self._node is None and fn not in (_FN_ESTOP, _FN_NMT):
             self.counters["not_enumerated"] += 1
             return
         if self.auth is not None and fn in SECURED:
             if d.node != 0 and d.node != self._node:
                 self.counters["foreign"] += 1
                 return
-            if fn in (Fn.PLAN_BEGIN, Fn.PLAN_END):
+            if fn in _PLAN_FNS:
                 # a hint at once (it may open a download or draw a nack, never finish a plan);
                 # the plan is held only once an AUTH signs it (_plan_pairs)
                 h(self, d.node, d.signals, out)
                 s = d.signals
-                if self.plan_ok and (s["Session"], s["NTurns" if fn == Fn.PLAN_BEGIN else
+                if self.plan_ok and (s["Session"], s["NTurns" if fn == _FN_PLAN_BEGIN else
                                                     "Count"], s["Crc"]) == (
                         self.session, self.plan_n, self.plan_crc):
                     return  # the plan held: its AUTH is matched to the frame it implies
             # acted on once its AUTH verifies
-            self._act_on(self.auth.frame(ev.arbitration_id, ev.data, d), out)
+            v = self.auth.frame(ev.arbitration_id, ev.data, d)
+            if v:  # (mostly none: the frame waits for its AUTH)
+                self._act_on(v, out)
             return
         h(self, d.node, d.signals, out)
 
@@ -583,7 +603,7 @@ class Firmware:
             d = v.decoded
             if v.deferred:
                 plan_pairs.append(v)
-            elif self._node is not None or d.fn == Fn.NMT:
+            elif self._node is not None or d.fn == _FN_NMT:
                 self._FRAME_HANDLERS[d.fn](self, d.node, d.signals, out)
         if plan_pairs:
             self._plan_pairs(plan_pairs, out)

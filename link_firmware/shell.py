@@ -50,25 +50,34 @@ _CHUNK_FN = int(Fn.PLAN_CHUNK)
 
 
 #: the last frame made into an event (its ID, data and timestamp, which a frame delivered by a
-#: bus never changes) and its event: a bus hands one frame object to all its receivers in
-#: turn, so the 10^4 links that hear a broadcast frame get one (immutable) event
-_last: list = [None, 0, b"", 0.0, None]
+#: bus never changes, and the codec that decoded it) and its event: a bus hands one frame
+#: object to all its receivers in turn, so the 10^4 links that hear a broadcast frame get one
+#: (immutable) event, decoded once
+_last: list = [None, 0, b"", 0.0, None, None]
 
 
-def _event_of(frame: Frame) -> FrameReceived | ChunkReceived:
+def _event_of(frame: Frame, codec: Any) -> FrameReceived | ChunkReceived:
     """The firmware's event of ``frame``: ``ChunkReceived`` for a well-formed PLAN_CHUNK
     (10^4 links hear every chunk: recognised by its ID, no generic decode), else
-    ``FrameReceived``."""
+    ``FrameReceived``, decoded by ``codec`` (the firmware's) when it decodes (else the
+    firmware decodes it again, to count why not)."""
     last = _last
     arb, data, ts = frame.arbitration_id, frame.data, frame.timestamp
-    if last[0] is frame and last[1] == arb and last[2] is data and last[3] == ts:
+    if last[0] is frame and last[1] == arb and last[2] is data and last[3] == ts and \
+            last[5] is codec:
         return last[4]
     if (arb >> FUNCTION_SHIFT) == _CHUNK_FN and len(data) == 8 \
             and not (frame.is_error or frame.is_remote) and frame.is_extended:
         ev: FrameReceived | ChunkReceived = ChunkReceived(arb & NODE_MASK, data)
     else:
-        ev = FrameReceived(arb, data, ts, frame=frame)
-    last[:] = frame, arb, data, ts, ev
+        d = None
+        if codec is not None:
+            try:
+                d = codec.decode_frame(frame)
+            except Exception:
+                pass  # the firmware's own decode counts why
+        ev = FrameReceived(arb, data, ts, frame=frame, decoded=d)
+    last[:] = frame, arb, data, ts, ev, codec
     return ev
 
 
@@ -82,13 +91,16 @@ class LinkShell:
 
     boot_time_s = 0.020  # a reboot keeps the link off the bus this long
 
-    __slots__ = ("_busy", "_queue", "_timers", "dropped_while_off", "filters_elsewhere", "fw",
-                 "hw", "name", "offline", "on_action", "port", "powered_off", "program_filters",
-                 "reboots", "sched", "sent")
+    __slots__ = ("_busy", "_codec", "_queue", "_timers", "dropped_while_off", "filters_elsewhere",
+                 "fw", "hw", "name", "offline", "on_action", "port", "powered_off",
+                 "program_filters", "reboots", "sched", "sent")
 
     def __init__(self, firmware: Firmware, hw: Any, scheduler: Any, port: Any = None,
                  name: str | None = None):
         self.fw = firmware
+        #: the firmware's codec, which decodes a frame once for all the links that hear it
+        #: (None: a firmware without one decodes for itself)
+        self._codec = getattr(firmware, "codec", None)
         self.hw = hw
         self.sched = scheduler
         self.port = port
@@ -164,7 +176,19 @@ class LinkShell:
         if self.offline:
             self.dropped_while_off += 1
             return
-        self._feed(_event_of(frame))
+        ev = _event_of(frame, self._codec)
+        if self._busy:
+            self._queue.append(ev)  # raised while actions execute: handled after them
+            return
+        # _feed inlined (10^4 links hear each broadcast frame; most of them do nothing)
+        actions = self.fw.handle(ev)
+        if actions:
+            self._busy = True
+            try:
+                self._execute(actions)
+            finally:
+                self._busy = False
+            self._drain()
 
     @property
     def busy(self) -> bool:

@@ -162,6 +162,8 @@ class Dispatcher:
                 if lst is not None and 0 < node < len(lst) and lst[node] is None and \
                         can_id not in exact:
                     lst[node] = p
+                elif node == 0 and type(b := exact.get(can_id)) is dict:
+                    b[p] = p  # a broadcast ID (5 of a link's filters): its dict of ports
                 else:
                     self._exact_add(can_id, p)
             elif mask & FUNCTION_ID_MASK == FUNCTION_ID_MASK:
@@ -208,13 +210,15 @@ class Dispatcher:
 
     def _remove(self, p, filters) -> None:
         by_fn = self.by_fn
-        nodes = self.nodes
+        nodes, exact = self.nodes, self.exact
         for can_id, mask in filters:
             if mask == FULL_MASK:
                 lst = nodes.get(can_id >> FUNCTION_SHIFT)
                 node = can_id & NODE_MASK
                 if lst is not None and node < len(lst) and lst[node] is p:
                     lst[node] = None  # the common case inlined: its one port
+                elif node == 0 and type(b := exact.get(can_id)) is dict and len(b) > 1:
+                    b.pop(p, None)  # a broadcast ID: its dict of ports stays
                 else:
                     self._exact_remove(can_id, p)
                 continue

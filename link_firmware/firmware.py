@@ -141,6 +141,17 @@ _PLAN_FNS = (_FN_PLAN_BEGIN, _FN_PLAN_END)
 _NO_HARDWARE = HardwareState()
 
 
+class Counts(Counter):
+    """The firmware's counters: a ``Counter`` whose item assignment is the dict's own.
+    ``collections.Counter`` defines ``__delitem__`` in Python, which makes every
+    ``c[k] += 1`` look ``__setitem__`` up by name (twice the time; a link counts several
+    things per frame, 10^4 links per broadcast frame). ``del`` of a missing key raises
+    ``KeyError``, as a dict's does (the firmware deletes none)."""
+
+    __slots__ = ()
+    __delitem__ = dict.__delitem__
+
+
 @dataclass
 class FirmwareConfig:
     """Firmware parameters (host-configurable ones: the heartbeat periods, by NMT)."""
@@ -218,7 +229,7 @@ class Firmware:
         self.codec = codec or default_codec()
         self._enc = self.codec.encode
         self._chunks = chunk_turns if chunk_turns is not None else ChunkTurns()
-        self.counters: Counter = Counter()
+        self.counters: Counter = Counts()
         self.state: State = State.boot
         self._node: int | None = None
         self._own_chunk = -1

@@ -51,8 +51,10 @@ def test_one_hour_of_timers_without_real_waiting():
 
     end, timeouts, jumps = _run_recorded(main())
     # the clock jumped once to every distinct instant (b's 7,200 half seconds, which a's and
-    # c's times fall on, and c's last at 3605 s); the real selector was polled, never waited
+    # c's times fall on, and c's last at 3605 s); the real selector was polled (the loop's own
+    # wake-up pipe, every 256 iterations), never waited
     assert set(timeouts) == {0} and jumps == 7201
+    assert 7201 // 256 <= len(timeouts) <= 2 * (3600 + 7200 + 515) // 256 + 1
     assert end == pytest.approx(3605.0, abs=1e-6)  # c's last sleep ends at 515*7
     assert len(fired) == 3600 + 7200 + 515
     assert fired == sorted(fired, key=lambda x: x[0])  # time never goes backwards
@@ -85,7 +87,7 @@ def test_start_time_and_no_real_sleep():
 
     (t0, t1), timeouts, jumps = _run_recorded(main(), start=1000.0)
     assert t0 == 1000.0 and t1 == 1000.0 + 86400 * 3
-    assert set(timeouts) == {0} and jumps == 1
+    assert set(timeouts) <= {0} and jumps == 1  # never waited for real
 
 
 def test_wait_for_timeout_on_virtual_time():
@@ -127,3 +129,111 @@ def test_policy_creates_virtual_loops():
         assert loop.time() == 105.0
     finally:
         loop.close()
+
+
+def test_a_registered_fd_is_polled_every_iteration():
+    """While the program has a file descriptor of its own on the loop, every iteration polls
+    the selector (without waiting: timers are pending); without one, only the loop's wake-up
+    pipe is drained, every 256 iterations."""
+    a, b = socket.socketpair()
+
+    async def ticks(k):
+        for _ in range(k):
+            await asyncio.sleep(1.0)
+
+    async def main(with_fd):
+        loop = asyncio.get_running_loop()
+        if with_fd:
+            loop.add_reader(b.fileno(), lambda: None)
+        await ticks(600)
+        if with_fd:
+            loop.remove_reader(b.fileno())
+
+    try:
+        _, with_fd, jumps = _run_recorded(main(True))
+        _, without, jumps2 = _run_recorded(main(False))
+    finally:
+        a.close()
+        b.close()
+    assert jumps == jumps2 == 600
+    assert set(with_fd) == set(without) == {0}
+    assert len(with_fd) >= 1200  # at least the sleep's and the wake-up's iteration per tick
+    assert 1200 // 256 <= len(without) <= 1300 // 256 + 1
+
+
+def test_call_soon_threadsafe_from_a_thread_runs_on_virtual_time():
+    import threading
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        got = loop.create_future()
+        t = threading.Thread(target=loop.call_soon_threadsafe, args=(got.set_result, "hi"))
+        t.start()
+        t.join()
+        return await got, loop.time()
+
+    assert run_virtual(main(), start=3.0) == ("hi", 3.0)
+
+
+def test_a_raising_callback_goes_to_the_exception_handler():
+    seen = []
+
+    def boom(x):
+        raise ValueError(x)
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        loop.set_exception_handler(lambda _loop, ctx: seen.append(ctx))
+        t0 = loop.time()
+        loop.call_at(t0 + 0.01, boom, 7)
+        h = loop.call_at(t0 + 0.02, boom, 8)
+        h.cancel()
+        loop.call_soon(boom, 9)
+        await asyncio.sleep(0.05)
+        return loop.time() - t0
+
+    assert run_virtual(main()) == 0.05
+    assert [str(c["exception"]) for c in seen] == ["9", "7"]
+    assert isinstance(seen[1]["handle"], asyncio.TimerHandle)
+    virtual = [c["message"] for c in seen]
+    assert "boom(7)" in virtual[1]
+    seen.clear()
+    asyncio.run(main())  # the stock loop says the same
+    assert [c["message"] for c in seen] == virtual
+
+
+def test_many_cancelled_timers_are_dropped_and_order_kept():
+    """More than half of the timers cancelled: the heap is rebuilt without them (as the stock
+    loop does); the rest still fire in time order, equal times first-in first-out."""
+    async def main():
+        loop = asyncio.get_running_loop()
+        fired = []
+        hs = [loop.call_at(1.0 + (i % 7), fired.append, i) for i in range(1000)]
+        for h in hs[::3] + hs[1::3]:
+            h.cancel()
+        await asyncio.sleep(0)
+        left = len(loop._scheduled)
+        await asyncio.sleep(10)
+        return fired, left
+
+    fired, left = run_virtual(main())
+    keep = list(range(2, 1000, 3))
+    assert fired == sorted(keep, key=lambda i: (i % 7, i))
+    assert left == len(keep)  # the cancelled ones are gone
+
+
+def test_the_same_code_runs_on_the_stock_loop_in_the_same_order():
+    async def main():
+        loop = asyncio.get_running_loop()
+        order = []
+        t0 = loop.time()
+        for i in range(20):
+            loop.call_at(t0 + 0.001 * (i % 4), order.append, i)
+        await asyncio.sleep(0.01)
+        return order
+
+    want = sorted(range(20), key=lambda i: (i % 4, i))
+    assert run_virtual(main()) == want
+    # the stock loop keeps the time order (its heap does not promise FIFO at equal times)
+    got = asyncio.run(main())
+    assert sorted(got, key=lambda i: i % 4) == got and sorted(got) == list(range(20))

@@ -7,8 +7,6 @@ slot and delimiter, 7 EOF bits and the 3-bit interframe space.
 """
 from __future__ import annotations
 
-import re
-
 ERROR_FRAME_BITS = 14  # 6-bit active error flag + 8-bit error delimiter (IFS already counted)
 
 
@@ -75,39 +73,64 @@ def _crc15_table() -> list[int]:
 
 
 _CRC15_T = _crc15_table()
-_RUNS4 = re.compile(r"0{4,}|1{4,}")
+#: CRC-15 (from 0) of a message of w < 8 bits, by its value: ``_CRC15_LEAD[w][value]``
+_CRC15_LEAD = [[_crc15(_bits(v, w)) for v in range(1 << w)] for w in range(8)]
 
 
 def _crc15_int(value: int, n: int) -> int:
     """CRC-15/CAN of the ``n``-bit message ``value`` (MSB first), 8 bits at a time."""
-    crc = 0
     lead = n % 8
-    for i in range(lead):  # leading bits one by one
-        b = (value >> (n - 1 - i)) & 1
-        nxt = b ^ (crc >> 14)
-        crc = (crc << 1) & 0x7FFF
-        if nxt:
-            crc ^= 0x4599
+    crc = _CRC15_LEAD[lead][value >> (n - lead)] if lead else 0  # the leading bits at once
     t = _CRC15_T
     for byte in (value & ((1 << (n - lead)) - 1)).to_bytes((n - lead) // 8, "big"):
         crc = ((crc << 8) & 0x7FFF) ^ t[((crc >> 7) ^ byte) & 0xFF]
     return crc
 
 
-def _stuff_count_str(bits: str) -> int:
-    """Stuff bits for a '0'/'1' string, by runs: a run of L equal bits preceded by c stuff bits
-    of the same value (0 or 1) gets (c+L)//5 stuff bits; one that ends on a stuff bit passes
-    c=1 to the next run. Only runs of 4 or more can get a stuff bit (c <= 1), so only those
-    are looked at; a shorter run between two of them passes c=0 on."""
+def _stuff_tables() -> list[list[int]]:
+    """Stuffing as a state machine over chunks of bits: the state is the last bit and the
+    length of its run (1..4; 10: no bit yet), as :func:`stuff_bits` walks them (a stuff bit
+    starts a run of the other value). ``tables[w][state << w | chunk]`` for a chunk of ``w``
+    bits (MSB first) is ``stuff bits << 4 | the state after it``."""
+    tables: list[list[int]] = [[]]
+    for w in range(1, 9):
+        t = [0] * (11 << w)
+        for st in range(11):
+            for chunk in range(1 << w):
+                prev, run = (-1, 0) if st == 10 else divmod(st, 5)
+                count = 0
+                for i in range(w):
+                    b = (chunk >> (w - 1 - i)) & 1
+                    if b == prev:
+                        run += 1
+                    else:
+                        prev, run = b, 1
+                    if run == 5:
+                        count += 1
+                        prev, run = 1 - b, 1
+                t[st << w | chunk] = count << 4 | (prev * 5 + run)
+        tables.append(t)
+    return tables
+
+
+_STUFF_T = _stuff_tables()
+_STUFF_T8 = _STUFF_T[8]
+
+
+def _stuff_count_int(value: int, n: int) -> int:
+    """Stuff bits of the ``n``-bit message ``value`` (MSB first), 8 bits at a time: the same
+    count as :func:`stuff_bits` of its bits."""
+    lead = n % 8
+    st = 10
     count = 0
-    carry = 0
-    last = -1
-    for m in _RUNS4.finditer(bits):
-        start, end = m.span()
-        total = (carry if start == last else 0) + end - start
-        count += total // 5
-        carry = 1 if total % 5 == 0 else 0
-        last = end
+    if lead:
+        e = _STUFF_T[lead][st << lead | (value >> (n - lead))]
+        count, st = e >> 4, e & 15
+    t = _STUFF_T8
+    for byte in (value & ((1 << (n - lead)) - 1)).to_bytes((n - lead) // 8, "big"):
+        e = t[st << 8 | byte]
+        count += e >> 4
+        st = e & 15
     return count
 
 
@@ -150,7 +173,7 @@ def frame_bits(arbitration_id: int, data: bytes, extended: bool = True, remote: 
         nb += 15
         n = nb + 13  # CRC delimiter, ACK slot + delimiter, 7 EOF, 3 IFS
         if stuffing:
-            n += _stuff_count_str(format(v, f"0{nb}b"))
+            n += _stuff_count_int(v, nb)
         if len(_BITS_CACHE) >= _BITS_CACHE_SIZE:
             _BITS_CACHE.clear()
         _BITS_CACHE[key] = n

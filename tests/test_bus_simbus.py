@@ -418,18 +418,24 @@ def test_fast_frame_bits_equals_bitwise_reference():
 
 
 def test_stuff_count_by_long_runs_equals_bit_by_bit():
-    # the fast count looks only at runs of 4 or more equal bits: strings made of runs of every
-    # length around the stuffing boundary (3, 4, 5, 9, 10 ...) give the bitwise count
+    # the fast count walks 8 bits at a time (the first chunk shorter) through a table of
+    # states: messages made of runs of every length around the stuffing boundary (3, 4, 5, 9,
+    # 10 ...), across chunk borders, starting with either bit, give the bitwise count
     import random as _r
 
-    from bus.wire import _stuff_count_str
+    from bus.wire import _stuff_count_int
+
+    def count(s: str) -> int:
+        return _stuff_count_int(int(s, 2), len(s))
     rnd = _r.Random(11)
     lengths = [1, 2, 3, 4, 4, 5, 5, 6, 8, 9, 10, 11, 14, 15, 19, 20]
     for _ in range(5000):
-        s = "".join(str(k % 2) * rnd.choice(lengths) for k in range(rnd.randint(1, 25)))
-        assert _stuff_count_str(s) == stuff_bits([int(c) for c in s]), s
-    assert _stuff_count_str("0000" + "1111" + "0000") == 0
-    assert _stuff_count_str("00000" + "1111" + "0") == 2  # the stuff bit 1 makes 1111 a five
+        s = "".join(str((k + 1) % 2) * rnd.choice(lengths) for k in range(rnd.randint(1, 25)))
+        if rnd.random() < 0.5:
+            s = "1" + s  # a message that starts with 1 (its value has no leading zeros to lose)
+        assert count(s) == stuff_bits([int(c) for c in s]), s
+    assert count("0000" + "1111" + "0000") == 0
+    assert count("00000" + "1111" + "0") == 2  # the stuff bit 1 makes 1111 a five
 
 
 def test_raising_callback_does_not_stall_the_bus():
@@ -674,3 +680,23 @@ def test_refiltering_moves_only_the_filters_that_changed():
     out, general = run_virtual(main())
     assert out == [[0, 1, 2], [0], [1, 2], [0, 1, 2], [1], [0, 1, 2]]
     assert general == ["host"]  # the host's accept-all; l2's went with its filters
+
+
+def test_frame_bits_by_tables_match_the_bit_lists_over_random_frames():
+    """The table-driven CRC and stuff count of frame_bits against frame_bit_list + stuff_bits
+    bit by bit: random IDs (and the all-0 / all-1 extremes, long runs), data, DLCs, RTR."""
+    import random
+
+    from bus import wire
+    rng = random.Random(16)
+    for _ in range(1000):
+        ext = rng.random() < 0.8
+        arb = rng.choice([rng.getrandbits(29 if ext else 11), 0,
+                          (1 << 29) - 1 if ext else 0x7FF])
+        data = bytes(rng.choice([0, 255, 0xF0, rng.getrandbits(8)])
+                     for _ in range(rng.randint(0, 8)))
+        rtr = rng.random() < 0.1
+        bits = frame_bit_list(arb, data, ext, rtr)
+        wire._BITS_CACHE.clear()
+        assert frame_bits(arb, data, ext, rtr) == len(bits) + stuff_bits(bits) + 13
+        assert frame_bits(arb, data, ext, rtr, stuffing=False) == len(bits) + 13

@@ -235,7 +235,22 @@ def run_virtual(main: Coroutine[Any, Any, T], *, start: float = 0.0,
                 debug: bool | None = None) -> T:
     """Run a coroutine to completion on a fresh :class:`VirtualEventLoop` (like asyncio.run)."""
     with asyncio.Runner(debug=debug, loop_factory=lambda: VirtualEventLoop(start)) as runner:
-        return runner.run(main)
+        return runner.run(_boxed(main)).value
+
+
+class _Box:
+    """A result the runner's task holds without showing it: asyncio.Runner's SIGINT check
+    formats its handler, the task and the task's result with them (a simulation's report
+    of 10^5 vertices: ~1 % of a fold's CPU)."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value):
+        self.value = value
+
+
+async def _boxed(main: Coroutine[Any, Any, T]) -> _Box:
+    return _Box(await main)
 
 
 class VirtualEventLoopPolicy(asyncio.DefaultEventLoopPolicy):

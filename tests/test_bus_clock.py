@@ -237,3 +237,20 @@ def test_the_same_code_runs_on_the_stock_loop_in_the_same_order():
     # the stock loop keeps the time order (its heap does not promise FIFO at equal times)
     got = asyncio.run(main())
     assert sorted(got, key=lambda i: i % 4) == got and sorted(got) == list(range(20))
+
+
+def test_the_result_is_not_formatted_on_the_way_out():
+    """asyncio.Runner's SIGINT check formats the finished task with its result; run_virtual's
+    result (a simulation's report) is never formatted."""
+    shown = []
+
+    class Report:
+        def __repr__(self):
+            shown.append(1)
+            return "Report()"
+
+    async def main():
+        return {"_structure": Report()}
+
+    out = run_virtual(main())
+    assert isinstance(out["_structure"], Report) and shown == []

@@ -88,7 +88,8 @@ class SimPort(Port):
 
     def set_filters(self, filters) -> None:
         self.filters = normalize_filters(filters)
-        self.bus.dispatcher.refilter(self)
+        if not self.closed:  # a closed port is in no index (its bus may be closed whole)
+            self.bus.dispatcher.refilter(self)
 
     def close(self) -> None:
         if not self.closed:
@@ -350,9 +351,17 @@ class SimBus:
             await asyncio.sleep(0)
 
     def close(self) -> None:
-        """Close every port (API parity with PcanBus)."""
-        for p in list(self.ports):
-            p.close()
+        """Close every port (API parity with PcanBus): all at once, the dispatcher's index
+        dropped whole (10^5 links detach at the end of a fold: one by one, ~2 % of it)."""
+        ports = list(self._ports.values())
+        self._ports.clear()
+        old = self.dispatcher
+        self.dispatcher = Dispatcher()
+        self.dispatcher.callback_errors = old.callback_errors
+        self.dispatcher.last_errors = old.last_errors
+        for p in ports:
+            if not p.closed:
+                Port.close(p)
 
     # -- loss ------------------------------------------------------------------------------
     def add_loss_listener(self, fn: Callable[[BusLost], None]) -> None:

@@ -700,3 +700,38 @@ def test_frame_bits_by_tables_match_the_bit_lists_over_random_frames():
         wire._BITS_CACHE.clear()
         assert frame_bits(arb, data, ext, rtr) == len(bits) + stuff_bits(bits) + 13
         assert frame_bits(arb, data, ext, rtr, stuffing=False) == len(bits) + 13
+
+
+def test_closing_the_bus_closes_every_port_at_once():
+    """SimBus.close drops the whole index: no port hears anything after it, a port's late
+    filter change is harmless, a waiting reader wakes, the receivers' error count stays, and
+    a port attached afterwards is indexed alone."""
+    async def main():
+        bus = SimBus()
+        ids = [make_id(Fn.HEARTBEAT, k) for k in range(1, 6)]
+        heard: list = []
+        ports = [bus.attach(f"l{k}", filters=[(i, 0x1FFFFFFF)], callback=heard.append)
+                 for k, i in enumerate(ids, start=1)]
+        rx = bus.attach("rx")
+        sender = bus.attach("tx")
+        sender.send(Frame(ids[0], bytes(7)))
+        await bus.wait_idle()
+        before = (len(heard), bus.callback_errors)
+        reader = asyncio.ensure_future(rx.recv())
+        await asyncio.sleep(0)
+        bus.close()
+        await asyncio.sleep(0)
+        ports[2].set_filters([(ids[3], 0x1FFFFFFF)])
+        late = bus.attach("late", filters=[(ids[1], 0x1FFFFFFF)], callback=heard.append)
+        tx2 = bus.attach("tx2")
+        tx2.send(Frame(ids[1], bytes(7)))
+        await bus.wait_idle()
+        return before, heard, ports, rx, reader, late, bus
+
+    before, heard, ports, rx, reader, late, bus = run_virtual(main())
+    assert not late.closed
+    assert before == (1, 0)
+    assert all(p.closed for p in ports) and rx.closed and reader.done()
+    assert [f.arbitration_id for f in heard] == [make_id(Fn.HEARTBEAT, 1),
+                                                 make_id(Fn.HEARTBEAT, 2)]  # the late port's
+    assert [p.name for p in bus.ports] == ["late", "tx2"]

@@ -129,14 +129,14 @@ class SimRig:
         if self.rec is not None:
             self.rec.close()
             self._log_count = self.rec.count
-        self.fleet.close()
+        if self.given_bus is None:
+            self.network.close()  # the rig's own buses: every port at once
+        self.fleet.close()  # a bus given: the fleet's ports one by one
         for close in self._closers:
             close()
         if self.faults is not None and self.network.fault_copies:
             from bus.segments import merge_faults
             merge_faults(self.faults, self.network.fault_copies)
-        if self.given_bus is None:
-            self.network.close()
 
     def attach_host(self, shell: Any) -> Any:
         """Attach ``shell`` (anything with ``attach()`` and ``close()``, e.g. a

@@ -254,13 +254,17 @@ class World:
         (ax, ay), (bx, by) = self._pos[k - 1:k + 1].tolist()
         t, c = self.tol, self._cell
         floor = math.floor
-        i0, i1 = floor((min(ax, bx) - t) / c), floor((max(ax, bx) + t) / c)
-        j0, j1 = floor((min(ay, by) - t) / c), floor((max(ay, by) + t) / c)
-        return [(i << 32) + j for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)]  # _key
+        x0, x1 = (ax, bx) if ax < bx else (bx, ax)  # min() and max() by comparisons
+        y0, y1 = (ay, by) if ay < by else (by, ay)
+        i0, i1 = floor((x0 - t) / c), floor((x1 + t) / c)
+        j0, j1 = floor((y0 - t) / c), floor((y1 + t) / c)
+        if j0 == j1:
+            return [(i << 32) + j0 for i in range(i0, i1 + 1)]  # _key
+        return [(i << 32) + j for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)]
 
-    def _add_segment(self, k: int) -> None:
+    def _add_segment(self, k: int, cells: list[int] | None = None) -> None:
         grid = self._sgrid
-        for c in self._seg_cells(k):
+        for c in self._seg_cells(k) if cells is None else cells:
             links = grid.get(c)
             if links is None:
                 grid[c] = [k]
@@ -343,31 +347,40 @@ class World:
             self._remove_segment(k)
         self._update_from(node)
         found: list[WorldFault] = []
+        cells: dict[int, list[int]] = {}  # the new pose's cells, from the collision check
         if check:
-            found = self._collisions(list(moved))
+            found = self._collisions(list(moved), cells)
             if found:
                 self._angle[node] = old
                 self._update_from(node)
+                cells.clear()
         for k in moved:
             self._add_vertex(k)
-            self._add_segment(k)
+            self._add_segment(k, cells.get(k))
         if found:
             self.faults.extend(found)
             return found
         self._notify_from(node)
         return []
 
-    def _collisions(self, moved: list[int]) -> list[WorldFault]:
+    def _collisions(self, moved: list[int], cells: dict[int, list[int]] | None = None
+                    ) -> list[WorldFault]:
+        """Collision faults of the moved links' new pose (``cells``: filled with each moved
+        link's grid cells, for putting it back in the grid)."""
         mset = set(moved)
         out: list[WorldFault] = []
         tol = self.tol
         pos = self._pos
+        sgrid = self._sgrid
         for k in moved:
             # Python floats (the same values): numpy scalars' arithmetic is several times slower
             a, b = pos[k - 1].tolist(), pos[k].tolist()
             cand: set[int] = set()
-            for c in self._seg_cells(k):
-                cand.update(self._sgrid.get(c, ()))
+            ks = self._seg_cells(k)
+            if cells is not None:
+                cells[k] = ks
+            for c in ks:
+                cand.update(sgrid.get(c, ()))
             if k - 1 >= 1 and (k - 1) not in mset:
                 cand.add(k - 1)
             for o in sorted(cand - mset):
@@ -392,12 +405,15 @@ class World:
             return None
         pos = self._pos
         x, y = pos[node].tolist()
-        cx, cy = math.floor(x / self._cell), math.floor(y / self._cell)
         best, bd = None, self.tol
+        c, t, floor = self._cell, self.tol, math.floor
         grid = self._vgrid
-        for i in (cx - 1, cx, cx + 1):
+        # a vertex within tol of the tip is in a cell that the tip's tol-box touches (1 to 4
+        # of them, in the order of the 3 x 3 around the tip's cell)
+        js = range(floor((y - t) / c), floor((y + t) / c) + 1)
+        for i in range(floor((x - t) / c), floor((x + t) / c) + 1):
             ki = i << 32  # _key(i, j) = ki + j
-            for j in (cy - 1, cy, cy + 1):
+            for j in js:
                 for v in grid.get(ki + j, ()):
                     if v == node or v == node - 1:
                         continue
@@ -408,8 +424,10 @@ class World:
         return best
 
     def boundary(self, node: int) -> bool:
+        if self._target_fn is None:
+            return False
         t = self.tip(node)
-        if t is None or self._target_fn is None:
+        if t is None:
             return False
         return self._target_fn(*t)
 

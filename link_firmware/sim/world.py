@@ -154,10 +154,13 @@ class World:
         self.direction_deg = float(direction_deg)
         self.tol = float(tol) if tol is not None else 0.02 * self.link_length
         n = self.n_links
-        self._angle = np.zeros(n + 1)          # index k: joint angle of node k (0 unused)
-        self._theta = np.zeros(n + 1)          # index k: absolute direction of link k, deg
-        self._pos = np.zeros((n + 1, 2))       # index k: p(k)
-        self._pos[0] = self.p0
+        # Python lists of floats (numpy only where many links move at once: a numpy scalar's
+        # read, write and arithmetic cost several times a float's, and a move reads a few)
+        self._angle = [0.0] * (n + 1)          # index k: joint angle of node k (0 unused)
+        self._theta = [0.0] * (n + 1)          # index k: absolute direction of link k, deg
+        self._x = [0.0] * (n + 1)              # index k: p(k) = (_x[k], _y[k])
+        self._y = [0.0] * (n + 1)
+        self._x[0], self._y[0] = self.p0
         self.laid = 0
         self.faults: list[WorldFault] = []
         self._latches: dict[int, int] = {}
@@ -233,9 +236,8 @@ class World:
 
     # -- grid -----------------------------------------------------------------------------
     def _vertex_key(self, j: int) -> int:
-        x, y = self._pos[j].tolist()
         c = self._cell
-        return _key(math.floor(x / c), math.floor(y / c))
+        return _key(math.floor(self._x[j] / c), math.floor(self._y[j] / c))
 
     def _add_vertex(self, j: int) -> None:
         cell = self._vertex_key(j)
@@ -251,7 +253,8 @@ class World:
     def _seg_cells(self, k: int) -> list[int]:
         """The grid cells link k's segment may touch: those of its bounding box, widened by
         the tolerance."""
-        (ax, ay), (bx, by) = self._pos[k - 1:k + 1].tolist()
+        xs, ys = self._x, self._y
+        ax, ay, bx, by = xs[k - 1], ys[k - 1], xs[k], ys[k]
         t, c = self.tol, self._cell
         floor = math.floor
         x0, x1 = (ax, bx) if ax < bx else (bx, ax)  # min() and max() by comparisons
@@ -302,7 +305,7 @@ class World:
         return True
 
     def joint_angle(self, node: int) -> float:
-        return float(self._angle[node])
+        return self._angle[node]
 
     def _update_from(self, node: int) -> None:
         """Recompute directions and positions of links node..laid from the angles."""
@@ -311,19 +314,21 @@ class World:
             return
         prev_theta = self.direction_deg if node == 1 else self._theta[node - 1]
         if node == last:
-            # on Python floats: the same IEEE sums and products as numpy's scalars, faster
-            th1 = float(prev_theta) + self._angle[node].item()
+            th1 = prev_theta + self._angle[node]
             self._theta[node] = th1
             r1 = math.radians(th1)
             l = self.link_length
-            px, py = self._pos[node - 1].tolist()
-            self._pos[node] = (px + l * math.cos(r1), py + l * math.sin(r1))
+            self._x[node] = self._x[node - 1] + l * math.cos(r1)
+            self._y[node] = self._y[node - 1] + l * math.sin(r1)
             return
-        th = prev_theta + np.cumsum(self._angle[node:last + 1])
-        self._theta[node:last + 1] = th
+        # many links: vectorised (the same float64 sums as on the lists, in the same order)
+        th = prev_theta + np.cumsum(np.array(self._angle[node:last + 1]))
+        self._theta[node:last + 1] = th.tolist()
         r = np.radians(th)
         steps = self.link_length * np.stack([np.cos(r), np.sin(r)], axis=-1)
-        self._pos[node:last + 1] = self._pos[node - 1] + np.cumsum(steps, axis=0)
+        p = np.array([self._x[node - 1], self._y[node - 1]]) + np.cumsum(steps, axis=0)
+        self._x[node:last + 1] = p[:, 0].tolist()
+        self._y[node:last + 1] = p[:, 1].tolist()
 
     def _notify_from(self, node: int) -> None:
         for k in range(node, self.laid + 1):
@@ -337,8 +342,8 @@ class World:
         With ``check``, the new pose is checked first: if it collides, nothing moves and the
         collision faults are recorded and returned (the simulated actuator then stalls).
         """
-        old = float(self._angle[node])
-        self._angle[node] = angle_deg
+        old = self._angle[node]
+        self._angle[node] = float(angle_deg)
         if node > self.laid:
             return []
         moved = range(node, self.laid + 1)
@@ -370,11 +375,10 @@ class World:
         mset = set(moved)
         out: list[WorldFault] = []
         tol = self.tol
-        pos = self._pos
+        xs, ys = self._x, self._y
         sgrid = self._sgrid
         for k in moved:
-            # Python floats (the same values): numpy scalars' arithmetic is several times slower
-            a, b = pos[k - 1].tolist(), pos[k].tolist()
+            a, b = (xs[k - 1], ys[k - 1]), (xs[k], ys[k])
             cand: set[int] = set()
             ks = self._seg_cells(k)
             if cells is not None:
@@ -384,7 +388,7 @@ class World:
             if k - 1 >= 1 and (k - 1) not in mset:
                 cand.add(k - 1)
             for o in sorted(cand - mset):
-                kind = segment_conflict(a, b, pos[o - 1].tolist(), pos[o].tolist(), tol)
+                kind = segment_conflict(a, b, (xs[o - 1], ys[o - 1]), (xs[o], ys[o]), tol)
                 if kind is not None:
                     out.append(WorldFault(kind, k, o, f"link {k} vs link {o}"))
         # fold-back onto the previous moved link (inside the moved set, the first one only)
@@ -397,14 +401,14 @@ class World:
     def tip(self, node: int) -> tuple[float, float] | None:
         if node > self.laid or node < 1:
             return None
-        return (float(self._pos[node][0]), float(self._pos[node][1]))
+        return (self._x[node], self._y[node])
 
     def contact_vertex(self, node: int) -> int | None:
         """Index j of an existing vertex (not node's own base or tip) under node's tip."""
         if node > self.laid or node < 1:
             return None
-        pos = self._pos
-        x, y = pos[node].tolist()
+        xs, ys = self._x, self._y
+        x, y = xs[node], ys[node]
         best, bd = None, self.tol
         c, t, floor = self._cell, self.tol, math.floor
         grid = self._vgrid
@@ -417,8 +421,7 @@ class World:
                 for v in grid.get(ki + j, ()):
                     if v == node or v == node - 1:
                         continue
-                    vx, vy = pos[v].tolist()
-                    d = math.hypot(vx - x, vy - y)
+                    d = math.hypot(xs[v] - x, ys[v] - y)
                     if d <= bd:
                         best, bd = v, d
         return best
@@ -439,9 +442,9 @@ class World:
         if node < 1 or node - 1 > self.laid:
             return None
         d = (station if station > 0 else 1.0) * self.link_length
-        prev = self.direction_deg if node == 1 else float(self._theta[node - 1])
+        prev = self.direction_deg if node == 1 else self._theta[node - 1]
         r = math.radians(prev + angle_deg)
-        bx, by = self._pos[node - 1]
+        bx, by = self._x[node - 1], self._y[node - 1]
         return (float(bx + d * math.cos(r)), float(by + d * math.sin(r)))
 
     def boundary_at(self, node: int, angle_deg: float, station: float = 0.0) -> bool:
@@ -464,8 +467,8 @@ class World:
         """
         if self._target_fn is None or node < 1 or node > self.laid or a0 == a1:
             return []
-        base = self._pos[node - 1]
-        prev = self.direction_deg if node == 1 else float(self._theta[node - 1])
+        base = (self._x[node - 1], self._y[node - 1])
+        prev = self.direction_deg if node == 1 else self._theta[node - 1]
         l = self.link_length
 
         def inside(angles):
@@ -499,12 +502,13 @@ class World:
     # -- export ---------------------------------------------------------------------------
     def positions(self) -> np.ndarray:
         """p0..p(laid) as an array (laid+1, 2) (a copy)."""
-        return self._pos[: self.laid + 1].copy()
+        m = self.laid + 1
+        return np.column_stack([np.array(self._x[:m], float), np.array(self._y[:m], float)])
 
     def structure(self) -> Structure:
         return Structure(
-            vertices=[(x, y) for x, y in self._pos[: self.laid + 1].tolist()],
-            angles_deg=self._angle[1: self.laid + 1].tolist(),
+            vertices=list(zip(self._x[: self.laid + 1], self._y[: self.laid + 1], strict=True)),
+            angles_deg=self._angle[1: self.laid + 1],
             latches=sorted(self._latches.items()),
             laid=self.laid, faults=list(self.faults))
 

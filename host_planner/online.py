@@ -58,6 +58,7 @@ free link's swings.
 """
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -65,10 +66,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from greenlet import getcurrent, greenlet
 
+from link_spec import LinkParams
+
 from . import fold as _fold
 from . import online_tail as _tail
 from .fold import A, B, FoldError, Walk, fresh_strip
-from .lattice import DIRECTION_OF, LatticeFrame, Vertex, turn_code
+from .lattice import DIRECTION_OF, LatticeFrame, Vertex, direction, turn_code
 from .online_pipes import HoleCoveredError, PipeError, PipeFinder
 from .sublattice import Membership
 
@@ -90,9 +93,11 @@ __all__ = [
     "compare_chains",
     "feature_points",
     "first_links",
+    "fold_cover_s",
     "fold_online",
     "fresh_chain",
     "probe_component",
+    "probe_order",
     "sensing_index",
     "station_aims",
 ]
@@ -713,21 +718,26 @@ def sensing_index(frame: LatticeFrame, c: int, j: int, chain: Sequence, folded: 
 
 def fold_online(sense: Callable[[float, float], bool], frame: LatticeFrame, *,
                 stop: str = "frontier", max_links: int | None = None, lazy: bool = True,
-                reach: float = 1.0, tail: bool = True,
-                find_pipes: bool = True) -> tuple[OnlineResult, list]:
+                reach: float = 1.0, tail: bool = True, find_pipes: bool = True,
+                pre_swing: bool = True, model=None) -> tuple[OnlineResult, list]:
     """Fold online in process from the base of ``frame`` (:meth:`Base.frame`): ``sense(x, y)``
     is the boundary sensor at a world point.
 
     ``lazy``: fold only as far along the planned prefix as needed to reach the component.
+    The feature points are read in :func:`probe_order` as the online host reads them (the
+    actuator of ``model``, a ``link_spec.LinkParams``; ``pre_swing`` as the host's), so the
+    probe log is the host's.
     Returns the result and the probe log ``[(c, j, feature index, distance from tip / l,
     inside), ...]``; raises FoldError (PlacementError, PipeError, HoleCoveredError) as the walk
     does, with ``links_folded`` (the links the chain had folded when the walk halted) and
     ``links_planned`` set on it.
     """
+    act = (model or LinkParams()).actuator
     folder = OnlineFolder(frame, stop=stop, max_links=max_links, reach=reach, tail=tail,
                           find_pipes=find_pipes)
     log: list = []
     folded = 1
+    held: tuple[int, float] = (0, 0.0)  # the link held at its last probe's aim, and the aim
     while True:
         try:
             r = folder.step()
@@ -741,8 +751,21 @@ def fold_online(sense: Callable[[float, float], bool], frame: LatticeFrame, *,
             r.stats["probe_reach_max"] = max((e[3] for e in log), default=0.0)
             return r, log
         k = sensing_index(frame, r.c, r.j, r.chain, folded) if lazy else len(r.chain) - 1
+        node = k + 1
+        start = held[1] if held[0] == node else 0.0
+        cover = fold_cover_s(r.chain, k, held[1] if held[0] == k else 0.0, act.move_time,
+                             act.settle_time_s) if pre_swing and folded <= k else 0.0
         folded = max(folded, k + 1)
-        inside = probe_component(frame, r.c, r.j, r.chain[k], sense, log)
+        aims = probe_order(station_aims(frame, r.chain, k, r.c, r.j), act.move_time, start,
+                           cover)
+        inside = False
+        for a in aims:
+            held = (node, round(a.aim_deg, 2))
+            pt = feature_points(frame, r.c, r.j)[a.feature]
+            inside = bool(sense(float(pt[0]), float(pt[1])))
+            log.append((r.c, r.j, a.feature, a.station, inside))
+            if inside:
+                break
         folder.answer(r.c, r.j, inside, at=folded)
 
 
@@ -790,3 +813,52 @@ def station_aims(frame: LatticeFrame, chain: Sequence, at: int, c: int,
         aim = (math.degrees(math.atan2(dy, dx)) - base_dir + 180.0) % 360.0 - 180.0
         aims.append(StationAim(int(k), aim, float(dist[k]) / frame.link_length))
     return aims
+
+
+def probe_order(aims: Sequence[StationAim], move_time: Callable[[float], float],
+                start_deg: float = 0.0, covered_s: float = 0.0) -> list[StationAim]:
+    """The order in which to swing through a component's stations (``aims``, nearest first):
+    the one whose swings take least time when every point is out (the component out, all of
+    them read), each swing from the last aim (``start_deg`` where the link is held; 0 is
+    straight on), the first one counted only beyond ``covered_s`` (the pre-swing runs while
+    the fold before it moves: docs/online.md, "Sensor model"); ``move_time(deg)`` is the
+    actuator's rest-to-rest move (``link_spec.ActuatorParams.move_time``).  Ties keep nearest
+    first.  From a short diagonal's end the three points are 30 degrees apart with the
+    midpoint in the middle: nearest first swings to the midpoint, then 30 and 60 degrees; a
+    sweep from the end nearer ``start_deg`` swings 30 and 30, and its first swing is longer,
+    which the fold before hides."""
+    best: tuple[float, int] | None = None
+    order = list(aims)
+    for n, perm in enumerate(_PERMS[len(aims)]):
+        t, at = 0.0, start_deg
+        for i, x in enumerate(perm):
+            a = round(aims[x].aim_deg, 2)  # as commanded (0.01 degree)
+            sw = move_time(a - at)
+            t += max(0.0, sw - covered_s) if i == 0 else sw
+            at = a
+        key = (round(t, 9), n)
+        if best is None or key < best:
+            best = key
+            order = [aims[x] for x in perm]
+    return order
+
+
+_PERMS = {n: list(itertools.permutations(range(n))) for n in range(4)}
+
+
+def _fold_angle(chain: Sequence[Vertex], k: int) -> float | None:
+    """Node ``k``'s fold angle (degrees) when ``chain`` has its vertex ``k``, else None."""
+    if k >= len(chain) or k < 1:
+        return None
+    if k == 1:
+        return 0.0
+    return 60.0 * turn_code(direction(chain[k - 2], chain[k - 1]),
+                            direction(chain[k - 1], chain[k]))
+
+
+def fold_cover_s(chain: Sequence[Vertex], k: int, start_deg: float,
+                 move_time: Callable[[float], float], settle_s: float) -> float:
+    """How long node ``k``'s fold moves and settles (from ``start_deg``): the time a pre-swing
+    of link ``k + 1`` runs under it (the latch's, where it has one, not counted)."""
+    angle = _fold_angle(chain, k)
+    return 0.0 if angle is None else move_time(angle - start_deg) + settle_s

@@ -57,7 +57,7 @@ def test_chainfold_run_online_is_segmented_by_default(tmp_path, capsys):
 
 def test_a_gateway_dead_mid_fold_halts_naming_it_and_nothing_moves_after_the_estop(tmp_path,
                                                                                    capsys):
-    """Gateway 31 dies at t = 60 s, when the fold is at link 59 (beyond it): the host hears
+    """Gateway 31 dies at t = 60 s, when the fold is at link 62 (beyond it): the host hears
     nothing more, stops what it reaches, asks gateway 31 (silent) and link 1 (answers) and
     names the dead gateway, with the offline host's words and report."""
     rep, log = tmp_path / "r.json", tmp_path / "on.log"
@@ -66,7 +66,7 @@ def test_a_gateway_dead_mid_fold_halts_naming_it_and_nothing_moves_after_the_est
                      "--log", str(log)]) == 1
     reason = ("gateway link 31 does not answer: the gateway is dead and the chain is split "
               "there; links 32..120 are cut off behind it (the ESTOP cannot reach them); link "
-              "59 did not answer FOLD_CMD after 16 retries")
+              "62 did not answer FOLD_CMD after 16 retries")
     assert f"halted: {reason}" in capsys.readouterr().out
     r = json.loads(rep.read_text())
     assert not r["ok"] and r["outcome"] == "halted" and r["culprit"] == 31

@@ -39,6 +39,8 @@ def test_online_fold_over_can(poly, l):
     chain = [tuple(v) for v in rep["_chain"]]
     assert chain == [tuple(v) for v in res.chain]  # the same walk as in process
     assert rep["probes"] == len(log)
+    # the same feature points in the same order (probe_order, in process as on the bus)
+    assert [e[:3] for e in rep["_probe_log"]] == [e[:3] for e in log]
     # every probe within the free link's reach (the station is the distance from the tip)
     assert rep["probe_reach_violations"] == 0 and rep["probe_reach_max"] <= 1.0 + 1e-9
     assert rep["offline_is_prefix"]

@@ -83,6 +83,8 @@ from host_planner.online import (
     OnlineResult,
     PlacementError,
     StationAim,
+    fold_cover_s,
+    probe_order,
     sensing_index,
     station_aims,
 )
@@ -452,7 +454,13 @@ class OnlineHostCore:
         if self._enough_links(out, len(self.chain) - 1, "planned before its next probe") and \
                 self._enough_links(out, k + 1, f"to probe component ({r.c}, {r.j}) with link "
                                                f"{k + 1}"):
-            self._probe = _Probe(r.c, r.j, k, station_aims(self.frame, self.chain, k, r.c, r.j))
+            act = self.model.actuator
+            cover = fold_cover_s(self.chain, k, self._held_at(k), act.move_time,
+                                 act.settle_time_s) \
+                if self.cfg.pre_swing and self.folded <= k else 0.0
+            aims = probe_order(station_aims(self.frame, self.chain, k, r.c, r.j),
+                               act.move_time, self._held_at(k + 1), cover)
+            self._probe = _Probe(r.c, r.j, k, aims)
 
     def _enough_links(self, out, need: int, what: str) -> bool:
         """Halt when the chain (as it reported itself) has fewer than ``need`` links: the walk

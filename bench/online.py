@@ -1,9 +1,10 @@
 """Benchmark of online folds (issues 9, 16, 20): the chain folds a shape only its sensors see.
 
-    python bench/online.py                     # all three parts below
+    python bench/online.py                     # all parts below but faults
     python bench/online.py --part bus          # the bench shapes over the simulated bus
     python bench/online.py --part placement --random 60
     python bench/online.py --part cost
+    python bench/online.py --part bound        # the lower bound per shape, and the walk
     python bench/online.py --faults loss=0.05  # the bus part under frame loss
 
 1. **bus**: disc, default, U, ell, crescent folded online over the simulated CAN bus from the
@@ -17,7 +18,10 @@
    lattice offset (the same angle); links against the offline walk from the same placement.
 3. **cost**: online planning cost against the links (the walk and its sensing in process,
    discs of growing size): seconds, microseconds per link, and the exponent.
-4. **faults** (not in ``all``): the fault campaign's mixes (bench/faults.py) online, on small
+4. **bound**: per bench shape, in process, the lower bound of docs/online.md (the offline
+   links plus the shortest way along the boundary to every neighbour no vertex of the offline
+   chain senses, :func:`tail_bound`) next to the online walk's links.
+5. **faults** (not in ``all``): the fault campaign's mixes (bench/faults.py) online, on small
    shapes over the simulated bus, classified as there: **correct** (folded, the world as the
    host's chain, the chain of the fault-free run), **other chain** (folded and the world as the
    host's chain, but another chain: a lying sensor changed the answers), **halted** (a clean
@@ -299,6 +303,89 @@ def cost_part(a) -> list[dict]:
     return rows
 
 
+def tail_bound(poly, l: float, base) -> dict:
+    """The lower bound of docs/online.md ("Identical to the offline plan?") for one shape:
+    the offline walk from the placement, the neighbours of its components that are out and
+    that no vertex of its chain senses within l (neither end of their short diagonal is on
+    it), and the shortest way along the structure's boundary from the chain's end that stands
+    on (or lays an apex on) a sensing vertex of each: all ahead (counter-clockwise), all
+    behind (clockwise), or some ahead and back then the rest behind, or the other way round;
+    in boundary edges.  ``bound_links``: the offline links plus one link an edge (the least
+    a climb lays: a hop at a reflex corner passes two edges with its two links);
+    ``two_links_an_edge``: plus two an edge (a hop over a straight side).  Along the boundary
+    only (a climb that leaves it is not counted), and going back over a climbed layer is
+    counted as if it were free to."""
+    from host_planner import online_tail as tail
+    from host_planner.fold import B, Walk, climb_step, fresh_strip
+    from host_planner.sublattice import ShapeMembership
+
+    m = ShapeMembership(poly, base.frame(l))
+    hi = m.run_end(0, 0, +1)   # fold.fold_components, keeping the tip and its boundary prev
+    w = Walk(m, batch=False)
+    fresh_strip(w, 0, 0, hi)
+    tip, prev = B(0, hi), B(0, hi - 1)
+    while len(w.folded) < m.n_components:
+        tip, prev = climb_step(w, tip, prev)
+    on_chain = set(map(tuple, w.chain))
+    comps = set(w.folded)
+    unreach = []
+    for c, j in sorted(comps):
+        for n in ((c - 1, j), (c + 1, j), (c, j - 1), (c, j + 1)):
+            if n in comps or m.contains(*n) or n in unreach:
+                continue
+            if not (tail.sensing_vertices([n]) & on_chain):
+                unreach.append(n)
+    lim = 4 * len(w.chain)
+    ways = []
+    for n in unreach:
+        t = tail.sensing_vertices([n])
+        ways.append((tail.boundary_steps(w, tip, prev, t, False, lim),
+                     tail.boundary_steps(w, tip, prev, t, True, lim)))
+    ways = [(a if a is not None else 10 ** 9, b if b is not None else 10 ** 9) for a, b in ways]
+    best = 0
+    if ways:
+        order = sorted(ways)
+        best = min(max(a for a, _ in ways), max(b for _, b in ways))
+        for k in range(1, len(order)):
+            ahead, behind = order[:k], order[k:]
+            ma, mb = max(a for a, _ in ahead), max(b for _, b in behind)
+            best = min(best, 2 * ma + mb, ma + 2 * mb)
+    return {"offline_links": len(w.chain) - 1, "unreachable": unreach, "ways": ways,
+            "edges": best, "bound_links": len(w.chain) - 1 + best,
+            "two_links_an_edge": len(w.chain) - 1 + 2 * best}
+
+
+def bound_part(a) -> list[dict]:
+    """Per bench shape: the lower bound (tail_bound) next to what the online walk does."""
+    from host_planner.online import fold_online
+
+    print("\nthe lower bound per shape (in process, the operator's placement): the offline "
+          "links, the neighbours no vertex of the offline chain senses, the shortest way along "
+          "the boundary to all of them (edges), the bound (one link an edge), two links an "
+          "edge, and the online walk")
+    h = (f"{'shape':<20} {'offline':>7} {'unsensed':>8} {'edges':>5} {'bound':>6} {'(%)':>6} "
+         f"{'2/edge':>6} {'(%)':>6} {'online':>6} {'(%)':>6} {'over bound':>10}")
+    print(h)
+    print("-" * len(h))
+    rows = []
+    for name, poly, l, _links in shapes():
+        if a.only and not any(name.startswith(p) for p in a.only):
+            continue
+        l = _l(poly, l)
+        base = operator_base(poly, l)
+        b = tail_bound(poly, l, base)
+        got, _log = fold_online(_sense(poly), base.frame(l))
+        n_on, n_off, n_b = len(got.chain) - 1, b["offline_links"], b["bound_links"]
+        n_2 = b["two_links_an_edge"]
+        rows.append({"shape": name, **b, "online_links": n_on})
+        print(f"{name:<20} {n_off:>7} {len(b['unreachable']):>8} {b['edges']:>5} {n_b:>6} "
+              f"{100.0 * (n_b - n_off) / n_off:>5.1f}% {n_2:>6} "
+              f"{100.0 * (n_2 - n_off) / n_off:>5.1f}% {n_on:>6} "
+              f"{100.0 * (n_on - n_off) / n_off:>5.1f}% {n_on - n_b:>+10}")
+        sys.stdout.flush()
+    return rows
+
+
 FAULT_SHAPES = {"disc l=0.75": (Point(0, 0).buffer(3.0, 32), 0.75, 400),
                 "U l=0.8": (U, 0.8, 400)}
 
@@ -428,7 +515,7 @@ def faults_part(a) -> list[dict]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--part", choices=["bus", "placement", "cost", "faults", "all"],
+    ap.add_argument("--part", choices=["bus", "bound", "placement", "cost", "faults", "all"],
                     default="all")
     ap.add_argument("--seeds", type=int, default=2, help="faults part: seeds per shape and mix")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="faults part")
@@ -448,6 +535,8 @@ def main(argv=None) -> int:
     if a.part in ("bus", "all"):
         out["bus"] = bus_part(a)
         ok = ok and all(r["ok"] for r in out["bus"])
+    if a.part in ("bound", "all"):
+        out["bound"] = bound_part(a)
     if a.part in ("placement", "all"):
         out["placement"] = placement_part(a)
     if a.part in ("cost", "all"):

@@ -291,7 +291,7 @@ class OnlineFolder(PipeFinder):
                  max_links: int | None = None, lap_deg: float | None = None,
                  reach: float = 1.0, speculate: str = "always", check_placement: bool = True,
                  tail: bool = True, tail_limit: int = 400, tail_frontier: int = 4,
-                 tail_leg: bool = False, find_pipes: bool = True):
+                 find_pipes: bool = True):
         if stop not in ("frontier", "lap"):
             raise ValueError(f"stop must be 'frontier' or 'lap', not {stop!r}")
         if speculate not in ("always", "end"):
@@ -312,10 +312,6 @@ class OnlineFolder(PipeFinder):
         self.tail = tail
         self.tail_limit = int(tail_limit)
         self.tail_frontier = int(tail_frontier)
-        # a clockwise leg to the neighbours just behind, then the walk ahead (online_tail.leg)
-        self.tail_leg = tail_leg
-        self._leg: set | None = None   # the leg's neighbours while it climbs
-        self.legs = 0
         self._cw: tuple[Vertex, Vertex] | None = None  # (tip, next ccw) while climbing clockwise
         self._cw_key: tuple | None = None
         self.tails = 0
@@ -502,7 +498,6 @@ class OnlineFolder(PipeFinder):
             "questions_with_link_ahead": self.ahead_questions,
             "clockwise_tails": self.tails,
             "clockwise_hops": self.cw_hops,
-            "clockwise_legs": self.legs,
         }
         if self._found or self.released:  # (the stats of a fold without holes as they were)
             stats["pipes_found"] = [list(p) for p in self.pipes_found]
@@ -516,35 +511,24 @@ class OnlineFolder(PipeFinder):
         w, m = self.w, self.m
         if self._cw is not None:
             ctip, succ = self._cw
-            left = m.frontier if self._leg is None else self._leg & m.frontier
-            if (ctip, w.tip) == (tip, tip) and len(w.folded) >= m.n_in and left:
-                got = _tail.cw_hop(w, tip, succ, m.known, m.frontier, self._in_reach,
-                                   assume_out=True)
+            if (ctip, w.tip) == (tip, tip) and len(w.folded) >= m.n_in and m.frontier:
+                got = _tail.cw_hop(w, tip, succ, m.known, m.frontier, self._in_reach)
                 if got is not None:
                     self._cw = got
                     self.cw_hops += 1
                     return got[0], w.prev_boundary(got[0], got[1])
-            self._cw = self._leg = None
+            self._cw = None
             self._tail_spent = True  # one tail: back and forth would pile climbing layers
             return None
         if self._tail_spent or len(w.folded) < m.n_in or not m.frontier \
-                or w.pending is not None:
+                or len(m.frontier) > self.tail_frontier or w.pending is not None:
             return None
         key = self._tail_key()
         if key == self._cw_key:
             return None
         self._cw_key = key
-        if len(m.frontier) > self.tail_frontier or _tail.longest_column_run(m.frontier) >= 3:
-            # likely the side of a strip the walk is on its way to; but a leg to a closed run
-            if not self.tail_leg:
-                return None
-            leg = _tail.leg(w, tip, prev, m.known, m.frontier, self.tail_limit)
-            if leg is None:
-                return None
-            self._leg = leg
-            self._cw = (tip, w.next_boundary(tip, prev))
-            self.legs += 1
-            return self._tail_step(tip, prev)
+        if _tail.longest_column_run(m.frontier) >= 3:
+            return None  # likely the side of a strip the walk is on its way to
         targets = _tail.sensing_vertices(m.frontier)
         lim = self.tail_limit
         ccw = _tail.boundary_steps(w, tip, prev, targets, False, lim)

@@ -26,8 +26,8 @@ from collections.abc import Callable, Iterable
 from .fold import Walk
 from .lattice import DIRECTION_OF, DIRECTIONS, Vertex
 
-__all__ = ["apex", "boundary_steps", "closed_runs", "cw_hop", "leg", "longest_column_run",
-           "reserved_known", "sensing_vertices"]
+__all__ = ["apex", "boundary_steps", "cw_hop", "longest_column_run", "reserved_known",
+           "sensing_vertices"]
 
 
 def apex(u: Vertex, v: Vertex) -> Vertex:
@@ -155,8 +155,7 @@ class _Defaulted:
 
 
 def cw_hop(w: Walk, tip: Vertex, succ: Vertex, known: dict, frontier: set,
-           in_reach: Callable[[int, int], bool],
-           assume_out: bool = True) -> tuple[Vertex, Vertex] | None:
+           in_reach: Callable[[int, int], bool]) -> tuple[Vertex, Vertex] | None:
     """One clockwise climbing hop from ``tip`` (``succ`` after it on the counter-clockwise
     boundary); returns the new tip and the vertex after it counter-clockwise, or None (nothing
     laid) where the hop is not free, or where telling would need a component not sensed yet
@@ -168,8 +167,8 @@ def cw_hop(w: Walk, tip: Vertex, succ: Vertex, known: dict, frontier: set,
         r, asked = _reserved_known(w, known, frontier, u, v)
         while r is None:
             near = sorted(cj for cj in asked if in_reach(*cj))
-            if not near:  # out of reach: taken as out (sensed further on; see above),
-                return not assume_out  # or the hop is not taken (a leg: see leg)
+            if not near:
+                return False  # out of reach: taken as out (sensed further on; see above)
             w.inside(*near[0])  # asked from the tip: the walk suspends until it is sensed
             r, asked = _reserved_known(w, known, frontier, u, v)
         return r
@@ -203,62 +202,3 @@ def cw_hop(w: Walk, tip: Vertex, succ: Vertex, known: dict, frontier: set,
     w.step(a, "climb")
     w.step(p, "climb")
     return p, a
-
-
-def closed_runs(components: Iterable[tuple[int, int]], known: dict, folded) -> bool:
-    """Is every run of three or more components of one column in consecutive rows closed at
-    both ends?  An end is closed when the component just beyond it is sensed out (``known``
-    False), or the folded strip beside the run (column ``c - 1`` or ``c + 1``, in
-    ``folded``) ends there: its component beyond that row sensed out."""
-    rows: dict[int, set[int]] = {}
-    for c, j in components:
-        rows.setdefault(c, set()).add(j)
-
-    def shut(c: int, j: int, k: int) -> bool:  # row k beyond the end at row j
-        if known.get((c, k)) is False:
-            return True
-        return any((x, j) in folded and known.get((x, k)) is False for x in (c - 1, c + 1))
-
-    for c, js in rows.items():
-        for j in js:
-            if j - 1 in js:
-                continue
-            n = 1
-            while j + n in js:
-                n += 1
-            if n >= 3 and not (shut(c, j, j - 1) and shut(c, j + n - 1, j + n)):
-                return False
-    return True
-
-
-def leg(w: Walk, tip: Vertex, prev: Vertex, known: dict, frontier: set,
-        limit: int) -> set | None:
-    """The neighbours a clockwise leg climbs to before the walk goes on ahead, or None.
-
-    Each unsensed neighbour's distance along the boundary to its sensing vertices, ahead
-    (counter-clockwise) ``a`` and behind ``b``; of the splits by ``b`` (the nearest behind
-    climbed to clockwise and back, ``2 max b``, then the rest ahead, ``max a``), the one
-    cheapest, taken when it saves more than a third of going all the way ahead.  Only when
-    every column run among the leg's neighbours is closed (:func:`closed_runs`): an open one
-    is as often the side of a strip the walk has not folded yet."""
-    ways = {}
-    for cj in frontier:
-        t = sensing_vertices([cj])
-        a = boundary_steps(w, tip, prev, t, False, limit)
-        b = boundary_steps(w, tip, prev, t, True, limit)
-        ways[cj] = (limit + 1 if a is None else a, limit + 1 if b is None else b)
-    ahead = max(a for a, _ in ways.values())
-    by_b = sorted(ways, key=lambda cj: (ways[cj][1], cj))
-    best, cut = ahead, 0
-    for k in range(1, len(by_b) + 1):
-        mb = ways[by_b[k - 1]][1]
-        if mb > limit:
-            break
-        ma = max((ways[cj][0] for cj in by_b[k:]), default=0)
-        cost = 2 * mb + ma
-        if cost < best:
-            best, cut = cost, k
-    if cut == 0 or 3 * best > 2 * ahead:
-        return None
-    got = set(by_b[:cut])
-    return got if closed_runs(got, known, w.folded) else None

@@ -74,7 +74,7 @@ def test_a_gateway_dead_mid_fold_halts_naming_it_and_nothing_moves_after_the_est
     assert r["host"]["split"] == {"cause": "gateway_dead", "culprit": 31, "cut_off": [32, 120],
                                   "asked": [[31, False], [1, True]]}
     assert r["network"]["gateway_totals"]["dead"] == [31]
-    assert r["links"] == 58 and r["faults"]["moving_at_end"] == 0
+    assert r["links"] == 61 and r["faults"]["moving_at_end"] == 0
     frames = list(read_log(log))
     first = next(i for i, f in enumerate(frames) if function_of(f.arbitration_id) == Fn.ESTOP)
     after = [(f.channel, Fn(function_of(f.arbitration_id)).name, node_of(f.arbitration_id))

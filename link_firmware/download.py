@@ -56,8 +56,8 @@ class _Chunks:
     SHA-256 run, the held chunk, the out-of-order buffer). Links that started the same download
     at the same point and hear the same chunks share one (:class:`ChunkStreams`)."""
 
-    __slots__ = ("buf", "counts", "held", "next", "own_at", "plans", "pool", "riders", "run",
-                 "sha")
+    __slots__ = ("ahead", "buf", "counts", "held", "next", "own_at", "plans", "pool", "riders",
+                 "run", "sha")
 
     def __init__(self, secure: bool, pool: ChunkStreams | None = None):
         self.next = 0                      # the next chunk index expected in order
@@ -74,6 +74,12 @@ class _Chunks:
         #: what each rider's firmware would have counted (dup_chunk, chunk_out_of_order, ...):
         #: added to its counters when it leaves
         self.counts: Counter = Counter()
+        #: (index, turns, the state after them): what taking chunk ``index`` (then the
+        #: buffered chunks after it) makes of this state, worked out once when that chunk
+        #: completes a shared download (:meth:`ChunkStreams.deliver`); its riders' private
+        #: copies adopt it (:meth:`PlanDownload.append`) instead of each running the CRC and
+        #: SHA-256 over the chunks buffered behind the last gap
+        self.ahead: tuple[int, bytes, _Chunks] | None = None
 
     def pristine(self) -> bool:
         return self.next == 0 and self.held is None and not self.buf and not self.counts
@@ -85,7 +91,27 @@ class _Chunks:
         c.next, c.run, c.held, c.buf = self.next, self.run, self.held, dict(self.buf)
         c.sha = None if self.sha is None else self.sha.copy()
         c.pool = None
+        c.ahead = self.ahead
         return c
+
+    def advanced(self, turns: bytes) -> _Chunks:
+        """A private copy of this state after chunk ``next`` (``turns``) and the buffered
+        chunks that follow it in order."""
+        c = self.copy()
+        c.ahead = None
+        c.take(turns)
+        nxt = c.next = c.next + 1
+        buf = c.buf
+        while buf and nxt in buf:
+            c.take(buf.pop(nxt))
+            nxt = c.next = nxt + 1
+        return c
+
+    def adopt(self, a: _Chunks) -> None:
+        """Become (a private copy of) state ``a``."""
+        self.next, self.run, self.held, self.buf = a.next, a.run, a.held, dict(a.buf)
+        self.sha = None if a.sha is None else a.sha.copy()
+        self.ahead = None
 
     def take(self, turns: bytes) -> None:
         held = self.held
@@ -191,6 +217,12 @@ class PlanDownload:
     def append(self, turns: bytes) -> None:
         """The next chunk in order (``next`` moves on), then any buffered successors."""
         c = self._mine()
+        a = c.ahead
+        if a is not None:
+            c.ahead = None
+            if a[0] == c.next and a[1] == turns:
+                c.adopt(a[2])  # worked out once for every rider of the shared state
+                return
         c.take(turns)
         nxt = c.next = c.next + 1
         buf = c.buf
@@ -200,7 +232,9 @@ class PlanDownload:
 
     def buffer(self, index: int, turns: bytes) -> None:
         """An out-of-order chunk, kept until the gap before it fills."""
-        self._mine().buf[index] = turns
+        c = self._mine()
+        c.ahead = None
+        c.buf[index] = turns
 
     def digest_for(self, n: int) -> bytes | None:
         """The plan digest if this download holds exactly the chunks of an ``n``-turn plan."""
@@ -218,6 +252,7 @@ class PlanDownload:
 
     def reset_chunks(self) -> None:
         c = self._mine()
+        c.ahead = None
         c.next = 0
         c.run = 0
         c.held = None
@@ -301,6 +336,7 @@ class ChunkStreams:
         counted; the plan's length may be unknown yet: its PLAN_BEGIN was lost), done once,
         as long as no action follows (it does not complete the download) and the riders
         agree on the plan. False (nothing done) otherwise: the caller gives it to each link."""
+        c.ahead = None   # (worked out for the state as it was)
         if not c.riders or len(c.plans) != 1:
             return False
         dl = next(iter(c.riders))   # the riders agree on session (join's key) and plan
@@ -325,7 +361,10 @@ class ChunkStreams:
         while nxt in c.buf:
             nxt += 1
         if n_ch is not None and dl.crc is not None and nxt >= n_ch:
-            return False  # it completes the download: every link checks and acts on its own
+            # it completes the download: every link checks and acts on its own, from its
+            # private copy of the state, which takes the chunk as worked out here once
+            c.ahead = (index, turns, c.advanced(turns))
+            return False
         self._own(c, index, turns)
         c.take(turns)
         nxt = c.next = index + 1

@@ -197,3 +197,63 @@ def test_a_link_that_joins_late_rides_alone_and_the_others_go_on():
     links, left = run_virtual(main())
     assert links == [(True, t) for t in [None, *TURNS]]
     assert left == []
+
+
+def test_the_chunk_that_fills_the_last_gap_is_worked_out_once_for_every_link(monkeypatch):
+    # chunk 0 lost: every link buffers chunks 1..19 behind the gap; the resent chunk 0
+    # completes every download. The shared state takes the 20 chunks (CRC, SHA-256) once and
+    # each link's private copy adopts the result: 20 takes, not 20 per link, the same end
+    from link_firmware.download import _Chunks
+    takes = [0]
+    take = _Chunks.take
+
+    def counted(self, turns):
+        takes[0] += 1
+        take(self, turns)
+    monkeypatch.setattr(_Chunks, "take", counted)
+    alone = _download(False, drop=0)[:2]
+    assert takes[0] == N * 20            # each link runs its CRC over every chunk
+    takes[0] = 0
+    shared = _download(True, drop=0)[:2]
+    assert takes[0] == 20
+    assert shared == alone
+    assert all(ok and dict(c)["chunk_out_of_order"] == 19 for _, _, ok, _, c, _ in shared[0][1:])
+
+
+def test_a_private_change_before_the_completing_chunk_drops_the_worked_out_state():
+    # the links leave the shared state at the chunk that completes it, each with the state
+    # worked out once; one that changes its copy first (a reset), or gets other bytes under
+    # the same index, works the chunk out itself: it ends as a link alone would
+    from bus.codec import plan_crc
+    from link_firmware.download import ChunkStreams, ChunkTurns, PlanDownload
+    tt = ChunkTurns()
+    turns = [tt.turns(f.data) for f in plan_frames(TURNS, 1)[1:-1]]
+    n, crc = len(TURNS), plan_crc(TURNS)
+    forged = bytes((t + 1) & 7 for t in turns[0])
+
+    def alone(first: bytes, reset: bool = False) -> tuple:
+        d = PlanDownload(1, n, crc, secure=True)
+        for k in range(1, 20):
+            d.buffer(k, turns[k])
+        if reset:
+            d.reset_chunks()
+        d.append(first)
+        return d.next, sorted(d.buf), d.crc_ok(), d.digest_for(n), d.held
+
+    streams = ChunkStreams()
+    riders = [PlanDownload(1, n, crc, secure=True, streams=streams) for _ in range(3)]
+    c = riders[0].c
+    for k in range(1, 20):                  # chunk 0 lost: 1..19 buffered once for all
+        assert streams.deliver(c, k, 1, turns[k])
+    assert not streams.deliver(c, 0, 1, turns[0])   # it completes them: each acts alone
+    assert c.ahead is not None and c.ahead[0] == 0
+    for d in riders:
+        d.unshare()
+    a, b, f = riders
+    b.reset_chunks()
+    for d, first in ((a, turns[0]), (b, turns[0]), (f, forged)):
+        d.append(first)
+    got = [(d.next, sorted(d.buf), d.crc_ok(), d.digest_for(n), d.held) for d in riders]
+    assert got == [alone(turns[0]), alone(turns[0], reset=True), alone(forged)]
+    assert got[0][:3] == (20, [], True) and got[1][:3] == (1, [], False)
+    assert got[2][:3] == (20, [], False)

@@ -1020,6 +1020,10 @@ class Firmware:
     #: loss in one round; 16 took four rounds there, each one PLAN_END for every link
     MAX_RUN_NACKS = 64
     RUN_MAX = 15
+    #: times a burst of missing_chunk nacks names each run: the other links stop listening
+    #: at its first nack, so a run whose nack is lost is nacked by nobody and costs another
+    #: round (a PLAN_END, its AUTH and a nack for every link); twice, after the first pass
+    NACK_RUN_COPIES = 2
 
     def _missing_runs(self, dl) -> list[tuple[int, int]]:
         """The download's missing chunks from the first gap on, as ``(first, run)`` pairs
@@ -1047,6 +1051,7 @@ class Firmware:
             # (under losses that hit every link alike they all miss it too): it goes twice,
             # so that when it is lost the others hear the second frame, not the whole burst
             runs.insert(1, runs[0])
+            runs += runs[2:] * (self.NACK_RUN_COPIES - 1)
         for first, run in runs:
             self._ack(out, Fn.PLAN_END, 0, sess, AckReason.missing_chunk, first, run)
 

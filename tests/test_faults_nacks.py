@@ -135,7 +135,8 @@ def test_one_nack_per_run_of_missing_chunks():
     fw, _fs, out = download_without({1, 3, 4, 5, 9}, 10)
     assert runs_named(out) == []  # at its slot
     out = fw.handle(TimerExpired("nack"))
-    assert runs_named(out) == [(1, 0), (1, 0), (3, 2), (9, 0)]  # the first gap twice
+    # the first gap twice, then every run again: a lost copy is named by the other
+    assert runs_named(out) == [(1, 0), (1, 0), (3, 2), (9, 0), (3, 2), (9, 0)]
     assert {d.signals["Reason"] for d in sent(out)} == {AckReason.missing_chunk}
     assert listens(out) is False
 
@@ -143,11 +144,12 @@ def test_one_nack_per_run_of_missing_chunks():
 def test_runs_are_cut_at_sixteen_chunks_and_sixty_four_nacks():
     fw, _fs, _ = download_without(set(range(2, 40)), 45)
     assert runs_named(fw.handle(TimerExpired("nack"))) == [(2, 15), (2, 15), (18, 15),
-                                                           (34, 5)]
+                                                           (34, 5), (18, 15), (34, 5)]
     # every other chunk missing: the first 64 gaps now, the rest next round
     fw, _fs, _ = download_without(set(range(1, 300, 2)), 300)
     out = fw.handle(TimerExpired("nack"))
-    assert runs_named(out) == [(1, 0)] + [(k, 0) for k in range(1, 129, 2)]
+    first = [(k, 0) for k in range(1, 129, 2)]
+    assert runs_named(out) == [(1, 0), *first, *first[1:]]
     assert len(set(runs_named(out))) == fw.MAX_RUN_NACKS == 64
 
 
@@ -171,7 +173,7 @@ def test_the_first_nack_goes_twice_so_a_lost_one_stops_the_others_at_the_second(
     # names its first gap, so it stops listening there and sends nothing
     first, _fs, _ = download_without({1, 3, 5}, 10, node=1)
     burst = sent(first.handle(TimerExpired("nack")))
-    assert runs_named_of(burst) == [(1, 0), (1, 0), (3, 0), (5, 0)]
+    assert runs_named_of(burst) == [(1, 0), (1, 0), (3, 0), (5, 0), (3, 0), (5, 0)]
     other, _fs, _ = download_without({1, 3, 5}, 10, node=40)
     out = other.handle(FrameReceived(*C.encode("ACK", dict(burst[1].signals), 1)))
     assert [type(a).__name__ for a in out] == ["CancelTimer", "SetAcceptanceFilters"]
@@ -184,7 +186,7 @@ def test_the_first_nack_goes_twice_so_a_lost_one_stops_the_others_at_the_second(
     other, _fs, _ = download_without({1, 3, 5}, 10, node=40)
     out = other.handle(FrameReceived(*C.encode("ACK", dict(burst[2].signals), 1)))
     assert [type(a).__name__ for a in out] == ["SetTimer"] and listens(out) is None
-    assert runs_named(other.handle(TimerExpired("nack"))) == [(1, 0), (1, 0), (3, 0), (5, 0)]
+    assert runs_named(other.handle(TimerExpired("nack"))) == runs_named_of(burst)
 
 
 def runs_named_of(decoded):
@@ -195,7 +197,7 @@ def test_the_runs_are_those_still_missing_when_the_slot_comes():
     fw, fs, _ = download_without({1, 3, 4, 5, 9}, 10)
     fw.handle(FrameReceived(fs[1 + 4].arbitration_id, fs[1 + 4].data))  # chunk 4 came late
     assert runs_named(fw.handle(TimerExpired("nack"))) == [(1, 0), (1, 0), (3, 0), (5, 0),
-                                                           (9, 0)]
+                                                           (9, 0), (3, 0), (5, 0), (9, 0)]
 
 
 def test_every_gap_repaired_in_one_round_under_loss():

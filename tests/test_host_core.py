@@ -84,10 +84,14 @@ def test_short_chain_halts():
     assert [x.name for x in d.sent].count("ESTOP") == 2
 
 
+#: each nacked chunk resent once (the tests of what is resent, not how often)
+ONE = HostConfig(resend_copies=1)
+
+
 def test_missing_chunk_nacks_are_merged_and_resent():
     plan = strip_plan(12)  # 49 links, 3 chunks
     x = Expectation.from_plan(plan)
-    d = Driver(expect=x)
+    d = Driver(ONE, expect=x)
     d.start()
     d.frame("CHAIN_REPORT", 49, Kind=int(ChainKind.enumerated), Session=0, Count=49, Crc=0)
     for k in (3, 4, 9):
@@ -106,7 +110,7 @@ def test_missing_chunk_nacks_are_merged_and_resent():
 
 def test_a_nack_names_a_run_and_exactly_the_named_chunks_are_resent():
     plan = strip_plan(60)  # 241 links, 12 chunks
-    d = Driver(expect=Expectation.from_plan(plan))
+    d = Driver(ONE, expect=Expectation.from_plan(plan))
     d.start()
     d.frame("CHAIN_REPORT", 241, Kind=int(ChainKind.enumerated), Session=0, Count=241, Crc=0)
     d.t += 0.05  # past the hold-off of the first transmission
@@ -152,7 +156,7 @@ def test_one_resend_answers_a_whole_burst_of_nacks():
     # window: the window runs from the last nack heard, so one resend (one PLAN_END) answers
     # them all; then a nack heard later gets its own
     x = Expectation.from_plan(strip_plan(2500))  # 10,001 links, 500 chunks
-    d = _downloaded(None, x)
+    d = _downloaded(ONE, x)
     d.t += 0.05
     lost = list(range(3, 500, 10))[:49]
     gather = HostConfig().nack_gather_s
@@ -167,7 +171,7 @@ def test_one_resend_answers_a_whole_burst_of_nacks():
     assert [f.node for f in out if f.name == "PLAN_CHUNK"] == lost
     assert [f.name for f in out].count("PLAN_END") == 1 and "nack" not in d.timers
     assert _resend_round(d, [lost[4]]) == [lost[4]]
-    # nacks that never stop (a forger's, every 4 ms) delay the resend by at most 20 ms
+    # nacks that never stop (a forger's, every 4 ms) delay the resend by at most 30 ms
     d.t += 0.05
     t0 = d.t
     for _ in range(10):
@@ -184,7 +188,7 @@ COPIES = HostConfig(resend_copies=3)
     (COPIES, 12, 2, 1),   # 42 of 500 lost (8 %): twice (42 x 0.084^2 = 0.3 expected to miss again)
     (COPIES, 5, 3, 1),    # 100 lost (20 %): three times (0.8), the most
     (COPIES, 100, 1, 1),  # 5 lost (1 %): once (0.05)
-    (None, 12, 1, 1),     # by default once
+    (None, 12, 2, 1),     # by default up to twice
 ])
 def test_a_resend_sends_as_many_copies_as_the_loss_seen_needs(config, step, first, second):
     x = Expectation.from_plan(strip_plan(2500))  # 10,001 links, 500 chunks

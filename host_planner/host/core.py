@@ -105,10 +105,11 @@ class HostConfig:
     plan_timeout_s: float = 0.5          # + the download's own bus time
     plan_retries: int = 24
     nack_gather_s: float = 0.005         # resend this long after the last nack heard,
-    nack_gather_max_s: float = 0.02      # at most this long after the first
+    nack_gather_max_s: float = 0.03      # at most this long after the first (a link's
+                                         # burst: 128 nacks, 18 ms of a 1 Mbit/s bus)
     nack_holdoff_s: float = 0.02         # a nack of a chunk resent less than this ago answers
                                          # an older PLAN_END (late, reordered): wait, then resend
-    resend_copies: int = 1               # a nacked chunk is resent up to this many times in a
+    resend_copies: int = 2               # a nacked chunk is resent up to this many times in a
                                          # round: as many as the loss seen needs (_copies);
                                          # 1: once (docs/host.md, "Under loss")
     chunk_window: int | None = 16        # pace the download: this many frames, then wait so

@@ -474,3 +474,29 @@ def test_a_link_that_acted_on_a_command_this_host_never_sent_halts():
         assert est.name == "ESTOP" and est.signals["Culprit"] == 2, fn
         d.fire("estop")
         assert d.outcome.cause == "forged" and "never" in d.outcome.reason
+
+
+def test_a_resend_is_paced_at_half_the_first_pass_load():
+    # the first pass: 16 chunk frames, then a gap for 25 % of the bus; a repair round follows
+    # a burst of nacks (up to 18 ms of the bus): its 16-frame windows leave 12.5 %
+    x = Expectation.from_plan(strip_plan(2500))  # 10,001 links, 500 chunks
+    d = Driver(ONE, expect=x)
+    d.start()
+    d.frame("CHAIN_REPORT", x.n_links, Kind=int(ChainKind.enumerated), Session=0,
+            Count=x.n_links, Crc=0)
+    window = 16 * 160.0 / HostConfig().bitrate
+    assert d.timers["plan_tx"] == pytest.approx(d.t + window / 0.25)
+    while "plan_tx" in d.timers:
+        d.fire("plan_tx")
+    d.t += 0.05
+    for k in range(3, 500, 12):
+        d.frame("ACK", 1, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
+                Reason=int(AckReason.missing_chunk), Detail=k, Run=0)
+    out = d.fire("nack")
+    assert [f.node for f in out] == list(range(3, 500, 12))[:16]
+    assert d.timers["plan_tx"] == pytest.approx(d.t + window / 0.125)
+    # a bad CRC: the whole plan again, at the first pass's pace
+    d.frame("ACK", 1, Function=int(Fn.PLAN_END), Result=1, Session=1, Seq=0,
+            Reason=int(AckReason.bad_crc), Detail=0, Run=0)
+    d.fire("nack")
+    assert d.timers["plan_tx"] == pytest.approx(d.t + window / 0.25)

@@ -115,6 +115,8 @@ class HostConfig:
     chunk_window: int | None = 16        # pace the download: this many frames, then wait so
     plan_max_load: float = 0.25          # that it fills at most this share of the bus
     chunk_gap_s: float | None = None     # (None: from plan_max_load and the bitrate)
+    resend_max_load: float = 0.125       # a repair round's chunks: it follows a burst of
+                                         # nacks (up to 18 ms of the bus)
     bitrate: float = 1_000_000.0         # for time estimates only
     # fold supervision
     fold_factor: float = 1.5
@@ -465,6 +467,7 @@ class HostCore:
         self._plan_tries = 1
         self._chunk_sent = dict.fromkeys(range(len(self._plan_frames) - 2), self.now)
         self._pass = (len(self._plan_frames) - 2, 1)
+        self._pass_full = True
         self._queue_frames(list(self._plan_frames), out)
         self._timer(out, "plan", self.cfg.plan_timeout_s + 2 * self._download_time()
                     + self._rtt(self.n))
@@ -490,7 +493,8 @@ class HostCore:
         if self._tx_queue:
             gap = self.cfg.chunk_gap_s
             if gap is None:
-                gap = len(batch) * 160.0 / self.cfg.bitrate / max(1e-3, self.cfg.plan_max_load)
+                load = self.cfg.plan_max_load if self._pass_full else self.cfg.resend_max_load
+                gap = len(batch) * 160.0 / self.cfg.bitrate / max(1e-3, load)
             self._timer(out, "plan_tx", gap)
 
     def _on_plan_nack(self, node: int, s: dict, out) -> None:
@@ -541,6 +545,7 @@ class HostCore:
             out.append(SetTimer("nack", until))
 
     _gathering = False
+    _pass_full = True        # the frames being paced are the whole plan (else a resend)
     _gather_until = 0.0
     _gather_first = 0.0
 
@@ -568,6 +573,7 @@ class HostCore:
                 self._silent(self.n, out, "download_failed", why, EstopReason.host_abort,
                              "never confirmed the plan")
             return
+        self._pass_full = self._resend_all
         if self._resend_all:
             frames = list(self._plan_frames)
             self.counters["plan_resend_all"] += 1

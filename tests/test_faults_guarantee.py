@@ -66,7 +66,9 @@ def test_late_nacks_do_not_exhaust_the_download():
     # they used to trigger resends of resends until the retries ran out in 0.1 s
     cls, r = run("disc0.4", "loss=0.2,delay=2ms:3ms", seed=2)
     assert cls == "correct", r["reason"]
-    cls, r = run("strip50", "loss=0.3,delay=2ms:3ms", seed=2)
+    # (seed 3: a run where late nacks are held; at seed 2 none came late once the nacks
+    # named each run twice and resent chunks went twice)
+    cls, r = run("strip50", "loss=0.3,delay=2ms:3ms", seed=3)
     assert cls == "correct", r["reason"]
     assert r["host"]["counters"].get("plan_nacks_held", 0) > 0
 

@@ -62,6 +62,9 @@ class FoldError(PlannerError):
     #: set by :func:`fold_shape` on the way out (the planner's retries read them)
     pair_past_chances: int = 0
     pair_beyond: int = 0
+    #: set by :func:`fold_components`: the pair (:attr:`Walk.fans`) whose fan the walk was
+    #: stuck at, or None (the planner walks again without that pair)
+    fan: tuple[bool, int, int] | None = None
     #: set by the online driver: the links folded and planned when the walk halted
     links_folded: int | None = None
     links_planned: int | None = None
@@ -128,6 +131,11 @@ class Walk:
         # online walk, whose questions are probes from the tip, leaves it at 0.
         self.pair_on = pair_on
         self.pair_beyond = 0  # pairs that only pair_on 2 folds (none: 1 would walk the same)
+        # pairs that pair_on 2 folds beyond N's end: N's top-right corner -> the pair (rotated,
+        # N's column, first row; pattern coordinates); and the pairs not to fold (the
+        # planner's walk again after one left a fan the walk was stuck at: _pair_fan)
+        self.fans: dict[Vertex, tuple[bool, int, int]] = {}
+        self.no_pair: frozenset[tuple[bool, int, int]] = frozenset()
         # fold a stacked part that runs on past a hole together with the strip beginning beside
         # it (_paired_past): a last resort of the planner's, which tries every offset and pipe
         # choice without it first (where it is not needed it can lead the walk astray later:
@@ -558,8 +566,10 @@ def junction(
             S((xl, 2 * k))
             S((xr, 2 * k + 1))
             S((xl, 2 * k + 2))
+            first = k + 1
             k = _paired_on(w, f, unf, x - 1, k + 1, mark, (_slabel(f, x - 1, k + 1), sl, zl))
             w.patterns["paired"] += 1
+            w.fans[f(B(x - 1, k))] = (f is not _ident, x - 1, first)
             break
         if k == a:
             end = _one_row(w, f, x, a, sl)
@@ -633,6 +643,8 @@ def _pair_on_fits(w: Walk, f: Callable, unf: Callable, x: int, k: int) -> bool:
     the zig-zag's last point of a junction up S's west side, whose row k-1 comes next.  Asks
     about N two rows ahead of the tip (offline walks: :attr:`Walk.pair_on`)."""
     if w.pipe_cells or w.tip != f(A(x + 1, k)) or w.pending != w.tip:
+        return False
+    if w.no_pair and (f is not _ident, x, k) in w.no_pair:
         return False
     if f(B(x + 1, k - 1)) in w.adj or not _pair_row_free(w, f, unf, x, k):
         return False
@@ -1172,6 +1184,7 @@ def fold_components(
     batch: bool = True,
     pair_past: bool = False,
     pair_on: int = 0,
+    no_pair=(),
 ) -> Walk:
     """Run the walk from strip ``start = (c, lo, hi)`` until ``total`` components are folded.
 
@@ -1196,6 +1209,7 @@ def fold_components(
     fresh_strip(w, x, lo, hi)
     w.patterns["fresh"] += 1
     tip, prev = B(x, hi), B(x, hi - 1)
+    w.no_pair = frozenset(no_pair)
     budget = 20 * total + 1000  # climbing is bounded by the boundary length; this only stops loops
     steps = 0
     try:
@@ -1210,8 +1224,29 @@ def fold_components(
     except FoldError as e:
         e.pair_past_chances = w.pair_past_chances  # for the planner: would pair_past change it?
         e.pair_beyond = w.pair_beyond  # would pair_on 1 change it?
+        e.fan = _pair_fan(w, tip)
         raise
     return w
+
+
+def _pair_fan(w: Walk, tip: Vertex) -> tuple[bool, int, int] | None:
+    """The walk stopped with its tip at ``tip``: is it a fan left by a pair beyond N's end?
+
+    A junction that folds on beside its neighbour N (:func:`_paired_on`) past N's top row c,
+    the strip S going on, lays N's top edge and the zig-zag edge B_N(c) A_S(c+1); once S's
+    rows above are folded, the lattice point B_N(c+1) outside has four rigid neighbours in a
+    row, A_N(c+1) B_N(c) A_S(c+1) A_S(c+2), joined by laid edges.  The walk coming down S's
+    west side reaches it and cannot leave: B_N(c+1), entered from A_S(c+2), is fixed only by
+    a link to B_N(c) or A_S(c+1), whose every other edge is laid, and a link on to A_N(c+1) is
+    straight ('climbing stuck' at B_N(c): the deep comb at 45 and 50 degrees, the spiral at 45
+    degrees r/8).  Returns the pair whose N's top-right corner is ``tip`` (or the tip's
+    neighbour the walk was about to hop from), or None."""
+    if not w.fans:
+        return None
+    got = w.fans.get(tip)
+    if got is None and len(w.chain) > 1:
+        got = w.fans.get(w.chain[-1])
+    return got
 
 
 def climb_step(w: Walk, tip: Vertex, prev: Vertex) -> tuple[Vertex, Vertex]:
@@ -1453,16 +1488,18 @@ def plan_fold(
     pipes=(),
     pair_past: bool = False,
     pair_on: int = 0,
+    no_pair=(),
 ) -> FoldResult:
     """Plan the fold of the sub-lattice given by ``membership`` (Algorithm 1); ``pair_past``:
-    see :attr:`Walk.pair_past`."""
+    see :attr:`Walk.pair_past`; ``pair_on``, ``no_pair``: :attr:`Walk.pair_on`,
+    :attr:`Walk.no_pair`."""
     if hasattr(membership, "check"):
         membership.check()
     start = _start_strip(membership)
     total = int(membership.n_components)
     w = fold_components(
         membership, start, total, max_links=max_links, pipes=pipes, pair_past=pair_past,
-        pair_on=pair_on,
+        pair_on=pair_on, no_pair=no_pair,
     )
     close_at_end(w)  # the seam ending at the tip, closed to its other end ('brace' links)
     stats = {
@@ -1472,6 +1509,8 @@ def plan_fold(
         "patterns": dict(w.patterns),
         "start_strip": list(start),
     }
+    if w.no_pair:  # the pairs left out (the planner's walks again past a fan, _pair_fan)
+        stats["pairs_left_out"] = [list(k) for k in sorted(w.no_pair)]
     if pipes:
         stats["pipe_rows_left_open"] = len(w.dropped)
         stats["pair_past_chances"] = w.pair_past_chances

@@ -50,6 +50,10 @@ OFFSETS, OFFSETS_KEPT = 12, 36
 #: the lattice turned: bench/shapes.py's sweep had 9 of 792 plans past 2.5 l with 4, most of
 #: them with offsets within it further on, mostly on the turned lattice).
 REACH_WANTED, REACH_TRIES = 2.5, 4
+#: walks again, each without one more pair that left a fan the walk was stuck at
+#: (:func:`host_planner.fold._pair_fan`), before the walk with pair_on 1: at most this many in
+#: one offset search (a walk is stuck at one fan per tooth of a deep comb and lap of a spiral)
+FAN_RETRIES = 400
 
 
 @dataclass
@@ -291,6 +295,7 @@ class _OffsetSearch:
         self.uncovered: tuple[float, list[float]] | None = None  # the least uncovered plan's
         self.n_uncovered = 0  # (farthest shape point from its structure, in l, and the point)
         self.waited = 0  # attempts since the fallback was found
+        self.fan_walks = FAN_RETRIES  # walks again past a fan left in this search (walk)
 
     def passes(self) -> list[tuple[int, int | None, bool]]:
         """(first choice, end choice, pair_past) per pass over the offsets.  With holes: two
@@ -382,18 +387,29 @@ class _OffsetSearch:
             self.fallback = (reach, got)
         return None
 
-    @staticmethod
-    def walk(membership, frame, pipes, past: bool) -> FoldResult:
+    def walk(self, membership, frame, pipes, past: bool) -> FoldResult:
         """The walk at one offset: first with every junction going on beside a neighbour that
         ends below the strip's top (:attr:`host_planner.fold.Walk.pair_on` 2: a concavity is
-        climbed about once instead of a lap per staircase of strips), and when that walk meets
-        a dead end after a pair that 1 leaves out, with the pairs that cannot meet one (1)."""
-        try:
-            return plan_fold(membership, frame, pipes=pipes, pair_past=past, pair_on=2)
-        except FoldError as e:
-            if not getattr(e, "pair_beyond", 0):
-                raise  # no pair that 1 leaves out: the walk with 1 is the same walk
-            return plan_fold(membership, frame, pipes=pipes, pair_past=past, pair_on=1)
+        climbed about once instead of a lap per staircase of strips); when it is stuck at a
+        fan one of its pairs left (:func:`host_planner.fold._pair_fan`), again without that
+        pair, and so on (at most :data:`FAN_RETRIES` walks in the search); and when the walk
+        meets another dead end after a pair that 1 leaves out, with the pairs that cannot meet
+        one (1)."""
+        no_pair: set = set()
+        while True:
+            try:
+                return plan_fold(membership, frame, pipes=pipes, pair_past=past, pair_on=2,
+                                 no_pair=no_pair)
+            except FoldError as e:
+                fan = getattr(e, "fan", None)
+                if fan is not None and fan not in no_pair and self.fan_walks > 0:
+                    self.fan_walks -= 1
+                    no_pair.add(fan)  # that pair left a fan the walk was stuck at: not again
+                    continue
+                if not getattr(e, "pair_beyond", 0):
+                    raise  # no pair that 1 leaves out: the walk with 1 is the same walk
+                break
+        return plan_fold(membership, frame, pipes=pipes, pair_past=past, pair_on=1)
 
     def check(self, plan: Plan, res: FoldResult) -> str | None:
         """Why the plan is dropped, or None.  How far the climbing reaches out (a walk that

@@ -104,20 +104,78 @@ def test_a_junction_from_outside_ends_on_the_apex_the_walk_came_over():
     assert rep.failures == ["link point [15.0492, 0.8149] is 3.246 l outside the shape"]
 
 
-@pytest.mark.parametrize("angle, last", [(45.0, 3.30), (50.0, 3.19)])
-def test_the_deep_comb_at_45_and_50_degrees_is_still_refused(angle, last):
-    """The cases of bench/shapes.py's sweep that do not fold (issue 17, open): the deep comb at
-    45 and 50 degrees, l = r/4 (and r/8).  Each lap of the walk folds a further piece of every
-    tooth, and the climbing layers pile up in the gaps past 3 l at every offset that folds, on
-    the lattice and on the lattice turned (at the others: a one-component first strip, or a
-    notch whose boundary edges share one climbing apex).  Kept exact: a walk that folds them
-    turns this test into the regression case it should be."""
+def _deep_comb_walk(angle: float, k: int, offset: int, no_pair=()):
     poly = SHAPES["comb deep"]
+    frame = list(lattice_offsets(make_frame(poly, 0.8000088295835861 / k, angle), offset + 1))[-1]
+    m = ShapeMembership(poly, frame)
+    return m, frame, lambda: fold_components(m, _start_strip(m), m.n_components, pair_on=2,
+                                             no_pair=no_pair)
+
+
+def test_a_pair_past_its_neighbours_end_leaves_a_fan_the_walk_is_stuck_at():
+    """The deep comb at 45 degrees, l = r/4, lattice offset 1, pairing everywhere
+    (``pair_on`` 2): the junction up column 54 from row 42 folds on together with column 53
+    (N) from row 51 (fold._paired_on) to N's top row 52, column 54 going on to row 53.  Its
+    rows lay N's top edge A_N(53) B_N(52) = (106, 106)-(107, 105) and the zig-zag edge
+    B_N(52) A_S(53) = (107, 105)-(108, 106); once column 54's row 53 is folded, the point
+    B_N(53) = (107, 107) outside has four rigid neighbours in a row joined by laid edges.  The
+    walk, coming down column 54's west side, hops over (107, 107) to B_N(52) and stands with
+    every edge laid.  The walk names that pair (FoldError.fan, fold._pair_fan); walked again
+    without it, it gets past that tooth's top and stops at the next such fan, lower down."""
+    _m, _f, walk = _deep_comb_walk(45.0, 4, 1)
     with pytest.raises(FoldError) as e:
-        plan_shape(poly, 0.8000088295835861 / 4, angle)
-    assert str(e.value) == (f"the fold walk failed at 36 lattice offsets (last: a climbing layer "
-                            f"reaches {last:.2f} l outside the shape (bound 3 l)); try another "
-                            f"--angle or a smaller link length")
+        walk()
+    assert str(e.value) == ("internal: climbing stuck at (107, 105) (from (107, 107), next "
+                            "(106, 106), apex (107, 107))")
+    assert e.value.fan == (False, 53, 51)
+    _m, _f, walk = _deep_comb_walk(45.0, 4, 1, no_pair={(False, 53, 51)})
+    with pytest.raises(FoldError) as e:
+        walk()
+    assert str(e.value).startswith("internal: climbing stuck at (99, 91) ")
+    assert e.value.fan == (False, 49, 44)
+
+
+def test_a_pair_left_out_leaves_its_neighbours_top_to_a_hanging_part():
+    """The planner's walk at the deep comb at 45 degrees, l = r/4 (offset 1, the first that
+    folds), without the 22 pairs that left a fan (the first of them the one above): column
+    53's top row 52 is not paired on with column 54 (no link labelled ``strip:53,51``).  The
+    walk comes down column 54's west side over the climbing apex (107, 107), which is fixed at
+    once by A_S(53) = (108, 106) below it, and folds the row from there, downwards (the
+    rotated junction: ``zigzag:53|54,52``, ``strip:53,52``); the climb round the top later
+    hops from B_N(52) over (107, 107) to A_N(53), the fan's point now part of the structure."""
+    res, rep = _verified(SHAPES["comb deep"], 0.8000088295835861 / 4, 45.0)
+    assert res.attempt == 1 and rep.coverage_out <= REACH_WANTED
+    left_out = res.plan.meta["fold"]["pairs_left_out"]
+    assert len(left_out) == 22 and [False, 53, 51] in left_out
+    assert "strip:53,51" not in res.plan.labels
+    V = [tuple(v) for v in res.plan.lattice_vertices.tolist()]
+    links = [(V[i], V[i + 1], res.plan.labels[i]) for i in range(5834, 5842)]
+    assert links == [
+        ((108, 108), (107, 107), "climb"),
+        ((107, 107), (108, 106), "climb"),
+        ((108, 106), (107, 105), "zigzag:53|54,52"),
+        ((107, 105), (108, 104), "zigzag:53|54,52"),
+        ((108, 104), (107, 103), "zigzag:53|54,52"),
+        ((107, 103), (107, 105), "strip:53,52"),
+        ((107, 105), (106, 104), "strip:53,52"),
+        ((106, 104), (107, 103), "strip:53,52"),
+    ]
+    later = [(V[i], V[i + 1], res.plan.labels[i]) for i in (5847, 5848)]
+    assert later == [((107, 105), (107, 107), "climb"), ((107, 107), (106, 106), "climb")]
+
+
+@pytest.mark.parametrize("angle, k, attempt", [(50.0, 4, 1), (55.0, 4, 1)])
+def test_the_deep_comb_folds_at_50_and_55_degrees_within_the_wanted_reach(angle, k, attempt):
+    """Cases of bench/shapes.py's sweep that did not fold (50 degrees, and 45, the test above:
+    'a climbing layer reaches 3.19-3.30 l' at every offset that folded, pairing only where the
+    strip ends no later than its neighbour) or reached past 2.5 l (55 degrees: 2.92 l), l =
+    r/4 (r/8 is the bench's): walked again without each pair that left a fan the walk was
+    stuck at (planner._OffsetSearch.walk), every tooth is folded in one lap (1.3-1.6 l out).
+    At 60 degrees it does not help (940 walks, 2.82-2.88 l): the plan is pair_on 1's, 2.54 l."""
+    res, rep = _verified(SHAPES["comb deep"], 0.8000088295835861 / k, angle)
+    assert res.angle == angle and res.attempt == attempt and not res.turned
+    assert rep.coverage_out <= REACH_WANTED
+    assert res.plan.meta["fold"]["pairs_left_out"]
 
 
 # --------------------------------------------------------------------------------------------

@@ -58,19 +58,15 @@ def test_sample_of_the_sweep_folds_within_the_bounds(name, r, k, angle):
 
 
 def test_climbing_reach_is_kept_to_the_wanted_bound_where_an_offset_allows():
-    """A plan whose climbing reaches beyond 2.5 l is dropped for one that stays within it: the
-    M at 10 degrees, l = r/4, reaches 2.63-2.94 l at every one of the 36 offsets of the angle
-    kept (all tried: a kept angle waits for every offset, planner.REACH_TRIES is for a chosen
-    one), the same lattice turned by 180 degrees (the same lines, the angle kept) 2.5 l or
-    less at its first.  (The comb at 45 degrees, this test's case before, no longer climbs
-    that far at any offset.)"""
+    """The M at 10 degrees, l = r/4, reached 2.63-2.94 l at every one of the 36 offsets of the
+    angle kept, and the plan came from the lattice turned by 180 degrees (2.5 l or less at its
+    first offset).  Walked again without the pairs that left a fan the walk was stuck at
+    (planner._OffsetSearch.walk), its first offset folds within 2.5 l, on the lattice as
+    given; the wait for a plan within the bound is test_a_kept_angle_waits_... below."""
     res, rep = _verified(SHAPES["M"], 0.4, 10.0)
     assert rep.coverage_out <= REACH_WANTED
-    assert "a climbing layer reaches 2.85 l outside the shape (wanted 2.5 l)" in res.failures
-    assert len(res.failures) == planner.OFFSETS_KEPT + 1
-    assert res.failures[-1] == "lattice not turned: the climbing reaches 2.63 l outside"
-    assert res.turned and res.angle == 10.0 and res.plan.lattice.angle_deg == 190.0
-    assert res.attempt == 0
+    assert res.failures == [] and res.attempt == 0 and not res.turned
+    assert res.plan.meta["fold"]["pairs_left_out"]
 
 
 def test_a_kept_angle_waits_for_every_offset_before_reaching_past_the_wanted_bound():
@@ -81,7 +77,9 @@ def test_a_kept_angle_waits_for_every_offset_before_reaching_past_the_wanted_bou
     went so from 2.86 to 2.43 l."""
     poly = SHAPES["M"]
     res, rep = _verified(poly, planner.default_link_length(poly)[1] / 4, 15.0)
-    assert res.angle == 15.0 and res.turned and res.attempt == 6
+    # since the walks again past a fan (planner._OffsetSearch.walk), the lattice as given folds
+    # within 2.5 l at its second offset (it was the turned lattice's 7th)
+    assert res.angle == 15.0 and not res.turned and res.attempt == 1
     assert rep.coverage_out <= REACH_WANTED
 
 

@@ -16,7 +16,11 @@ value, in the order their pairs completed, and acts on those alone.
   lost open_session acts once the host's resend of open_session arrives (an AUTH of an earlier
   epoch never verifies under it: it waits, as a forged one does, until newer ones push it out).
 * Freshness: each freshness value once, within ``bus.secoc.WINDOW`` of the highest, checked only
-  after the MAC verified (a forger cannot burn values).
+  after the MAC verified (a forger cannot burn values). A copy of an AUTH frame heard before
+  (the last :data:`HEARD`; a retransmission, a gateway's copy, a replay) is refused on arrival,
+  before it could wait for a frame: in a slot it would pair with the host's resend of that
+  frame and leave the resend's own AUTH nothing to pair. A pair that verifies but is not fresh
+  refuses the AUTH alone: the frame waits for its own.
 * The MAC of PLAN_BEGIN and of PLAN_END also covers the plan digest, which the firmware
   computes as the chunks come in: the receiver hands every such pair over unverified
   (``Verified.deferred``) and the firmware verifies it with :meth:`AuthReceiver.verify` once it
@@ -32,12 +36,14 @@ from collections import Counter
 from typing import Any, NamedTuple
 
 from bus.protocol import Fn, NmtCommand
-from bus.secoc import FN_OF, FreshnessWindow, mac
+from bus.secoc import FN_OF, WINDOW, FreshnessWindow, mac
 
-__all__ = ["PENDING", "AuthReceiver", "Verified"]
+__all__ = ["HEARD", "PENDING", "AuthReceiver", "Verified"]
 
 #: frames (and AUTH frames) waiting for their partner, per (function, node field)
 PENDING = 4
+#: AUTH frames remembered to refuse their copies (as many as the freshness window spans)
+HEARD = WINDOW
 
 
 class Verified(NamedTuple):
@@ -69,11 +75,15 @@ class AuthReceiver:
         self.window = FreshnessWindow()
         self._frames: dict[tuple[int, int], list] = {}
         self._auths: dict[tuple[int, int], list] = {}
+        #: the AUTH frames heard (function, node field, Fv, Mac), the last HEARD of them, but
+        #: for the ones pushed out of their pairing slot unpaired: a copy of one is refused
+        self._heard: dict[tuple[int, int, int, int], None] = {}
 
     def forget_pending(self) -> None:
         """A reboot: RAM is lost (the epoch and the window are not)."""
         self._frames.clear()
         self._auths.clear()
+        self._heard.clear()
 
     def forget_plan_frames(self) -> None:
         """A plan is held: the PLAN_BEGIN / PLAN_END frames waiting for an AUTH are done with
@@ -98,6 +108,19 @@ class AuthReceiver:
             return []
         key = (fn, d.node)
         fv, tag = int(d.signals["Fv"]), int(d.signals["Mac"])
+        heard = self._heard
+        h = (fn, d.node, fv, tag)
+        if h in heard:
+            # a copy of an AUTH heard before (a sender's retransmission after a late error, a
+            # gateway's second copy, a replay): its original is paired, waiting, or refused,
+            # and a freshness value is accepted once. Refused here, before it waits in a
+            # pairing slot (where it would take the next identical frame, a resend, from its
+            # own AUTH)
+            self.counters["auth_replayed"] += 1
+            return []
+        heard[h] = None
+        if len(heard) > HEARD:
+            del heard[next(iter(heard))]
         if fn in _SIGNS_PLAN:
             # its MAC covers the plan digest, which only the firmware knows: every waiting frame
             # of its kind is a candidate, and so is the frame the firmware's download implies
@@ -105,7 +128,9 @@ class AuthReceiver:
             frames = self._frames.get(key, [])
             return [*(Verified(arb, data, f, fv, tag, True, fn) for arb, data, f in
                       reversed(frames)), Verified(0, b"", None, fv, tag, True, fn)]
-        _push(self._auths.setdefault(key, []), (fv, tag))
+        out = _push(self._auths.setdefault(key, []), (fv, tag))
+        if out is not None:  # pushed out unpaired: a copy of it may still pair
+            heard.pop((fn, d.node, *out), None)
         if not self._frames.get(key):
             return []  # its frame is still to come (or lost): nothing to match
         return self._match_and_rematch(key)
@@ -169,9 +194,11 @@ class AuthReceiver:
                     if v is None:
                         continue
                     del auths[ai]
-                    del frames[fi]
                     if v is not _REPLAYED:
+                        del frames[fi]
                         out.append(v)
+                    # (a replayed AUTH takes nothing with it: the frame waits for its own,
+                    # as the host's resend of a command does)
                     progress = True
                     break
                 if progress:
@@ -225,7 +252,9 @@ _OPEN_SESSION = int(NmtCommand.open_session)
 _SIGNS_PLAN = (Fn.PLAN_BEGIN, Fn.PLAN_END)
 
 
-def _push(lst: list, item) -> None:
+def _push(lst: list, item):
+    """``item`` appended; the oldest one, pushed out to keep PENDING, returned (else None)."""
     lst.append(item)
     if len(lst) > PENDING:
-        del lst[0]
+        return lst.pop(0)
+    return None

@@ -175,6 +175,69 @@ def test_the_window_takes_reordered_values_once():
 
 
 # ------------------------------------------------------------------------------------------
+# duplicated AUTH frames (a sender's retransmission after a late error, a gateway's copies)
+# ------------------------------------------------------------------------------------------
+def _session_events(h):
+    """A plan download, an addressed NMT, a FOLD_CMD and the host's resend of it (the same
+    frame, a new AUTH): every kind of pairing, plan AUTH frames included."""
+    evs = []
+    for f in plan_frames(TURNS, 1):
+        evs += [FrameReceived(a, d) for a, d in h.protect(f.arbitration_id, f.data)]
+    evs += nmt(h, NmtCommand.set_heartbeat, node=3, session=1, Param=1000, Param2=2000)
+    evs += fold_cmd(h, seq=1, turn=2) + fold_cmd(h, seq=1, turn=2)
+    return evs
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_every_copy_of_an_auth_is_refused_and_counted_once_and_changes_nothing(data):
+    """Each AUTH frame heard 1 to 3 times, the copies anywhere after it: the link does exactly
+    what it does without them, and counts every copy once as a replay (none waits)."""
+    h = host()
+    evs = _session_events(h)
+    clean, _ = boot(3, key=KEY)
+    want = [feed(clean, [e]) for e in evs]
+    auths = [i for i, e in enumerate(evs) if function_of(e.arbitration_id) == Fn.AUTH]
+    copies = {i: data.draw(st.lists(st.integers(i, len(evs) - 1), max_size=2), label=str(i))
+              for i in auths}
+    fw, _ = boot(3, key=KEY)
+    got = []
+    for i, e in enumerate(evs):
+        got.append(feed(fw, [e]))
+        for j, ks in copies.items():
+            for k in ks:
+                if k == i:
+                    assert feed(fw, [evs[j]]) == []
+    assert got == want
+    assert fw.counters["auth_replayed"] == sum(len(ks) for ks in copies.values())
+    assert fw.auth.unmatched() == clean.auth.unmatched() == 0
+    assert fw.counters["authenticated"] == clean.counters["authenticated"]
+
+
+def test_a_copy_of_an_auth_never_takes_the_resend_of_its_frame():
+    """Before: a copy of a command's AUTH waited for a frame; the host's resend of the
+    command (the same frame) paired with it, was refused as a replay, and its own AUTH then
+    waited for nothing. After a reboot (the AUTH frames heard are RAM) the copy waits again,
+    is refused when the resend comes, and the resend pairs with its own AUTH."""
+    h = host()
+    fw, _ = boot(3, key=KEY)
+    first = fold_cmd(h, seq=1, turn=1)
+    feed(fw, [*first, ActuatorArrived(60.0), ActuatorSettled(60.0)])
+    assert fw.state == State.folded
+    assert feed(fw, first[-1:]) == [] and fw.counters["auth_replayed"] == 1
+    assert fw.auth.unmatched() == 0
+    again = fold_cmd(h, seq=1, turn=1)
+    assert names(feed(fw, again)) == ["ACK", "FOLD_DONE"]    # answered as a repeat
+    # RAM lost: the copy waits in its slot; the resend's frame is refused with it, kept for
+    # its own AUTH
+    fw.auth.forget_pending()
+    assert feed(fw, first[-1:]) == [] and fw.auth.unmatched() == 1
+    third = fold_cmd(h, seq=1, turn=1)
+    assert feed(fw, third[:1]) == [] and fw.counters["auth_replayed"] == 2
+    assert names(feed(fw, third[1:])) == ["ACK", "FOLD_DONE"] and fw.auth.unmatched() == 0
+
+
+# ------------------------------------------------------------------------------------------
 # plans
 # ------------------------------------------------------------------------------------------
 def test_an_authenticated_plan_needs_a_signed_begin_or_end():

@@ -223,16 +223,37 @@ def test_estop_reaches_every_segment_through_full_queues(tmp_path):
     assert r["faults"]["moving_at_end"] == 0
 
 
-def test_auth_freshness_survives_forwarding_and_duplicates():
-    """Duplicated AUTH frames on every segment (a late error makes a sender repeat a frame):
-    the gateways forward both copies, the links refuse the second as a replay, and the fold
-    completes as planned."""
-    plan, r, _ = run(16, 32, faults="dup=0.3/fn=AUTH,seed=4")
-    assert r["ok"], r["reason"]
-    assert np.allclose(r["vertices"], plan.vertices, atol=1e-9)
-    auth = r["faults"]["link_auth"]
-    assert auth["refused"] > 0 and auth["verified"] > 0
-    assert r["faults"]["injected_by_kind"]["dup"] > 0
+def test_auth_freshness_survives_forwarding_and_duplicates(tmp_path):
+    """Duplicated AUTH frames on the host's segment (a late error makes a sender repeat a
+    frame), 12 seeds: the gateways forward both copies to every segment, every link that
+    hears a copy refuses it and counts it once (a broadcast one: all 65), no copy waits in a
+    pairing slot or takes a genuine frame, and the links verify exactly what they verify
+    without the copies: the fold completes as planned."""
+    plan, clean, _ = run(16, 32)
+    want = clean["faults"]["link_auth"]
+    assert want == {"verified": 5 * 65, "refused": 0, "waiting": 0}
+    copied = 0
+    for seed in range(12):
+        _, r, log = run(16, 32, tmp_path, faults=f"dup=0.3/fn=AUTH,seed={seed}")
+        assert r["ok"], (seed, r["reason"])
+        assert np.allclose(r["vertices"], plan.vertices, atol=1e-9)
+        # the copies, as each segment carried them: the same on all three
+        on = defaultdict(lambda: defaultdict(int))
+        for f in read_log(log):
+            if function_of(f.arbitration_id) == Fn.AUTH:
+                on[f.channel][(f.arbitration_id, bytes(f.data))] += 1
+        extra = {ch: {k: n - 1 for k, n in c.items() if n > 1} for ch, c in on.items()}
+        assert sorted(on) == ["can0", "can1", "can2"] and \
+            extra["can0"] == extra["can1"] == extra["can2"], seed
+        dups = r["faults"]["injected_by_kind"].get("dup", 0)
+        assert sum(extra["can0"].values()) == dups, seed
+        # each copy, to the links its node field names (0: all of them)
+        hearers = sum(n * (65 if node_of(arb) == 0 else 1)
+                      for (arb, _), n in extra["can0"].items())
+        assert r["faults"]["link_auth"] == {"verified": want["verified"], "refused": hearers,
+                                            "waiting": 0}, seed
+        copied += dups
+    assert copied >= 12  # (21 copies over these 12 seeds, at 10 of them)
 
 
 @pytest.mark.parametrize("spec", ["loss=0.03,seed=3", "node=40:reboot@38", "node=45:cut@44+3"])

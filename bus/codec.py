@@ -43,9 +43,16 @@ _CACHE_SIZE = 4096
 
 
 class DecodeError(ValueError):
-    """A frame that is not a valid chainfold message. ``kind`` names the cause."""
+    """A frame that is not a valid chainfold message. ``kind`` names the cause; ``counter`` is
+    the counter name the firmware and the host count it under: ``bad_`` and the kind, with
+    ``bad_`` once (``bad_length``, ``bad_unknown_id``, ``bad_not_data``)."""
 
     kind = "decode_error"
+    counter = "bad_decode_error"
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        cls.counter = "bad_" + cls.kind.removeprefix("bad_")
 
     def __init__(self, msg: str, arbitration_id: int | None = None, data: bytes | None = None):
         super().__init__(msg)

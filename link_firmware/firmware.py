@@ -534,7 +534,7 @@ class Firmware:
             return self.codec.decode(ev.arbitration_id, ev.data)
         except DecodeError as e:
             self.counters["bad_frames"] += 1
-            self.counters["bad_" + e.kind] += 1
+            self.counters[e.counter] += 1
             if e.kind != "not_data" and 0 <= ev.arbitration_id <= FULL and \
                     (ev.arbitration_id >> FUNCTION_SHIFT) == Fn.ESTOP:
                 # fail-safe: the ESTOP ID stops the link whatever its payload

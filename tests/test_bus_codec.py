@@ -257,3 +257,16 @@ def test_dbc_generates_compilable_c_for_a_microcontroller(tmp_path):
     c = subprocess.run(["gcc", "-c", "-Wall", "-Werror", "-o", str(tmp_path / "p.o"),
                         str(tmp_path / "protocol.c")], capture_output=True, text=True, timeout=60)
     assert c.returncode == 0, c.stderr
+
+
+def test_decode_error_counters_say_bad_once():
+    """The counter each cause is counted under (firmware and host): ``bad_`` once, never
+    ``bad_bad_length`` (the kinds bad_length and bad_value already start with it)."""
+    assert {c.kind: c.counter for c in (DecodeError, UnknownId, BadLength, BadValue, NotData)} \
+        == {"decode_error": "bad_decode_error", "unknown_id": "bad_unknown_id",
+            "bad_length": "bad_length", "bad_value": "bad_value", "not_data": "bad_not_data"}
+    arb, data = encode("FOLD_CMD", {"Session": 1, "Seq": 1, "Turn": 1}, 3)
+    for bad, counter in ((data[:2], "bad_length"), (bytes([1, 1, 3]), "bad_value")):
+        with pytest.raises(DecodeError) as e:
+            decode(arb, bad)
+        assert e.value.counter == counter

@@ -97,4 +97,4 @@ def test_the_shared_event_carries_the_firmwares_decode_and_a_garbage_frame_none(
     assert b0.decoded is None  # each firmware decodes it itself, and counts why
     for sh in shells:
         c = sh.fw.inner.counters
-        assert (c["rx"], c["bad_frames"], c["bad_" + BadLength.kind]) == (1, 1, 1)
+        assert (c["rx"], c["bad_frames"], c[BadLength.counter]) == (1, 1, 1)

@@ -995,7 +995,7 @@ def test_nmt_addressing_and_unknown():
     assert names(out) == ["STATUS"]
     # a command outside the value table does not decode: counted, never answered
     arb, data = C.encode("NMT", {"Command": 9}, 3)
-    _assert_no_effect(fw, FrameReceived(arb, bytes([200]) + data[1:]), "bad_bad_value")
+    _assert_no_effect(fw, FrameReceived(arb, bytes([200]) + data[1:]), "bad_value")
 
 
 def test_heartbeat_config_and_timer():
@@ -1047,10 +1047,10 @@ def test_bad_frames_counted_never_acted_on(st):
     cases = [
         (FrameReceived(make_id(0x1FF, node), b"\x00" * 8), "bad_unknown_id"),  # unknown function
         (FrameReceived(0x7FF, b""), "bad_unknown_id"),                       # 11-bit-looking id
-        (FrameReceived(arb_fc, data_fc[:2]), "bad_bad_length"),             # short
-        (FrameReceived(arb_fc, data_fc + b"\x00"), "bad_bad_length"),       # long
-        (FrameReceived(arb_fc, bytes([0x01, 0x01, 0x03])), "bad_bad_value"),  # Turn = 3
-        (FrameReceived(arb_fc, bytes([0x01, 0x01, 0xFE])), "bad_bad_value"),  # Turn = -2? no: 254
+        (FrameReceived(arb_fc, data_fc[:2]), "bad_length"),             # short
+        (FrameReceived(arb_fc, data_fc + b"\x00"), "bad_length"),       # long
+        (FrameReceived(arb_fc, bytes([0x01, 0x01, 0x03])), "bad_value"),  # Turn = 3
+        (FrameReceived(arb_fc, bytes([0x01, 0x01, 0xFE])), "bad_value"),  # Turn = -2? no: 254
         (FrameReceived(-5, b"\x00"), "bad_unknown_id"),
         (FrameReceived(1 << 40, b"\x00"), "bad_unknown_id"),
     ]

@@ -73,5 +73,5 @@ def test_a_fold_on_python_can_with_garbage_on_the_bus(tmp_path, monkeypatch):
     assert c.get("forged_host_frames", 0) == 0
     # each kind reached the host and was counted: not data frames (11-bit, remote, error),
     # unknown function codes, wrong lengths (FD's 12 bytes too), a node the chain has not
-    assert min(c["not_data"], c["bad_unknown_id"], c["bad_bad_length"],
+    assert min(c["not_data"], c["bad_unknown_id"], c["bad_length"],
                c["unsolicited_status"]) > 0, c

@@ -1265,7 +1265,7 @@ class HostCore:
             d = self.codec.decode(arb, data)
         except DecodeError as e:
             self.counters["bad_frames"] += 1
-            self.counters["bad_" + e.kind] += 1
+            self.counters[e.counter] += 1
             if 0 <= arb <= 0x1FFFFFFF and (arb >> FUNCTION_SHIFT) == Fn.ESTOP and \
                     self.phase != "init" and self.cfg.halt_on_foreign_host_frames:
                 # the links stop on the ESTOP ID whatever its payload (fail-safe): so do we

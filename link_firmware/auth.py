@@ -75,9 +75,10 @@ class AuthReceiver:
         self.window = FreshnessWindow()
         self._frames: dict[tuple[int, int], list] = {}
         self._auths: dict[tuple[int, int], list] = {}
-        #: the AUTH frames heard (function, node field, Fv, Mac), the last HEARD of them, but
+        #: the AUTH frames heard, Fv -> Mac (the host counts Fv: one AUTH per value, the small
+        #: ints and the fleet's decoded Mac shared by every link), the last HEARD of them, but
         #: for the ones pushed out of their pairing slot unpaired: a copy of one is refused
-        self._heard: dict[tuple[int, int, int, int], None] = {}
+        self._heard: dict[int, int] = {}
 
     def forget_pending(self) -> None:
         """A reboot: RAM is lost (the epoch and the window are not)."""
@@ -109,8 +110,7 @@ class AuthReceiver:
         key = (fn, d.node)
         fv, tag = int(d.signals["Fv"]), int(d.signals["Mac"])
         heard = self._heard
-        h = (fn, d.node, fv, tag)
-        if h in heard:
+        if heard.get(fv) == tag:
             # a copy of an AUTH heard before (a sender's retransmission after a late error, a
             # gateway's second copy, a replay): its original is paired, waiting, or refused,
             # and a freshness value is accepted once. Refused here, before it waits in a
@@ -118,7 +118,9 @@ class AuthReceiver:
             # own AUTH)
             self.counters["auth_replayed"] += 1
             return []
-        heard[h] = None
+        # (a forged AUTH of the same Fv replaces it: a copy of the host's then waits in a slot
+        # and is refused when it pairs, its frame kept)
+        heard[fv] = tag
         if len(heard) > HEARD:
             del heard[next(iter(heard))]
         if fn in _SIGNS_PLAN:
@@ -129,8 +131,8 @@ class AuthReceiver:
             return [*(Verified(arb, data, f, fv, tag, True, fn) for arb, data, f in
                       reversed(frames)), Verified(0, b"", None, fv, tag, True, fn)]
         out = _push(self._auths.setdefault(key, []), (fv, tag))
-        if out is not None:  # pushed out unpaired: a copy of it may still pair
-            heard.pop((fn, d.node, *out), None)
+        if out is not None and heard.get(out[0]) == out[1]:
+            del heard[out[0]]  # pushed out unpaired: a copy of it may still pair
         if not self._frames.get(key):
             return []  # its frame is still to come (or lost): nothing to match
         return self._match_and_rematch(key)

@@ -36,6 +36,13 @@ Routing, by ID:
 * everything else (error frames, remote, 11-bit, CAN FD frames, function codes the protocol
   does not have) is never forwarded: error frames belong to their own segment.
 
+**Repair nacks** (ACK nack ``missing_chunk``, Function PLAN_END, one run of chunks each):
+a link names each missing run twice (against a lost nack), and every link of every segment
+beyond sends its own. Heard ``DOWN``, the same run (the same payload, whichever link sent
+it) goes ``UP`` at most ``nack_copies`` times until the host's next PLAN_END or PLAN_BEGIN is
+heard ``UP`` (the next round): the host resends a run once whoever asked, so the further
+copies only loaded the segments toward the host. Counted in ``nack_copies_kept``.
+
 Until the module's link knows its node number, host frames go ``DOWN`` whatever their node
 (a superset of the rules above).
 
@@ -54,8 +61,9 @@ from collections import Counter, deque
 from dataclasses import dataclass
 from enum import IntEnum
 
+from .codec import default_codec
 from .frame import Frame
-from .protocol import FUNCTION_ID_MASK, Fn, function_of, make_id, node_of
+from .protocol import FUNCTION_ID_MASK, AckReason, AckResult, Fn, function_of, make_id, node_of
 from .wire import arbitration_key
 
 __all__ = ["DOWN", "HOST_FUNCTIONS", "LINK_FUNCTIONS", "UP", "DeliverLocal", "GatewayConfig",
@@ -82,6 +90,8 @@ LINK_FUNCTIONS = frozenset(int(f) for f in (
 _ESTOP = int(Fn.ESTOP)
 _CHUNK = int(Fn.PLAN_CHUNK)
 _FOLD_DONE = int(Fn.FOLD_DONE)
+_ACK = int(Fn.ACK)
+_ROUND_FNS = frozenset((int(Fn.PLAN_END), int(Fn.PLAN_BEGIN)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,6 +104,8 @@ class GatewayConfig:
     #: summary forwarding: of the FOLD_DONEs heard DOWN only the one of the segment's last
     #: link goes UP (with those from beyond it); the segment's other links' stay there
     summary: bool = False
+    #: copies of one repair nack (the same run) forwarded UP per round (None: all)
+    nack_copies: int | None = 2
 
     def hop_bound_s(self, bitrate: float) -> float:
         """A bound on one hop's delay while the queues hold no more than the mailboxes: the
@@ -189,6 +201,7 @@ class GatewayCore:
         self.forwarded = [0, 0]                # copies put into a mailbox of each side
         self.local = 0                         # frames of the module's own link sent UP
         self.dropped = [0, 0]                  # frames a full queue of each side dropped
+        self._nacks: Counter = Counter()       # repair nack payload -> copies sent UP
 
     # -- acceptance filters ---------------------------------------------------------------
     @staticmethod
@@ -280,6 +293,11 @@ class GatewayCore:
         if self.suspicious(side, arb):
             c["suspicious"] += 1
         to = self.route(side, arb)
+        if side == UP and fn in _ROUND_FNS:
+            self._nacks.clear()  # a new repair round (or download): its nacks are new
+        elif to is UP and fn == _ACK and self._nack_copy_kept(f):
+            c["nack_copies_kept"] += 1
+            return
         if to is None:
             if fn in HOST_FUNCTIONS:
                 c["kept_upstream"] += 1
@@ -295,6 +313,24 @@ class GatewayCore:
         if self._wake_at is None:
             self._wake_at = ready
             out.append(SetWake(ready))
+
+    def _nack_copy_kept(self, f: Frame) -> bool:
+        """A repair nack heard DOWN whose run already went UP ``nack_copies`` times."""
+        cap = self.cfg.nack_copies
+        if cap is None:
+            return False
+        try:
+            s = default_codec().decode(f.arbitration_id, f.data).signals
+        except ValueError:
+            return False  # forwarded as it is: the host counts what does not decode
+        if (s["Function"] != Fn.PLAN_END or s["Result"] != AckResult.nack
+                or s["Reason"] != AckReason.missing_chunk):
+            return False
+        key = bytes(f.data)
+        if self._nacks[key] >= cap:
+            return True
+        self._nacks[key] += 1
+        return False
 
     def _local(self, f: Frame, out: list) -> None:
         self._queue(UP, f, out, own=True)
@@ -353,6 +389,7 @@ class GatewayCore:
         self._incoming.clear()
         self._queues[0].clear()
         self._queues[1].clear()
+        self._nacks.clear()
         self._wake_at = None
 
     # -- figures --------------------------------------------------------------------------

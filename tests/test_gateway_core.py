@@ -316,3 +316,40 @@ def test_summary_routing_over_random_ids():
         k = rng.choice([g, g + 1, g + d - 1, g + d, g + d + 1, rng.randrange(0, 65536)])
         kept = fn == Fn.FOLD_DONE and g < k < g + d
         assert c.route(DOWN, make_id(fn, k)) == (None if kept else UP), (g, d, fn, k)
+
+
+# -- repair nacks ----------------------------------------------------------------------------
+def nack(node, first, run=0, reason=5, fn=Fn.PLAN_END):
+    return fr("ACK", node, Function=int(fn), Result=1, Session=1, Reason=reason, Detail=first,
+              Run=run)
+
+
+def test_a_repair_nack_goes_up_twice_per_round_whoever_sends_it():
+    c = core()
+    sent = []
+    # two links beyond name run 3 twice each, run 7 once: 3 goes up twice, 7 once
+    for f in (nack(G + 2, 3, 1), nack(G + 2, 3, 1), nack(G + 5, 3, 1), nack(G + 5, 3, 1),
+              nack(G + 5, 7)):
+        sent += tx(c.handle(Received(DOWN, f, 1.0)))
+        c.handle(Transmitted(UP, True, 1.0))
+    assert sent == [(UP, nack(G + 2, 3, 1)), (UP, nack(G + 2, 3, 1)), (UP, nack(G + 5, 7))]
+    assert c.counters["nack_copies_kept"] == 2
+    # another run length is another nack; other ACKs are never held
+    assert tx(c.handle(Received(DOWN, nack(G + 5, 3, 2), 1.0))) == [(UP, nack(G + 5, 3, 2))]
+    c.handle(Transmitted(UP, True, 1.0))
+    for f in (nack(G + 5, 3, 1, reason=1), nack(G + 5, 3, 1, fn=Fn.AUTH)):
+        for _ in range(3):
+            assert tx(c.handle(Received(DOWN, f, 1.0))) == [(UP, f)]
+            c.handle(Transmitted(UP, True, 1.0))
+    # the host's next PLAN_END (heard UP) opens a new round: run 3 goes up again
+    end = fr("PLAN_END", 0, Session=1, Count=40, Crc=7)
+    assert tx(c.handle(Received(UP, end, 1.1))) == [(DOWN, end)]
+    assert tx(c.handle(Received(DOWN, nack(G + 5, 3, 1), 1.2))) == [(UP, nack(G + 5, 3, 1))]
+
+
+def test_every_repair_nack_goes_up_without_the_cap():
+    c = GatewayCore(GatewayConfig(latency_s=0.0, nack_copies=None))
+    c.handle(NodeAssigned(G, 0.0))
+    for _ in range(5):
+        assert tx(c.handle(Received(DOWN, nack(G + 2, 3), 1.0))) == [(UP, nack(G + 2, 3))]
+        c.handle(Transmitted(UP, True, 1.0))

@@ -82,6 +82,9 @@ def test_seeded_run_is_unchanged(name, tmp_path):
     log, rep = tmp_path / "run.log", tmp_path / "report.json"
     rc = main([*CASES[name], "-q", "--log", str(log), "--report", str(rep)])
     report = json.loads(rep.read_text())
+    for seg in report.get("network", {}).get("per_segment", []):
+        # the segment load target (bench/network_rows.py): every segment, faults or not
+        assert seg["load_max"] < 0.30, (name, seg)
     frames = _log_frames(log)
     got = {"rc": rc, "frames": len(frames), "log": _digest(frames),
            "outcome": report.get("outcome"), "report": _digest(_strip(report))}

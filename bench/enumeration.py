@@ -6,8 +6,9 @@
 
 Each row runs a 9-link plan (strip_plan(2)) on a longer chain, so that the figures are the
 enumeration's: how many seeds confirm enumeration at the first NMT enumerate, the host's retries
-(``enum_retries``), the runs that were never confirmed and fell back on the power-on count
-(``enum_unconfirmed``), and the mean time to the plan download (host ``t_plan_ready``).
+(``enum_retries``), the runs that were never confirmed (``enum_unconfirmed``) with how each
+went on (the host's ``enumeration``: ``power_on_count``, ``last_link_status``, or none: the
+run halted), and the mean time to the plan download (host ``t_plan_ready``).
 ``--chain N --faults SPEC`` runs that one row instead; ``--epoch-rounds R ...`` runs each row
 with the links' no_epoch nacks in at most R rounds of slots (``Firmware.EPOCH_NACK_ROUNDS``; 1:
 every link of a slot class in its first round, the rule before stop 25), the same seeds each.
@@ -41,6 +42,7 @@ def row(name: str, links: int, faults: str | None, size: int | None, seeds: int,
     plan = strip_plan(2)
     hist: dict[int, int] = {}
     first = retries = unconfirmed = 0
+    ends: dict[str, int] = {}
     ready = []
     t0 = time.perf_counter()
     for seed in range(first_seed, first_seed + seeds):
@@ -51,11 +53,15 @@ def row(name: str, links: int, faults: str | None, size: int | None, seeds: int,
         retries += c.get("enum_retries", 0)
         hist[c.get("enum_retries", 0)] = hist.get(c.get("enum_retries", 0), 0) + 1
         unconfirmed += c.get("enum_unconfirmed", 0)
+        if c.get("enum_unconfirmed", 0):
+            how = str(r["host"].get("enumeration"))
+            ends[how] = ends.get(how, 0) + 1
         if r["host"]["t_plan_ready"] is not None:
             ready.append(r["host"]["t_plan_ready"])
     mean = sum(ready) / len(ready) if ready else float("nan")
     spread = ", ".join(f"{k}: {v}" for k, v in sorted(hist.items()))
-    return (f"| {name} | {seeds} | {first} | {retries} | {spread} | {unconfirmed} | "
+    how = "".join(f", {k}: {v}" for k, v in sorted(ends.items()))
+    return (f"| {name} | {seeds} | {first} | {retries} | {spread} | {unconfirmed}{how} | "
             f"{mean:.3f} | {time.perf_counter() - t0:.1f} |")
 
 

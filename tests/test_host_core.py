@@ -64,12 +64,43 @@ def test_enumeration_retried_then_probes_the_last_link():
     assert d.names(d.fire("enum")) == ["NMT"]
     out = d.fire("enum")
     assert d.names(out) == ["STATUS_REQ"] and out[0].node == N
+    assert d.core.summary()["enumeration"] is None
+    assert d.core.counters["enum_unconfirmed"] == 1
     for _ in range(HostConfig().status_retries - 1):
         d.fire(f"q{N}")
     assert d.names(d.fire(f"q{N}")) == ["ESTOP"]
     d.fire("estop")
     assert d.outcome.outcome == "halted" and d.outcome.cause == "no_chain"
     assert f"link {N} does not answer" in d.outcome.reason
+
+
+def test_never_confirmed_falls_back_on_the_power_on_count_by_name():
+    d = Driver(HostConfig(enum_retries=1))
+    d.frame("CHAIN_REPORT", N, Kind=int(ChainKind.enumerated), Session=0, Count=N, Crc=0)
+    d.start()  # the power-on report came before: remembered, not taken as confirmation
+    assert d.core.summary()["enumeration"] is None
+    assert d.names(d.fire("enum")) == ["NMT"]
+    out = d.fire("enum")
+    assert d.names(out) == ["PLAN_BEGIN", "PLAN_CHUNK", "PLAN_END"]
+    s = d.core.summary()
+    assert (s["enumeration"], s["chain_links"], s["counters"]["enum_unconfirmed"],
+            s["counters"]["enum_retries"]) == ("power_on_count", N, 1, 1)
+
+
+def test_never_confirmed_then_the_last_link_answers_by_name():
+    d = Driver(HostConfig(enum_retries=0))
+    d.start()
+    out = d.fire("enum")
+    assert d.names(out) == ["STATUS_REQ"] and out[0].node == N
+    out = status(d, N, out[0].signals["Seq"], State=int(State.idle))
+    assert d.names(out) == ["PLAN_BEGIN", "PLAN_CHUNK", "PLAN_END"]
+    assert (d.core.summary()["enumeration"], d.core.chain_count) == ("last_link_status", None)
+
+
+def test_confirmed_enumeration_is_named():
+    d = Driver()
+    d.to_fold()
+    assert d.core.summary()["enumeration"] == "confirmed"
 
 
 def test_short_chain_halts():

@@ -13,7 +13,11 @@ is one ``Finished(outcome)``. :mod:`host_planner.host.shell` drives it on any bu
 Phases (docs/host.md has the sequence diagrams):
 
 1. **enumerate**: NMT enumerate (broadcast); the tail's CHAIN_REPORT(enumerated, Count) says
-   how many links the chain line counted. Fewer than the plan needs: halt. Retried on timeout.
+   how many links the chain line counted. Fewer than the plan needs: halt. Retried on timeout;
+   after ``enum_retries`` never confirmed (``enum_unconfirmed``): the chain's power-on count
+   if it was heard and is long enough, else a STATUS_REQ to the plan's last link (numbered:
+   go on; silent: halt ``no_chain``). ``summary()["enumeration"]`` names which:
+   ``confirmed``, ``power_on_count`` or ``last_link_status``.
 2. **download**: PLAN_BEGIN, PLAN_CHUNK x ceil((N-1)/20), PLAN_END (optionally paced in
    windows for real interfaces). Links that miss chunks nack them (missing_chunk, one nack
    per run of missing chunks, Detail..Detail+Run): the nacks of a short gathering window are
@@ -203,6 +207,8 @@ class HostCore:
         self.outcome: Outcome | None = None
         self.chain_count: int | None = None
         self.seen_count: int | None = None
+        #: how enumeration ended (ENUMERATION_ENDS; None while it runs or if it never did)
+        self.enumeration: str | None = None
         self.reports: dict[int, Report] = {}
         self.nxt = 1
         self.pending: dict[int, _Req] = {}
@@ -446,6 +452,7 @@ class HostCore:
             self.pending.clear()
         out.append(CancelTimer("enum"))
         self.chain_count = count
+        self.enumeration = "confirmed"
         if count < self.n:
             self._halt(out, "chain_short",
                        f"the chain has {count} links, the plan needs {self.n}", count)
@@ -850,6 +857,7 @@ class HostCore:
                 self._halt(out, "not_ready", f"link {k} is not numbered ({_state(st)})", k)
                 return
             self.chain_count = None  # at least n; plan-ready tells the count
+            self.enumeration = "last_link_status"
             self._begin_download(out)
             return
         if k in self.reports or self.phase != "fold":
@@ -1234,6 +1242,7 @@ class HostCore:
                 self.counters["enum_unconfirmed"] += 1
                 if self.seen_count is not None and self.seen_count >= self.n:
                     self.chain_count = self.seen_count
+                    self.enumeration = "power_on_count"
                     self._begin_download(out)
                 elif self.n not in self.pending:
                     self._status_req(self.n, out)
@@ -1328,7 +1337,8 @@ class HostCore:
         t0 = self.t_start
         return {
             "phase": self.phase, "session": self.session, "links": self.n,
-            "chain_links": self.chain_count, "reported": len(self.reports),
+            "chain_links": self.chain_count, "enumeration": self.enumeration,
+            "reported": len(self.reports),
             "t_plan_ready": None if self.t_plan_ready is None else self.t_plan_ready - t0,
             "t_fold_start": None if self.t_fold_start is None else self.t_fold_start - t0,
             "t_folded": None if self.t_folded is None else self.t_folded - t0,

@@ -92,6 +92,8 @@ _CHUNK = int(Fn.PLAN_CHUNK)
 _FOLD_DONE = int(Fn.FOLD_DONE)
 _ACK = int(Fn.ACK)
 _ROUND_FNS = frozenset((int(Fn.PLAN_END), int(Fn.PLAN_BEGIN)))
+#: distinct repair nacks a gateway remembers in a round (a 10^5-link plan has 5,000 chunks)
+_NACKS_REMEMBERED = 8192
 
 
 @dataclass(frozen=True, slots=True)
@@ -327,9 +329,13 @@ class GatewayCore:
                 or s["Reason"] != AckReason.missing_chunk):
             return False
         key = bytes(f.data)
-        if self._nacks[key] >= cap:
+        n = self._nacks
+        sent = n.get(key, 0)
+        if sent >= cap:
             return True
-        self._nacks[key] += 1
+        if not sent and len(n) >= _NACKS_REMEMBERED:
+            n.clear()  # forged nacks of every run cannot grow it: the cap forgets, and passes
+        n[key] = sent + 1
         return False
 
     def _local(self, f: Frame, out: list) -> None:

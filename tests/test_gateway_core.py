@@ -353,3 +353,16 @@ def test_every_repair_nack_goes_up_without_the_cap():
     for _ in range(5):
         assert tx(c.handle(Received(DOWN, nack(G + 2, 3), 1.0))) == [(UP, nack(G + 2, 3))]
         c.handle(Transmitted(UP, True, 1.0))
+
+
+def test_the_nack_cap_forgets_rather_than_grows(monkeypatch):
+    import bus.gateway as gw
+    monkeypatch.setattr(gw, "_NACKS_REMEMBERED", 4)
+    c = core()
+    for first in range(6):                          # 6 runs: the memory is cleared at the 5th
+        for _ in range(3):
+            c.handle(Received(DOWN, nack(G + 2, first), 1.0))
+            c.handle(Transmitted(UP, True, 1.0))
+    assert len(c._nacks) == 2 and c.counters["nack_copies_kept"] == 6
+    # run 0 was forgotten: it goes up again
+    assert tx(c.handle(Received(DOWN, nack(G + 2, 0), 1.0))) == [(UP, nack(G + 2, 0))]

@@ -1045,10 +1045,10 @@ class Firmware:
         else:
             self._plan_nack(out, sess, AckReason.missing_chunk, dl.next)
 
-    #: missing_chunk nacks a link sends per PLAN_END at most, each naming a run of at most
-    #: RUN_MAX + 1 missing chunks (ACK.Detail, ACK.Run): the rest waits for the next round.
-    #: 64 (7 ms of a 1 Mbit/s bus) name every gap of a 10^4-link plan (500 chunks) under 10 %
-    #: loss in one round; 16 took four rounds there, each one PLAN_END for every link
+    #: distinct runs a link's missing_chunk nacks name per PLAN_END while every one of them
+    #: also goes twice (NACK_RUN_COPIES), each run at most RUN_MAX + 1 missing chunks
+    #: (ACK.Detail, ACK.Run): 64 (7 ms of a 1 Mbit/s bus) name every gap of a 10^4-link plan
+    #: (500 chunks) under 10 % loss in one round; 16 took four rounds there
     MAX_RUN_NACKS = 64
     RUN_MAX = 15
     #: times a burst of missing_chunk nacks names each run: the other links stop listening
@@ -1056,15 +1056,15 @@ class Firmware:
     #: round (a PLAN_END, its AUTH and a nack for every link); twice, after the first pass
     NACK_RUN_COPIES = 2
 
-    def _missing_runs(self, dl) -> list[tuple[int, int]]:
+    def _missing_runs(self, dl, limit: int) -> list[tuple[int, int]]:
         """The download's missing chunks from the first gap on, as ``(first, run)`` pairs
-        (chunks first..first+run), at most :attr:`MAX_RUN_NACKS` of them."""
+        (chunks first..first+run), at most ``limit`` of them."""
         buf, end = dl.buf, dl.n_ch
         if end is None:  # no count yet: only the first gap is known
             return [(dl.next, 0)]
         runs: list[tuple[int, int]] = []
         i = dl.next
-        while i < end and len(runs) < self.MAX_RUN_NACKS:
+        while i < end and len(runs) < limit:
             if i in buf:
                 i += 1
                 continue
@@ -1076,13 +1076,19 @@ class Firmware:
         return runs
 
     def _nack_missing(self, out, sess: int, dl) -> None:
-        runs = self._missing_runs(dl)
+        """A burst of at most MAX_RUN_NACKS * NACK_RUN_COPIES nacks: the first gap twice (it
+        is what stops the other links' nacks; under losses that hit every link alike they all
+        miss it too, so when the first is lost they hear the second, not the whole burst),
+        then every run, then the runs again. With more runs than MAX_RUN_NACKS (a plan of
+        thousands of chunks) the burst names more runs once instead of fewer twice: a run
+        whose one nack is lost is named next round, which those runs need anyway (the
+        rounds, each a PLAN_END every link handles, grew with the chain)."""
+        budget = self.MAX_RUN_NACKS * self.NACK_RUN_COPIES
+        runs = self._missing_runs(dl, budget - 1)
         if len(runs) > 1:
-            # the first nack names the first gap, which is what stops the other links' nacks
-            # (under losses that hit every link alike they all miss it too): it goes twice,
-            # so that when it is lost the others hear the second frame, not the whole burst
-            runs.insert(1, runs[0])
-            runs += runs[2:] * (self.NACK_RUN_COPIES - 1)
+            burst = [runs[0], *runs]
+            rest = runs[1:] * (self.NACK_RUN_COPIES - 1)
+            runs = burst + rest[:budget - len(burst)]
         for first, run in runs:
             self._ack(out, Fn.PLAN_END, 0, sess, AckReason.missing_chunk, first, run)
 

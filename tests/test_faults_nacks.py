@@ -145,12 +145,26 @@ def test_runs_are_cut_at_sixteen_chunks_and_sixty_four_nacks():
     fw, _fs, _ = download_without(set(range(2, 40)), 45)
     assert runs_named(fw.handle(TimerExpired("nack"))) == [(2, 15), (2, 15), (18, 15),
                                                            (34, 5), (18, 15), (34, 5)]
-    # every other chunk missing: the first 64 gaps now, the rest next round
-    fw, _fs, _ = download_without(set(range(1, 300, 2)), 300)
+    # every other chunk missing, 64 gaps: each named twice, 128 nacks
+    fw, _fs, _ = download_without(set(range(1, 129, 2)), 130)
     out = fw.handle(TimerExpired("nack"))
     first = [(k, 0) for k in range(1, 129, 2)]
     assert runs_named(out) == [(1, 0), *first, *first[1:]]
     assert len(set(runs_named(out))) == fw.MAX_RUN_NACKS == 64
+
+
+def test_more_gaps_than_sixty_four_are_named_once_in_the_same_128_nacks():
+    # 150 gaps (a plan of thousands of chunks under loss): 127 named once, the first twice,
+    # the rest next round; before, 64 named twice and 86 left (the rounds grew with the chain)
+    fw, _fs, _ = download_without(set(range(1, 300, 2)), 300)
+    out = fw.handle(TimerExpired("nack"))
+    runs = [(k, 0) for k in range(1, 255, 2)]
+    assert runs_named(out) == [(1, 0), *runs]
+    assert len(runs_named(out)) == fw.MAX_RUN_NACKS * fw.NACK_RUN_COPIES == 128
+    # 80 gaps: each once, the first twice, then the first 47 after the first again
+    fw, _fs, _ = download_without(set(range(1, 160, 2)), 161)
+    runs = [(k, 0) for k in range(1, 160, 2)]
+    assert runs_named(fw.handle(TimerExpired("nack"))) == [(1, 0), *runs, *runs[1:48]]
 
 
 def test_a_nack_whose_run_holds_our_first_gap_suppresses_ours():

@@ -136,6 +136,8 @@ class Walk:
         # planner's walk again after one left a fan the walk was stuck at: _pair_fan)
         self.fans: dict[Vertex, tuple[bool, int, int]] = {}
         self.no_pair: frozenset[tuple[bool, int, int]] = frozenset()
+        self.avoid_fans = False  # no pair_on 2 pair where S goes on one row past N's end
+        self.fans_avoided = 0  # pairs so not made
         # fold a stacked part that runs on past a hole together with the strip beginning beside
         # it (_paired_past): a last resort of the planner's, which tries every offset and pipe
         # choice without it first (where it is not needed it can lead the walk astray later:
@@ -655,6 +657,11 @@ def _pair_on_fits(w: Walk, f: Callable, unf: Callable, x: int, k: int) -> bool:
     while unf(x + 1, j):
         if not unf(x, j):
             w.pair_beyond += 1  # (only pair_on 2 pairs here)
+            if w.avoid_fans and w.pair_on > 1 and not (unf(x + 1, j + 1) and not unf(x, j + 1)):
+                # S goes on one row beyond N's end: such pairs leave the fan of _pair_fan
+                # (855 of 855 fans the deep comb's walks were stuck at, at 45 and 60 degrees)
+                w.fans_avoided += 1
+                return False
             return w.pair_on > 1
         j += 1
     return True
@@ -1185,6 +1192,7 @@ def fold_components(
     pair_past: bool = False,
     pair_on: int = 0,
     no_pair=(),
+    avoid_fans: bool = False,
 ) -> Walk:
     """Run the walk from strip ``start = (c, lo, hi)`` until ``total`` components are folded.
 
@@ -1210,6 +1218,7 @@ def fold_components(
     w.patterns["fresh"] += 1
     tip, prev = B(x, hi), B(x, hi - 1)
     w.no_pair = frozenset(no_pair)
+    w.avoid_fans = avoid_fans
     budget = 20 * total + 1000  # climbing is bounded by the boundary length; this only stops loops
     steps = 0
     try:
@@ -1489,17 +1498,18 @@ def plan_fold(
     pair_past: bool = False,
     pair_on: int = 0,
     no_pair=(),
+    avoid_fans: bool = False,
 ) -> FoldResult:
     """Plan the fold of the sub-lattice given by ``membership`` (Algorithm 1); ``pair_past``:
-    see :attr:`Walk.pair_past`; ``pair_on``, ``no_pair``: :attr:`Walk.pair_on`,
-    :attr:`Walk.no_pair`."""
+    see :attr:`Walk.pair_past`; ``pair_on``, ``no_pair``, ``avoid_fans``: :attr:`Walk.pair_on`,
+    :attr:`Walk.no_pair`, :attr:`Walk.avoid_fans`."""
     if hasattr(membership, "check"):
         membership.check()
     start = _start_strip(membership)
     total = int(membership.n_components)
     w = fold_components(
         membership, start, total, max_links=max_links, pipes=pipes, pair_past=pair_past,
-        pair_on=pair_on, no_pair=no_pair,
+        pair_on=pair_on, no_pair=no_pair, avoid_fans=avoid_fans,
     )
     close_at_end(w)  # the seam ending at the tip, closed to its other end ('brace' links)
     stats = {
@@ -1509,6 +1519,8 @@ def plan_fold(
         "patterns": dict(w.patterns),
         "start_strip": list(start),
     }
+    if w.fans_avoided:  # pairs not made where S goes on one row past N's end (_pair_on_fits)
+        stats["fans_avoided"] = w.fans_avoided
     if w.no_pair:  # the pairs left out (the planner's walks again past a fan, _pair_fan)
         stats["pairs_left_out"] = [list(k) for k in sorted(w.no_pair)]
     if pipes:

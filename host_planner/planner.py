@@ -396,12 +396,16 @@ class _OffsetSearch:
         meets another dead end after a pair that 1 leaves out, with the pairs that cannot meet
         one (1)."""
         no_pair: set = set()
+        avoid = False  # after the first fan: no pair where S goes on one row past N's end
         while True:
             try:
                 return plan_fold(membership, frame, pipes=pipes, pair_past=past, pair_on=2,
-                                 no_pair=no_pair)
+                                 no_pair=no_pair, avoid_fans=avoid)
             except FoldError as e:
                 fan = getattr(e, "fan", None)
+                if fan is not None and not avoid:
+                    avoid = True  # (855 of the deep comb's 855 fans: Walk.avoid_fans)
+                    continue
                 if fan is not None and fan not in no_pair and self.fan_walks > 0:
                     self.fan_walks -= 1
                     no_pair.add(fan)  # that pair left a fan the walk was stuck at: not again

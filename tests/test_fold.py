@@ -205,17 +205,20 @@ def test_junction_rows_in_bulk_lay_the_same_chain(seed, amp, angle, lf, holes):
     # the planner walks pairing everywhere first, then only where it cannot meet a dead end
     # (planner._OffsetSearch.walk): the walk whose chain is the plan's
     # (and pairing everywhere but where a pair left a fan the walk was stuck at: no_pair)
+    # (and, after a fan, without the pairs that go one row past the neighbour: avoid_fans)
     no_pair = [tuple(k) for k in res.plan.meta["fold"].get("pairs_left_out", [])]
+    avoid = "fans_avoided" in res.plan.meta["fold"]
     pair_on = 1
     try:
         w2 = fold_components(m, _start_strip(m), int(m.n_components), pipes=pipes, pair_on=2,
-                             no_pair=no_pair)
+                             no_pair=no_pair, avoid_fans=avoid)
         pair_on = 2 if w2.chain == planned else 1
     except FoldError:
         pass
     walks = [
         fold_components(m, _start_strip(m), int(m.n_components), pipes=pipes, batch=b,
-                        pair_on=pair_on, no_pair=no_pair if pair_on == 2 else ())
+                        pair_on=pair_on, no_pair=no_pair if pair_on == 2 else (),
+                        avoid_fans=avoid and pair_on == 2)
         for b in (True, False)
     ]
     assert walks[0].batch and not walks[1].batch

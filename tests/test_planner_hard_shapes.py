@@ -66,7 +66,7 @@ def test_climbing_reach_is_kept_to_the_wanted_bound_where_an_offset_allows():
     res, rep = _verified(SHAPES["M"], 0.4, 10.0)
     assert rep.coverage_out <= REACH_WANTED
     assert res.failures == [] and res.attempt == 0 and not res.turned
-    assert res.plan.meta["fold"]["pairs_left_out"]
+    assert res.plan.meta["fold"]["fans_avoided"]  # (walked again without them before)
 
 
 def test_a_kept_angle_waits_for_every_offset_before_reaching_past_the_wanted_bound():
@@ -106,8 +106,10 @@ def _deep_comb_walk(angle: float, k: int, offset: int, no_pair=()):
     poly = SHAPES["comb deep"]
     frame = list(lattice_offsets(make_frame(poly, 0.8000088295835861 / k, angle), offset + 1))[-1]
     m = ShapeMembership(poly, frame)
+    # (avoid_fans False: the pairs that fold._pair_on_fits now leaves out where S goes on one
+    # row past N's end, the walk made before)
     return m, frame, lambda: fold_components(m, _start_strip(m), m.n_components, pair_on=2,
-                                             no_pair=no_pair)
+                                             no_pair=no_pair, avoid_fans=False)
 
 
 def test_a_pair_past_its_neighbours_end_leaves_a_fan_the_walk_is_stuck_at():
@@ -135,19 +137,20 @@ def test_a_pair_past_its_neighbours_end_leaves_a_fan_the_walk_is_stuck_at():
 
 def test_a_pair_left_out_leaves_its_neighbours_top_to_a_hanging_part():
     """The planner's walk at the deep comb at 45 degrees, l = r/4 (offset 1, the first that
-    folds), without the 22 pairs that left a fan (the first of them the one above): column
-    53's top row 52 is not paired on with column 54 (no link labelled ``strip:53,51``).  The
+    folds), without the 30 pairs where S goes on one row past N's end (fold._pair_on_fits:
+    the 22 that left a fan and were walked again without before, the one above among them):
+    column 53's top row 52 is not paired on with column 54 (no link labelled ``strip:53,51``).  The
     walk comes down column 54's west side over the climbing apex (107, 107), which is fixed at
     once by A_S(53) = (108, 106) below it, and folds the row from there, downwards (the
     rotated junction: ``zigzag:53|54,52``, ``strip:53,52``); the climb round the top later
     hops from B_N(52) over (107, 107) to A_N(53), the fan's point now part of the structure."""
     res, rep = _verified(SHAPES["comb deep"], 0.8000088295835861 / 4, 45.0)
     assert res.attempt == 1 and rep.coverage_out <= REACH_WANTED
-    left_out = res.plan.meta["fold"]["pairs_left_out"]
-    assert len(left_out) == 22 and [False, 53, 51] in left_out
+    assert res.plan.meta["fold"]["fans_avoided"] == 30
+    assert "pairs_left_out" not in res.plan.meta["fold"]  # one walk: no fan to walk again past
     assert "strip:53,51" not in res.plan.labels
     V = [tuple(v) for v in res.plan.lattice_vertices.tolist()]
-    links = [(V[i], V[i + 1], res.plan.labels[i]) for i in range(5834, 5842)]
+    links = [(V[i], V[i + 1], res.plan.labels[i]) for i in range(5810, 5818)]
     assert links == [
         ((108, 108), (107, 107), "climb"),
         ((107, 107), (108, 106), "climb"),
@@ -158,7 +161,7 @@ def test_a_pair_left_out_leaves_its_neighbours_top_to_a_hanging_part():
         ((107, 105), (106, 104), "strip:53,52"),
         ((106, 104), (107, 103), "strip:53,52"),
     ]
-    later = [(V[i], V[i + 1], res.plan.labels[i]) for i in (5847, 5848)]
+    later = [(V[i], V[i + 1], res.plan.labels[i]) for i in (5823, 5824)]
     assert later == [((107, 105), (107, 107), "climb"), ((107, 107), (106, 106), "climb")]
 
 
@@ -169,11 +172,12 @@ def test_the_deep_comb_folds_at_50_and_55_degrees_within_the_wanted_reach(angle,
     strip ends no later than its neighbour) or reached past 2.5 l (55 degrees: 2.92 l), l =
     r/4 (r/8 is the bench's): walked again without each pair that left a fan the walk was
     stuck at (planner._OffsetSearch.walk), every tooth is folded in one lap (1.3-1.6 l out).
-    At 60 degrees it does not help (940 walks, 2.82-2.88 l): the plan is pair_on 1's, 2.54 l."""
+    At 60 degrees it does not help (940 walks, 2.82-2.88 l): the plan is pair_on 1's, 2.54 l.
+    Now the pairs that left those fans are not made (fold._pair_on_fits): one walk each."""
     res, rep = _verified(SHAPES["comb deep"], 0.8000088295835861 / k, angle)
     assert res.angle == angle and res.attempt == attempt and not res.turned
     assert rep.coverage_out <= REACH_WANTED
-    assert res.plan.meta["fold"]["pairs_left_out"]
+    assert res.plan.meta["fold"]["fans_avoided"] and "pairs_left_out" not in res.plan.meta["fold"]
 
 
 # --------------------------------------------------------------------------------------------

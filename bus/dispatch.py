@@ -290,15 +290,8 @@ class Dispatcher:
                 p._seen = seq
                 if p is not sender or p.receive_own:
                     if p.online:
-                        # Port._deliver inlined for a callback port (one call less per
-                        # receiver: 10^4 of them per broadcast frame)
                         try:
-                            cb = p.callback
-                            if cb is not None:
-                                p.rx_count += 1
-                                cb(frame)
-                            else:
-                                p._deliver(frame)
+                            p._deliver(frame)
                         except Exception as e:
                             self.error(p, frame, e)
                         n += 1
@@ -309,15 +302,8 @@ class Dispatcher:
                 p._seen = seq
                 if p is not sender or p.receive_own:
                     if p.online:
-                        # Port._deliver inlined for a callback port (one call less per
-                        # receiver: 10^4 of them per broadcast frame)
                         try:
-                            cb = p.callback
-                            if cb is not None:
-                                p.rx_count += 1
-                                cb(frame)
-                            else:
-                                p._deliver(frame)
+                            p._deliver(frame)
                         except Exception as e:
                             self.error(p, frame, e)
                         n += 1

@@ -176,19 +176,7 @@ class LinkShell:
         if self.offline:
             self.dropped_while_off += 1
             return
-        ev = _event_of(frame, self._codec)
-        if self._busy:
-            self._queue.append(ev)  # raised while actions execute: handled after them
-            return
-        # _feed inlined (10^4 links hear each broadcast frame; most of them do nothing)
-        actions = self.fw.handle(ev)
-        if actions:
-            self._busy = True
-            try:
-                self._execute(actions)
-            finally:
-                self._busy = False
-            self._drain()
+        self._feed(_event_of(frame, self._codec))
 
     @property
     def busy(self) -> bool:

@@ -99,12 +99,7 @@ class _Chunks:
         chunks that follow it in order."""
         c = self.copy()
         c.ahead = None
-        c.take(turns)
-        nxt = c.next = c.next + 1
-        buf = c.buf
-        while buf and nxt in buf:
-            c.take(buf.pop(nxt))
-            nxt = c.next = nxt + 1
+        c.take_in_order(turns)
         return c
 
     def adopt(self, a: _Chunks) -> None:
@@ -120,6 +115,15 @@ class _Chunks:
             if self.sha is not None:
                 self.sha.update(held)
         self.held = turns
+
+    def take_in_order(self, turns: bytes) -> None:
+        """Chunk ``next`` (``turns``), then the buffered chunks that follow it in order."""
+        self.take(turns)
+        nxt = self.next = self.next + 1
+        buf = self.buf
+        while buf and nxt in buf:
+            self.take(buf.pop(nxt))
+            nxt = self.next = nxt + 1
 
 
 class PlanDownload:
@@ -223,12 +227,7 @@ class PlanDownload:
             if a[0] == c.next and a[1] == turns:
                 c.adopt(a[2])  # worked out once for every rider of the shared state
                 return
-        c.take(turns)
-        nxt = c.next = c.next + 1
-        buf = c.buf
-        while buf and nxt in buf:
-            c.take(buf.pop(nxt))
-            nxt = c.next = nxt + 1
+        c.take_in_order(turns)
 
     def buffer(self, index: int, turns: bytes) -> None:
         """An out-of-order chunk, kept until the gap before it fills."""
